@@ -1,0 +1,39 @@
+//! Benchmarks: each runs a stage for real, several times, and reports medians.
+//!
+//! Figures are wall-clock on a shared machine, so every report names the
+//! machine's core count and quotes the median of its runs.
+
+pub mod convert;
+pub mod memory;
+
+/// Median of a non-empty list.
+pub fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// A one-line description of the machine, for every report.
+pub fn machine() -> String {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0);
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let mem = memory::total_memory_bytes()
+        .map(|b| format!(", {:.0} GiB", b as f64 / f64::from(1u32 << 30)))
+        .unwrap_or_default();
+    format!("{cores} cores, {cpu}{mem}")
+}

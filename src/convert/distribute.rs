@@ -1,0 +1,114 @@
+//! Pass 2: distribute every point into the file of its chunk.
+//!
+//! Each worker converts records to the output schema (cube-relative u32
+//! coordinates in the XYZ slot) and gathers
+//! them in a small buffer per chunk. A full buffer is written with one
+//! positioned write at an offset reserved atomically, so workers never wait
+//! on each other and memory is `threads × chunks × buffer` at most.
+
+use super::batches::for_each_batch;
+use super::count::ChunkPlan;
+use super::schema::Schema;
+use super::ConvertError;
+use crate::dataset::{grid::morton3, Grid};
+use crate::las::InputFile;
+use crate::progress::Progress;
+use std::fs::File;
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+pub fn chunk_path(dir: &Path, id: usize) -> PathBuf {
+    dir.join(format!("chunk-{id:05}.bin"))
+}
+
+struct Sinks<'a> {
+    files: Vec<File>,
+    written: Vec<AtomicU64>,
+    dir: &'a Path,
+}
+
+impl Sinks<'_> {
+    fn write(&self, chunk: usize, bytes: &[u8]) -> Result<(), ConvertError> {
+        let at = self.written[chunk].fetch_add(bytes.len() as u64, Ordering::Relaxed);
+        self.files[chunk].write_all_at(bytes, at).map_err(|e| ConvertError::output(&chunk_path(self.dir, chunk), e))
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn distribute(
+    inputs: &[InputFile],
+    schema: &Schema,
+    grid: &Grid,
+    plan: &ChunkPlan,
+    dir: &Path,
+    threads: usize,
+    batch_points: u64,
+    buffer_bytes: usize,
+    progress: &Progress,
+) -> Result<(), ConvertError> {
+    let files = (0..plan.chunks.len())
+        .map(|i| File::create(chunk_path(dir, i)).map_err(|e| ConvertError::output(&chunk_path(dir, i), e)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let sinks = Sinks { files, written: plan.chunks.iter().map(|_| AtomicU64::new(0)).collect(), dir };
+    let adapters: Vec<_> = inputs.iter().map(|f| schema.adapter(f)).collect();
+    let stride = schema.record_len;
+    let flush_at = buffer_bytes.max(stride) / stride * stride;
+    let level = plan.level;
+    let states = for_each_batch(
+        inputs,
+        threads,
+        batch_points,
+        progress,
+        || vec![Vec::<u8>::new(); plan.chunks.len()],
+        |buffers, batch| {
+            let adapter = &adapters[batch.file];
+            for (i, rec) in batch.data.raw_bytes().chunks_exact(batch.data.record_len()).enumerate() {
+                let u = adapter.units(rec);
+                let rel: [u32; 3] = std::array::from_fn(|a| (u[a] - grid.min_units[a]) as u32);
+                let m = morton3(grid.cell(0, rel[0], level), grid.cell(1, rel[1], level), grid.cell(2, rel[2], level));
+                let chunk = plan.cell_chunk[m as usize] as usize;
+                let buf = &mut buffers[chunk];
+                if buf.capacity() == 0 {
+                    buf.reserve_exact(flush_at);
+                }
+                let start = buf.len();
+                buf.resize(start + stride, 0);
+                let out = &mut buf[start..start + stride];
+                adapter.record(rec, out).map_err(|e| {
+                    ConvertError::Input(crate::las::InputError::Decode {
+                        path: inputs[batch.file].path.clone(),
+                        at: batch.first + i as u64,
+                        reason: e.to_string(),
+                    })
+                })?;
+                for a in 0..3 {
+                    out[a * 4..a * 4 + 4].copy_from_slice(&rel[a].to_le_bytes());
+                }
+                if buf.len() >= flush_at {
+                    sinks.write(chunk, buf)?;
+                    buf.clear();
+                }
+            }
+            Ok(())
+        },
+    )?;
+    for buffers in states {
+        for (chunk, buf) in buffers.iter().enumerate() {
+            if !buf.is_empty() {
+                sinks.write(chunk, buf)?;
+            }
+        }
+    }
+    for (i, c) in plan.chunks.iter().enumerate() {
+        let got = sinks.written[i].load(Ordering::Relaxed);
+        if got != c.points * stride as u64 {
+            return Err(ConvertError::Internal(format!(
+                "chunk {i} received {} points, the count pass found {}",
+                got / stride as u64,
+                c.points
+            )));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,244 @@
+//! Indexing: building an octree over points in memory and sampling its inner nodes.
+//!
+//! The records of a chunk are sorted once, physically, by (Morton code,
+//! record bytes); every node is then a contiguous range of that order, found
+//! by binary search, and everything downstream reads memory in order. Nodes
+//! split while they hold more than `max_leaf_points`, unless they reached the
+//! deepest level or all their points coincide (the guard against endless
+//! splitting on duplicates). Sampling then runs bottom up: an inner node takes
+//! its points from its children's remaining points (additive LOD: each point
+//! ends up in exactly one node, the shallowest where it survives sampling). A
+//! child is final once its parent has sampled, so that is when it is encoded
+//! and handed to the writer.
+//!
+//! The same routine builds the levels above the chunks: there the chunk roots
+//! are the leaves, holding what their own subtrees left them. The order
+//! depends only on the points themselves (ties in the Morton code are broken
+//! by the whole record, so even the input order cannot matter) and the split
+//! rule only on a node's own points; so the dataset does not depend on how the
+//! input was cut into chunks, on `--memory-limit`, or on the thread count.
+
+use super::sampler::{Candidate, Sampler};
+use super::writer::EncodedNode;
+use super::ConvertError;
+use crate::dataset::{FieldLayout, Grid, NodeKey};
+
+/// Points held in memory: records of the output schema whose XYZ slot holds
+/// cube-relative lattice coordinates (u32).
+#[derive(Debug, Default, Clone)]
+pub struct PointSet {
+    pub record_len: usize,
+    pub records: Vec<u8>,
+}
+
+impl PointSet {
+    pub fn new(record_len: usize) -> PointSet {
+        PointSet { record_len, records: Vec::new() }
+    }
+
+    pub fn from_records(records: Vec<u8>, record_len: usize) -> PointSet {
+        debug_assert_eq!(records.len() % record_len, 0);
+        PointSet { record_len, records }
+    }
+
+    pub fn len(&self) -> usize {
+        self.records.len() / self.record_len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.records.is_empty()
+    }
+
+    #[inline]
+    pub fn record(&self, i: usize) -> &[u8] {
+        &self.records[i * self.record_len..(i + 1) * self.record_len]
+    }
+
+    #[inline]
+    pub fn rel(&self, i: usize) -> [u32; 3] {
+        let r = self.record(i);
+        std::array::from_fn(|a| u32::from_le_bytes(r[a * 4..a * 4 + 4].try_into().unwrap()))
+    }
+
+    /// Appends the points `idx` of `other`.
+    pub fn extend_from(&mut self, other: &PointSet, idx: &[u32]) {
+        for &i in idx {
+            self.records.extend_from_slice(other.record(i as usize));
+        }
+    }
+
+    /// Sorts the records by (Morton code, record bytes); returns the sorted Morton codes.
+    fn sort(&mut self, grid: &Grid) -> Vec<u64> {
+        let mut keys: Vec<(u64, u32)> = (0..self.len()).map(|i| (grid.morton(self.rel(i)), i as u32)).collect();
+        keys.sort_unstable_by_key(|k| k.0);
+        // Break ties by the records themselves, so the order never depends on the input order.
+        let mut start = 0;
+        while start < keys.len() {
+            let end = start + keys[start..].partition_point(|k| k.0 == keys[start].0);
+            if end - start > 1 {
+                keys[start..end].sort_unstable_by(|a, b| self.record(a.1 as usize).cmp(self.record(b.1 as usize)));
+            }
+            start = end;
+        }
+        let mut sorted = Vec::with_capacity(self.records.len());
+        for &(_, i) in &keys {
+            sorted.extend_from_slice(self.record(i as usize));
+        }
+        self.records = sorted;
+        keys.into_iter().map(|k| k.0).collect()
+    }
+}
+
+/// How a node is treated by [`Indexer::run`].
+pub enum Rule {
+    /// Split into children and sample.
+    Split,
+    /// Keep all points; the node's children (if any) exist elsewhere with this mask.
+    Leaf { child_mask: u8 },
+}
+
+/// What remains of a subtree's root after indexing: its points and child mask.
+pub struct Residue {
+    pub key: NodeKey,
+    pub points: PointSet,
+    pub child_mask: u8,
+}
+
+/// Indexes one point set. `emit` receives every finished node except the root.
+pub struct Indexer<'a> {
+    pub grid: &'a Grid,
+    pub stored: &'a [FieldLayout],
+    pub sampler: &'a mut Sampler,
+    pub emit: &'a mut dyn FnMut(EncodedNode) -> Result<(), ConvertError>,
+}
+
+struct Sorted<'s> {
+    set: &'s PointSet,
+    /// Morton code of each point, ascending.
+    morton: Vec<u64>,
+}
+
+/// Decides, per node, whether to split it.
+pub type RuleFn<'r> = &'r dyn Fn(NodeKey, &PointSet, std::ops::Range<usize>) -> Rule;
+
+impl Indexer<'_> {
+    /// Builds the subtree of `root` over `set` (all of whose points lie in `root`),
+    /// splitting as `rule` says, and returns the root's residue.
+    pub fn run(&mut self, mut set: PointSet, root: NodeKey, rule: RuleFn) -> Result<Residue, ConvertError> {
+        let morton = set.sort(self.grid);
+        let sorted = Sorted { set: &set, morton };
+        let (own, child_mask) = self.process(&sorted, root, 0, set.len(), rule)?;
+        let mut points = PointSet::new(set.record_len);
+        points.extend_from(&set, &own);
+        Ok(Residue { key: root, points, child_mask })
+    }
+
+    /// Returns the node's own points (indices into the set) and its child mask.
+    fn process(
+        &mut self,
+        s: &Sorted,
+        key: NodeKey,
+        lo: usize,
+        hi: usize,
+        rule: RuleFn,
+    ) -> Result<(Vec<u32>, u8), ConvertError> {
+        if let Rule::Leaf { child_mask } = rule(key, s.set, lo..hi) {
+            return Ok(((lo as u32..hi as u32).collect(), child_mask));
+        }
+        let shift = 3 * u32::from(self.grid.max_level - key.level - 1);
+        let mut children: Vec<(NodeKey, Vec<u32>, u8)> = Vec::with_capacity(8);
+        let mut start = lo;
+        while start < hi {
+            let digit = (s.morton[start] >> shift & 7) as u8;
+            let end = start + s.morton[start..hi].partition_point(|m| (m >> shift & 7) as u8 <= digit);
+            let (own, mask) = self.process(s, key.child(digit), start, end, rule)?;
+            children.push((key.child(digit), own, mask));
+            start = end;
+        }
+
+        let base = self.grid.node_min_rel3(key);
+        let scale = self.grid.scale;
+        let hashed = self.sampler.needs_hash();
+        let candidates: Vec<Candidate> = children
+            .iter()
+            .flat_map(|(_, own, _)| own.iter())
+            .map(|&i| {
+                let rel = s.set.rel(i as usize);
+                Candidate {
+                    pos: std::array::from_fn(|a| (u64::from(rel[a]) - base[a]) as f64 * scale[a]),
+                    hash: if hashed { super::sampler::hash_bytes(s.set.record(i as usize)) } else { 0 },
+                }
+            })
+            .collect();
+        let mut keep = Vec::new();
+        self.sampler.select(self.grid, key, &candidates, &mut keep);
+
+        let mut own = Vec::new();
+        let mut mask = 0u8;
+        let mut k = 0;
+        for (child_key, child_own, child_mask) in children {
+            let mut rest = Vec::with_capacity(child_own.len());
+            for i in child_own {
+                if keep[k] {
+                    own.push(i);
+                } else {
+                    rest.push(i);
+                }
+                k += 1;
+            }
+            if !rest.is_empty() || child_mask != 0 {
+                mask |= 1 << child_key.digit();
+                (self.emit)(encode(self.grid, self.stored, child_key, child_mask, s.set, &rest))?;
+            }
+        }
+        Ok((own, mask))
+    }
+}
+
+/// Encodes a node's points into one block per stored attribute.
+pub fn encode(
+    grid: &Grid,
+    stored: &[FieldLayout],
+    key: NodeKey,
+    child_mask: u8,
+    set: &PointSet,
+    idx: &[u32],
+) -> EncodedNode {
+    let base = grid.node_min_rel3(key);
+    let blocks = stored
+        .iter()
+        .map(|f| {
+            let mut block = Vec::with_capacity(idx.len() * f.size);
+            if f.offset == 0 {
+                for &i in idx {
+                    let rel = set.rel(i as usize);
+                    for a in 0..3 {
+                        block.extend_from_slice(&((u64::from(rel[a]) - base[a]) as u32).to_le_bytes());
+                    }
+                }
+            } else {
+                for &i in idx {
+                    block.extend_from_slice(&set.record(i as usize)[f.offset..f.offset + f.size]);
+                }
+            }
+            block
+        })
+        .collect();
+    EncodedNode { key, child_mask, points: idx.len() as u32, blocks }
+}
+
+/// The split rule inside a chunk: split while over the leaf size, above the
+/// deepest level, and not made of one repeated position.
+pub fn chunk_rule(grid: &Grid, max_leaf: usize) -> impl Fn(NodeKey, &PointSet, std::ops::Range<usize>) -> Rule + '_ {
+    move |key, set, range| {
+        let leaf = range.len() <= max_leaf || key.level >= grid.max_level || {
+            let first = set.rel(range.start);
+            range.clone().all(|i| set.rel(i) == first)
+        };
+        if leaf {
+            Rule::Leaf { child_mask: 0 }
+        } else {
+            Rule::Split
+        }
+    }
+}

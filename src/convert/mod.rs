@@ -1,0 +1,548 @@
+//! The preprocessor: LAS/LAZ tiles → octree dataset, out of core.
+//!
+//! [`convert`] reads as the list of its phases:
+//!
+//! 1. **open**: check every input header; agree on one schema (point format, scale, offset);
+//! 2. **count**: count points into a coarse grid ([`count`]), find tight bounds;
+//! 3. **distribute**: write each point into the file of its chunk ([`distribute`]);
+//! 4. **index**: build and sample each chunk's subtree in memory, in parallel ([`index`]);
+//! 5. **finish**: sample the levels above the chunks, write hierarchy and metadata.
+//!
+//! Memory is bounded by `--memory-limit`, split between the batches in flight,
+//! the distribution buffers and the chunks being indexed; the chunk size follows
+//! from it. Everything is written into a temporary folder that is renamed into
+//! place only when complete, so a failed or killed run never leaves something
+//! that looks like a dataset, and `--force` loses the old dataset only on success.
+
+mod batches;
+pub mod count;
+pub mod distribute;
+pub mod index;
+mod output;
+pub mod sampler;
+pub mod schema;
+mod writer;
+
+pub use sampler::Sampling;
+
+use crate::dataset::{
+    type_name, AttributeKind, Bounds, Crs, Grid, Metadata, NodeKey, NodeRecord, Settings, SourceFile, StoredAttribute,
+    StoredVlr, FORMAT_NAME, FORMAT_VERSION, HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE,
+};
+use crate::las::{InputError, InputFile};
+use crate::progress::Progress;
+use crossbeam::channel::unbounded;
+use index::{chunk_rule, encode, Indexer, PointSet, Residue, Rule};
+use sampler::Sampler;
+use schema::Schema;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+use writer::OctreeWriter;
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConvertError {
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error("no input files (give LAS/LAZ files or folders holding them)")]
+    NoInput,
+    #[error("{}: output exists (use --force to replace it)", path.display())]
+    OutputExists { path: PathBuf },
+    #[error("{}: exists and is not a pointao dataset; refusing to replace it", path.display())]
+    OutputNotADataset { path: PathBuf },
+    #[error("cannot write {}: {source}", path.display())]
+    Output { path: PathBuf, source: std::io::Error },
+    #[error("{}: coordinates span {span} lattice steps on the {axis} axis at scale {scale}; at most 2^32 fit", path.display())]
+    Extent { path: PathBuf, axis: char, span: u128, scale: f64 },
+    #[error("--memory-limit {limit} bytes is too small for {threads} threads: at least {needed} bytes are needed")]
+    MemoryLimit { limit: u64, needed: u64, threads: usize },
+    #[error("internal error: {0}")]
+    Internal(String),
+}
+
+impl ConvertError {
+    pub fn output(path: &Path, source: std::io::Error) -> ConvertError {
+        ConvertError::Output { path: path.to_path_buf(), source }
+    }
+}
+
+/// How to convert.
+#[derive(Debug, Clone)]
+pub struct ConvertOptions {
+    /// Attributes to store besides positions; `None`: everything the input has.
+    pub attributes: Option<Vec<AttributeKind>>,
+    pub sampling: Sampling,
+    /// Peak memory the conversion plans for, bytes.
+    pub memory_limit: u64,
+    pub threads: usize,
+    /// Replace an existing dataset at the output path.
+    pub force: bool,
+    pub progress: bool,
+    /// Nodes with more points are split (unless at the deepest level or all duplicates).
+    pub max_leaf_points: usize,
+    /// Overrides the chunk size derived from the memory limit (tests, tuning).
+    pub max_chunk_points: Option<u64>,
+}
+
+impl Default for ConvertOptions {
+    fn default() -> Self {
+        ConvertOptions {
+            attributes: None,
+            sampling: Sampling::Poisson,
+            memory_limit: 2 << 30,
+            threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2),
+            force: false,
+            progress: false,
+            max_leaf_points: 20_000,
+            max_chunk_points: None,
+        }
+    }
+}
+
+/// What a conversion did, for the summary line and `bench convert`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ConvertReport {
+    pub points: u64,
+    pub nodes: u64,
+    pub levels: u32,
+    pub chunks: usize,
+    pub max_chunk_points: u64,
+    pub octree_bytes: u64,
+    pub dataset_bytes: u64,
+    /// (phase, wall seconds), in order.
+    pub phases: Vec<(String, f64)>,
+    pub seconds: f64,
+    pub notes: Vec<String>,
+}
+
+/// Chunks never exceed this many points, even when memory would allow more:
+/// smaller chunks sort in cache and balance better across threads (measured
+/// on the 15M-point scene: 1M-point chunks convert faster than 3.5M-point ones
+/// and peak lower), and the result does not depend on the chunk size.
+const MAX_CHUNK_POINTS: f64 = 1e6;
+
+/// Memory the process needs whatever the settings: code, stacks, allocator
+/// arenas, reader buffers.
+const BASELINE_BYTES: u64 = 24 << 20;
+
+/// Sizes derived from the memory limit.
+///
+/// Fixed costs come first (the baseline, each worker's 16 MiB sampling grid,
+/// the counting grids); what remains is split: 15 % for the batches in
+/// flight, 15 % for the distribution buffers, 50 % for the chunks being
+/// indexed, and the rest as headroom for the writer's backlog and the levels
+/// above the chunks.
+struct Budget {
+    batch_points: u64,
+    buffer_bytes: usize,
+    max_chunk_points: u64,
+    writer_backlog: usize,
+}
+
+impl Budget {
+    fn new(
+        opts: &ConvertOptions,
+        record_len: usize,
+        grid_level: u8,
+        chunk_guess: usize,
+    ) -> Result<Budget, ConvertError> {
+        let threads = opts.threads.max(1) as u64;
+        let sampler = Sampler::bytes(opts.sampling);
+        let fixed = BASELINE_BYTES + threads * sampler + (threads + 2) * count::grid_bytes(grid_level);
+        let needed = fixed + (16 << 20);
+        if opts.memory_limit < needed {
+            return Err(ConvertError::MemoryLimit { limit: opts.memory_limit, needed, threads: opts.threads });
+        }
+        let free = (opts.memory_limit - fixed) as f64;
+        let t = threads as f64;
+        let batch_points = ((0.15 * free) / ((t + 2.0) * record_len as f64)).clamp(1024.0, 1_000_000.0) as u64;
+        let buffer_bytes = ((0.15 * free) / (t * chunk_guess.max(1) as f64)).clamp(4096.0, 1024.0 * 1024.0) as usize;
+        // Indexing holds the records twice while sorting, 12 bytes of sort keys,
+        // then Morton codes, node lists and candidates (~48 bytes a point).
+        let per_point = 2.0 * record_len as f64 + 48.0;
+        let derived = ((0.50 * free) / (t * per_point)).clamp(opts.max_leaf_points as f64, MAX_CHUNK_POINTS) as u64;
+        Ok(Budget {
+            batch_points,
+            buffer_bytes,
+            max_chunk_points: opts.max_chunk_points.unwrap_or(derived).max(1),
+            writer_backlog: 4 * opts.threads.max(1),
+        })
+    }
+}
+
+/// Converts `inputs` (files or folders of LAS/LAZ) into a dataset at `out`.
+pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<ConvertReport, ConvertError> {
+    let started = Instant::now();
+    let mut phases = Vec::new();
+    let mut phase = |name: &str, t: Instant| phases.push((name.to_string(), t.elapsed().as_secs_f64()));
+    let progress = Progress::new(opts.progress);
+
+    // 1. open
+    let t = Instant::now();
+    let staging = output::Staging::prepare(out, opts.force)?;
+    let paths = crate::las::expand_inputs(inputs)?;
+    if paths.is_empty() {
+        return Err(ConvertError::NoInput);
+    }
+    let files = paths.iter().map(|p| InputFile::open(p)).collect::<Result<Vec<_>, _>>()?;
+    let schema = Schema::for_inputs(&files, opts.attributes.as_deref())?;
+    let total: u64 = files.iter().map(|f| f.points()).sum();
+    let mut grid = header_grid(&files, &schema)?;
+    let chunk_guess = (total / (MAX_CHUNK_POINTS as u64 / 2)) as usize + 1;
+    let budget = Budget::new(opts, schema.record_len, count::grid_level(&grid, total), chunk_guess)?;
+    phase("open", t);
+
+    // 2. count
+    let t = Instant::now();
+    progress.phase("counting", total);
+    let mut counts = count::count(&files, &schema, &grid, opts.threads, budget.batch_points, &progress)?;
+    if counts.outside {
+        // Some header bounds do not hold the points: grid the tight bounds and count again.
+        let (lo, hi) = counts.tight.expect("points exist when one is outside");
+        grid = checked_grid(&files[0].path, &schema, lo, hi)?;
+        progress.phase("recounting", total);
+        counts = count::count(&files, &schema, &grid, opts.threads, budget.batch_points, &progress)?;
+    }
+    let plan = count::plan_chunks(&counts, budget.max_chunk_points);
+    phase("count", t);
+
+    // 3. distribute
+    let t = Instant::now();
+    let chunk_dir = staging.dir().join("chunks");
+    std::fs::create_dir(&chunk_dir).map_err(|e| ConvertError::output(&chunk_dir, e))?;
+    progress.phase("distributing", total);
+    distribute::distribute(
+        &files,
+        &schema,
+        &grid,
+        &plan,
+        &chunk_dir,
+        opts.threads,
+        budget.batch_points,
+        budget.buffer_bytes,
+        &progress,
+    )?;
+    phase("distribute", t);
+
+    // 4. index
+    let t = Instant::now();
+    progress.phase("indexing", total);
+    let writer = OctreeWriter::start(&staging.dir().join(OCTREE_FILE), budget.writer_backlog)?;
+    let residues = index_chunks(&plan, &chunk_dir, &grid, &schema, opts, &writer, &progress)?;
+    std::fs::remove_dir_all(&chunk_dir).map_err(|e| ConvertError::output(&chunk_dir, e))?;
+    phase("index", t);
+
+    // 5. finish: the levels above the chunks, then hierarchy and metadata.
+    let t = Instant::now();
+    index_upper_levels(residues, &grid, &schema, opts, &writer)?;
+    let (mut records, octree_bytes) = writer.finish()?;
+    if records.is_empty() {
+        records.push(NodeRecord {
+            key: NodeKey::ROOT,
+            child_mask: 0,
+            points: 0,
+            blocks: vec![(0, 0); schema.stored.len()],
+        });
+    }
+    records.sort_by_key(|r| (r.key.level, r.key.morton()));
+    let mut hierarchy = Vec::with_capacity(records.len() * NodeRecord::record_size(schema.stored.len()));
+    for r in &records {
+        r.write_to(&mut hierarchy);
+    }
+    let hier_path = staging.dir().join(HIERARCHY_FILE);
+    std::fs::write(&hier_path, &hierarchy).map_err(|e| ConvertError::output(&hier_path, e))?;
+    let stored_points: u64 = records.iter().map(|r| u64::from(r.points)).sum();
+    if stored_points != total {
+        return Err(ConvertError::Internal(format!("stored {stored_points} points of {total}")));
+    }
+    let levels = records.iter().map(|r| u32::from(r.key.level)).max().unwrap_or(0) + 1;
+    let metadata =
+        build_metadata(&files, &schema, &grid, &counts, opts, &budget, records.len() as u64, levels, octree_bytes);
+    let meta_path = staging.dir().join(METADATA_FILE);
+    let json = serde_json::to_string_pretty(&metadata).map_err(|e| ConvertError::Internal(e.to_string()))?;
+    std::fs::write(&meta_path, json).map_err(|e| ConvertError::output(&meta_path, e))?;
+    let dataset_bytes =
+        octree_bytes + hierarchy.len() as u64 + std::fs::metadata(&meta_path).map(|m| m.len()).unwrap_or(0);
+    staging.commit()?;
+    phase("finish", t);
+    progress.finish();
+
+    Ok(ConvertReport {
+        points: total,
+        nodes: records.len() as u64,
+        levels,
+        chunks: plan.chunks.len(),
+        max_chunk_points: budget.max_chunk_points,
+        octree_bytes,
+        dataset_bytes,
+        phases,
+        seconds: started.elapsed().as_secs_f64(),
+        notes: schema.notes.clone(),
+    })
+}
+
+/// The grid from the inputs' header bounds (validated later by the count pass).
+fn header_grid(files: &[InputFile], schema: &Schema) -> Result<Grid, ConvertError> {
+    let mut lo = [i64::MAX; 3];
+    let mut hi = [i64::MIN; 3];
+    for f in files.iter().filter(|f| f.points() > 0) {
+        let b = f.header.bounds();
+        let (bmin, bmax) = ([b.min.x, b.min.y, b.min.z], [b.max.x, b.max.y, b.max.z]);
+        for a in 0..3 {
+            let to_units = |v: f64| (v - schema.offset[a]) / schema.scale[a];
+            let (l, h) = (to_units(bmin[a]).floor(), to_units(bmax[a]).ceil());
+            if !(l.is_finite() && h.is_finite()) || l > h || (h - l) > 4.0e9 {
+                // Nonsense header bounds: start from a unit cube and let counting find the truth.
+                lo = [0; 3];
+                hi = [0; 3];
+                return checked_grid(&f.path, schema, lo, hi);
+            }
+            lo[a] = lo[a].min(l as i64);
+            hi[a] = hi[a].max(h as i64);
+        }
+    }
+    if lo[0] > hi[0] {
+        lo = [0; 3];
+        hi = [0; 3];
+    }
+    checked_grid(&files[0].path, schema, lo, hi)
+}
+
+fn checked_grid(path: &Path, schema: &Schema, lo: [i64; 3], hi: [i64; 3]) -> Result<Grid, ConvertError> {
+    for a in 0..3 {
+        let span = (i128::from(hi[a]) - i128::from(lo[a]) + 1) as u128;
+        if span > u128::from(u32::MAX) {
+            return Err(ConvertError::Extent {
+                path: path.to_path_buf(),
+                axis: ['x', 'y', 'z'][a],
+                span,
+                scale: schema.scale[a],
+            });
+        }
+    }
+    let grid = Grid::new(schema.scale, schema.offset, lo, hi);
+    if grid.size_units.iter().any(|&s| s > u64::from(u32::MAX)) {
+        return Err(ConvertError::Extent {
+            path: path.to_path_buf(),
+            axis: 'x',
+            span: u128::from(*grid.size_units.iter().max().unwrap()),
+            scale: schema.scale[0],
+        });
+    }
+    Ok(grid)
+}
+
+/// Indexes every chunk on the worker threads, largest first; returns the chunk roots' residues.
+fn index_chunks(
+    plan: &count::ChunkPlan,
+    dir: &Path,
+    grid: &Grid,
+    schema: &Schema,
+    opts: &ConvertOptions,
+    writer: &OctreeWriter,
+    progress: &Progress,
+) -> Result<Vec<Residue>, ConvertError> {
+    let mut order: Vec<usize> = (0..plan.chunks.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(plan.chunks[i].points));
+    let (tx, rx) = unbounded();
+    for i in order {
+        tx.send(i).expect("receiver alive");
+    }
+    drop(tx);
+    let residues = Mutex::new(Vec::with_capacity(plan.chunks.len()));
+    let threads = opts.threads.max(1).min(plan.chunks.len().max(1));
+    std::thread::scope(|scope| -> Result<(), ConvertError> {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                let rx = rx.clone();
+                let sender = writer.sender();
+                let residues = &residues;
+                scope.spawn(move || -> Result<(), ConvertError> {
+                    let mut sampler = Sampler::new(opts.sampling);
+                    let rule = chunk_rule(grid, opts.max_leaf_points);
+                    for id in rx {
+                        let chunk = &plan.chunks[id];
+                        let path = distribute::chunk_path(dir, id);
+                        let bytes = std::fs::read(&path).map_err(|e| ConvertError::output(&path, e))?;
+                        let _ = std::fs::remove_file(&path);
+                        let set = PointSet::from_records(bytes, schema.record_len);
+                        let mut emit =
+                            |node| sender.send(node).map_err(|_| ConvertError::Internal("the writer stopped".into()));
+                        let mut indexer =
+                            Indexer { grid, stored: &schema.stored, sampler: &mut sampler, emit: &mut emit };
+                        let residue = indexer.run(set, chunk.key, &rule)?;
+                        residues.lock().expect("no poisoned lock").push(residue);
+                        progress.inc(chunk.points);
+                    }
+                    Ok(())
+                })
+            })
+            .collect();
+        for w in workers {
+            w.join().map_err(|_| ConvertError::Internal("an indexing thread panicked".into()))??;
+        }
+        Ok(())
+    })?;
+    Ok(residues.into_inner().expect("no poisoned lock"))
+}
+
+/// Samples the nodes above the chunks from the chunk roots' residues and
+/// writes them, the chunk roots included.
+fn index_upper_levels(
+    residues: Vec<Residue>,
+    grid: &Grid,
+    schema: &Schema,
+    opts: &ConvertOptions,
+    writer: &OctreeWriter,
+) -> Result<(), ConvertError> {
+    if residues.is_empty() {
+        return Ok(());
+    }
+    let masks: HashMap<NodeKey, u8> = residues.iter().map(|r| (r.key, r.child_mask)).collect();
+    let mut set = PointSet::new(schema.record_len);
+    for r in &residues {
+        let all: Vec<u32> = (0..r.points.len() as u32).collect();
+        set.extend_from(&r.points, &all);
+    }
+    drop(residues);
+    let rule = |key: NodeKey, _: &PointSet, _: std::ops::Range<usize>| match masks.get(&key) {
+        Some(&child_mask) => Rule::Leaf { child_mask },
+        None => Rule::Split,
+    };
+    let sender = writer.sender();
+    let mut emit = |node| sender.send(node).map_err(|_| ConvertError::Internal("the writer stopped".into()));
+    let mut sampler = Sampler::new(opts.sampling);
+    let mut indexer = Indexer { grid, stored: &schema.stored, sampler: &mut sampler, emit: &mut emit };
+    let root = indexer.run(set, NodeKey::ROOT, &rule)?;
+    let all: Vec<u32> = (0..root.points.len() as u32).collect();
+    emit(encode(grid, &schema.stored, NodeKey::ROOT, root.child_mask, &root.points, &all))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn build_metadata(
+    files: &[InputFile],
+    schema: &Schema,
+    grid: &Grid,
+    counts: &count::Counts,
+    opts: &ConvertOptions,
+    budget: &Budget,
+    nodes: u64,
+    levels: u32,
+    octree_bytes: u64,
+) -> Metadata {
+    let world = |u: [i64; 3]| -> [f64; 3] { std::array::from_fn(|a| u[a] as f64 * grid.scale[a] + grid.offset[a]) };
+    let mut vlrs = Vec::new();
+    let mut seen = std::collections::HashSet::new();
+    for f in files {
+        for (v, extended) in f.descriptive_vlrs() {
+            let is_eb = v.user_id == "LASF_Spec" && v.record_id == 4;
+            if is_eb && schema.extra_bytes == 0 {
+                continue;
+            }
+            if seen.insert((v.user_id.clone(), v.record_id, v.data.clone())) {
+                vlrs.push(StoredVlr {
+                    user_id: v.user_id.clone(),
+                    record_id: v.record_id,
+                    description: v.description.clone(),
+                    extended,
+                    data_hex: hex(&v.data),
+                });
+            }
+        }
+    }
+    Metadata {
+        format: FORMAT_NAME.into(),
+        version: FORMAT_VERSION,
+        points: files.iter().map(|f| f.points()).sum(),
+        bounds: counts.tight.map(|(lo, hi)| Bounds { min: world(lo), max: world(hi) }),
+        grid: *grid,
+        root_spacing: grid.spacing(0),
+        point_format: schema.format_id,
+        las_version: format!("{}.{}", schema.las_version.0, schema.las_version.1),
+        extra_bytes: schema.extra_bytes,
+        attributes: schema
+            .stored
+            .iter()
+            .map(|f| StoredAttribute {
+                name: f.kind,
+                size: f.size,
+                r#type: type_name(f.kind, f.size).into(),
+                record_offset: f.offset,
+            })
+            .collect(),
+        nodes,
+        levels,
+        hierarchy_record_size: NodeRecord::record_size(schema.stored.len()),
+        octree_bytes,
+        sources: files
+            .iter()
+            .map(|f| SourceFile {
+                path: f.path.display().to_string(),
+                points: f.points(),
+                point_format: f.format_id,
+                las_version: f.header.version().to_string(),
+                compressed: f.compressed,
+            })
+            .collect(),
+        crs: crs_of(files),
+        vlrs,
+        settings: Settings {
+            sampling: opts.sampling.name().into(),
+            max_leaf_points: opts.max_leaf_points as u32,
+            max_chunk_points: budget.max_chunk_points,
+            memory_limit: opts.memory_limit,
+            threads: opts.threads,
+        },
+    }
+}
+
+/// The CRS of the first tile that has one: its WKT, and an EPSG code when GeoKeys give it.
+fn crs_of(files: &[InputFile]) -> Option<Crs> {
+    for f in files {
+        let mut wkt = None;
+        let mut epsg = None;
+        for (v, _) in f.descriptive_vlrs() {
+            if v.user_id != "LASF_Projection" {
+                continue;
+            }
+            match v.record_id {
+                2112 => wkt = Some(String::from_utf8_lossy(&v.data).trim_end_matches('\0').to_string()),
+                34735 => epsg = geokey_epsg(&v.data),
+                _ => {}
+            }
+        }
+        if wkt.is_some() || epsg.is_some() {
+            return Some(Crs { wkt, epsg });
+        }
+    }
+    None
+}
+
+/// ProjectedCSTypeGeoKey (3072) or GeographicTypeGeoKey (2048) from a GeoKeyDirectory.
+fn geokey_epsg(data: &[u8]) -> Option<u32> {
+    let word = |i: usize| data.get(2 * i..2 * i + 2).map(|b| u16::from_le_bytes([b[0], b[1]]));
+    let keys = usize::from(word(3)?);
+    let mut geographic = None;
+    for k in 0..keys {
+        let base = 4 + 4 * k;
+        let (id, location, value) = (word(base)?, word(base + 1)?, word(base + 3)?);
+        if location == 0 && value != 0 && value != 32767 {
+            match id {
+                3072 => return Some(u32::from(value)),
+                2048 => geographic = Some(u32::from(value)),
+                _ => {}
+            }
+        }
+    }
+    geographic
+}
+
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+pub fn unhex(s: &str) -> Option<Vec<u8>> {
+    (0..s.len() / 2).map(|i| u8::from_str_radix(s.get(2 * i..2 * i + 2)?, 16).ok()).collect()
+}

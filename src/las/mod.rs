@@ -1,0 +1,344 @@
+//! Reading LAS 1.0–1.4 and LAZ input, in batches of raw point records.
+//!
+//! Every input is opened through [`InputFile::open`], which checks the header
+//! against the file before a single point is read (signature, scale, point
+//! format, LAZ compressor, whether the point data fits in the file), so a bad
+//! tile is rejected with one line naming the file and the problem instead of
+//! failing half-way through a conversion. Points are then read in batches into
+//! a reused [`las::PointData`] slab: memory stays flat for any file size, and
+//! LAZ chunks are decompressed in parallel by the `laz` crate.
+
+use las::{point::Format, PointData, PointDataBuilder, Reader, Transform, Vector, Vlr};
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+/// LASzip VLR identity (user id and record id), as in the LASzip spec.
+const LASZIP_USER_ID: &str = "laszip encoded";
+const LASZIP_RECORD_ID: u16 = 22204;
+
+/// Why an input file cannot be used. Every message names the file.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum InputError {
+    #[error("cannot open {}: {source}", path.display())]
+    Open { path: PathBuf, source: std::io::Error },
+    #[error("{}: not a LAS/LAZ file (signature {signature:?}, expected \"LASF\")", path.display())]
+    NotLas { path: PathBuf, signature: String },
+    #[error("{}: invalid LAS header: {reason}", path.display())]
+    Header { path: PathBuf, reason: String },
+    #[error("{}: invalid {axis} scale {scale} (must be finite and > 0)", path.display())]
+    Scale { path: PathBuf, axis: char, scale: f64 },
+    #[error("{}: invalid {axis} offset {offset} (must be finite)", path.display())]
+    Offset { path: PathBuf, axis: char, offset: f64 },
+    #[error("{}: unsupported point format {format} (LAS knows 0–10)", path.display())]
+    PointFormat { path: PathBuf, format: u8 },
+    #[error(
+        "{}: truncated or wrong point count: the header says {expected} points \
+         ({need} bytes of point data) but only {have} bytes follow the header",
+        path.display()
+    )]
+    Truncated { path: PathBuf, expected: u64, need: u64, have: u64 },
+    #[error(
+        "{}: wrong point count: the header says {expected} points but the point data holds {found}",
+        path.display()
+    )]
+    CountMismatch { path: PathBuf, expected: u64, found: u64 },
+    #[error("{}: compressed point format but no LASzip VLR", path.display())]
+    MissingLaszipVlr { path: PathBuf },
+    #[error(
+        "{}: unsupported LAZ compressor {compressor} (supported: 2 pointwise-chunked, 3 layered-chunked)",
+        path.display()
+    )]
+    LazCompressor { path: PathBuf, compressor: u16 },
+    #[error("{}: unreadable LASzip VLR: {reason}", path.display())]
+    LazVlr { path: PathBuf, reason: String },
+    #[error("{}: cannot decode points from index {at}: {reason}", path.display())]
+    Decode { path: PathBuf, at: u64, reason: String },
+    #[error("{}: {source}", path.display())]
+    Las { path: PathBuf, source: las::Error },
+}
+
+/// A (min, max) box in world coordinates.
+pub type WorldBox = ([f64; 3], [f64; 3]);
+
+/// An input file whose header has been checked against its contents.
+#[derive(Debug, Clone)]
+pub struct InputFile {
+    pub path: PathBuf,
+    pub header: las::Header,
+    /// Point format number 0–10.
+    pub format_id: u8,
+    /// Bytes per point record (base format plus extra bytes).
+    pub record_len: usize,
+    pub compressed: bool,
+}
+
+impl InputFile {
+    /// Opens and validates `path`. Nothing is read past the headers and VLRs,
+    /// except for LAZ, where the chunk table is checked against the point count.
+    pub fn open(path: &Path) -> Result<InputFile, InputError> {
+        let p = || path.to_path_buf();
+        let mut file = File::open(path).map_err(|source| InputError::Open { path: p(), source })?;
+        let file_len = file.metadata().map(|m| m.len()).map_err(|source| InputError::Open { path: p(), source })?;
+        let mut sig = [0u8; 4];
+        if file.read_exact(&mut sig).is_err() || &sig != b"LASF" {
+            let signature = String::from_utf8_lossy(&sig[..(file_len.min(4) as usize)]).into_owned();
+            return Err(InputError::NotLas { path: p(), signature });
+        }
+        file.seek(SeekFrom::Start(0)).map_err(|source| InputError::Open { path: p(), source })?;
+        let raw = las::raw::Header::read_from(BufReader::new(&mut file))
+            .map_err(|e| InputError::Header { path: p(), reason: e.to_string() })?;
+        let format_byte = raw.point_data_record_format;
+        let compressed = format_byte & 0x80 != 0 || format_byte & 0x40 != 0;
+        let format_id = format_byte & 0x3f;
+        if format_id > 10 {
+            return Err(InputError::PointFormat { path: p(), format: format_id });
+        }
+        let scales = [raw.x_scale_factor, raw.y_scale_factor, raw.z_scale_factor];
+        let offsets = [raw.x_offset, raw.y_offset, raw.z_offset];
+        for (i, axis) in ['x', 'y', 'z'].into_iter().enumerate() {
+            if !(scales[i].is_finite() && scales[i] > 0.0) {
+                return Err(InputError::Scale { path: p(), axis, scale: scales[i] });
+            }
+            if !offsets[i].is_finite() {
+                return Err(InputError::Offset { path: p(), axis, offset: offsets[i] });
+            }
+        }
+        let base_len = Format::new(format_id).map(|f| f.len()).unwrap_or(0);
+        if raw.point_data_record_length < base_len {
+            return Err(InputError::Header {
+                path: p(),
+                reason: format!(
+                    "point record length {} is shorter than point format {format_id} needs ({base_len})",
+                    raw.point_data_record_length
+                ),
+            });
+        }
+        let points = match raw.large_file {
+            Some(large) if large.number_of_point_records > 0 => large.number_of_point_records,
+            _ => u64::from(raw.number_of_point_records),
+        };
+        let record_len = usize::from(raw.point_data_record_length);
+        let start = u64::from(raw.offset_to_point_data);
+        if start > file_len {
+            return Err(InputError::Header {
+                path: p(),
+                reason: format!("offset to point data {start} lies past the end of the file ({file_len} bytes)"),
+            });
+        }
+        let data_end = match raw.evlr {
+            Some(e) if e.number_of_evlrs > 0 && e.start_of_first_evlr >= start => e.start_of_first_evlr.min(file_len),
+            _ => file_len,
+        };
+        if !compressed {
+            let need = points * record_len as u64;
+            let have = data_end - start;
+            if have < need {
+                return Err(InputError::Truncated { path: p(), expected: points, need, have });
+            }
+            let found = have / record_len as u64;
+            if found > points {
+                return Err(InputError::CountMismatch { path: p(), expected: points, found });
+            }
+        }
+
+        file.seek(SeekFrom::Start(0)).map_err(|source| InputError::Open { path: p(), source })?;
+        let header =
+            las::Header::new(BufReader::new(&mut file)).map_err(|source| InputError::Las { path: p(), source })?;
+        if compressed {
+            check_laz(path, &header, file_len, start, points)?;
+        }
+        Ok(InputFile { path: path.to_path_buf(), header, format_id, record_len, compressed })
+    }
+
+    pub fn points(&self) -> u64 {
+        self.header.number_of_points()
+    }
+
+    pub fn format(&self) -> Format {
+        let mut f = *self.header.point_format();
+        f.is_compressed = false;
+        f
+    }
+
+    pub fn transforms(&self) -> &Vector<Transform> {
+        self.header.transforms()
+    }
+
+    /// VLRs and EVLRs that describe the data, without the LASzip VLR (which
+    /// describes only this file's compression).
+    pub fn descriptive_vlrs(&self) -> impl Iterator<Item = (&Vlr, bool)> {
+        let v = self.header.vlrs().iter().map(|v| (v, false));
+        let e = self.header.evlrs().iter().map(|v| (v, true));
+        v.chain(e).filter(|(v, _)| !is_laszip_vlr(v))
+    }
+
+    /// Opens a batch reader positioned at the first point.
+    pub fn reader(&self) -> Result<BatchReader<'_>, InputError> {
+        let file = File::open(&self.path).map_err(|source| InputError::Open { path: self.path.clone(), source })?;
+        let reader = Reader::new(BufReader::with_capacity(1 << 20, file)).map_err(|e| InputError::Decode {
+            path: self.path.clone(),
+            at: 0,
+            reason: decode_reason(e),
+        })?;
+        Ok(BatchReader { input: self, reader, next: 0 })
+    }
+
+    /// A point-data slab of this file's layout, to be filled by [`BatchReader::fill`].
+    pub fn new_batch(&self) -> PointData {
+        PointDataBuilder::new().for_header(&self.header).build()
+    }
+
+    /// Reads every point and returns the tight bounds of the points themselves
+    /// (not the header's), in world units. `None` for an empty file.
+    pub fn tight_bounds(&self) -> Result<Option<WorldBox>, InputError> {
+        let mut reader = self.reader()?;
+        let mut batch = self.new_batch();
+        let mut lo = [i32::MAX; 3];
+        let mut hi = [i32::MIN; 3];
+        while reader.fill(&mut batch, 1 << 20)?.is_some() {
+            for rec in batch.raw_bytes().chunks_exact(batch.record_len()) {
+                for a in 0..3 {
+                    let v = i32::from_le_bytes(rec[a * 4..a * 4 + 4].try_into().unwrap());
+                    lo[a] = lo[a].min(v);
+                    hi[a] = hi[a].max(v);
+                }
+            }
+        }
+        if self.points() == 0 {
+            return Ok(None);
+        }
+        let t = self.transforms();
+        let ts = [t.x, t.y, t.z];
+        Ok(Some((std::array::from_fn(|a| ts[a].direct(lo[a])), std::array::from_fn(|a| ts[a].direct(hi[a])))))
+    }
+}
+
+fn is_laszip_vlr(v: &Vlr) -> bool {
+    v.user_id == LASZIP_USER_ID && v.record_id == LASZIP_RECORD_ID
+}
+
+/// Checks the LASzip VLR and, for fixed-size chunks, that the chunk table
+/// agrees with the header's point count.
+fn check_laz(path: &Path, header: &las::Header, file_len: u64, start: u64, points: u64) -> Result<(), InputError> {
+    let p = || path.to_path_buf();
+    let vlr =
+        header.vlrs().iter().find(|v| is_laszip_vlr(v)).ok_or_else(|| InputError::MissingLaszipVlr { path: p() })?;
+    if vlr.data.len() < 2 {
+        return Err(InputError::LazVlr { path: p(), reason: "record shorter than 2 bytes".into() });
+    }
+    let compressor = u16::from_le_bytes([vlr.data[0], vlr.data[1]]);
+    if compressor != 2 && compressor != 3 {
+        return Err(InputError::LazCompressor { path: p(), compressor });
+    }
+    let laz_vlr =
+        laz::LazVlr::from_buffer(&vlr.data).map_err(|e| InputError::LazVlr { path: p(), reason: e.to_string() })?;
+    if points == 0 {
+        return Ok(());
+    }
+    if start + 8 > file_len {
+        return Err(InputError::Truncated {
+            path: p(),
+            expected: points,
+            need: 8,
+            have: file_len.saturating_sub(start),
+        });
+    }
+    let mut file = File::open(path).map_err(|source| InputError::Open { path: p(), source })?;
+    file.seek(SeekFrom::Start(start)).map_err(|source| InputError::Open { path: p(), source })?;
+    let table = match laz::laszip::ChunkTable::read_from(BufReader::new(&mut file), &laz_vlr) {
+        Ok(t) => t,
+        // Writers may omit the chunk table; then the decoder finds the truth.
+        Err(_) => return Ok(()),
+    };
+    if !laz_vlr.uses_variable_size_chunks() {
+        let chunk = u64::from(laz_vlr.chunk_size());
+        let chunks = table.len() as u64;
+        let last_bytes = table.as_ref().last().map(|c| c.byte_count).unwrap_or(0);
+        let fits = chunks * chunk >= points && (chunks - 1) * chunk < points;
+        if !fits {
+            return Err(InputError::CountMismatch {
+                path: p(),
+                expected: points,
+                found: chunks.saturating_sub(1) * chunk + if last_bytes > 0 { 1 } else { 0 },
+            });
+        }
+    } else {
+        let found: u64 = table.as_ref().iter().map(|c| c.point_count).sum();
+        if found != points {
+            return Err(InputError::CountMismatch { path: p(), expected: points, found });
+        }
+    }
+    Ok(())
+}
+
+/// Sequential reader over one input file's point records.
+pub struct BatchReader<'a> {
+    input: &'a InputFile,
+    reader: Reader,
+    next: u64,
+}
+
+impl BatchReader<'_> {
+    /// Fills `batch` with up to `max` points; returns the index of the first
+    /// point read, or `None` when the file is exhausted.
+    pub fn fill(&mut self, batch: &mut PointData, max: u64) -> Result<Option<u64>, InputError> {
+        let total = self.input.points();
+        if self.next >= total {
+            return Ok(None);
+        }
+        let at = self.next;
+        let n = self.reader.fill_points(max.min(total - at), batch).map_err(|e| InputError::Decode {
+            path: self.input.path.clone(),
+            at,
+            reason: decode_reason(e),
+        })?;
+        if n == 0 {
+            return Err(InputError::CountMismatch { path: self.input.path.clone(), expected: total, found: at });
+        }
+        self.next += n;
+        Ok(Some(at))
+    }
+}
+
+/// A readable reason for a decoding failure; running out of data is the usual one.
+fn decode_reason(e: las::Error) -> String {
+    let eof = |io: &std::io::Error| io.kind() == std::io::ErrorKind::UnexpectedEof;
+    match &e {
+        las::Error::Io(io) if eof(io) => "the point data ends early (truncated file or wrong point count)".into(),
+        las::Error::LasZipError(laz::LasZipError::IoError(io)) if eof(io) => {
+            "the compressed data ends early (truncated file or wrong point count)".into()
+        }
+        _ => e.to_string(),
+    }
+}
+
+/// Expands folders into the LAS/LAZ files they hold (sorted, not recursive)
+/// and keeps files as given.
+pub fn expand_inputs(paths: &[PathBuf]) -> Result<Vec<PathBuf>, InputError> {
+    let mut out = Vec::new();
+    for path in paths {
+        if path.is_dir() {
+            let entries = std::fs::read_dir(path).map_err(|source| InputError::Open { path: path.clone(), source })?;
+            let mut found: Vec<PathBuf> = entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.extension()
+                        .and_then(|e| e.to_str())
+                        .is_some_and(|e| e.eq_ignore_ascii_case("las") || e.eq_ignore_ascii_case("laz"))
+                })
+                .collect();
+            found.sort();
+            out.extend(found);
+        } else {
+            out.push(path.clone());
+        }
+    }
+    Ok(out)
+}
+
+/// Whether a path names a LAZ file, by extension.
+pub fn is_laz_path(path: &Path) -> bool {
+    path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("laz"))
+}

@@ -1,0 +1,14 @@
+//! pointao: an out-of-core LiDAR point cloud streaming renderer.
+//!
+//! Data flows one way through the stages, one module each:
+//! [`las`] (reading input) → [`convert`] (the preprocessor) → [`dataset`]
+//! (the on-disk octree) → stream → render → shading. [`synth`] makes
+//! deterministic test scenes; [`bench`] measures the stages.
+
+pub mod bench;
+pub mod convert;
+pub mod dataset;
+pub mod info;
+pub mod las;
+pub mod progress;
+pub mod synth;

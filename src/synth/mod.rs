@@ -1,0 +1,492 @@
+//! Deterministic synthetic airborne-LiDAR scenes, written as LAS 1.4 / LAZ.
+//!
+//! The generator exists so the renderer can be developed, tested and
+//! benchmarked on point clouds of any size without shipping survey data. It
+//! produces a ~2 km × 1.5 km scene around the configured offset: rolling
+//! hills cut by a river valley, a Golden Gate-like suspension bridge across
+//! the river (deck, two ~227 m towers, parabolic main cables, vertical
+//! suspenders, International Orange), town districts with flat- and
+//! gable-roofed buildings, and forests of spherical and conical trees.
+//!
+//! # How the scene is built
+//!
+//! * **Layout** ([`terrain::Landscape`]): seed 1 is the hand-tuned headline
+//!   scene with the bridge centred on the offset; any other seed moves the
+//!   river and the bridge and reshapes the hills. The terrain is fractal
+//!   value noise shaped by the distance to the shore (beach, bluffs, hills)
+//!   and graded along the bridge road; it is baked once into a 2 m height and
+//!   colour grid so each pulse costs only a few bilinear lookups.
+//! * **Objects** ([`objects`]): districts are rotated street grids whose
+//!   blocks receive buildings (convex prisms), trees are scattered with a
+//!   noise-driven forest density, and everything is indexed in an 8 m grid.
+//!   Placement uses its own random streams, so it depends only on the seed.
+//! * **Scanner** ([`scan`]): three parallel flight lines at 850 m flown in
+//!   alternating directions, a zig-zag mirror sweeping ±30° across track
+//!   (≈30 % strip overlap), and aircraft roll. Every pulse is a real ray cast
+//!   (each ray lies in a vertical plane `x = const`, so the tests are 2-D):
+//!   the terrain by fixed-point iteration, then buildings, crowns, trunks and
+//!   the bridge. Canopy and wires give partial returns, so trees produce up
+//!   to three returns and cables two; water returns are sparse except near
+//!   nadir. This gives the look of a real survey (scan pattern, occlusion,
+//!   walls only at oblique angles, ground under trees from last returns)
+//!   while staying at a few hundred nanoseconds per pulse.
+//!
+//! # Exact counts, streaming and determinism
+//!
+//! The number of returns per pulse varies, so a fixed pilot sample estimates
+//! its mean and the flight plan gets just enough pulses for `points` returns
+//! plus 0.5 %; the surplus is cut at the very end of the last line, where a
+//! 70 m run-out over nothing hides it. Pulses are generated in chunks of
+//! 2^18; chunk `i` uses a random stream derived from `(seed, i)` only, chunks
+//! are generated in parallel (rayon) while the previous window is written in
+//! order, and memory stays bounded by two windows. Header fields that could
+//! vary (date, GUID, software) are fixed, so the same config always gives a
+//! byte-identical file.
+
+mod objects;
+mod rng;
+mod scan;
+mod terrain;
+
+use scan::{FlightPlan, Quantizer, Scene, RECORD_LEN};
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// Configuration of a synthetic scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SynthConfig {
+    /// Exact number of points written.
+    pub points: u64,
+    /// Layout seed; 1 (the default) is the bridge-centred headline scene.
+    pub seed: u64,
+    /// LAS header offset (x, y, z); the scene is centred on it.
+    pub offset: [f64; 3],
+    /// LAS scale for x, y and z.
+    pub scale: f64,
+}
+
+impl Default for SynthConfig {
+    fn default() -> Self {
+        SynthConfig {
+            points: 15_000_000,
+            seed: 1,
+            offset: [550_000.0, 4_180_000.0, 0.0],
+            scale: 0.001,
+        }
+    }
+}
+
+/// Errors from [`write_scene`].
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    /// The configuration cannot produce a valid file.
+    #[error("invalid synthetic scene config: {0}")]
+    InvalidConfig(String),
+    /// The LAS/LAZ writer failed.
+    #[error("cannot write {}: {source}", path.display())]
+    Las {
+        /// Output file.
+        path: PathBuf,
+        /// Underlying error.
+        source: las::Error,
+    },
+    /// Creating, flushing or patching the file failed.
+    #[error("cannot write {}: {source}", path.display())]
+    Io {
+        /// Output file.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+}
+
+/// What [`write_scene`] wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SynthSummary {
+    /// Number of points written (equals `config.points`).
+    pub points: u64,
+    /// Minimum x, y, z as stored in the header; the offset if empty.
+    pub min: [f64; 3],
+    /// Maximum x, y, z as stored in the header; the offset if empty.
+    pub max: [f64; 3],
+}
+
+/// Pulses per generation chunk (~300 k points, ~11 MB of records).
+const CHUNK_PULSES: u64 = 1 << 18;
+/// Share of the points left to the overflow line: the main lines are planned
+/// to deliver slightly fewer points than asked, the sparse overflow line
+/// flown after them tops up to the exact count.
+const OVERFLOW_SHARE: f64 = 0.01;
+/// Generous bound of the local scene coordinates (metres from the offset),
+/// used to validate that quantised coordinates fit in i32.
+const EXTENT: [f64; 3] = [terrain::HALF_X + 100.0, terrain::HALF_Y + 100.0, 400.0];
+
+/// Writes the scene to `path` (.las or .laz chosen by extension,
+/// case-insensitive; LAS 1.4, point format 7: xyz, intensity, returns,
+/// classification, gps time, rgb). `progress` is called with the number of
+/// points written so far after each batch.
+pub fn write_scene(
+    path: &Path,
+    config: &SynthConfig,
+    progress: &mut dyn FnMut(u64),
+) -> Result<SynthSummary, SynthError> {
+    validate(config)?;
+    let compressed = match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("las") => false,
+        Some("laz") => true,
+        _ => {
+            return Err(SynthError::InvalidConfig(format!(
+                "output {} must end in .las or .laz",
+                path.display()
+            )))
+        }
+    };
+    let las_err = |source| SynthError::Las {
+        path: path.to_path_buf(),
+        source,
+    };
+    let io_err = |source| SynthError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+
+    let header = header(config, compressed).map_err(las_err)?;
+    let file = File::create(path).map_err(io_err)?;
+    let options = las::WriterOptions::default().with_laz_parallelism(las::LazParallelism::Yes);
+    let mut writer =
+        las::Writer::with_options(BufWriter::with_capacity(1 << 22, file), header, options).map_err(las_err)?;
+
+    if config.points > 0 {
+        let t0 = std::time::Instant::now();
+        let scene = Scene::new(config.seed);
+        eprintln!("TIMING scene {:?}", t0.elapsed());
+        let per_pulse = scene.mean_returns().max(0.05);
+        eprintln!("TIMING pilot {:?} {per_pulse}", t0.elapsed());
+        let n = config.points as f64;
+        let main = (n * (1.0 - OVERFLOW_SHARE) / per_pulse) as u64;
+        let overflow = (n * 2.5 * OVERFLOW_SHARE / per_pulse) as u64 + 1024;
+        let plan = FlightPlan::new(main, overflow);
+        let quant = Quantizer {
+            offset: config.offset,
+            scale: config.scale,
+        };
+        stream(&scene, &plan, &quant, config.points, &mut writer, progress).map_err(las_err)?;
+        eprintln!("TIMING stream {:?}", t0.elapsed());
+    }
+
+    // Report the bounds exactly as the header stores them (las widens them to
+    // whole quanta, so they may be one quantum beyond the extreme points).
+    let bounds = writer.header().bounds().adapt(writer.header().transforms()).map_err(las_err)?;
+    let mut inner = writer.into_inner().map_err(las_err)?;
+    inner.flush().map_err(io_err)?;
+    drop(inner);
+
+    if config.points == 0 {
+        // The LAS writer leaves ±inf bounds in an empty file; use the offset.
+        patch_empty_bounds(path, config.offset).map_err(io_err)?;
+        return Ok(SynthSummary {
+            points: 0,
+            min: config.offset,
+            max: config.offset,
+        });
+    }
+    Ok(SynthSummary {
+        points: config.points,
+        min: [bounds.min.x, bounds.min.y, bounds.min.z],
+        max: [bounds.max.x, bounds.max.y, bounds.max.z],
+    })
+}
+
+/// Generates windows of chunks in parallel while the previous window is
+/// written, stopping at exactly `points` records.
+fn stream<W>(
+    scene: &Scene,
+    plan: &FlightPlan,
+    quant: &Quantizer,
+    points: u64,
+    writer: &mut las::Writer<W>,
+    progress: &mut dyn FnMut(u64),
+) -> las::Result<()>
+where
+    W: 'static + Write + Seek + Send + Sync,
+{
+    use rayon::prelude::*;
+    let chunk_pulses = CHUNK_PULSES.min(plan.total()).max(1);
+    let window = rayon::current_num_threads().clamp(1, 8) as u64;
+    // Chunks covering the plan; beyond it (rare) one chunk at a time.
+    let planned = plan.total().div_ceil(chunk_pulses);
+    let generate = move |first: u64| -> Vec<Vec<u8>> {
+        let last = if first < planned { (first + window).min(planned) } else { first + 1 };
+        (first..last)
+            .into_par_iter()
+            .map(|c| scan::generate_chunk(scene, plan, quant, c, chunk_pulses))
+            .collect()
+    };
+    let mut written = 0u64;
+    std::thread::scope(|s| {
+        let mut next = 0u64;
+        let mut pending = Some(s.spawn(move || generate(0)));
+        while let Some(handle) = pending.take() {
+            let batches = handle.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+            next += batches.len() as u64;
+            let produced: u64 = batches.iter().map(|b| (b.len() / RECORD_LEN) as u64).sum();
+            if written + produced < points {
+                let first = next;
+                pending = Some(s.spawn(move || generate(first)));
+            }
+            for (bi, mut bytes) in batches.into_iter().enumerate() {
+                if (bytes.len() / RECORD_LEN) as u64 > points - written { eprintln!("TIMING cut in chunk {} of {planned}: {} of {} records used", next - window + bi as u64, points - written, bytes.len() / RECORD_LEN); }
+                let room = ((points - written) as usize).saturating_mul(RECORD_LEN);
+                bytes.truncate(room);
+                if bytes.is_empty() {
+                    continue;
+                }
+                let n = (bytes.len() / RECORD_LEN) as u64;
+                let data = las::PointDataBuilder::new()
+                    .for_header(writer.header())
+                    .build_from_bytes(bytes)?;
+                writer.write_points(&data)?;
+                written += n;
+                progress(written);
+                if written == points {
+                    break;
+                }
+            }
+            if written == points {
+                // Let an in-flight window finish; its output is not needed.
+                if let Some(h) = pending.take() {
+                    let _ = h.join();
+                }
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Checks scale and offset so every coordinate quantises into i32 without
+/// losing the requested precision.
+fn validate(config: &SynthConfig) -> Result<(), SynthError> {
+    let bad = |msg: String| Err(SynthError::InvalidConfig(msg));
+    let s = config.scale;
+    if !s.is_finite() || s <= 0.0 {
+        return bad(format!("scale must be finite and > 0, got {s}"));
+    }
+    for (axis, (&o, &ext)) in ["x", "y", "z"].iter().zip(config.offset.iter().zip(EXTENT.iter())) {
+        if !o.is_finite() {
+            return bad(format!("{axis} offset must be finite, got {o}"));
+        }
+        for e in [-ext, ext] {
+            let q = ((o + e) - o) / s;
+            if q.round().abs() >= f64::from(i32::MAX) {
+                return bad(format!(
+                    "scale {s} is too small: {axis} coordinates up to {ext} m from the offset do not fit in i32"
+                ));
+            }
+        }
+        if o.abs() * f64::EPSILON > 0.25 * s {
+            return bad(format!("{axis} offset {o} is too large to keep scale {s} precision"));
+        }
+    }
+    Ok(())
+}
+
+/// LAS 1.4 / point format 7 header with every variable field pinned.
+fn header(config: &SynthConfig, compressed: bool) -> las::Result<las::Header> {
+    let mut builder = las::Builder::from((1, 4));
+    let mut format = las::point::Format::new(7)?;
+    format.is_compressed = compressed;
+    builder.point_format = format;
+    builder.generating_software = "pointao synth".to_string();
+    builder.system_identifier = "pointao".to_string();
+    builder.gps_time_type = las::GpsTimeType::Standard;
+    // Fixed creation date 2026-01-01 (the date type is not re-exported by
+    // las, so take it from a raw header).
+    builder.date = las::Builder::new(las::raw::Header {
+        file_creation_year: 2026,
+        file_creation_day_of_year: 1,
+        ..Default::default()
+    })?
+    .date;
+    let t = |offset: f64| las::Transform {
+        scale: config.scale,
+        offset,
+    };
+    builder.transforms = las::Vector {
+        x: t(config.offset[0]),
+        y: t(config.offset[1]),
+        z: t(config.offset[2]),
+    };
+    builder.into_header()
+}
+
+/// Rewrites the header bounds of an empty file (LAS 1.4 offsets 179..227:
+/// max x, min x, max y, min y, max z, min z).
+fn patch_empty_bounds(path: &Path, offset: [f64; 3]) -> std::io::Result<()> {
+    let mut f = OpenOptions::new().write(true).open(path)?;
+    f.seek(SeekFrom::Start(179))?;
+    let mut b = Vec::with_capacity(48);
+    for v in [offset[0], offset[0], offset[1], offset[1], offset[2], offset[2]] {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+    f.write_all(&b)?;
+    f.sync_all()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeMap;
+
+    fn cfg(points: u64, seed: u64) -> SynthConfig {
+        SynthConfig {
+            points,
+            seed,
+            ..Default::default()
+        }
+    }
+
+    fn write(dir: &Path, name: &str, config: &SynthConfig) -> (PathBuf, SynthSummary, Vec<u64>) {
+        let path = dir.join(name);
+        let mut calls = Vec::new();
+        let summary = write_scene(&path, config, &mut |n| calls.push(n)).unwrap();
+        (path, summary, calls)
+    }
+
+    #[test]
+    fn same_config_gives_identical_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        for ext in ["las", "laz"] {
+            let c = cfg(150_000, 1);
+            let (a, _, _) = write(dir.path(), &format!("a.{ext}"), &c);
+            let (b, _, _) = write(dir.path(), &format!("b.{ext}"), &c);
+            assert_eq!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap(), "{ext}");
+        }
+        let (a, _, _) = write(dir.path(), "s1.las", &cfg(20_000, 1));
+        let (b, _, _) = write(dir.path(), "s2.las", &cfg(20_000, 2));
+        assert_ne!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    }
+
+    #[test]
+    fn exact_point_counts() {
+        let dir = tempfile::tempdir().unwrap();
+        for n in [0u64, 1, 2, 999, 300_001] {
+            let (path, summary, calls) = write(dir.path(), &format!("n{n}.las"), &cfg(n, 3));
+            assert_eq!(summary.points, n);
+            let mut reader = las::Reader::from_path(&path).unwrap();
+            assert_eq!(reader.header().number_of_points(), n);
+            assert_eq!(reader.read_all().unwrap().len() as u64, n);
+            assert_eq!(calls.last().copied().unwrap_or(0), n);
+            assert!(calls.windows(2).all(|w| w[0] < w[1]));
+            if n == 0 {
+                let b = reader.header().bounds();
+                assert_eq!(b.min.x, 550_000.0);
+                assert_eq!(b.max.y, 4_180_000.0);
+            }
+        }
+        let (path, _, _) = write(dir.path(), "one.LAZ", &cfg(1, 1));
+        assert_eq!(las::Reader::from_path(path).unwrap().read_all().unwrap().len(), 1);
+    }
+
+    #[test]
+    fn reads_back_as_a_plausible_survey() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = cfg(400_000, 1);
+        let (path, summary, _) = write(dir.path(), "scene.las", &config);
+        let mut reader = las::Reader::from_path(&path).unwrap();
+        let h = reader.header().clone();
+        assert_eq!(h.version(), las::Version::new(1, 4));
+        assert_eq!(h.point_format().to_u8().unwrap(), 7);
+        assert_eq!(h.generating_software(), "pointao synth");
+        assert_eq!(h.system_identifier(), "pointao");
+        assert_eq!(h.date().map(|d| d.to_string()), Some("2026-01-01".to_string()));
+        let t = h.transforms();
+        assert_eq!((t.x.scale, t.x.offset), (0.001, 550_000.0));
+        assert_eq!((t.y.scale, t.y.offset), (0.001, 4_180_000.0));
+        assert_eq!((t.z.scale, t.z.offset), (0.001, 0.0));
+        let b = h.bounds();
+        assert_eq!([b.min.x, b.min.y, b.min.z], summary.min);
+        assert_eq!([b.max.x, b.max.y, b.max.z], summary.max);
+        assert!(b.min.x >= 549_000.0 && b.max.x <= 551_000.0 && b.max.x - b.min.x > 1900.0);
+        assert!(b.min.y >= 4_179_250.0 && b.max.y <= 4_180_750.0 && b.max.y - b.min.y > 1400.0);
+        assert!(b.min.z > -20.0 && b.max.z > 200.0 && b.max.z < 260.0);
+
+        let data = reader.read_all().unwrap();
+        let mut classes = BTreeMap::new();
+        for c in data.classification() {
+            *classes.entry(c).or_insert(0u64) += 1;
+        }
+        for c in [2u8, 5, 6, 9, 11, 14, 17] {
+            assert!(classes.get(&c).copied().unwrap_or(0) > 0, "class {c} missing: {classes:?}");
+        }
+        let gps: Vec<f64> = data.gps_time().unwrap().collect();
+        assert!(gps.windows(2).all(|w| w[0] <= w[1]), "gps time must not decrease");
+        let ret: Vec<u8> = data.return_number().collect();
+        let nret: Vec<u8> = data.number_of_returns().collect();
+        assert!(ret.iter().zip(&nret).all(|(&r, &n)| r >= 1 && r <= n && n <= 4));
+        assert!(nret.iter().filter(|&&n| n >= 3).count() > 100, "trees give multiple returns");
+        assert!(data.scan_angle_degrees().all(|a| a.abs() <= 30.0));
+        let ids: std::collections::BTreeSet<u16> = data.point_source_id().collect();
+        assert_eq!(ids.into_iter().filter(|&i| i < 5).collect::<Vec<_>>(), vec![1, 2, 3, 4]);
+        assert!(data.user_data().all(|u| u == 0));
+        // Bridge points are orange and lie near the bridge axis.
+        let rgb: Vec<(u16, u16, u16)> = data.rgb().unwrap().collect();
+        let ys: Vec<f64> = data.y().collect();
+        let cls: Vec<u8> = data.classification().collect();
+        let towers = (0..cls.len()).filter(|&i| cls[i] == 17 && rgb[i].0 > 2 * rgb[i].1).count();
+        assert!(towers > 100);
+        assert!((0..cls.len()).filter(|&i| cls[i] == 14).all(|i| (ys[i] - 4_180_000.0).abs() < 20.0));
+    }
+
+    /// Single-thread generation speed (no file I/O):
+    /// `cargo test --release synth::tests::generation_throughput -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn generation_throughput() {
+        let t = std::time::Instant::now();
+        let scene = Scene::new(1);
+        let build = t.elapsed();
+        let per_pulse = scene.mean_returns();
+        let plan = FlightPlan::new((15e6 / per_pulse) as u64, 0);
+        let quant = Quantizer {
+            offset: [550_000.0, 4_180_000.0, 0.0],
+            scale: 0.001,
+        };
+        let chunks = plan.total() / CHUNK_PULSES;
+        let t = std::time::Instant::now();
+        let mut points = 0;
+        for c in 0..chunks {
+            points += scan::generate_chunk(&scene, &plan, &quant, c, CHUNK_PULSES).len() / RECORD_LEN;
+        }
+        let dt = t.elapsed().as_secs_f64();
+        println!(
+            "scene {build:?}; {points} points from {} pulses in {dt:.2} s on one thread: {:.2} M points/s ({per_pulse:.3} returns/pulse)",
+            chunks * CHUNK_PULSES,
+            points as f64 / dt / 1e6
+        );
+    }
+
+    #[test]
+    fn rejects_bad_configs() {
+        let dir = std::env::temp_dir().join(format!("pointao-synth-bad-{}", std::process::id()));
+        let path = dir.join("never.las");
+        let mut nop = |_| {};
+        for c in [
+            SynthConfig { scale: 0.0, ..cfg(10, 1) },
+            SynthConfig { scale: -0.01, ..cfg(10, 1) },
+            SynthConfig { scale: f64::NAN, ..cfg(10, 1) },
+            SynthConfig { scale: 1e-7, ..cfg(10, 1) },
+            SynthConfig { offset: [f64::INFINITY, 0.0, 0.0], ..cfg(10, 1) },
+            SynthConfig { offset: [1e14, 0.0, 0.0], ..cfg(10, 1) },
+        ] {
+            let err = write_scene(&path, &c, &mut nop).unwrap_err();
+            assert!(matches!(err, SynthError::InvalidConfig(_)), "{err}");
+        }
+        let err = write_scene(&dir.join("x.txt"), &cfg(10, 1), &mut nop).unwrap_err();
+        assert!(err.to_string().contains("x.txt"));
+        let err = write_scene(&dir.join("missing/dir/x.las"), &cfg(10, 1), &mut nop).unwrap_err();
+        assert!(err.to_string().starts_with("cannot write "), "{err}");
+        assert!(err.to_string().contains("x.las"), "{err}");
+        assert!(!path.exists());
+    }
+}

@@ -1,0 +1,116 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use pointao::convert::{convert, ConvertOptions, ConvertReport};
+use std::path::{Path, PathBuf};
+
+pub fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+}
+
+pub fn bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_pointao"))
+}
+
+/// One row of tests/data/MANIFEST.tsv (what laspy says of each file).
+pub struct ManifestRow {
+    pub file: String,
+    pub points: u64,
+    pub point_format: u8,
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+pub fn manifest() -> Vec<ManifestRow> {
+    let text = std::fs::read_to_string(data("MANIFEST.tsv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split('\t').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let v3 = |s: &str| -> [f64; 3] {
+        let v: Vec<f64> = s.split(',').map(|x| x.parse().unwrap()).collect();
+        [v[0], v[1], v[2]]
+    };
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let f: Vec<&str> = l.split('\t').collect();
+            ManifestRow {
+                file: f[col("file")].to_string(),
+                points: f[col("points")].parse().unwrap(),
+                point_format: f[col("pf")].parse().unwrap(),
+                min: v3(f[col("min_xyz(points)")]),
+                max: v3(f[col("max_xyz(points)")]),
+            }
+        })
+        .collect()
+}
+
+/// Small chunks and leaves, so even small files exercise chunking and deep trees.
+pub fn small_opts() -> ConvertOptions {
+    ConvertOptions { max_leaf_points: 200, max_chunk_points: Some(2_000), threads: 2, ..ConvertOptions::default() }
+}
+
+pub fn convert_to(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> ConvertReport {
+    convert(inputs, out, opts).unwrap_or_else(|e| panic!("convert {inputs:?}: {e}"))
+}
+
+/// Every point of a LAS/LAZ file as (world x, y, z as lattice-exact f64, rest of the record bytes).
+pub fn points_of(path: &Path) -> Vec<([i64; 3], Vec<u8>)> {
+    let mut reader = las::Reader::from_path(path).unwrap();
+    let t = *reader.header().transforms();
+    let data = reader.read_all().unwrap();
+    let _ = t;
+    data.raw_bytes()
+        .chunks_exact(data.record_len())
+        .map(|r| {
+            let xyz: [i64; 3] =
+                std::array::from_fn(|a| i64::from(i32::from_le_bytes(r[a * 4..a * 4 + 4].try_into().unwrap())));
+            (xyz, r[12..].to_vec())
+        })
+        .collect()
+}
+
+/// World coordinates of every point, rounded to the nearest `step`, with the rest of the record.
+pub fn world_points(path: &Path, step: f64) -> Vec<([i64; 3], Vec<u8>)> {
+    let reader = las::Reader::from_path(path).unwrap();
+    let t = *reader.header().transforms();
+    let ts = [t.x, t.y, t.z];
+    let mut v: Vec<([i64; 3], Vec<u8>)> = points_of(path)
+        .into_iter()
+        .map(|(xyz, rest)| (std::array::from_fn(|a| (ts[a].direct(xyz[a] as i32) / step).round() as i64), rest))
+        .collect();
+    v.sort();
+    v
+}
+
+pub fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().unwrap()
+}
+
+/// Writes a LAS file of point format 3 with the given world points.
+pub fn write_las(path: &Path, points: &[[f64; 3]], scale: [f64; 3], offset: [f64; 3]) {
+    let mut builder = las::Builder::from((1, 2));
+    builder.point_format = las::point::Format::new(3).unwrap();
+    builder.point_format.is_compressed = pointao::las::is_laz_path(path);
+    builder.transforms = las::Vector {
+        x: las::Transform { scale: scale[0], offset: offset[0] },
+        y: las::Transform { scale: scale[1], offset: offset[1] },
+        z: las::Transform { scale: scale[2], offset: offset[2] },
+    };
+    let mut w = las::Writer::from_path(path, builder.into_header().unwrap()).unwrap();
+    for (i, p) in points.iter().enumerate() {
+        w.write_point(las::Point {
+            x: p[0],
+            y: p[1],
+            z: p[2],
+            intensity: (i % 65536) as u16,
+            gps_time: Some(i as f64),
+            color: Some(las::Color { red: i as u16, green: 7, blue: 9 }),
+            return_number: 1,
+            number_of_returns: 1,
+            ..Default::default()
+        })
+        .unwrap();
+    }
+    w.close().unwrap();
+}
