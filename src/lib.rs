@@ -6,9 +6,11 @@
 //! deterministic test scenes; [`bench`] measures the stages.
 
 pub mod bench;
+pub mod camera;
 pub mod convert;
 pub mod dataset;
 pub mod info;
 pub mod las;
 pub mod progress;
+pub mod stream;
 pub mod synth;

@@ -112,6 +112,17 @@ pub struct Indexer<'a> {
     pub emit: &'a mut dyn FnMut(EncodedNode) -> Result<(), ConvertError>,
 }
 
+/// Buffers reused from node to node (a node uses them only after its children are done).
+#[derive(Default)]
+struct Scratch {
+    candidates: Vec<Candidate>,
+    keep: Vec<bool>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::default();
+}
+
 struct Sorted<'s> {
     set: &'s PointSet,
     /// Morton code of each point, ascending.
@@ -159,19 +170,17 @@ impl Indexer<'_> {
         let base = self.grid.node_min_rel3(key);
         let scale = self.grid.scale;
         let hashed = self.sampler.needs_hash();
-        let candidates: Vec<Candidate> = children
-            .iter()
-            .flat_map(|(_, own, _)| own.iter())
-            .map(|&i| {
-                let rel = s.set.rel(i as usize);
-                Candidate {
-                    pos: std::array::from_fn(|a| (u64::from(rel[a]) - base[a]) as f64 * scale[a]),
-                    hash: if hashed { super::sampler::hash_bytes(s.set.record(i as usize)) } else { 0 },
-                }
-            })
-            .collect();
-        let mut keep = Vec::new();
-        self.sampler.select(self.grid, key, &candidates, &mut keep);
+        let mut scratch = SCRATCH.take();
+        let Scratch { candidates, keep } = &mut scratch;
+        candidates.clear();
+        candidates.extend(children.iter().flat_map(|(_, own, _)| own.iter()).map(|&i| {
+            let rel = s.set.rel(i as usize);
+            Candidate {
+                pos: std::array::from_fn(|a| (u64::from(rel[a]) - base[a]) as f64 * scale[a]),
+                hash: if hashed { super::sampler::hash_bytes(s.set.record(i as usize)) } else { 0 },
+            }
+        }));
+        self.sampler.select(self.grid, key, candidates, keep);
 
         let mut own = Vec::new();
         let mut mask = 0u8;
@@ -191,6 +200,7 @@ impl Indexer<'_> {
                 (self.emit)(encode(self.grid, self.stored, child_key, child_mask, s.set, &rest))?;
             }
         }
+        SCRATCH.set(scratch);
         Ok((own, mask))
     }
 }

@@ -4,9 +4,9 @@
 //! in child order, each child in Morton order) and mark the ones the node
 //! keeps. They share one dense grid of 128³ cells of edge `spacing`, reused
 //! between nodes by stamping cells with a generation number instead of
-//! clearing them (16 MiB per worker, allocated once). A cell's stamp and
-//! payload sit in one u64, so a lookup touches one cache line, and cells are
-//! laid out in Morton order, so neighbouring cells are near in memory.
+//! clearing them (17 MiB per worker, allocated once, on huge pages where the
+//! OS allows). A cell's stamp and payload sit in one u64, so a lookup touches
+//! one cache line.
 //!
 //! - [`Sampling::Poisson`]: minimum-distance sampling. A candidate is kept when
 //!   no kept point lies closer than the level's spacing; only the 27 cells
@@ -21,7 +21,27 @@ use crate::dataset::{Grid, NodeKey};
 
 /// Cells per axis of a node's sampling grid (the node edge over the spacing).
 pub const CELLS: usize = 128;
+/// The grid is padded by one cell on each side, so the 26 neighbours of any
+/// cell exist and the poisson test needs no bounds checks.
+const PADDED: usize = CELLS + 2;
 const NONE: u32 = u32::MAX;
+
+/// Offsets of a cell and its 26 neighbours in the padded row-major grid, own cell first.
+const NEIGHBOURS: [isize; 27] = {
+    let mut out = [0isize; 27];
+    let p = PADDED as isize;
+    let mut i = 1;
+    let mut d = 0;
+    while d < 27 {
+        let (x, y, z) = (d / 9 - 1, d / 3 % 3 - 1, d % 3 - 1);
+        if x != 0 || y != 0 || z != 0 {
+            out[i] = (x * p + y) * p + z;
+            i += 1;
+        }
+        d += 1;
+    }
+    out
+};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Sampling {
@@ -85,14 +105,14 @@ pub struct Sampler {
 
 impl Sampler {
     pub fn new(sampling: Sampling) -> Sampler {
-        let n = CELLS * CELLS * CELLS;
+        let n = PADDED * PADDED * PADDED;
         let best_hash = if sampling == Sampling::Random { vec![0; n] } else { Vec::new() };
         Sampler { sampling, cells: Cells::new(n), generation: 0, kept: Vec::new(), best_hash, touched: Vec::new() }
     }
 
     /// Memory one sampler holds.
     pub fn bytes(sampling: Sampling) -> u64 {
-        let cells = (CELLS * CELLS * CELLS) as u64 * 8;
+        let cells = (PADDED * PADDED * PADDED) as u64 * 8;
         if sampling == Sampling::Random {
             2 * cells
         } else {
@@ -134,44 +154,29 @@ impl Sampler {
                 let min_d2 = spacing * spacing;
                 let kept = &mut self.kept;
                 kept.clear();
-                // Whether a kept point in cell `f` lies closer than the spacing to `p`.
-                let cell_conflicts = |cells: &[u64], kept: &[Kept], f: usize, p: &[f64; 3]| -> bool {
-                    let mut j = match payload(cells, f) {
-                        Some(j) => j,
-                        None => return false,
-                    };
-                    while j != NONE {
-                        let k = &kept[j as usize];
-                        let d2 = (p[0] - k.pos[0]).powi(2) + (p[1] - k.pos[1]).powi(2) + (p[2] - k.pos[2]).powi(2);
-                        if d2 < min_d2 {
-                            return true;
-                        }
-                        j = k.next;
-                    }
-                    false
-                };
-                for (i, cand) in candidates.iter().enumerate() {
-                    let c = cell_of(&cand.pos);
-                    let own = flat(c);
+                'candidates: for (i, cand) in candidates.iter().enumerate() {
+                    let own = flat(cell_of(&cand.pos));
+                    let p = &cand.pos;
                     // The own cell first: most rejections are found there.
-                    let conflict = cell_conflicts(cells, kept, own, &cand.pos) || {
-                        let lo = |v: usize| v.saturating_sub(1);
-                        let hi = |v: usize| (v + 1).min(CELLS - 1);
-                        (lo(c[0])..=hi(c[0])).any(|x| {
-                            (lo(c[1])..=hi(c[1])).any(|y| {
-                                (lo(c[2])..=hi(c[2])).any(|z| {
-                                    let f = flat([x, y, z]);
-                                    f != own && cell_conflicts(cells, kept, f, &cand.pos)
-                                })
-                            })
-                        })
-                    };
-                    if !conflict {
-                        keep[i] = true;
-                        let next = payload(cells, own).unwrap_or(NONE);
-                        kept.push(Kept { pos: cand.pos, next });
-                        cells[own] = stamped(kept.len() as u32 - 1);
+                    for &o in &NEIGHBOURS {
+                        let c = cells[own.wrapping_add_signed(o)];
+                        if (c >> 32) as u32 != generation {
+                            continue;
+                        }
+                        let mut j = c as u32;
+                        while j != NONE {
+                            let k = &kept[j as usize];
+                            let d2 = (p[0] - k.pos[0]).powi(2) + (p[1] - k.pos[1]).powi(2) + (p[2] - k.pos[2]).powi(2);
+                            if d2 < min_d2 {
+                                continue 'candidates;
+                            }
+                            j = k.next;
+                        }
                     }
+                    keep[i] = true;
+                    let next = payload(cells, own).unwrap_or(NONE);
+                    kept.push(Kept { pos: *p, next });
+                    cells[own] = stamped(kept.len() as u32 - 1);
                 }
             }
             Sampling::Random => {
@@ -199,11 +204,11 @@ impl Sampler {
     }
 }
 
-/// Cell index in Morton order: the 27 cells around a point share few cache
-/// lines and pages, where a row-major index would scatter them 128 KiB apart.
+/// Index of cell `c` (0..128 per axis) in the padded row-major grid. Neighbours
+/// in x lie 130² cells apart: the grid sits on huge pages, so that costs no TLB misses.
 #[inline]
 fn flat(c: [usize; 3]) -> usize {
-    crate::dataset::grid::morton3(c[0] as u32, c[1] as u32, c[2] as u32) as usize
+    ((c[0] + 1) * PADDED + c[1] + 1) * PADDED + c[2] + 1
 }
 
 /// SplitMix64 finaliser: a cheap, well-mixed hash of a u64.

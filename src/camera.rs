@@ -1,0 +1,197 @@
+//! The camera: f64 on the CPU, camera-relative f32 on the GPU.
+//!
+//! World coordinates of a LiDAR scan are UTM-sized (x ≈ 5e5, y ≈ 4e6, or
+//! more), where an f32 has a step of 0.25–1 m. So the camera never builds a
+//! view matrix with its translation in f32: [`Camera::view_from_world_rotation`]
+//! is the rotation only, and each node is drawn with the translation
+//! `node_origin − eye` computed in f64 and cast afterwards, a small number
+//! near the camera where precision matters.
+//!
+//! Projection is reverse-Z with an infinite far plane (depth 1 at the near
+//! plane, → 0 at infinity), which with a Depth32Float buffer spreads float
+//! precision evenly over distance: no z-fighting from 1 cm to 100 km.
+//! World is Z-up, right-handed; the view looks down −Z with Y up.
+
+use glam::{DMat3, DVec3, Mat4, Vec4};
+
+/// A perspective camera in world coordinates (f64).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    pub eye: DVec3,
+    pub target: DVec3,
+    /// Vertical field of view, radians.
+    pub fov_y: f64,
+    /// Near plane distance, metres (there is no far plane).
+    pub near: f64,
+}
+
+/// World up: LiDAR scans are Z-up.
+pub const WORLD_UP: DVec3 = DVec3::Z;
+
+impl Camera {
+    pub fn new(eye: DVec3, target: DVec3, fov_y_degrees: f64) -> Camera {
+        Camera { eye, target, fov_y: fov_y_degrees.to_radians(), near: 0.05 }
+    }
+
+    /// A camera that sees the whole box from above and to the south, as a
+    /// first view of a scan; `aspect` is width / height.
+    pub fn framing(min: DVec3, max: DVec3, fov_y_degrees: f64, aspect: f64) -> Camera {
+        let center = (min + max) * 0.5;
+        let radius = ((max - min) * 0.5).length().max(1e-3);
+        let fov = fov_y_degrees.to_radians();
+        let fov_min = if aspect < 1.0 { 2.0 * ((fov * 0.5).tan() * aspect).atan() } else { fov };
+        let distance = radius / (fov_min * 0.5).sin();
+        let dir = DVec3::new(0.0, -0.8, 0.6).normalize();
+        let mut cam = Camera::new(center + dir * distance, center, fov_y_degrees);
+        cam.near = (distance - radius).max(distance * 1e-4).max(1e-3) * 0.5;
+        cam
+    }
+
+    /// Unit viewing direction.
+    pub fn forward(&self) -> DVec3 {
+        (self.target - self.eye).try_normalize().unwrap_or(DVec3::Y)
+    }
+
+    /// Rotation from world axes to view axes (view looks down −Z, Y up).
+    pub fn view_from_world_rotation(&self) -> DMat3 {
+        let f = self.forward();
+        let up = if f.cross(WORLD_UP).length_squared() < 1e-12 { DVec3::Y } else { WORLD_UP };
+        let s = f.cross(up).normalize();
+        let u = s.cross(f);
+        // Rows are the view axes in world coordinates.
+        DMat3::from_cols(s, u, -f).transpose()
+    }
+
+    /// Reverse-Z infinite perspective, column-major for WGSL (depth 1 at `near`).
+    pub fn clip_from_view(&self, aspect: f64) -> Mat4 {
+        let f = 1.0 / (self.fov_y * 0.5).tan();
+        Mat4::from_cols(
+            Vec4::new((f / aspect) as f32, 0.0, 0.0, 0.0),
+            Vec4::new(0.0, f as f32, 0.0, 0.0),
+            Vec4::new(0.0, 0.0, 0.0, -1.0),
+            Vec4::new(0.0, 0.0, self.near as f32, 0.0),
+        )
+    }
+
+    /// `clip_from_view × view_from_world_rotation`: applied to `p − eye`.
+    pub fn clip_from_eye_relative(&self, aspect: f64) -> Mat4 {
+        let r = self.view_from_world_rotation().as_mat3();
+        self.clip_from_view(aspect) * Mat4::from_mat3(r)
+    }
+
+    /// Projects a world point (f64) to pixel coordinates (x right, y down),
+    /// depth (reverse-Z) and linear view distance; `None` behind the near plane.
+    pub fn project(&self, p: DVec3, width: u32, height: u32) -> Option<([f64; 2], f64, f64)> {
+        let v = self.view_from_world_rotation() * (p - self.eye);
+        let z = -v.z;
+        if z < self.near {
+            return None;
+        }
+        let f = 1.0 / (self.fov_y * 0.5).tan();
+        let aspect = f64::from(width) / f64::from(height);
+        let ndc = [v.x * f / aspect / z, v.y * f / z];
+        let px = [(ndc[0] + 1.0) * 0.5 * f64::from(width), (1.0 - ndc[1]) * 0.5 * f64::from(height)];
+        Some((px, self.near / z, z))
+    }
+
+    /// The six frustum planes (near, left, right, bottom, top; no far plane: five)
+    /// as (normal, d) with `normal · p + d ≥ 0` inside, in world coordinates.
+    pub fn frustum(&self, aspect: f64) -> Frustum {
+        let r = self.view_from_world_rotation().transpose(); // world_from_view
+        let (s, u, b) = (r.x_axis, r.y_axis, r.z_axis); // right, up, backward
+        let f = -b;
+        let th = (self.fov_y * 0.5).tan();
+        let tw = th * aspect;
+        let planes_view = [
+            f,                        // near: distance along forward
+            (f * tw + s).normalize(), // left: points right of the left plane
+            (f * tw - s).normalize(), // right
+            (f * th + u).normalize(), // bottom
+            (f * th - u).normalize(), // top
+        ];
+        let mut planes = [(DVec3::ZERO, 0.0); 5];
+        for (i, n) in planes_view.into_iter().enumerate() {
+            let d = if i == 0 { -(n.dot(self.eye) + self.near) } else { -n.dot(self.eye) };
+            planes[i] = (n, d);
+        }
+        Frustum { planes }
+    }
+}
+
+/// Frustum planes in world space; inside where every `n · p + d ≥ 0`.
+#[derive(Debug, Clone, Copy)]
+pub struct Frustum {
+    pub planes: [(DVec3, f64); 5],
+}
+
+impl Frustum {
+    /// Whether an axis-aligned box may intersect the frustum (conservative).
+    pub fn intersects_box(&self, min: DVec3, max: DVec3) -> bool {
+        self.planes.iter().all(|(n, d)| {
+            let p = DVec3::new(
+                if n.x >= 0.0 { max.x } else { min.x },
+                if n.y >= 0.0 { max.y } else { min.y },
+                if n.z >= 0.0 { max.z } else { min.z },
+            );
+            n.dot(p) + d >= 0.0
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn centre_projects_to_the_middle_and_depth_is_reverse_z() {
+        let c = Camera::new(DVec3::new(5e5, 4e6, 100.0), DVec3::new(5e5, 4e6 + 100.0, 100.0), 60.0);
+        let (px, depth, dist) = c.project(c.target, 200, 100).unwrap();
+        assert!((px[0] - 100.0).abs() < 1e-6 && (px[1] - 50.0).abs() < 1e-6);
+        assert!((dist - 100.0).abs() < 1e-9);
+        assert!((depth - c.near / 100.0).abs() < 1e-12);
+        // The GPU matrix agrees with the f64 projection on the eye-relative point.
+        let m = c.clip_from_eye_relative(2.0);
+        let rel = (c.target - c.eye).as_vec3();
+        let clip = m * rel.extend(1.0);
+        assert!((clip.z / clip.w - depth as f32).abs() < 1e-7);
+        assert!((clip.x / clip.w).abs() < 1e-6);
+    }
+
+    #[test]
+    fn up_is_up_and_right_is_right() {
+        let c = Camera::new(DVec3::ZERO, DVec3::new(0.0, 10.0, 0.0), 60.0);
+        let above = c.project(DVec3::new(0.0, 10.0, 1.0), 100, 100).unwrap().0;
+        let right = c.project(DVec3::new(1.0, 10.0, 0.0), 100, 100).unwrap().0;
+        assert!(above[1] < 50.0, "z up is up on screen");
+        assert!(right[0] > 50.0, "+x is right when looking along +y");
+        assert!(c.project(DVec3::new(0.0, -10.0, 0.0), 100, 100).is_none());
+    }
+
+    #[test]
+    fn frustum_culls_behind_and_beside() {
+        let c = Camera::new(DVec3::ZERO, DVec3::new(0.0, 10.0, 0.0), 60.0);
+        let f = c.frustum(1.0);
+        let b = |x: f64, y: f64| (DVec3::new(x - 0.5, y - 0.5, -0.5), DVec3::new(x + 0.5, y + 0.5, 0.5));
+        let (lo, hi) = b(0.0, 10.0);
+        assert!(f.intersects_box(lo, hi));
+        let (lo, hi) = b(0.0, -10.0);
+        assert!(!f.intersects_box(lo, hi));
+        let (lo, hi) = b(50.0, 10.0);
+        assert!(!f.intersects_box(lo, hi));
+    }
+
+    #[test]
+    fn framing_sees_the_whole_box() {
+        let (min, max) = (DVec3::new(5e5, 4e6, 0.0), DVec3::new(5e5 + 2000.0, 4e6 + 1500.0, 200.0));
+        let c = Camera::framing(min, max, 60.0, 16.0 / 9.0);
+        for corner in 0..8 {
+            let p = DVec3::new(
+                if corner & 1 == 0 { min.x } else { max.x },
+                if corner & 2 == 0 { min.y } else { max.y },
+                if corner & 4 == 0 { min.z } else { max.z },
+            );
+            let (px, _, _) = c.project(p, 1600, 900).unwrap();
+            assert!(px[0] >= 0.0 && px[0] <= 1600.0 && px[1] >= 0.0 && px[1] <= 900.0, "{p:?} at {px:?}");
+        }
+    }
+}

@@ -1,0 +1,179 @@
+//! Decoding one node for a view: positions plus the one attribute its colour
+//! mode needs, straight from the memory-mapped blocks.
+//!
+//! Positions become f32 offsets from the node's origin (its minimum corner,
+//! kept in f64): at most the node's edge, so f32 is exact to well under a
+//! millimetre for nodes up to kilometres wide. Colour is resolved to RGBA8
+//! here, on the loader threads, so the GPU sees one 16-byte vertex format
+//! whatever the mode, and a view coloured by intensity never reads RGB.
+
+use crate::dataset::{AttributeKind, Dataset, NodeKey};
+use glam::DVec3;
+
+/// How points are coloured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum)]
+pub enum ColorMode {
+    /// The scan's RGB (elevation where the dataset has none).
+    Rgb,
+    /// Return intensity as grey, stretched to the dataset's range.
+    Intensity,
+    /// Height as a colour ramp over the dataset's z range.
+    Elevation,
+    /// ASPRS classes in a fixed palette.
+    Classification,
+}
+
+impl ColorMode {
+    /// The attribute this mode reads besides positions.
+    pub fn attribute(self) -> Option<AttributeKind> {
+        match self {
+            ColorMode::Rgb => Some(AttributeKind::Rgb),
+            ColorMode::Intensity => Some(AttributeKind::Intensity),
+            ColorMode::Elevation => None,
+            ColorMode::Classification => Some(AttributeKind::Classification),
+        }
+    }
+
+    /// The mode actually used on `ds`: modes whose attribute is not stored fall back to elevation.
+    pub fn resolve(self, ds: &Dataset) -> ColorMode {
+        match self.attribute() {
+            Some(a) if ds.metadata.attribute_index(a).is_none() => ColorMode::Elevation,
+            _ => self,
+        }
+    }
+}
+
+/// Dataset-wide colour scaling, measured once from the root node.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ColorScale {
+    pub z_min: f64,
+    pub z_max: f64,
+    /// Right shift that brings stored RGB to 8 bits (8 for 16-bit colour, 0 for 8-bit).
+    pub rgb_shift: u32,
+    pub intensity_max: f32,
+}
+
+impl ColorScale {
+    pub fn for_dataset(ds: &Dataset) -> ColorScale {
+        let (z_min, z_max) = ds.metadata.bounds.map(|b| (b.min[2], b.max[2])).unwrap_or((0.0, 1.0));
+        let root = ds.root();
+        let max_u16 = |kind| -> Option<u16> {
+            let block = ds.attribute(root?, kind)?;
+            block.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).max()
+        };
+        let rgb_shift = if max_u16(AttributeKind::Rgb).is_some_and(|m| m <= 255) { 0 } else { 8 };
+        // The 99th percentile keeps a few specular returns from turning everything dark.
+        let intensity_max = root
+            .and_then(|r| ds.attribute(r, AttributeKind::Intensity))
+            .map(|b| {
+                let mut v: Vec<u16> = b.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect();
+                v.sort_unstable();
+                v.get(v.len().saturating_sub(1) * 99 / 100).copied().unwrap_or(1).max(1) as f32
+            })
+            .unwrap_or(65535.0);
+        ColorScale { z_min, z_max: z_max.max(z_min + 1e-6), rgb_shift, intensity_max }
+    }
+}
+
+/// One node decoded for drawing.
+#[derive(Debug, Clone)]
+pub struct DecodedNode {
+    pub key: NodeKey,
+    pub mode: ColorMode,
+    /// World position of the node's minimum corner.
+    pub origin: DVec3,
+    /// Minimum point distance of the node's level, world units.
+    pub spacing: f64,
+    /// Offsets from `origin`, world units.
+    pub positions: Vec<[f32; 3]>,
+    /// RGBA8, red in the low byte.
+    pub colors: Vec<u32>,
+    /// Bytes read from the dataset's blocks.
+    pub bytes_read: u64,
+}
+
+fn rgba(r: u8, g: u8, b: u8) -> u32 {
+    u32::from(r) | u32::from(g) << 8 | u32::from(b) << 16 | 0xff << 24
+}
+
+/// A perceptual blue → green → yellow → red ramp, `t` in [0, 1].
+pub fn ramp(t: f32) -> u32 {
+    const STOPS: [[f32; 3]; 5] =
+        [[0.15, 0.2, 0.65], [0.1, 0.6, 0.75], [0.35, 0.75, 0.3], [0.95, 0.85, 0.25], [0.8, 0.25, 0.15]];
+    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 } * (STOPS.len() - 1) as f32;
+    let i = (t as usize).min(STOPS.len() - 2);
+    let f = t - i as f32;
+    let c: [u8; 3] = std::array::from_fn(|k| ((STOPS[i][k] * (1.0 - f) + STOPS[i + 1][k] * f) * 255.0) as u8);
+    rgba(c[0], c[1], c[2])
+}
+
+/// ASPRS standard classes (LAS 1.4 table 17) in the colours viewers use.
+pub fn class_color(class: u8) -> u32 {
+    match class {
+        2 => rgba(170, 130, 80),       // ground
+        3 => rgba(140, 200, 110),      // low vegetation
+        4 => rgba(80, 170, 60),        // medium vegetation
+        5 => rgba(30, 120, 30),        // high vegetation
+        6 => rgba(220, 80, 60),        // building
+        7 => rgba(255, 0, 255),        // low point (noise)
+        9 => rgba(60, 120, 230),       // water
+        10 => rgba(120, 120, 120),     // rail
+        11 => rgba(90, 90, 90),        // road surface
+        13..=16 => rgba(240, 220, 60), // wires and towers
+        17 => rgba(255, 140, 0),       // bridge deck
+        18 => rgba(255, 0, 128),       // high noise
+        _ => rgba(200, 200, 200),      // never classified, unclassified, others
+    }
+}
+
+/// Decodes `key` for `mode` (already resolved for the dataset).
+pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -> Option<DecodedNode> {
+    let node = ds.node(key)?;
+    let g = &ds.metadata.grid;
+    let base = g.node_min_rel3(key);
+    let origin =
+        DVec3::from_array(std::array::from_fn(|a| (g.min_units[a] + base[a] as i64) as f64 * g.scale[a] + g.offset[a]));
+    let pos_block = ds.block(node, 0);
+    let positions: Vec<[f32; 3]> = pos_block
+        .chunks_exact(12)
+        .map(|p| {
+            std::array::from_fn(|a| {
+                (f64::from(u32::from_le_bytes(p[a * 4..a * 4 + 4].try_into().unwrap())) * g.scale[a]) as f32
+            })
+        })
+        .collect();
+    let mut bytes_read = pos_block.len() as u64;
+    let colors: Vec<u32> = match mode.attribute().and_then(|a| ds.attribute(node, a)) {
+        Some(block) => {
+            bytes_read += block.len() as u64;
+            match mode {
+                ColorMode::Rgb => block
+                    .chunks_exact(6)
+                    .map(|c| {
+                        let ch = |i: usize| (u16::from_le_bytes([c[i], c[i + 1]]) >> scale.rgb_shift).min(255) as u8;
+                        rgba(ch(0), ch(2), ch(4))
+                    })
+                    .collect(),
+                ColorMode::Intensity => block
+                    .chunks_exact(2)
+                    .map(|c| {
+                        let v = (f32::from(u16::from_le_bytes([c[0], c[1]])) / scale.intensity_max).min(1.0).sqrt();
+                        let l = (v * 255.0) as u8;
+                        rgba(l, l, l)
+                    })
+                    .collect(),
+                _ => {
+                    // Formats 0–5 keep classification flags in the top 3 bits.
+                    let mask = if ds.metadata.point_format < 6 { 0x1f } else { 0xff };
+                    block.iter().map(|&c| class_color(c & mask)).collect()
+                }
+            }
+        }
+        None => {
+            let span = (scale.z_max - scale.z_min) as f32;
+            let dz = (origin.z - scale.z_min) as f32;
+            positions.iter().map(|p| ramp((dz + p[2]) / span)).collect()
+        }
+    };
+    Some(DecodedNode { key, mode, origin, spacing: g.spacing(key.level), positions, colors, bytes_read })
+}

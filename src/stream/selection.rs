@@ -1,0 +1,130 @@
+//! Which nodes a view needs: frustum culling, a priority queue by projected
+//! size, a point budget and a minimum node size in pixels (as Potree does).
+//!
+//! Traversal starts at the root; the node with the largest projected size on
+//! screen is expanded next, so when the budget runs out it is the small,
+//! distant detail that is missing, never the near surfaces. A node is only
+//! reached through its parent, so every selected node's ancestors are
+//! selected too; with additive LOD that is what keeps the picture whole while
+//! children are still loading.
+
+use crate::camera::Camera;
+use crate::dataset::{Grid, NodeKey};
+use glam::DVec3;
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap};
+
+/// The part of a dataset's hierarchy that selection reads.
+pub struct Hierarchy {
+    pub grid: Grid,
+    /// Per node: point count and child mask.
+    pub nodes: HashMap<NodeKey, (u32, u8)>,
+}
+
+impl Hierarchy {
+    pub fn from_dataset(ds: &crate::dataset::Dataset) -> Hierarchy {
+        Hierarchy {
+            grid: ds.metadata.grid,
+            nodes: ds.nodes.iter().map(|n| (n.key, (n.points, n.child_mask))).collect(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SelectionParams {
+    /// Most points drawn per frame.
+    pub point_budget: u64,
+    /// Nodes whose bounding sphere projects smaller than this (pixels) are skipped.
+    pub min_node_px: f64,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Default for SelectionParams {
+    fn default() -> Self {
+        SelectionParams { point_budget: 5_000_000, min_node_px: 40.0, width: 1280, height: 720 }
+    }
+}
+
+/// One selected node, in the order selection reached it (highest priority first).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Selected {
+    pub key: NodeKey,
+    pub points: u32,
+    /// Projected radius in pixels (∞ when the camera is inside the node's sphere).
+    pub priority: f64,
+}
+
+struct Entry {
+    priority: f64,
+    key: NodeKey,
+}
+impl PartialEq for Entry {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
+}
+impl Eq for Entry {}
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Entry {
+    fn cmp(&self, o: &Self) -> Ordering {
+        self.priority.total_cmp(&o.priority).then_with(|| o.key.cmp(&self.key))
+    }
+}
+
+/// Projected radius (pixels) of a node's bounding sphere.
+pub fn projected_radius(grid: &Grid, key: NodeKey, cam: &Camera, height: u32) -> f64 {
+    let (lo, hi) = grid.node_bounds(key);
+    let (lo, hi) = (DVec3::from(lo), DVec3::from(hi));
+    let center = (lo + hi) * 0.5;
+    let radius = (hi - lo).length() * 0.5;
+    let distance = (center - cam.eye).length();
+    if distance <= radius {
+        return f64::INFINITY;
+    }
+    let slope = (cam.fov_y * 0.5).tan();
+    radius / (distance * slope) * f64::from(height) * 0.5
+}
+
+/// The nodes to draw for `cam`, highest priority first; their points sum to at
+/// most the budget. Traversal stops at the first node that does not fit.
+pub fn select(h: &Hierarchy, cam: &Camera, p: &SelectionParams) -> Vec<Selected> {
+    let aspect = f64::from(p.width) / f64::from(p.height.max(1));
+    let frustum = cam.frustum(aspect);
+    let visible = |key: NodeKey| {
+        let (lo, hi) = h.grid.node_bounds(key);
+        frustum.intersects_box(DVec3::from(lo), DVec3::from(hi))
+    };
+    let mut out = Vec::new();
+    let mut heap = BinaryHeap::new();
+    if h.nodes.contains_key(&NodeKey::ROOT) && visible(NodeKey::ROOT) {
+        heap.push(Entry { priority: projected_radius(&h.grid, NodeKey::ROOT, cam, p.height), key: NodeKey::ROOT });
+    }
+    let mut points = 0u64;
+    while let Some(Entry { priority, key }) = heap.pop() {
+        let (count, mask) = h.nodes[&key];
+        if points + u64::from(count) > p.point_budget {
+            break;
+        }
+        points += u64::from(count);
+        out.push(Selected { key, points: count, priority });
+        for d in 0..8u8 {
+            if mask >> d & 1 == 0 {
+                continue;
+            }
+            let child = key.child(d);
+            if !h.nodes.contains_key(&child) || !visible(child) {
+                continue;
+            }
+            let r = projected_radius(&h.grid, child, cam, p.height);
+            if r >= p.min_node_px * 0.5 {
+                heap.push(Entry { priority: r, key: child });
+            }
+        }
+    }
+    out
+}
