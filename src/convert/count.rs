@@ -9,6 +9,7 @@
 
 use super::batches::for_each_batch;
 use super::schema::Schema;
+use super::spill::Spill;
 use super::ConvertError;
 use crate::dataset::{Grid, NodeKey};
 use crate::las::InputFile;
@@ -48,8 +49,10 @@ struct State {
     outside: bool,
 }
 
+/// Counts `inputs` into `grid`; batches of tiles with a [`Spill`] are also written to it.
 pub fn count(
     inputs: &[InputFile],
+    spills: &[Option<Spill>],
     schema: &Schema,
     grid: &Grid,
     threads: usize,
@@ -67,6 +70,9 @@ pub fn count(
         progress,
         || State { cells: vec![0; n_cells], lo: [i64::MAX; 3], hi: [i64::MIN; 3], outside: false },
         |st, batch| {
+            if let Some(spill) = spills.get(batch.file).and_then(Option::as_ref) {
+                spill.write(batch.first, batch.data.raw_bytes())?;
+            }
             let adapter = &adapters[batch.file];
             for rec in batch.data.raw_bytes().chunks_exact(batch.data.record_len()) {
                 let u = adapter.units(rec);

@@ -21,6 +21,7 @@ pub mod index;
 mod output;
 pub mod sampler;
 pub mod schema;
+mod spill;
 mod writer;
 
 pub use sampler::Sampling;
@@ -197,13 +198,27 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     // 2. count
     let t = Instant::now();
     progress.phase("counting", total);
-    let mut counts = count::count(&files, &schema, &grid, opts.threads, budget.batch_points, &progress)?;
+    let spills = files
+        .iter()
+        .enumerate()
+        .map(|(i, f)| f.compressed.then(|| spill::Spill::create(f, staging.dir(), i)).transpose())
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut counts = count::count(&files, &spills, &schema, &grid, opts.threads, budget.batch_points, &progress)?;
+    // From here on, LAZ tiles are read from their decoded spills.
+    let decoded = files
+        .iter()
+        .zip(&spills)
+        .map(|(f, s)| match s {
+            Some(s) => s.reopen(),
+            None => Ok(f.clone()),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     if counts.outside {
         // Some header bounds do not hold the points: grid the tight bounds and count again.
         let (lo, hi) = counts.tight.expect("points exist when one is outside");
         grid = checked_grid(&files[0].path, &schema, lo, hi)?;
         progress.phase("recounting", total);
-        counts = count::count(&files, &schema, &grid, opts.threads, budget.batch_points, &progress)?;
+        counts = count::count(&decoded, &[], &schema, &grid, opts.threads, budget.batch_points, &progress)?;
     }
     let plan = count::plan_chunks(&counts, budget.max_chunk_points);
     phase("count", t);
@@ -214,7 +229,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     std::fs::create_dir(&chunk_dir).map_err(|e| ConvertError::output(&chunk_dir, e))?;
     progress.phase("distributing", total);
     distribute::distribute(
-        &files,
+        &decoded,
         &schema,
         &grid,
         &plan,
@@ -224,6 +239,9 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         budget.buffer_bytes,
         &progress,
     )?;
+    for s in spills.iter().flatten() {
+        std::fs::remove_file(&s.path).map_err(|e| ConvertError::output(&s.path, e))?;
+    }
     phase("distribute", t);
 
     // 4. index
