@@ -10,37 +10,48 @@
 //!
 //! # How the scene is built
 //!
-//! * **Layout** ([`terrain::Landscape`]): seed 1 is the hand-tuned headline
+//! * **Layout** (`terrain::Landscape`): seed 1 is the hand-tuned headline
 //!   scene with the bridge centred on the offset; any other seed moves the
 //!   river and the bridge and reshapes the hills. The terrain is fractal
 //!   value noise shaped by the distance to the shore (beach, bluffs, hills)
 //!   and graded along the bridge road; it is baked once into a 2 m height and
 //!   colour grid so each pulse costs only a few bilinear lookups.
-//! * **Objects** ([`objects`]): districts are rotated street grids whose
+//! * **Objects** (`objects`): districts are rotated street grids whose
 //!   blocks receive buildings (convex prisms), trees are scattered with a
 //!   noise-driven forest density, and everything is indexed in an 8 m grid.
 //!   Placement uses its own random streams, so it depends only on the seed.
-//! * **Scanner** ([`scan`]): three parallel flight lines at 850 m flown in
-//!   alternating directions, a zig-zag mirror sweeping ±30° across track
-//!   (≈30 % strip overlap), and aircraft roll. Every pulse is a real ray cast
-//!   (each ray lies in a vertical plane `x = const`, so the tests are 2-D):
-//!   the terrain by fixed-point iteration, then buildings, crowns, trunks and
-//!   the bridge. Canopy and wires give partial returns, so trees produce up
+//! * **Scanner** (`scan`): four parallel flight lines at 750 m flown in
+//!   alternating directions (30-45 % side overlap), a zig-zag mirror
+//!   sweeping ±29.5° across track plus a slow aircraft roll, so angles stay
+//!   within ±30°. Every pulse is a real ray cast (each ray lies in a vertical
+//!   plane `x = const`, so the tests are 2-D): the terrain by fixed-point
+//!   iteration, then buildings, crowns, trunks and the bridge through the
+//!   object grid. Canopy and wires give partial returns, so trees produce up
 //!   to three returns and cables two; water returns are sparse except near
-//!   nadir. This gives the look of a real survey (scan pattern, occlusion,
-//!   walls only at oblique angles, ground under trees from last returns)
-//!   while staying at a few hundred nanoseconds per pulse.
+//!   nadir. This gives the look of a real survey (scan lines, occlusion
+//!   shadows, walls only at oblique angles, ground under trees from last
+//!   returns, towers seen from the neighbouring strips) at ~150 ns a pulse.
+//!
+//! Each point carries RGB (orthophoto-like albedo plus noise), intensity
+//! (material reflectance × return share × range falloff × noise), the ASPRS
+//! class (2 ground, 3/4/5 vegetation by height above ground, 6 building,
+//! 9 water, 11 road, 14 cables and suspenders, 17 bridge deck, towers, piers
+//! and anchorages), return number / count, GPS time (adjusted standard,
+//! increasing along the flight), the scan angle, and the flight line number
+//! as point source id (1-4, 5 for the overflow line).
 //!
 //! # Exact counts, streaming and determinism
 //!
-//! The number of returns per pulse varies, so a fixed pilot sample estimates
-//! its mean and the flight plan gets just enough pulses for `points` returns
-//! plus 0.5 %; the surplus is cut at the very end of the last line, where a
-//! 70 m run-out over nothing hides it. Pulses are generated in chunks of
-//! 2^18; chunk `i` uses a random stream derived from `(seed, i)` only, chunks
-//! are generated in parallel (rayon) while the previous window is written in
-//! order, and memory stays bounded by two windows. Header fields that could
-//! vary (date, GUID, software) are fixed, so the same config always gives a
+//! The number of returns per pulse varies, so a fixed pilot sample of pulses
+//! estimates its mean. The main lines are planned to deliver 99 % of the
+//! requested points; a sparse fifth line flown afterwards tops up and is cut
+//! at exactly `points`, which leaves only a ~1 % density step instead of a
+//! missing strip. Pulses are generated in chunks of 2^18; chunk `i` draws
+//! from a random stream derived from `(seed, i)` only, chunks are generated in
+//! parallel (rayon) while the previous window is written in order, and memory
+//! stays bounded by two windows (≤ 16 chunks of ~9 MB). Every header field
+//! that could vary (date, GUID, software) is fixed and the hot path uses no
+//! platform maths for geometry, so the same config always gives a
 //! byte-identical file.
 
 mod objects;
@@ -68,12 +79,7 @@ pub struct SynthConfig {
 
 impl Default for SynthConfig {
     fn default() -> Self {
-        SynthConfig {
-            points: 15_000_000,
-            seed: 1,
-            offset: [550_000.0, 4_180_000.0, 0.0],
-            scale: 0.001,
-        }
+        SynthConfig { points: 15_000_000, seed: 1, offset: [550_000.0, 4_180_000.0, 0.0], scale: 0.001 }
     }
 }
 
@@ -83,21 +89,22 @@ pub enum SynthError {
     /// The configuration cannot produce a valid file.
     #[error("invalid synthetic scene config: {0}")]
     InvalidConfig(String),
-    /// The LAS/LAZ writer failed.
-    #[error("cannot write {}: {source}", path.display())]
+    /// The LAS/LAZ writer failed. The message includes the cause, so it is
+    /// not repeated as `source()`.
+    #[error("cannot write {}: {error}", path.display())]
     Las {
         /// Output file.
         path: PathBuf,
         /// Underlying error.
-        source: las::Error,
+        error: las::Error,
     },
     /// Creating, flushing or patching the file failed.
-    #[error("cannot write {}: {source}", path.display())]
+    #[error("cannot write {}: {error}", path.display())]
     Io {
         /// Output file.
         path: PathBuf,
         /// Underlying error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
 }
 
@@ -112,7 +119,7 @@ pub struct SynthSummary {
     pub max: [f64; 3],
 }
 
-/// Pulses per generation chunk (~300 k points, ~11 MB of records).
+/// Pulses per generation chunk (~190 k points, ~7 MB of records).
 const CHUNK_PULSES: u64 = 1 << 18;
 /// Share of the points left to the overflow line: the main lines are planned
 /// to deliver slightly fewer points than asked, the sparse overflow line
@@ -135,61 +142,43 @@ pub fn write_scene(
     let compressed = match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
         Some("las") => false,
         Some("laz") => true,
-        _ => {
-            return Err(SynthError::InvalidConfig(format!(
-                "output {} must end in .las or .laz",
-                path.display()
-            )))
-        }
+        _ => return Err(SynthError::InvalidConfig(format!("output {} must end in .las or .laz", path.display()))),
     };
-    let las_err = |source| SynthError::Las {
-        path: path.to_path_buf(),
-        source,
-    };
-    let io_err = |source| SynthError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
+    let las_err = |error| SynthError::Las { path: path.to_path_buf(), error };
+    let io_err = |error| SynthError::Io { path: path.to_path_buf(), error };
 
     let header = header(config, compressed).map_err(las_err)?;
-    let file = File::create(path).map_err(io_err)?;
+    let file = LatchedFile { file: File::create(path).map_err(io_err)?, failed: false };
     let options = las::WriterOptions::default().with_laz_parallelism(las::LazParallelism::Yes);
     let mut writer =
         las::Writer::with_options(BufWriter::with_capacity(1 << 22, file), header, options).map_err(las_err)?;
 
     if config.points > 0 {
-        let t0 = std::time::Instant::now();
         let scene = Scene::new(config.seed);
-        eprintln!("TIMING scene {:?}", t0.elapsed());
         let per_pulse = scene.mean_returns().max(0.05);
-        eprintln!("TIMING pilot {:?} {per_pulse}", t0.elapsed());
         let n = config.points as f64;
         let main = (n * (1.0 - OVERFLOW_SHARE) / per_pulse) as u64;
         let overflow = (n * 2.5 * OVERFLOW_SHARE / per_pulse) as u64 + 1024;
         let plan = FlightPlan::new(main, overflow);
-        let quant = Quantizer {
-            offset: config.offset,
-            scale: config.scale,
-        };
+        let quant = Quantizer { offset: config.offset, scale: config.scale };
         stream(&scene, &plan, &quant, config.points, &mut writer, progress).map_err(las_err)?;
-        eprintln!("TIMING stream {:?}", t0.elapsed());
     }
 
     // Report the bounds exactly as the header stores them (las widens them to
     // whole quanta, so they may be one quantum beyond the extreme points).
     let bounds = writer.header().bounds().adapt(writer.header().transforms()).map_err(las_err)?;
-    let mut inner = writer.into_inner().map_err(las_err)?;
-    inner.flush().map_err(io_err)?;
-    drop(inner);
+    writer.close().map_err(las_err)?;
+    let buffered = writer.into_inner().map_err(las_err)?;
+    let file = buffered.into_inner().map_err(|e| io_err(e.into_error()))?;
+    if file.failed {
+        return Err(io_err(std::io::Error::other("an earlier write failed")));
+    }
+    drop(file);
 
     if config.points == 0 {
         // The LAS writer leaves ±inf bounds in an empty file; use the offset.
         patch_empty_bounds(path, config.offset).map_err(io_err)?;
-        return Ok(SynthSummary {
-            points: 0,
-            min: config.offset,
-            max: config.offset,
-        });
+        return Ok(SynthSummary { points: 0, min: config.offset, max: config.offset });
     }
     Ok(SynthSummary {
         points: config.points,
@@ -199,7 +188,9 @@ pub fn write_scene(
 }
 
 /// Generates windows of chunks in parallel while the previous window is
-/// written, stopping at exactly `points` records.
+/// written, stopping at exactly `points` records. Generation runs on a helper
+/// thread using rayon's global pool; writing and `progress` stay on the
+/// calling thread.
 fn stream<W>(
     scene: &Scene,
     plan: &FlightPlan,
@@ -218,10 +209,7 @@ where
     let planned = plan.total().div_ceil(chunk_pulses);
     let generate = move |first: u64| -> Vec<Vec<u8>> {
         let last = if first < planned { (first + window).min(planned) } else { first + 1 };
-        (first..last)
-            .into_par_iter()
-            .map(|c| scan::generate_chunk(scene, plan, quant, c, chunk_pulses))
-            .collect()
+        (first..last).into_par_iter().map(|c| scan::generate_chunk(scene, plan, quant, c, chunk_pulses)).collect()
     };
     let mut written = 0u64;
     std::thread::scope(|s| {
@@ -235,17 +223,14 @@ where
                 let first = next;
                 pending = Some(s.spawn(move || generate(first)));
             }
-            for (bi, mut bytes) in batches.into_iter().enumerate() {
-                if (bytes.len() / RECORD_LEN) as u64 > points - written { eprintln!("TIMING cut in chunk {} of {planned}: {} of {} records used", next - window + bi as u64, points - written, bytes.len() / RECORD_LEN); }
+            for mut bytes in batches {
                 let room = ((points - written) as usize).saturating_mul(RECORD_LEN);
                 bytes.truncate(room);
                 if bytes.is_empty() {
                     continue;
                 }
                 let n = (bytes.len() / RECORD_LEN) as u64;
-                let data = las::PointDataBuilder::new()
-                    .for_header(writer.header())
-                    .build_from_bytes(bytes)?;
+                let data = las::PointDataBuilder::new().for_header(writer.header()).build_from_bytes(bytes)?;
                 writer.write_points(&data)?;
                 written += n;
                 progress(written);
@@ -253,15 +238,56 @@ where
                     break;
                 }
             }
-            if written == points {
-                // Let an in-flight window finish; its output is not needed.
-                if let Some(h) = pending.take() {
-                    let _ = h.join();
-                }
-            }
         }
         Ok(())
     })
+}
+
+/// The output file, turning into a sink after its first I/O error.
+///
+/// `las::Writer` closes itself on drop and panics if that fails; once an
+/// error has been returned to the caller, discarding the rest keeps that
+/// drop-time close from panicking.
+struct LatchedFile {
+    file: File,
+    failed: bool,
+}
+
+impl LatchedFile {
+    fn latch<T>(&mut self, r: std::io::Result<T>) -> std::io::Result<T> {
+        if let Err(e) = &r {
+            self.failed |= e.kind() != std::io::ErrorKind::Interrupted;
+        }
+        r
+    }
+}
+
+impl Write for LatchedFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if self.failed {
+            return Ok(buf.len());
+        }
+        let r = self.file.write(buf);
+        self.latch(r)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        if self.failed {
+            return Ok(());
+        }
+        let r = self.file.flush();
+        self.latch(r)
+    }
+}
+
+impl Seek for LatchedFile {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        if self.failed {
+            return Ok(0);
+        }
+        let r = self.file.seek(pos);
+        self.latch(r)
+    }
 }
 
 /// Checks scale and offset so every coordinate quantises into i32 without
@@ -308,15 +334,8 @@ fn header(config: &SynthConfig, compressed: bool) -> las::Result<las::Header> {
         ..Default::default()
     })?
     .date;
-    let t = |offset: f64| las::Transform {
-        scale: config.scale,
-        offset,
-    };
-    builder.transforms = las::Vector {
-        x: t(config.offset[0]),
-        y: t(config.offset[1]),
-        z: t(config.offset[2]),
-    };
+    let t = |offset: f64| las::Transform { scale: config.scale, offset };
+    builder.transforms = las::Vector { x: t(config.offset[0]), y: t(config.offset[1]), z: t(config.offset[2]) };
     builder.into_header()
 }
 
@@ -339,11 +358,7 @@ mod tests {
     use std::collections::BTreeMap;
 
     fn cfg(points: u64, seed: u64) -> SynthConfig {
-        SynthConfig {
-            points,
-            seed,
-            ..Default::default()
-        }
+        SynthConfig { points, seed, ..Default::default() }
     }
 
     fn write(dir: &Path, name: &str, config: &SynthConfig) -> (PathBuf, SynthSummary, Vec<u64>) {
@@ -365,6 +380,17 @@ mod tests {
         let (a, _, _) = write(dir.path(), "s1.las", &cfg(20_000, 1));
         let (b, _, _) = write(dir.path(), "s2.las", &cfg(20_000, 2));
         assert_ne!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    }
+
+    #[test]
+    fn output_does_not_depend_on_thread_count() {
+        let dir = tempfile::tempdir().unwrap();
+        let c = cfg(700_000, 5);
+        let (a, _, _) = write(dir.path(), "pool.las", &c);
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let (b, _, calls) = one.install(|| write(dir.path(), "one.las", &c));
+        assert!(calls.len() >= 3, "several batches");
+        assert_eq!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
     }
 
     #[test]
@@ -448,10 +474,7 @@ mod tests {
         let build = t.elapsed();
         let per_pulse = scene.mean_returns();
         let plan = FlightPlan::new((15e6 / per_pulse) as u64, 0);
-        let quant = Quantizer {
-            offset: [550_000.0, 4_180_000.0, 0.0],
-            scale: 0.001,
-        };
+        let quant = Quantizer { offset: [550_000.0, 4_180_000.0, 0.0], scale: 0.001 };
         let chunks = plan.total() / CHUNK_PULSES;
         let t = std::time::Instant::now();
         let mut points = 0;
@@ -484,6 +507,15 @@ mod tests {
         }
         let err = write_scene(&dir.join("x.txt"), &cfg(10, 1), &mut nop).unwrap_err();
         assert!(err.to_string().contains("x.txt"));
+        #[cfg(unix)]
+        {
+            // A full disk is reported as an error, not a panic.
+            let full = tempfile::tempdir().unwrap();
+            let link = full.path().join("full.las");
+            std::os::unix::fs::symlink("/dev/full", &link).unwrap();
+            let err = write_scene(&link, &cfg(200_000, 1), &mut nop).unwrap_err();
+            assert!(err.to_string().contains("full.las"), "{err}");
+        }
         let err = write_scene(&dir.join("missing/dir/x.las"), &cfg(10, 1), &mut nop).unwrap_err();
         assert!(err.to_string().starts_with("cannot write "), "{err}");
         assert!(err.to_string().contains("x.las"), "{err}");

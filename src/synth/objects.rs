@@ -5,7 +5,7 @@
 //! (the mirror sweeps across track, the aircraft flies along x), so most tests
 //! reduce to 2-D problems in the (y, z) plane.
 
-use super::rng::{floor_i64, round_i64, smoothstep, Rng};
+use super::rng::{floor_i64, len2, round_i64, sin_cos, smoothstep, Rng};
 use super::terrain::{District, Landscape, Terrain, HALF_X, HALF_Y};
 
 /// A laser ray in the plane `x = x`: origin `(oy, oz)`, unit direction
@@ -29,15 +29,7 @@ impl Ray {
     pub(crate) fn new(x: f64, oy: f64, oz: f64, dy: f64, dz: f64) -> Self {
         debug_assert!(dz < 0.0);
         let dy = if dy.abs() < 1e-12 { 1e-12 } else { dy };
-        Ray {
-            x,
-            oy,
-            oz,
-            dy,
-            dz,
-            inv_dy: 1.0 / dy,
-            inv_dz: 1.0 / dz,
-        }
+        Ray { x, oy, oz, dy, dz, inv_dy: 1.0 / dy, inv_dz: 1.0 / dz }
     }
 
     /// Horizontal advance per metre of descent (`tan` of the off-nadir angle).
@@ -548,15 +540,7 @@ impl ObjectGrid {
                 }
             }
         }
-        ObjectGrid {
-            x0,
-            y0,
-            nx,
-            ny,
-            start: count,
-            items,
-            top,
-        }
+        ObjectGrid { x0, y0, nx, ny, start: count, items, top }
     }
 
     /// Calls `f` with the ids in every cell the ray crosses between
@@ -624,7 +608,7 @@ pub(crate) fn place_districts(land: &Landscape, terrain: &Terrain) -> Vec<Distri
         if land.shore_distance(cx, cy) < 0.45 * radius + 60.0 || bridge.blocks(cx, cy, 0.5 * radius) {
             continue;
         }
-        if out.iter().any(|d| (d.cx - cx).hypot(d.cy - cy) < d.radius + radius + 40.0) {
+        if out.iter().any(|d| len2(d.cx - cx, d.cy - cy) < d.radius + radius + 40.0) {
             continue;
         }
         // Gentle ground only: sample the height range over the disc.
@@ -632,20 +616,21 @@ pub(crate) fn place_districts(land: &Landscape, terrain: &Terrain) -> Vec<Distri
         let mut hi = f64::NEG_INFINITY;
         for k in 0..16 {
             let a = k as f64 * std::f64::consts::TAU / 16.0;
-            let h = terrain.height(cx + 0.7 * radius * a.cos(), cy + 0.7 * radius * a.sin());
+            let (sa, ca) = sin_cos(a);
+            let h = terrain.height(cx + 0.7 * radius * ca, cy + 0.7 * radius * sa);
             lo = lo.min(h);
             hi = hi.max(h);
         }
         if hi - lo > radius * 0.35 {
             continue;
         }
-        let angle = rng.range(0.0, std::f64::consts::PI);
+        let (sin, cos) = sin_cos(rng.range(0.0, std::f64::consts::PI));
         out.push(District {
             cx,
             cy,
             radius,
-            cos: angle.cos(),
-            sin: angle.sin(),
+            cos,
+            sin,
             pitch: if downtown { rng.range(62.0, 78.0) } else { rng.range(50.0, 62.0) },
             street: if downtown { 12.0 } else { 9.0 },
             downtown,
@@ -663,27 +648,13 @@ pub(crate) fn build(land: &Landscape, terrain: &Terrain, districts: &[District])
     boxes.extend(buildings.iter().map(|b| (b.bbox, b.top)));
     boxes.extend(crowns.iter().map(|c| (c.bbox(), c.z1)));
     let grid = ObjectGrid::new(&boxes);
-    Objects {
-        bridge,
-        buildings,
-        trees,
-        crowns,
-        grid,
-    }
+    Objects { bridge, buildings, trees, crowns, grid }
 }
 
-const ROOF_FLAT: [([u8; 3], f64); 4] = [
-    ([168, 168, 164], 0.55),
-    ([118, 118, 120], 0.42),
-    ([214, 214, 208], 0.7),
-    ([72, 72, 76], 0.25),
-];
-const ROOF_GABLE: [([u8; 3], f64); 4] = [
-    ([172, 82, 58], 0.45),
-    ([150, 64, 48], 0.4),
-    ([88, 90, 98], 0.3),
-    ([122, 96, 78], 0.38),
-];
+const ROOF_FLAT: [([u8; 3], f64); 4] =
+    [([168, 168, 164], 0.55), ([118, 118, 120], 0.42), ([214, 214, 208], 0.7), ([72, 72, 76], 0.25)];
+const ROOF_GABLE: [([u8; 3], f64); 4] =
+    [([172, 82, 58], 0.45), ([150, 64, 48], 0.4), ([88, 90, 98], 0.3), ([122, 96, 78], 0.38)];
 const WALLS: [[u8; 3]; 4] = [[206, 200, 188], [184, 176, 160], [226, 222, 214], [160, 150, 140]];
 
 fn place_buildings(land: &Landscape, terrain: &Terrain, districts: &[District], bridge: &Bridge) -> Vec<Building> {
@@ -709,7 +680,7 @@ fn place_buildings(land: &Landscape, terrain: &Terrain, districts: &[District], 
                         let lu = u0 + (li as f64 + 0.5) * lot + rng.signed() * 0.08 * lot;
                         let lv = v0 + (lj as f64 + 0.5) * lot + rng.signed() * 0.08 * lot;
                         let (cx, cy) = (d.cx + lu * d.cos - lv * d.sin, d.cy + lu * d.sin + lv * d.cos);
-                        let dist = (cx - d.cx).hypot(cy - d.cy);
+                        let dist = len2(cx - d.cx, cy - d.cy);
                         if dist > d.radius {
                             continue;
                         }
@@ -747,7 +718,7 @@ fn place_buildings(land: &Landscape, terrain: &Terrain, districts: &[District], 
                         if hi - lo > 7.0 || lo < 1.0 {
                             continue;
                         }
-                        if out.iter().any(|o| (o.cx - cx).hypot(o.cy - cy) < o.radius + radius + 2.0) {
+                        if out.iter().any(|o| len2(o.cx - cx, o.cy - cy) < o.radius + radius + 2.0) {
                             continue;
                         }
                         let mut b = Building::new(cx, cy, d.cos, d.sin, hx, hy, hi + height, ridge);
@@ -826,7 +797,7 @@ fn place_trees(
                 continue;
             }
             let forest = smoothstep(0.05, 0.45, fbm(x / 230.0, y / 230.0, land.seed ^ 0xF02E57, 4));
-            let district = districts.iter().find(|d| (x - d.cx).hypot(y - d.cy) < d.radius + 10.0);
+            let district = districts.iter().find(|d| len2(x - d.cx, y - d.cy) < d.radius + 10.0);
             let p = match district {
                 Some(d) if d.is_street(x, y) => 0.0,
                 Some(d) if d.downtown => 0.05,
@@ -880,7 +851,16 @@ fn place_trees(
             if conifer {
                 let z0 = ground + height * rng.range(0.12, 0.3);
                 trunk_top = z0;
-                crowns.push(Crown { cx: x, cy: y, z0, z1: top, r: crown_r, shape: CrownShape::Cone, tree, trunk: true });
+                crowns.push(Crown {
+                    cx: x,
+                    cy: y,
+                    z0,
+                    z1: top,
+                    r: crown_r,
+                    shape: CrownShape::Cone,
+                    tree,
+                    trunk: true,
+                });
             } else {
                 let cz = top - crown_r;
                 trunk_top = cz;
@@ -897,13 +877,13 @@ fn place_trees(
                 // Lumpy crowns: one or two extra lobes.
                 if !shrub {
                     for _ in 0..rng.below(3) {
-                        let a = rng.range(0.0, std::f64::consts::TAU);
+                        let (sa, ca) = sin_cos(rng.range(0.0, std::f64::consts::TAU));
                         let off = crown_r * rng.range(0.35, 0.6);
                         let r = crown_r * rng.range(0.55, 0.75);
                         let z = cz + crown_r * rng.range(-0.45, 0.2);
                         crowns.push(Crown {
-                            cx: x + off * a.cos(),
-                            cy: y + off * a.sin(),
+                            cx: x + off * ca,
+                            cy: y + off * sa,
                             z0: z - r,
                             z1: z + r,
                             r,
@@ -914,14 +894,7 @@ fn place_trees(
                     }
                 }
             }
-            trees.push(Tree {
-                x,
-                y,
-                ground,
-                trunk_top,
-                trunk_r: if shrub { 0.0 } else { 0.12 + 0.015 * height },
-                rgb,
-            });
+            trees.push(Tree { x, y, ground, trunk_top, trunk_r: if shrub { 0.0 } else { 0.12 + 0.015 * height }, rgb });
         }
     }
     (trees, crowns)
@@ -956,10 +929,12 @@ mod tests {
 
     #[test]
     fn crowns_are_hit() {
-        let sphere = Crown { cx: 0.0, cy: 0.0, z0: 10.0, z1: 20.0, r: 5.0, shape: CrownShape::Sphere, tree: 0, trunk: false };
+        let sphere =
+            Crown { cx: 0.0, cy: 0.0, z0: 10.0, z1: 20.0, r: 5.0, shape: CrownShape::Sphere, tree: 0, trunk: false };
         let (t0, t1) = sphere.hit(&down(0.0, 0.0, 0.0)).unwrap();
         assert!((850.0 - t0 - 20.0).abs() < 1e-9 && (t1 - t0 - 10.0).abs() < 1e-9);
-        let cone = Crown { cx: 0.0, cy: 0.0, z0: 10.0, z1: 20.0, r: 3.0, shape: CrownShape::Cone, tree: 0, trunk: false };
+        let cone =
+            Crown { cx: 0.0, cy: 0.0, z0: 10.0, z1: 20.0, r: 3.0, shape: CrownShape::Cone, tree: 0, trunk: false };
         let (t0, t1) = cone.hit(&down(0.0, 0.0, 0.0)).unwrap();
         assert!((850.0 - t0 - 20.0).abs() < 1e-6 && (t1 - t0 - 10.0).abs() < 1e-6);
         let (t0, _) = cone.hit(&down(1.5, 0.0, 0.0)).unwrap();

@@ -15,7 +15,7 @@ pub(crate) fn mix64(mut z: u64) -> u64 {
 /// Derives an independent stream seed from a scene seed, a purpose tag and an index.
 #[inline]
 pub(crate) fn derive(seed: u64, tag: u64, index: u64) -> u64 {
-    mix64(mix64(seed ^ 0x5EED_0F_9A7E_5EED).wrapping_add(mix64(tag.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index)))
+    mix64(mix64(seed ^ 0x5EED_F00D_9A7E_5EED).wrapping_add(mix64(tag.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index)))
 }
 
 /// SplitMix64 generator: tiny state, fast, and plenty good for scene synthesis.
@@ -112,24 +112,54 @@ pub(crate) fn wrap(v: f64, period: f64) -> f64 {
     v - floor_i64(v / period) as f64 * period
 }
 
-/// `(sin x, cos x)` for scan angles (|x| <= 0.75 rad) by Taylor polynomials:
+/// `(sin x, cos x)` for small angles (|x| <= π/4 + ε) by Taylor polynomials:
 /// faster than libm and identical on every platform. Error < 1e-10.
 #[inline]
 pub(crate) fn sin_cos_small(x: f64) -> (f64, f64) {
-    const S: [f64; 5] = [-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362_880.0, -1.0 / 39_916_800.0];
-    const C: [f64; 6] = [
-        -1.0 / 2.0,
-        1.0 / 24.0,
-        -1.0 / 720.0,
-        1.0 / 40_320.0,
-        -1.0 / 3_628_800.0,
-        1.0 / 479_001_600.0,
-    ];
-    debug_assert!(x.abs() <= 0.75);
+    // Taylor coefficients up to x^11 (sin) and x^12 (cos).
+    const S3: f64 = -1.0 / 6.0;
+    const S5: f64 = 1.0 / 120.0;
+    const S7: f64 = -1.0 / 5040.0;
+    const S9: f64 = 1.0 / 362_880.0;
+    const S11: f64 = -1.0 / 39_916_800.0;
+    const C2: f64 = -1.0 / 2.0;
+    const C4: f64 = 1.0 / 24.0;
+    const C6: f64 = -1.0 / 720.0;
+    const C8: f64 = 1.0 / 40_320.0;
+    const C10: f64 = -1.0 / 3_628_800.0;
+    const C12: f64 = 1.0 / 479_001_600.0;
+    debug_assert!(x.abs() <= 0.8);
+    // Estrin form: a short dependency chain.
     let x2 = x * x;
-    let s = x * (1.0 + x2 * (S[0] + x2 * (S[1] + x2 * (S[2] + x2 * (S[3] + x2 * S[4])))));
-    let c = 1.0 + x2 * (C[0] + x2 * (C[1] + x2 * (C[2] + x2 * (C[3] + x2 * (C[4] + x2 * C[5])))));
+    let x4 = x2 * x2;
+    let x8 = x4 * x4;
+    let s = x * ((1.0 + S3 * x2) + x4 * (S5 + S7 * x2) + x8 * (S9 + S11 * x2));
+    let c = (1.0 + C2 * x2) + x4 * (C4 + C6 * x2) + x8 * ((C8 + C10 * x2) + C12 * x4);
     (s, c)
+}
+
+/// `(sin x, cos x)` for moderate angles (|x| < 1e6) without libm, so the
+/// scene is the same on every platform: quadrant reduction plus
+/// [`sin_cos_small`]. Error < 1e-10.
+pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
+    // π/2 split in two parts for an accurate reduction.
+    const HALF_PI_HI: f64 = std::f64::consts::FRAC_PI_2;
+    const HALF_PI_LO: f64 = 6.123_233_995_736_766e-17;
+    let k = round_i64(x * std::f64::consts::FRAC_2_PI);
+    let r = (x - k as f64 * HALF_PI_HI) - k as f64 * HALF_PI_LO;
+    let (s, c) = sin_cos_small(r);
+    match k & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+/// Euclidean length of (x, y) (IEEE `sqrt`, unlike libm `hypot`).
+#[inline]
+pub(crate) fn len2(x: f64, y: f64) -> f64 {
+    (x * x + y * y).sqrt()
 }
 
 /// Hash of an integer lattice point, for stateless noise.
@@ -211,7 +241,8 @@ mod tests {
     #[test]
     fn integer_rounding_matches_std() {
         let mut r = Rng::new(9, 9, 9);
-        let specials = [0.5, -0.5, 1.5, -1.5, 2.5, 0.49999999999999994, -0.49999999999999994, 1e15 + 0.5, -7.0, 0.0, -0.0];
+        let specials =
+            [0.5, -0.5, 1.5, -1.5, 2.5, 0.49999999999999994, -0.49999999999999994, 1e15 + 0.5, -7.0, 0.0, -0.0];
         for i in 0..100_000 {
             let v = if i < specials.len() { specials[i] } else { r.signed() * 10f64.powi((i % 12) as i32) };
             assert_eq!(round_i64(v), v.round() as i64, "{v}");
@@ -221,10 +252,15 @@ mod tests {
     }
 
     #[test]
-    fn small_angle_sin_cos_is_accurate() {
-        for i in -750..=750 {
+    fn sin_cos_is_accurate() {
+        for i in -800..=800 {
             let x = i as f64 / 1000.0;
             let (s, c) = sin_cos_small(x);
+            assert!((s - x.sin()).abs() < 1e-10 && (c - x.cos()).abs() < 1e-10, "{x}");
+        }
+        for i in -20_000..=20_000 {
+            let x = i as f64 * 0.0123;
+            let (s, c) = sin_cos(x);
             assert!((s - x.sin()).abs() < 1e-10 && (c - x.cos()).abs() < 1e-10, "{x}");
         }
     }

@@ -2,7 +2,7 @@
 //! per-pulse ray cast with multiple returns, and LAS point format 7 records.
 
 use super::objects::{self, BridgePart, Objects, Ray};
-use super::rng::{round_i64, sin_cos_small, wrap, Rng};
+use super::rng::{round_i64, sin_cos, sin_cos_small, wrap, Rng};
 use super::terrain::{Landscape, Material, Terrain, HALF_X, HALF_Y};
 use rayon::prelude::*;
 
@@ -49,20 +49,11 @@ impl Scene {
     /// Builds the scene for `seed` (about 0.1 s; parallel where it matters).
     pub(crate) fn new(seed: u64) -> Self {
         let land = Landscape::new(seed);
-        let t0 = std::time::Instant::now();
         let mut terrain = Terrain::new(&land);
-        eprintln!("TIMING terrain {:?}", t0.elapsed());
         let districts = objects::place_districts(&land, &terrain);
-        eprintln!("TIMING districts {:?}", t0.elapsed());
         terrain.paint(&land, &districts);
-        eprintln!("TIMING paint {:?}", t0.elapsed());
         let objects = objects::build(&land, &terrain, &districts);
-        eprintln!("TIMING objects {:?} b={} t={} c={}", t0.elapsed(), objects.buildings.len(), objects.trees.len(), objects.crowns.len());
-        Scene {
-            land,
-            terrain,
-            objects,
-        }
+        Scene { land, terrain, objects }
     }
 
     /// Mean number of returns per pulse, estimated from a fixed pseudo-random
@@ -100,7 +91,8 @@ impl Scene {
         let terrain = &self.terrain;
         // First terrain/water intersection by fixed-point iteration along the
         // ray's horizontal projection (converges fast for |slope·tan| < 1),
-        // warm-started from the previous pulse's height.
+        // warm-started from the previous pulse's height. The point is placed
+        // on the surface, at most 10 cm off the exact ray.
         let tan = ray.tan();
         let (y_lo, y_hi) = (ray.oy + (ray.oz - 260.0) * tan, ray.oy + (ray.oz + 15.0) * tan);
         if y_lo.min(y_hi) > HALF_Y || y_lo.max(y_hi) < -HALF_Y {
@@ -113,7 +105,7 @@ impl Scene {
             zg = terrain.surface(ray.x, y);
             let next = ray.oy + (ray.oz - zg) * tan;
             iterations += 1;
-            if (next - y).abs() < 0.03 || iterations == 6 {
+            if (next - y).abs() < 0.1 || iterations == 6 {
                 break;
             }
             y = next;
@@ -227,7 +219,8 @@ impl Scene {
             }
         }
         let count = events.len();
-        let range_k = ((ALTITUDE - 60.0) / t_ground).powi(2);
+        let range_k = (ALTITUDE - 60.0) / t_ground;
+        let range_k = range_k * range_k;
         for (i, &(t, hit)) in events.iter().enumerate() {
             let partial = if count == 1 {
                 1.0
@@ -264,9 +257,10 @@ impl Scene {
                 let (rgb, mat) = self.terrain.paint_at(x, y);
                 match mat {
                     Material::Water => {
-                        // Strong specular return near nadir, weak elsewhere.
-                        let a = ray.dy.abs() / 0.035;
-                        (9, rgb, 0.05 + 0.6 * (-a * a).exp())
+                        // Strong specular return near nadir, weak elsewhere
+                        // (a Lorentzian lobe, cheaper than exp).
+                        let a = ray.dy * (1.0 / 0.035);
+                        (9, rgb, 0.05 + 0.6 / (1.0 + a * a * (1.0 + a * a)))
                     }
                     Material::Asphalt => {
                         if let Some(marking) = self.lane_marking(x, y) {
@@ -320,13 +314,7 @@ impl Scene {
             }
         };
         let k = 1.0 + 0.05 * rng.noise();
-        Return {
-            y,
-            z,
-            class,
-            rgb: [rgb[0] * k, rgb[1] * k, rgb[2] * k],
-            intensity: refl,
-        }
+        Return { y, z, class, rgb: [rgb[0] * k, rgb[1] * k, rgb[2] * k], intensity: refl }
     }
 
     /// Lane markings on the main road and the bridge deck.
@@ -391,15 +379,15 @@ struct Returns {
 /// Aircraft roll, degrees: a slow wobble that makes strips slightly wavy.
 fn roll(line: usize, along: f64) -> f64 {
     let l = line as f64;
-    0.35 * (std::f64::consts::TAU * (along * 2.3 + 0.37 * l)).sin()
-        + 0.12 * (std::f64::consts::TAU * (along * 7.1 + 0.11 * l)).sin()
+    0.35 * sin_cos(std::f64::consts::TAU * (along * 2.3 + 0.37 * l)).0
+        + 0.12 * sin_cos(std::f64::consts::TAU * (along * 7.1 + 0.11 * l)).0
 }
 
 /// Aircraft x at fraction `along` of `line` (even lines fly east).
 #[inline]
 fn line_x(line: usize, along: f64) -> f64 {
     let l = line_length();
-    if line % 2 == 0 {
+    if line & 1 == 0 {
         -HALF_X - RUN + along * l
     } else {
         HALF_X + RUN - along * l
@@ -410,7 +398,7 @@ fn line_x(line: usize, along: f64) -> f64 {
 /// for a pulse on `line` at fraction `along` of the line, mirror angle
 /// `mirror` and aircraft roll `roll` (degrees).
 fn geometry(line: usize, along: f64, mirror: f64, roll: f64) -> (Ray, f64) {
-    let east = line % 2 == 0;
+    let east = line & 1 == 0;
     let x = line_x(line, along);
     let angle = mirror + roll;
     // Left of an eastbound aircraft is +y, of a westbound one -y.
@@ -489,7 +477,7 @@ impl Quantizer {
 /// jitter), which only happens if the pilot estimate was far off.
 pub(crate) fn generate_chunk(scene: &Scene, plan: &FlightPlan, quant: &Quantizer, chunk: u64, pulses: u64) -> Vec<u8> {
     let mut rng = Rng::new(scene.land.seed, 0xC4A7, chunk);
-    let mut buf = Vec::with_capacity((pulses as usize) * RECORD_LEN * 5 / 4);
+    let mut buf = Vec::with_capacity(pulses as usize * RECORD_LEN);
     let mut out = Returns::default();
     let line_time = line_length() / SPEED;
     let line_period = line_time + TURN;
@@ -514,12 +502,8 @@ pub(crate) fn generate_chunk(scene: &Scene, plan: &FlightPlan, quant: &Quantizer
             continue; // run-in / run-out: nothing below
         }
         let phase = ((m as f64 + 0.5 + 0.3 * rng.signed()) * inv_sweep).clamp(0.0, 1.0);
-        let forward = q % 2 == 0;
-        let mirror = if forward {
-            -MAX_ANGLE + 2.0 * MAX_ANGLE * phase
-        } else {
-            MAX_ANGLE - 2.0 * MAX_ANGLE * phase
-        };
+        let forward = q & 1 == 0;
+        let mirror = if forward { -MAX_ANGLE + 2.0 * MAX_ANGLE * phase } else { MAX_ANGLE - 2.0 * MAX_ANGLE * phase };
         let (ray, angle) = geometry(line, along, mirror, roll_deg);
         scene.trace(&ray, &mut rng, &mut out, &mut hint);
         if out.len == 0 {
@@ -541,14 +525,15 @@ pub(crate) fn generate_chunk(scene: &Scene, plan: &FlightPlan, quant: &Quantizer
                 x,
                 y: quant.q(1, r.y),
                 z: quant.q(2, r.z),
-                intensity: round_i64(r.intensity * 65535.0).clamp(0, 65535) as u16,
+                // Positive values: `+ 0.5` then a saturating cast rounds.
+                intensity: (r.intensity * 65535.0 + 0.5) as u16,
                 returns: (i as u8 + 1) | ((out.len as u8) << 4),
                 flags,
                 class: r.class,
                 scan_angle,
                 psid,
                 gps,
-                rgb: r.rgb.map(|c| round_i64(c.clamp(0.0, 255.0) * 257.0) as u16),
+                rgb: r.rgb.map(|c| (c * 257.0 + 0.5) as u16),
             };
             rec.push(&mut buf);
         }
@@ -581,13 +566,7 @@ impl Cursor {
             (r / plan.overflow.pulses, OVERFLOW, r % plan.overflow.pulses)
         };
         let sweep = plan.spec(line).sweep;
-        Cursor {
-            pass,
-            line,
-            j,
-            q: j / sweep,
-            m: j % sweep,
-        }
+        Cursor { pass, line, j, q: j / sweep, m: j % sweep }
     }
 
     #[inline]
@@ -600,18 +579,8 @@ impl Cursor {
             self.q += 1;
         }
         if self.j == spec.pulses {
-            let (line, pass) = if self.line < OVERFLOW {
-                (self.line + 1, 0)
-            } else {
-                (OVERFLOW, self.pass + 1)
-            };
-            *self = Cursor {
-                pass,
-                line,
-                j: 0,
-                q: 0,
-                m: 0,
-            };
+            let (line, pass) = if self.line < OVERFLOW { (self.line + 1, 0) } else { (OVERFLOW, self.pass + 1) };
+            *self = Cursor { pass, line, j: 0, q: 0, m: 0 };
         }
     }
 }

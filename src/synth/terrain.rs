@@ -1,7 +1,7 @@
 //! The landscape: river valley, hills, road corridor and districts, baked into
 //! a 2 m height/colour grid so the per-pulse cost is a few bilinear lookups.
 
-use super::rng::{fbm, smoothstep, wrap, Rng};
+use super::rng::{fbm, sin_cos, smoothstep, wrap, Rng};
 use rayon::prelude::*;
 
 /// Half extent of the scene along x (east), metres.
@@ -140,13 +140,13 @@ impl Landscape {
     /// river is perpendicular to the bridge.
     pub(crate) fn river_center(&self, y: f64) -> f64 {
         let a = std::f64::consts::TAU * (y - self.bridge_y) / self.river_wavelength;
-        self.river_x + self.river_bend * (a.cos() - 1.0)
+        self.river_x + self.river_bend * (sin_cos(a).1 - 1.0)
     }
 
     /// Water half width at `y`.
     fn river_half_width(&self, y: f64) -> f64 {
         let a = std::f64::consts::TAU * (y - self.bridge_y) / self.width_wavelength;
-        self.half_width + self.width_var * ((a + self.width_phase).cos() - self.width_phase.cos())
+        self.half_width + self.width_var * (sin_cos(a + self.width_phase).1 - sin_cos(self.width_phase).1)
     }
 
     /// Signed horizontal distance to the shore line (negative in the water).
@@ -262,14 +262,7 @@ impl Terrain {
                 *v = land.height(x0 + i as f64 * RES, y) as f32;
             }
         });
-        Terrain {
-            x0,
-            y0,
-            nx,
-            ny,
-            h,
-            rgbm: vec![[0; 4]; nx * ny],
-        }
+        Terrain { x0, y0, nx, ny, h, rgbm: vec![[0; 4]; nx * ny] }
     }
 
     /// Colours every cell (needs the districts for streets).
@@ -300,7 +293,7 @@ impl Terrain {
     }
 
     /// Bilinear terrain height (negative under water).
-    #[inline]
+    #[inline(always)]
     pub(crate) fn height(&self, x: f64, y: f64) -> f64 {
         let (i, j, tx, ty) = self.cell(x, y);
         let k = j * self.nx + i;
