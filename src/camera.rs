@@ -34,17 +34,43 @@ impl Camera {
     }
 
     /// A camera that sees the whole box from above and to the south, as a
-    /// first view of a scan; `aspect` is width / height.
+    /// first view of a scan; `aspect` is width / height. The distance is the
+    /// smallest at which all eight corners project inside the view (with a
+    /// 5 % margin), found by bisection from the bounding sphere's distance.
     pub fn framing(min: DVec3, max: DVec3, fov_y_degrees: f64, aspect: f64) -> Camera {
         let center = (min + max) * 0.5;
         let radius = ((max - min) * 0.5).length().max(1e-3);
         let fov = fov_y_degrees.to_radians();
         let fov_min = if aspect < 1.0 { 2.0 * ((fov * 0.5).tan() * aspect).atan() } else { fov };
-        let distance = radius / (fov_min * 0.5).sin();
         let dir = DVec3::new(0.0, -0.8, 0.6).normalize();
-        let mut cam = Camera::new(center + dir * distance, center, fov_y_degrees);
-        cam.near = (distance - radius).max(distance * 1e-4).max(1e-3) * 0.5;
-        cam
+        let at = |distance: f64| {
+            let mut cam = Camera::new(center + dir * distance, center, fov_y_degrees);
+            cam.near = (distance - radius).max(distance * 1e-4).max(1e-3) * 0.5;
+            cam
+        };
+        let (w, h) = (1000.0 * aspect, 1000.0);
+        let fits = |cam: &Camera| {
+            (0..8).all(|i| {
+                let p = DVec3::new(
+                    if i & 1 == 0 { min.x } else { max.x },
+                    if i & 2 == 0 { min.y } else { max.y },
+                    if i & 4 == 0 { min.z } else { max.z },
+                );
+                cam.project(p, w as u32, h as u32).is_some_and(|(px, _, _)| {
+                    px[0] >= 0.05 * w && px[0] <= 0.95 * w && px[1] >= 0.05 * h && px[1] <= 0.95 * h
+                })
+            })
+        };
+        let (mut lo, mut hi) = (0.0, radius / (fov_min * 0.5).sin() * 1.2);
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if fits(&at(mid)) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        at(hi)
     }
 
     /// Unit viewing direction.
@@ -138,6 +164,86 @@ impl Frustum {
     }
 }
 
+/// One keyframe of a camera path, in world coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Keyframe {
+    pub eye: [f64; 3],
+    pub target: [f64; 3],
+}
+
+/// A camera path: keyframes passed through smoothly (Catmull-Rom, uniform in time).
+///
+/// JSON: `{"fov": 60, "keyframes": [{"eye": [x, y, z], "target": [x, y, z]}, …]}`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CameraPath {
+    /// Vertical field of view, degrees.
+    #[serde(default = "default_fov")]
+    pub fov: f64,
+    pub keyframes: Vec<Keyframe>,
+}
+
+fn default_fov() -> f64 {
+    60.0
+}
+
+fn catmull_rom(p0: DVec3, p1: DVec3, p2: DVec3, p3: DVec3, t: f64) -> DVec3 {
+    let (t2, t3) = (t * t, t * t * t);
+    0.5 * (2.0 * p1 + (p2 - p0) * t + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * t2 + (3.0 * p1 - p0 - 3.0 * p2 + p3) * t3)
+}
+
+impl CameraPath {
+    /// Reads a path file; the message names the file and the problem.
+    pub fn load(path: &std::path::Path) -> Result<CameraPath, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let p: CameraPath =
+            serde_json::from_str(&text).map_err(|e| format!("{}: invalid camera path: {e}", path.display()))?;
+        if p.keyframes.is_empty() {
+            return Err(format!("{}: a camera path needs at least one keyframe", path.display()));
+        }
+        let finite = p.keyframes.iter().all(|k| k.eye.iter().chain(&k.target).all(|v| v.is_finite()));
+        if !(finite && p.fov > 0.0 && p.fov < 180.0) {
+            return Err(format!("{}: keyframes must be finite and fov within (0, 180)", path.display()));
+        }
+        Ok(p)
+    }
+
+    /// The camera at `t` ∈ [0, 1] along the path.
+    pub fn sample(&self, t: f64) -> Camera {
+        let k = &self.keyframes;
+        let n = k.len();
+        let at = |i: isize, f: fn(&Keyframe) -> [f64; 3]| DVec3::from(f(&k[i.clamp(0, n as isize - 1) as usize]));
+        let s = t.clamp(0.0, 1.0) * (n.saturating_sub(1)) as f64;
+        let i = (s.floor() as isize).min(n as isize - 2).max(0);
+        let u = if n > 1 { s - i as f64 } else { 0.0 };
+        let eye = catmull_rom(at(i - 1, |k| k.eye), at(i, |k| k.eye), at(i + 1, |k| k.eye), at(i + 2, |k| k.eye), u);
+        let target = catmull_rom(
+            at(i - 1, |k| k.target),
+            at(i, |k| k.target),
+            at(i + 1, |k| k.target),
+            at(i + 2, |k| k.target),
+            u,
+        );
+        Camera::new(eye, target, self.fov)
+    }
+
+    /// A default fly-through of a box: a descending pass across it at a low
+    /// altitude, looking ahead and down, as a user exploring a scan would fly.
+    pub fn flythrough(min: DVec3, max: DVec3) -> CameraPath {
+        let size = max - min;
+        let c = (min + max) * 0.5;
+        let h = size.z.max(size.x.max(size.y) * 0.05);
+        let p = |fx: f64, fy: f64, fz: f64| [min.x + size.x * fx, min.y + size.y * fy, min.z + fz];
+        let keyframes = vec![
+            Keyframe { eye: p(0.05, -0.2, 3.0 * h), target: [c.x, c.y, min.z] },
+            Keyframe { eye: p(0.3, 0.2, 1.8 * h), target: p(0.5, 0.5, 0.3 * h) },
+            Keyframe { eye: p(0.5, 0.4, 1.0 * h), target: p(0.7, 0.6, 0.2 * h) },
+            Keyframe { eye: p(0.75, 0.6, 0.8 * h), target: p(0.9, 0.75, 0.2 * h) },
+            Keyframe { eye: p(0.95, 0.9, 1.5 * h), target: [c.x, c.y, min.z] },
+        ];
+        CameraPath { fov: 60.0, keyframes }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -178,6 +284,18 @@ mod tests {
         assert!(!f.intersects_box(lo, hi));
         let (lo, hi) = b(50.0, 10.0);
         assert!(!f.intersects_box(lo, hi));
+    }
+
+    #[test]
+    fn paths_pass_through_their_keyframes() {
+        let path = CameraPath::flythrough(DVec3::new(5e5, 4e6, 0.0), DVec3::new(5e5 + 2000.0, 4e6 + 1500.0, 200.0));
+        for (i, k) in path.keyframes.iter().enumerate() {
+            let t = i as f64 / (path.keyframes.len() - 1) as f64;
+            let c = path.sample(t);
+            assert!((c.eye - DVec3::from(k.eye)).length() < 1e-6, "keyframe {i}");
+        }
+        let one = CameraPath { fov: 50.0, keyframes: vec![path.keyframes[0]] };
+        assert_eq!(one.sample(0.7).eye, DVec3::from(path.keyframes[0].eye));
     }
 
     #[test]

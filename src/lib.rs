@@ -12,5 +12,8 @@ pub mod dataset;
 pub mod info;
 pub mod las;
 pub mod progress;
+pub mod render;
+pub mod session;
 pub mod stream;
 pub mod synth;
+pub mod view;

@@ -2,9 +2,13 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
+use pointao::camera::{Camera, CameraPath};
 use pointao::convert::{ConvertOptions, Sampling};
 use pointao::dataset::{AttributeKind, Dataset, ExportFilter};
 use pointao::progress::{count, Progress};
+use pointao::render::{FrameParams, RenderContext, Renderer, SplatMode};
+use pointao::session::{aov_image, Aov, Session, SessionOptions};
+use pointao::stream::ColorMode;
 use pointao::synth::SynthConfig;
 use std::path::{Path, PathBuf};
 
@@ -30,6 +34,10 @@ enum Command {
     },
     /// Write a dataset's points back to LAS/LAZ, optionally only a box or the top levels.
     Export(ExportArgs),
+    /// Render a view (or a camera path) of a dataset to PNG, headless, after every node it needs is loaded.
+    Render(RenderArgs),
+    /// Fly through a dataset in a window: WASD/QE move, mouse drag looks, wheel sets speed; a panel and HUD.
+    View(ViewArgs),
     /// Synthesise the default scene, convert it and describe the result.
     Demo(DemoArgs),
     /// Benchmarks.
@@ -151,18 +159,143 @@ struct ExportArgs {
     json: bool,
 }
 
+/// View settings shared by `render`, `view` and the render benchmark.
+#[derive(Args, Clone)]
+struct ViewSettings {
+    /// Image size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+    size: (u32, u32),
+    /// Vertical field of view, degrees.
+    #[arg(long, default_value_t = 60.0)]
+    fov: f64,
+    /// How points are coloured (rgb falls back to elevation where a scan has no colour).
+    #[arg(long, value_enum, default_value_t = ColorMode::Rgb)]
+    color: ColorMode,
+    /// Splat path: instanced round quads, or the compute rasterizer for ~1-pixel points.
+    #[arg(long, value_enum, default_value_t = SplatMode::Quad)]
+    splat: SplatMode,
+    /// Most points drawn per frame.
+    #[arg(long, default_value_t = 5_000_000)]
+    point_budget: u64,
+    /// Nodes projecting smaller than this many pixels are skipped.
+    #[arg(long, default_value_t = 40.0)]
+    min_node_px: f64,
+    /// Splat diameter as a multiple of the node spacing (quad path); poisson
+    /// neighbours sit 1–1.5 spacings apart, so 1.5 closes most gaps.
+    #[arg(long, default_value_t = 1.5)]
+    point_size: f32,
+}
+
+impl ViewSettings {
+    fn session(&self) -> SessionOptions {
+        SessionOptions {
+            point_budget: self.point_budget,
+            min_node_px: self.min_node_px,
+            color: self.color,
+            ..SessionOptions::default()
+        }
+    }
+
+    fn frame_params(&self, camera: &Camera) -> FrameParams {
+        FrameParams {
+            point_size: self.point_size,
+            ..FrameParams::new(camera, self.size.0, self.size.1).with_splat(self.splat)
+        }
+    }
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    dataset: PathBuf,
+    /// Output PNG, or a folder for `--path` frames.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Camera position X,Y,Z in the dataset's world coordinates (default: frame the whole scan).
+    #[arg(long, value_parser = parse_vec3, requires = "target")]
+    eye: Option<[f64; 3]>,
+    /// Point the camera looks at, X,Y,Z.
+    #[arg(long, value_parser = parse_vec3, requires = "eye")]
+    target: Option<[f64; 3]>,
+    /// Render a camera path (JSON keyframes) as numbered PNGs into the output folder.
+    #[arg(long)]
+    path: Option<PathBuf>,
+    /// Frames along `--path`.
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+    /// Which G-buffer layer to write.
+    #[arg(long, value_enum, default_value_t = Aov::Color)]
+    aov: Aov,
+    #[command(flatten)]
+    view: ViewSettings,
+}
+
+#[derive(Args)]
+struct ViewArgs {
+    dataset: PathBuf,
+    /// Scripted run (tests): render N frames along `--path` (default: a fly-through), save the last, exit.
+    #[arg(long)]
+    frames: Option<usize>,
+    /// Where the scripted run saves its last frame (PNG).
+    #[arg(long, requires = "frames")]
+    screenshot: Option<PathBuf>,
+    /// Camera path JSON for the scripted run.
+    #[arg(long)]
+    path: Option<PathBuf>,
+    #[command(flatten)]
+    view: ViewSettings,
+}
+
+impl ViewArgs {
+    fn options(&self) -> Result<pointao::view::ViewerOptions> {
+        let path = self.path.as_deref().map(CameraPath::load).transpose().map_err(anyhow::Error::msg)?;
+        Ok(pointao::view::ViewerOptions {
+            session: self.view.session(),
+            splat: self.view.splat,
+            point_size: self.view.point_size,
+            fov_y_degrees: self.view.fov,
+            size: self.view.size,
+            frames: self.frames,
+            path,
+            screenshot: self.screenshot.clone(),
+        })
+    }
+}
+
 #[derive(Args)]
 struct DemoArgs {
     /// Points in the demo scene.
     #[arg(long, default_value_t = 15_000_000)]
     points: u64,
-    /// Folder for the scene and dataset.
+    /// Folder for the scene, the dataset and the fly-through frames.
     #[arg(long, default_value = "demo-out")]
     out: PathBuf,
+    /// Frames of the fly-through.
+    #[arg(long, default_value_t = 24)]
+    frames: usize,
+    /// Point budget of the fly-through frames.
+    #[arg(long, default_value_t = 1_000_000)]
+    point_budget: u64,
 }
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Fly a camera path through a dataset from a cold start: per frame ms, points, nodes, bytes uploaded; median and p95 per splat path.
+    Render {
+        dataset: PathBuf,
+        /// Camera path JSON (default: a fly-through across the scan).
+        #[arg(long)]
+        path: Option<PathBuf>,
+        /// Frames along the path.
+        #[arg(long, default_value_t = 120)]
+        frames: usize,
+        /// Splat paths to measure (default: both).
+        #[arg(long, value_enum, value_delimiter = ',', default_values_t = [SplatMode::Quad, SplatMode::Compute])]
+        splats: Vec<SplatMode>,
+        #[command(flatten)]
+        view: ViewSettings,
+        #[arg(long)]
+        json: bool,
+    },
     /// Convert a LAS/LAZ input several times: points/s, seconds per phase, peak RSS, bytes per point.
     Convert {
         #[arg(required = true)]
@@ -187,6 +320,18 @@ fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
         [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
         _ => Err(format!("expected three finite numbers X,Y,Z, got {s:?}")),
     }
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WIDTHxHEIGHT, got {s:?}"))?;
+    let (w, h): (u32, u32) = (
+        w.trim().parse().map_err(|_| format!("bad width in {s:?}"))?,
+        h.trim().parse().map_err(|_| format!("bad height in {s:?}"))?,
+    );
+    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err(format!("size must be 1..16384 on each side, got {s:?}"));
+    }
+    Ok((w, h))
 }
 
 fn parse_bytes(s: &str) -> Result<u64, String> {
@@ -267,7 +412,44 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+        Command::Render(a) => render(&a),
+        Command::View(a) => Ok(pointao::view::run_viewer(&a.dataset, a.options()?)?),
         Command::Demo(a) => demo(&a),
+        Command::Bench(BenchCommand::Render { dataset, path, frames, splats, view, json }) => {
+            let ds = std::sync::Arc::new(Dataset::open(&dataset)?);
+            let path = match path {
+                Some(p) => CameraPath::load(&p).map_err(anyhow::Error::msg)?,
+                None => {
+                    let b = ds.metadata.bounds.context("the dataset has no points")?;
+                    CameraPath::flythrough(b.min.into(), b.max.into())
+                }
+            };
+            let ctx = RenderContext::headless()?;
+            let b = pointao::bench::render::bench_render(
+                &ctx,
+                ds,
+                &path,
+                frames,
+                view.size,
+                &splats,
+                view.session(),
+                view.point_size,
+            );
+            if json {
+                println!("{}", serde_json::to_string_pretty(&b)?);
+            } else {
+                println!(
+                    "adapter: {}\nmachine: {}\n{}x{}, point budget {}",
+                    b.adapter,
+                    b.machine,
+                    b.width,
+                    b.height,
+                    count(b.point_budget)
+                );
+                print!("{}", b.table());
+            }
+            Ok(())
+        }
         Command::Bench(BenchCommand::Convert { inputs, runs, scratch, settings, json }) => {
             let opts = settings.options(false, true)?;
             let scratch = scratch.unwrap_or_else(std::env::temp_dir);
@@ -315,6 +497,68 @@ fn write_synth(path: &Path, config: &SynthConfig, show: bool) -> Result<()> {
     Ok(())
 }
 
+fn save_png(img: image::RgbaImage, path: &Path) -> Result<()> {
+    img.save(path).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Renders `frames` converged frames along `path` as `DIR/frame_NNNN.png`.
+#[allow(clippy::too_many_arguments)]
+fn render_path(
+    session: &mut Session,
+    ctx: &RenderContext,
+    renderer: &mut Renderer,
+    path: &CameraPath,
+    frames: usize,
+    dir: &Path,
+    aov: Aov,
+    view: &ViewSettings,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let frames = frames.max(1);
+    let progress = Progress::new(true);
+    progress.phase("rendering", frames as u64);
+    for i in 0..frames {
+        let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
+        let camera = path.sample(t);
+        session.converge(ctx, renderer, &camera, &view.frame_params(&camera));
+        save_png(aov_image(ctx, renderer, aov), &dir.join(format!("frame_{i:04}.png")))?;
+        progress.inc(1);
+    }
+    progress.finish();
+    Ok(())
+}
+
+fn render(a: &RenderArgs) -> Result<()> {
+    let mut session = Session::open(&a.dataset, a.view.session())?;
+    let ctx = RenderContext::headless()?;
+    let (w, h) = a.view.size;
+    let mut renderer = Renderer::new(&ctx, w, h);
+    let aspect = f64::from(w) / f64::from(h);
+    if let Some(path_file) = &a.path {
+        let path = CameraPath::load(path_file).map_err(anyhow::Error::msg)?;
+        render_path(&mut session, &ctx, &mut renderer, &path, a.frames, &a.output, a.aov, &a.view)?;
+        println!("rendered {} frames into {} on {}", a.frames.max(1), a.output.display(), ctx.describe());
+        return Ok(());
+    }
+    let camera = match (a.eye, a.target) {
+        (Some(e), Some(t)) => Camera::new(e.into(), t.into(), a.view.fov),
+        _ => session.framing_camera(a.view.fov, aspect),
+    };
+    let stats = session.converge(&ctx, &mut renderer, &camera, &a.view.frame_params(&camera));
+    save_png(aov_image(&ctx, &renderer, a.aov), &a.output)?;
+    println!(
+        "rendered {} points in {} nodes to {} ({}x{}, {:?} splats) on {}",
+        count(stats.points_drawn),
+        stats.nodes_drawn,
+        a.output.display(),
+        w,
+        h,
+        a.view.splat,
+        ctx.describe()
+    );
+    Ok(())
+}
+
 fn demo(a: &DemoArgs) -> Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let scene = a.out.join("scene.las");
@@ -336,5 +580,24 @@ fn demo(a: &DemoArgs) -> Result<()> {
         dataset.display()
     );
     print!("{}", pointao::info::to_text(&pointao::info::info(&dataset)?));
+
+    // A short fly-through, converged frame by frame.
+    let view = ViewSettings {
+        size: (960, 540),
+        fov: 60.0,
+        color: ColorMode::Rgb,
+        splat: SplatMode::Quad,
+        point_budget: a.point_budget,
+        min_node_px: 40.0,
+        point_size: 1.5,
+    };
+    let mut session = Session::open(&dataset, view.session())?;
+    let ctx = RenderContext::headless()?;
+    let mut renderer = Renderer::new(&ctx, view.size.0, view.size.1);
+    let b = session.dataset.metadata.bounds.context("the scene has no points")?;
+    let path = CameraPath::flythrough(b.min.into(), b.max.into());
+    let dir = a.out.join("flythrough");
+    render_path(&mut session, &ctx, &mut renderer, &path, a.frames, &dir, Aov::Color, &view)?;
+    println!("fly-through: {} frames in {} ({})", a.frames, dir.display(), ctx.describe());
     Ok(())
 }

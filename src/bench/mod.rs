@@ -5,6 +5,7 @@
 
 pub mod convert;
 pub mod memory;
+pub mod render;
 
 /// Median of a non-empty list.
 pub fn median(values: &[f64]) -> f64 {

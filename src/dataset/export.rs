@@ -107,8 +107,31 @@ pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> R
     let mut tmp = TempFile(parent.join(format!(".{name}.pointao-tmp-{}", std::process::id())), false);
     let file = File::create(&tmp.0).map_err(|source| ExportError::Io { path: out.to_path_buf(), source })?;
     let mut writer = Writer::new(BufWriter::with_capacity(1 << 20, file), header).map_err(las_err)?;
-    let record_len = usize::from(format.len());
+    let written = write_points(ds, filter, shift, &mut writer).and_then(|s| writer.close().map(|()| s));
+    let summary = match written {
+        Ok(s) => s,
+        Err(e) => {
+            // las's Writer closes again on drop and panics if that fails too (a full disk): skip its drop.
+            std::mem::forget(writer);
+            return Err(las_err(e));
+        }
+    };
+    drop(writer);
+    std::fs::rename(&tmp.0, out).map_err(|source| ExportError::Io { path: out.to_path_buf(), source })?;
+    tmp.1 = true;
+    Ok(summary)
+}
 
+/// Reassembles the records of every node that passes `filter` and writes them.
+fn write_points<W: std::io::Write + std::io::Seek + Send + Sync + 'static>(
+    ds: &Dataset,
+    filter: &ExportFilter,
+    shift: [i64; 3],
+    writer: &mut Writer<W>,
+) -> Result<ExportSummary, las::Error> {
+    let m = &ds.metadata;
+    let g = &m.grid;
+    let record_len = usize::from(writer.header().point_format().len());
     let mut summary = ExportSummary { points: 0, nodes: 0 };
     let mut queue: VecDeque<NodeKey> = ds.root().map(|r| r.key).into_iter().collect();
     let mut bytes = Vec::new();
@@ -149,21 +172,11 @@ pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> R
             summary.points += 1;
         }
         if !bytes.is_empty() {
-            let data = PointDataBuilder::new()
-                .for_header(writer.header())
-                .build_from_bytes(std::mem::take(&mut bytes))
-                .map_err(las_err)?;
-            writer.write_points(&data).map_err(las_err)?;
+            let data =
+                PointDataBuilder::new().for_header(writer.header()).build_from_bytes(std::mem::take(&mut bytes))?;
+            writer.write_points(&data)?;
         }
     }
-    if let Err(e) = writer.close() {
-        // las's Writer closes again on drop and panics if that fails too.
-        std::mem::forget(writer);
-        return Err(las_err(e));
-    }
-    drop(writer);
-    std::fs::rename(&tmp.0, out).map_err(|source| ExportError::Io { path: out.to_path_buf(), source })?;
-    tmp.1 = true;
     Ok(summary)
 }
 

@@ -1,0 +1,60 @@
+// Resolve of the compute splat path: a full-screen triangle turns the
+// rasterizer's per-pixel winners (depth bits, colour) into the same G-buffer
+// the quad path writes: colour, linear depth bits (near / depth: the view
+// distance, as u32 bits) and the Depth32Float target (frag_depth), so shading passes do
+// not know which path drew the frame. Pixels no point reached are
+// discarded and keep the render pass's clear values (background, 0, 0).
+
+// Mirrors `FrameUniform` in src/render/gpu.rs (128 bytes).
+struct Frame {
+    clip_from_eye_relative: mat4x4<f32>,
+    viewport: vec2<f32>,
+    inv_viewport: vec2<f32>,
+    proj_scale: f32,
+    tan_half_fov: f32,
+    aspect: f32,
+    near: f32,
+    point_size: f32,
+    min_point_px: f32,
+    max_point_px: f32,
+    width: u32,
+    height: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+};
+
+@group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(1) var<storage, read> depth_bits: array<u32>;
+@group(0) @binding(2) var<storage, read> colors: array<u32>;
+
+@vertex
+fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+    // One triangle covering the screen: (-1,-1), (3,-1), (-1,3).
+    let uv = vec2<f32>(f32((i << 1u) & 2u), f32(i & 2u));
+    return vec4<f32>(uv * 2.0 - 1.0, 0.0, 1.0);
+}
+
+struct GBufferOut {
+    @location(0) color: vec4<f32>,
+    @location(1) linear_depth_bits: u32,
+    @builtin(frag_depth) depth: f32,
+};
+
+@fragment
+fn fs_main(@builtin(position) position: vec4<f32>) -> GBufferOut {
+    let x = min(u32(position.x), frame.width - 1u);
+    let y = min(u32(position.y), frame.height - 1u);
+    let index = y * frame.width + x;
+    let bits = depth_bits[index];
+    if bits == 0u {
+        discard;
+    }
+    // The rasterizer only stores depths in [1e-30, 1]: the quotient is finite.
+    let depth = bitcast<f32>(bits);
+    var out: GBufferOut;
+    out.color = unpack4x8unorm(colors[index]);
+    out.linear_depth_bits = bitcast<u32>(frame.near / depth);
+    out.depth = depth;
+    return out;
+}

@@ -1,0 +1,121 @@
+//! `pointao bench render`: a fly-through, frame by frame, per splat path.
+//!
+//! Each path starts from a cold session (nothing resident), so streaming is
+//! part of the measurement: a stall while nodes load shows up as a p95 far
+//! above the median. Frame time is wall time from selection to the GPU being
+//! done (the bench waits for the device after each frame).
+
+use super::median;
+use crate::camera::CameraPath;
+use crate::dataset::Dataset;
+use crate::render::{FrameParams, RenderContext, Renderer, SplatMode};
+use crate::session::{FrameStats, Session, SessionOptions};
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct PathSummary {
+    pub splat: String,
+    pub frames: Vec<FrameStats>,
+    pub median_frame_ms: f64,
+    pub p95_frame_ms: f64,
+    pub median_gpu_ms: Option<f64>,
+    /// Median over frames of points drawn / frame time.
+    pub points_per_second: f64,
+    pub median_points_drawn: f64,
+    pub total_bytes_uploaded: u64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RenderBench {
+    pub dataset: String,
+    pub adapter: String,
+    pub machine: String,
+    pub width: u32,
+    pub height: u32,
+    pub point_budget: u64,
+    pub paths: Vec<PathSummary>,
+}
+
+/// The 95th percentile (nearest rank).
+pub fn p95(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(|a, b| a.total_cmp(b));
+    v.get(((v.len() as f64 * 0.95).ceil() as usize).saturating_sub(1)).copied().unwrap_or(f64::NAN)
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn bench_render(
+    ctx: &RenderContext,
+    ds: Arc<Dataset>,
+    path: &CameraPath,
+    frames: usize,
+    size: (u32, u32),
+    splats: &[SplatMode],
+    options: SessionOptions,
+    point_size: f32,
+) -> RenderBench {
+    let mut paths = Vec::new();
+    for &splat in splats {
+        let mut session = Session::new(ds.clone(), options);
+        let mut renderer = Renderer::new(ctx, size.0, size.1);
+        let mut stats = Vec::with_capacity(frames);
+        for i in 0..frames.max(1) {
+            let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
+            let camera = path.sample(t);
+            let params = FrameParams { point_size, ..FrameParams::new(&camera, size.0, size.1).with_splat(splat) };
+            let started = Instant::now();
+            let mut s = session.frame(ctx, &mut renderer, &camera, &params, false);
+            let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+            s.frame_ms = started.elapsed().as_secs_f64() * 1e3;
+            stats.push(s);
+        }
+        let ms: Vec<f64> = stats.iter().map(|s| s.frame_ms).collect();
+        let gpu: Vec<f64> = stats.iter().filter_map(|s| s.gpu_ms).collect();
+        let pps: Vec<f64> = stats.iter().map(|s| s.points_drawn as f64 / (s.frame_ms * 1e-3).max(1e-9)).collect();
+        let drawn: Vec<f64> = stats.iter().map(|s| s.points_drawn as f64).collect();
+        paths.push(PathSummary {
+            splat: format!("{splat:?}").to_lowercase(),
+            median_frame_ms: median(&ms),
+            p95_frame_ms: p95(&ms),
+            median_gpu_ms: (!gpu.is_empty()).then(|| median(&gpu)),
+            points_per_second: median(&pps),
+            median_points_drawn: median(&drawn),
+            total_bytes_uploaded: stats.iter().map(|s| s.bytes_uploaded).sum(),
+            frames: stats,
+        });
+    }
+    RenderBench {
+        dataset: ds.path.display().to_string(),
+        adapter: ctx.describe(),
+        machine: super::machine(),
+        width: size.0,
+        height: size.1,
+        point_budget: options.point_budget,
+        paths,
+    }
+}
+
+impl RenderBench {
+    pub fn table(&self) -> String {
+        let mut out = String::from(
+            "| splat | frames | median ms | p95 ms | p95/median | median GPU ms | median points drawn | M points/s | MB uploaded |\n|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for p in &self.paths {
+            out += &format!(
+                "| {} | {} | {:.1} | {:.1} | {:.2} | {} | {:.0} | {:.2} | {:.1} |\n",
+                p.splat,
+                p.frames.len(),
+                p.median_frame_ms,
+                p.p95_frame_ms,
+                p.p95_frame_ms / p.median_frame_ms,
+                p.median_gpu_ms.map(|g| format!("{g:.1}")).unwrap_or_else(|| "-".into()),
+                p.median_points_drawn,
+                p.points_per_second / 1e6,
+                p.total_bytes_uploaded as f64 / 1e6,
+            );
+        }
+        out
+    }
+}

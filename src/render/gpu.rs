@@ -1,0 +1,76 @@
+//! The structs the CPU and the shaders share, byte for byte.
+//!
+//! Each is `#[repr(C)]` + bytemuck, with a size assertion and a comment naming
+//! the WGSL struct it mirrors. The WGSL side repeats `Frame` and `Draw` in
+//! every shader that binds them (WGSL has no includes); `tests/render.rs`
+//! checks with naga that every copy has the size asserted here.
+
+use bytemuck::{Pod, Zeroable};
+
+/// One point as the GPU reads it: position relative to the node's origin
+/// (small f32 numbers) and colour as RGBA8 with red in the low byte.
+///
+/// Mirrors `PointVertex` in shaders/splat_compute.wgsl and the instance
+/// attributes (`@location(0)`, `@location(1)`) of shaders/splat_quad.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct PointVertex {
+    pub position: [f32; 3],
+    /// RGBA8, red in the low byte (`u32::from_le_bytes([r, g, b, a])`).
+    pub color: u32,
+}
+const _: () = assert!(std::mem::size_of::<PointVertex>() == 16);
+
+impl PointVertex {
+    pub fn new(position: [f32; 3], rgba: [u8; 4]) -> PointVertex {
+        PointVertex { position, color: u32::from_le_bytes(rgba) }
+    }
+
+    /// The colour as `[r, g, b, a]`.
+    pub fn rgba(&self) -> [u8; 4] {
+        self.color.to_le_bytes()
+    }
+}
+
+/// Per-frame constants. Mirrors `Frame` in shaders/splat_quad.wgsl,
+/// splat_compute.wgsl, splat_resolve.wgsl and normals.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct FrameUniform {
+    /// `clip_from_view × view_from_world_rotation`, applied to `p − eye`.
+    pub clip_from_eye_relative: [[f32; 4]; 4],
+    /// Target size in pixels.
+    pub viewport: [f32; 2],
+    pub inv_viewport: [f32; 2],
+    /// Pixels covered by one world unit at view distance 1: `height / (2 tan(fov_y / 2))`.
+    pub proj_scale: f32,
+    pub tan_half_fov: f32,
+    /// width / height.
+    pub aspect: f32,
+    /// Near plane, metres.
+    pub near: f32,
+    pub point_size: f32,
+    pub min_point_px: f32,
+    pub max_point_px: f32,
+    pub width: u32,
+    pub height: u32,
+    pub _pad: [u32; 3],
+}
+const _: () = assert!(std::mem::size_of::<FrameUniform>() == 128);
+
+/// Per-draw constants (one node, or one buffer of a node split for the
+/// storage binding limit), bound with a dynamic offset. Mirrors `Draw` in
+/// shaders/splat_quad.wgsl and splat_compute.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct DrawUniform {
+    /// (node origin − eye), computed in f64 and cast.
+    pub eye_from_node: [f32; 3],
+    /// The node's point spacing, world units.
+    pub spacing: f32,
+    pub point_count: u32,
+    /// Width of the compute path's 2-D grid of workgroups.
+    pub groups_x: u32,
+    pub _pad: [u32; 2],
+}
+const _: () = assert!(std::mem::size_of::<DrawUniform>() == 32);

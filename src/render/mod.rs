@@ -1,0 +1,144 @@
+//! The wgpu splat renderer: visible nodes in, a G-buffer out.
+//!
+//! How a frame is drawn ([`Renderer::render`]):
+//! 1. **Splat** the draw items into the G-buffer (colour, linear depth,
+//!    Depth32Float reverse-Z; see [`GBuffer`]) by one of two paths:
+//!    - [`SplatMode::Quad`]: instanced screen-aligned quads, one per point,
+//!      round, sized like Potree's adaptive points (node spacing × projection
+//!      / distance, clamped in pixels), hardware depth test;
+//!    - [`SplatMode::Compute`]: a compute-shader rasterizer for points of
+//!      about a pixel (Schütz et al. 2021): a 32-bit `atomicMax` of the depth
+//!      per pixel, a second dispatch writing the winner's colour, and a
+//!      full-screen resolve writing the same G-buffer targets as the quads.
+//! 2. **Normals**: a compute pass reconstructs view-space normals from the
+//!    linear depth.
+//!
+//! Precision: positions reach the GPU only as f32 relative to their node's
+//! origin, and each draw carries `eye_from_node = node_origin − eye`,
+//! computed in f64 by the caller ([`DrawItem::new`]) and cast; shaders apply
+//! `clip_from_eye_relative` to `eye_from_node + position`. No UTM-sized
+//! number reaches the GPU. Depth is reverse-Z with an infinite far plane
+//! (see [`crate::camera`]).
+//!
+//! Long-lived objects (pipelines, layouts, targets of one size) live in
+//! [`Renderer`]; per-frame data is the [`FrameParams`] and the list of
+//! [`DrawItem`]s; per-node GPU data is a [`GpuNode`]. One WGSL file per pass
+//! lives in `shaders/`; the structs they share with the CPU are in [`gpu`].
+//!
+//! Coordinates: pixel (0, 0) is the top-left; view space looks down −Z with Y
+//! up (so a surface facing the camera has normal (0, 0, 1)).
+
+mod blit;
+mod context;
+mod gbuffer;
+pub mod gpu;
+mod node;
+mod normals;
+mod renderer;
+mod splat_compute;
+mod splat_quad;
+mod timer;
+
+pub use context::RenderContext;
+pub use gbuffer::GBuffer;
+pub use gpu::PointVertex;
+pub use node::GpuNode;
+pub use renderer::Renderer;
+
+use crate::camera::Camera;
+use glam::DVec3;
+
+/// Every WGSL file of the renderer, (file name, source), for validation tests.
+pub const SHADERS: &[(&str, &str)] = &[
+    ("splat_quad.wgsl", splat_quad::SHADER),
+    ("splat_compute.wgsl", splat_compute::SHADER),
+    ("splat_resolve.wgsl", splat_compute::RESOLVE_SHADER),
+    ("normals.wgsl", normals::SHADER),
+    ("blit.wgsl", blit::SHADER),
+];
+
+/// Errors of the renderer's setup.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RenderError {
+    #[error(
+        "no wgpu adapter found{detail}: install a GPU driver, or Mesa's lavapipe \
+         (Debian: apt-get install mesa-vulkan-drivers libvulkan1) or llvmpipe (libegl-mesa0)"
+    )]
+    NoAdapter { detail: String },
+    #[error("adapter {adapter:?} refused to create a device: {source}")]
+    RequestDevice {
+        adapter: String,
+        #[source]
+        source: wgpu::RequestDeviceError,
+    },
+}
+
+/// Which splat path draws the frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum SplatMode {
+    /// Instanced round quads, sized by node spacing (Potree's adaptive size).
+    #[default]
+    Quad,
+    /// Compute-shader rasterizer, one pixel per point.
+    Compute,
+}
+
+/// One node to draw this frame.
+#[derive(Clone, Copy)]
+pub struct DrawItem<'a> {
+    pub node: &'a GpuNode,
+    /// (node origin − eye), computed in f64 and cast.
+    pub eye_from_node: [f32; 3],
+    /// The node's point spacing, world units.
+    pub spacing: f32,
+}
+
+impl<'a> DrawItem<'a> {
+    /// Takes the f64 origin and eye and subtracts them before the cast.
+    pub fn new(node: &'a GpuNode, node_origin: DVec3, eye: DVec3, spacing: f64) -> DrawItem<'a> {
+        DrawItem { node, eye_from_node: (node_origin - eye).as_vec3().to_array(), spacing: spacing as f32 }
+    }
+}
+
+/// The per-frame settings of [`Renderer::render`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameParams {
+    /// `clip_from_view × view_from_world_rotation` (reverse-Z, infinite), applied to `p − eye`.
+    pub clip_from_eye_relative: glam::Mat4,
+    /// Vertical field of view, radians.
+    pub fov_y: f32,
+    /// Near plane, metres: the one `clip_from_eye_relative` was built with (the
+    /// compute path turns its depth back into distance with it; points nearer are culled).
+    pub near: f32,
+    pub splat: SplatMode,
+    /// Splat size as a multiple of the node spacing (quad path).
+    pub point_size: f32,
+    /// Clamp of the projected splat size, pixels (quad path).
+    pub min_point_px: f32,
+    pub max_point_px: f32,
+    /// Clear colour of the colour target (linear depth, normal, depth clear to 0).
+    pub background: [f32; 4],
+}
+
+impl FrameParams {
+    /// The camera's projection for a `width × height` target, with the default
+    /// settings: quad splats, point size 1, 1–32 px, black background.
+    pub fn new(camera: &Camera, width: u32, height: u32) -> FrameParams {
+        let aspect = f64::from(width.max(1)) / f64::from(height.max(1));
+        FrameParams {
+            clip_from_eye_relative: camera.clip_from_eye_relative(aspect),
+            fov_y: camera.fov_y as f32,
+            near: camera.near as f32,
+            splat: SplatMode::Quad,
+            point_size: 1.0,
+            min_point_px: 1.0,
+            max_point_px: 32.0,
+            background: [0.0, 0.0, 0.0, 1.0],
+        }
+    }
+
+    pub fn with_splat(self, splat: SplatMode) -> FrameParams {
+        FrameParams { splat, ..self }
+    }
+}

@@ -1,0 +1,370 @@
+//! The long-lived renderer: layouts, pipelines and targets of one size, and
+//! the frame: splat (quad or compute) → normals.
+//!
+//! Per-draw constants (`DrawUniform`: eye_from_node, spacing, counts) go into
+//! one uniform buffer per frame, one slot per draw at the device's dynamic
+//! offset alignment, so a frame of thousands of nodes is one buffer write and
+//! one bind group with a dynamic offset, not a bind group per node.
+
+use super::blit::BlitPass;
+use super::gbuffer::{self, GBuffer};
+use super::gpu::{DrawUniform, FrameUniform, PointVertex};
+use super::node::{self, GpuNode, NodeChunk};
+use super::normals::NormalPass;
+use super::splat_compute::{self, ComputeSplatPass};
+use super::splat_quad::QuadSplatPass;
+use super::timer::GpuTimer;
+use super::{DrawItem, FrameParams, RenderContext, SplatMode};
+use std::num::NonZeroU64;
+
+/// Pipelines, layouts and the G-buffer for one target size.
+pub struct Renderer {
+    gbuffer: GBuffer,
+    frame_buffer: wgpu::Buffer,
+    frame_layout: wgpu::BindGroupLayout,
+    points_layout: wgpu::BindGroupLayout,
+    draws: DrawSlots,
+    quad: QuadSplatPass,
+    compute: ComputeSplatPass,
+    normals: NormalPass,
+    blit: BlitPass,
+    timer: Option<GpuTimer>,
+    timing: bool,
+    max_points_per_buffer: u32,
+    max_groups_per_dimension: u32,
+}
+
+/// The per-draw uniform buffer and the group-0 bind group that points into it.
+struct DrawSlots {
+    buffer: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    capacity: u32,
+    stride: u32,
+}
+
+impl DrawSlots {
+    fn new(device: &wgpu::Device, layout: &wgpu::BindGroupLayout, frame: &wgpu::Buffer, capacity: u32) -> DrawSlots {
+        let alignment = device.limits().min_uniform_buffer_offset_alignment.max(1);
+        let stride = (std::mem::size_of::<DrawUniform>() as u32).div_ceil(alignment) * alignment;
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("draw uniforms"),
+            size: u64::from(stride) * u64::from(capacity),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("frame and draw uniforms"),
+            layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: frame.as_entire_binding() },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &buffer,
+                        offset: 0,
+                        size: NonZeroU64::new(std::mem::size_of::<DrawUniform>() as u64),
+                    }),
+                },
+            ],
+        });
+        DrawSlots { buffer, bind_group, capacity, stride }
+    }
+}
+
+/// A uniform buffer binding visible to `visibility`, no dynamic offset.
+pub(crate) fn uniform_entry(binding: u32, visibility: wgpu::ShaderStages) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: NonZeroU64::new(std::mem::size_of::<FrameUniform>() as u64),
+        },
+        count: None,
+    }
+}
+
+/// The G-buffer's colour attachments, in `@location` order: colour, linear depth bits.
+pub(crate) fn gbuffer_color_targets() -> [Option<wgpu::ColorTargetState>; 2] {
+    [GBuffer::COLOR_FORMAT, GBuffer::LINEAR_DEPTH_BITS_FORMAT]
+        .map(|format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL }))
+}
+
+/// Finite, non-negative, else 0.
+fn sane(x: f32) -> f32 {
+    if x.is_finite() && x > 0.0 {
+        x
+    } else {
+        0.0
+    }
+}
+
+fn frame_uniform(frame: &FrameParams, width: u32, height: u32) -> FrameUniform {
+    let (w, h) = (width as f32, height as f32);
+    let tan_half_fov = (0.5 * frame.fov_y).tan();
+    let min_point_px = sane(frame.min_point_px);
+    FrameUniform {
+        clip_from_eye_relative: frame.clip_from_eye_relative.to_cols_array_2d(),
+        viewport: [w, h],
+        inv_viewport: [1.0 / w, 1.0 / h],
+        proj_scale: sane(h / (2.0 * tan_half_fov)),
+        tan_half_fov,
+        aspect: w / h,
+        near: frame.near,
+        point_size: sane(frame.point_size),
+        min_point_px,
+        max_point_px: sane(frame.max_point_px).max(min_point_px),
+        width,
+        height,
+        _pad: [0; 3],
+    }
+}
+
+impl Renderer {
+    pub fn new(ctx: &RenderContext, width: u32, height: u32) -> Renderer {
+        let device = &ctx.device;
+        let (width, height) = (width.max(1), height.max(1));
+        let frame_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("frame uniform"),
+            size: std::mem::size_of::<FrameUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let stages = wgpu::ShaderStages::VERTEX_FRAGMENT | wgpu::ShaderStages::COMPUTE;
+        let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("frame and draw uniforms"),
+            entries: &[
+                uniform_entry(0, stages),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: stages,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: true,
+                        min_binding_size: NonZeroU64::new(std::mem::size_of::<DrawUniform>() as u64),
+                    },
+                    count: None,
+                },
+            ],
+        });
+        let points_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("node points"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Storage { read_only: true },
+                    has_dynamic_offset: false,
+                    min_binding_size: NonZeroU64::new(std::mem::size_of::<PointVertex>() as u64),
+                },
+                count: None,
+            }],
+        });
+        let gbuffer = GBuffer::new(device, width, height);
+        let limits = device.limits();
+        Renderer {
+            draws: DrawSlots::new(device, &frame_layout, &frame_buffer, 64),
+            quad: QuadSplatPass::new(device, &frame_layout),
+            compute: ComputeSplatPass::new(device, &frame_layout, &points_layout),
+            normals: NormalPass::new(device, &frame_buffer, &gbuffer),
+            blit: BlitPass::new(device, &gbuffer),
+            timer: GpuTimer::new(ctx),
+            timing: true,
+            max_points_per_buffer: node::max_points_per_buffer(&limits),
+            max_groups_per_dimension: limits.max_compute_workgroups_per_dimension,
+            gbuffer,
+            frame_buffer,
+            frame_layout,
+            points_layout,
+        }
+    }
+
+    /// New targets for a new size (a size of 0 is taken as 1).
+    pub fn resize(&mut self, ctx: &RenderContext, width: u32, height: u32) {
+        let (width, height) = (width.max(1), height.max(1));
+        if (width, height) == (self.gbuffer.width, self.gbuffer.height) {
+            return;
+        }
+        self.gbuffer = GBuffer::new(&ctx.device, width, height);
+        self.compute.resize();
+        self.normals.resize(&ctx.device, &self.frame_buffer, &self.gbuffer);
+        self.blit.resize(&ctx.device, &self.gbuffer);
+    }
+
+    pub fn width(&self) -> u32 {
+        self.gbuffer.width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.gbuffer.height
+    }
+
+    /// The most points one GPU buffer holds on this device; bigger nodes are split.
+    pub fn max_points_per_buffer(&self) -> u32 {
+        self.max_points_per_buffer
+    }
+
+    /// Whether [`Renderer::render`] measures GPU time (when the device can; on by
+    /// default). Measuring waits for each frame to finish.
+    pub fn set_gpu_timing(&mut self, on: bool) {
+        self.timing = on;
+    }
+
+    /// Copies the points to the GPU, split into buffers of at most
+    /// [`Renderer::max_points_per_buffer`] points (the storage binding limit).
+    ///
+    /// # Panics
+    /// With more than `u32::MAX` points.
+    pub fn upload(&self, ctx: &RenderContext, points: &[PointVertex]) -> GpuNode {
+        node::upload(&ctx.device, &self.points_layout, self.max_points_per_buffer, points)
+    }
+
+    /// Draws the items into the G-buffer and reconstructs normals. Returns GPU
+    /// time in ms when timestamp queries exist (and timing is on).
+    ///
+    /// Items with a non-finite `eye_from_node` are skipped; a non-finite or
+    /// negative spacing counts as 0 (the splat gets `min_point_px`).
+    ///
+    /// # Panics
+    /// In [`SplatMode::Compute`], when `width × height × 4` bytes exceed the
+    /// device's storage binding limit (128 MiB on lavapipe: about 33M pixels).
+    pub fn render(&mut self, ctx: &RenderContext, frame: &FrameParams, items: &[DrawItem]) -> Option<f64> {
+        let (width, height) = (self.gbuffer.width, self.gbuffer.height);
+        let device = &ctx.device;
+        ctx.queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame_uniform(frame, width, height)));
+
+        // One draw slot per buffer of every visible node.
+        let mut uniforms = Vec::new();
+        let mut chunks: Vec<(&NodeChunk, (u32, u32))> = Vec::new();
+        for item in items.iter().filter(|i| i.eye_from_node.iter().all(|v| v.is_finite())) {
+            for chunk in item.node.chunks.iter().filter(|c| c.points > 0) {
+                let grid = splat_compute::dispatch_grid(chunk.points, self.max_groups_per_dimension);
+                uniforms.push(DrawUniform {
+                    eye_from_node: item.eye_from_node,
+                    spacing: sane(item.spacing),
+                    point_count: chunk.points,
+                    groups_x: grid.0,
+                    _pad: [0; 2],
+                });
+                chunks.push((chunk, grid));
+            }
+        }
+        let slots = u32::try_from(uniforms.len()).expect("fewer than 4G draws");
+        if slots > self.draws.capacity {
+            self.draws = DrawSlots::new(device, &self.frame_layout, &self.frame_buffer, slots.next_power_of_two());
+        }
+        let stride = self.draws.stride;
+        if !uniforms.is_empty() {
+            let mut bytes = vec![0u8; uniforms.len() * stride as usize];
+            for (i, u) in uniforms.iter().enumerate() {
+                let at = i * stride as usize;
+                bytes[at..at + std::mem::size_of::<DrawUniform>()].copy_from_slice(bytemuck::bytes_of(u));
+            }
+            ctx.queue.write_buffer(&self.draws.buffer, 0, &bytes);
+        }
+        let offsets = (0..slots).map(|i| i * stride);
+
+        let timer = self.timer.as_ref().filter(|_| self.timing);
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        match frame.splat {
+            SplatMode::Quad => {
+                let draws: Vec<(u32, &NodeChunk)> = offsets.zip(chunks.iter().map(|(c, _)| *c)).collect();
+                let mut pass = begin_gbuffer_pass(
+                    &mut encoder,
+                    &self.gbuffer,
+                    "splat quad",
+                    frame.background,
+                    timer.map(GpuTimer::render_begin),
+                );
+                self.quad.draw(&mut pass, &self.draws.bind_group, &draws);
+            }
+            SplatMode::Compute => {
+                let draws: Vec<(u32, &NodeChunk, (u32, u32))> =
+                    offsets.zip(chunks.iter()).map(|(o, (c, g))| (o, *c, *g)).collect();
+                self.compute.rasterize(
+                    device,
+                    &mut encoder,
+                    &self.frame_buffer,
+                    (width, height),
+                    &self.draws.bind_group,
+                    &draws,
+                    timer.map(GpuTimer::compute_begin),
+                );
+                let mut pass = begin_gbuffer_pass(&mut encoder, &self.gbuffer, "splat resolve", frame.background, None);
+                self.compute.resolve(&mut pass);
+            }
+        }
+        self.normals.encode(&mut encoder, timer.map(GpuTimer::compute_end));
+        if let Some(timer) = timer {
+            timer.resolve(&mut encoder);
+        }
+        ctx.queue.submit([encoder.finish()]);
+        timer.and_then(|t| t.read(ctx))
+    }
+
+    pub fn gbuffer(&self) -> &GBuffer {
+        &self.gbuffer
+    }
+
+    /// The colour target (RGBA8, as stored).
+    pub fn read_color(&self, ctx: &RenderContext) -> image::RgbaImage {
+        let bytes = gbuffer::read_texture(ctx, &self.gbuffer.color, 4);
+        image::RgbaImage::from_raw(self.gbuffer.width, self.gbuffer.height, bytes).expect("4 bytes a pixel")
+    }
+
+    /// Linear depth (view distance, metres; 0 = no point), row-major, top row first.
+    pub fn read_linear_depth(&self, ctx: &RenderContext) -> Vec<f32> {
+        let bytes = gbuffer::read_texture(ctx, &self.gbuffer.linear_depth, 4);
+        bytes.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes"))).collect()
+    }
+
+    /// View-space normals (0 where none), row-major, top row first.
+    pub fn read_normals(&self, ctx: &RenderContext) -> Vec<[f32; 3]> {
+        let bytes = gbuffer::read_texture(ctx, &self.gbuffer.normal, 8);
+        bytes
+            .chunks_exact(8)
+            .map(|b| std::array::from_fn(|i| gbuffer::f16_to_f32(u16::from_le_bytes([b[2 * i], b[2 * i + 1]]))))
+            .collect()
+    }
+
+    /// Copies the colour target to a surface texture (scaled if the sizes differ).
+    pub fn blit_to(&self, ctx: &RenderContext, target: &wgpu::TextureView, format: wgpu::TextureFormat) {
+        self.blit.blit(ctx, target, format);
+    }
+}
+
+/// A render pass on the G-buffer that clears it: colour to `background`,
+/// linear depth bits and depth to 0 (reverse-Z: 0 is infinitely far).
+fn begin_gbuffer_pass<'e>(
+    encoder: &'e mut wgpu::CommandEncoder,
+    gbuffer: &GBuffer,
+    label: &str,
+    background: [f32; 4],
+    timestamp_writes: Option<wgpu::RenderPassTimestampWrites<'_>>,
+) -> wgpu::RenderPass<'e> {
+    let [r, g, b, a] = background.map(f64::from);
+    let attachment = |view, clear| {
+        Some(wgpu::RenderPassColorAttachment {
+            view,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations { load: wgpu::LoadOp::Clear(clear), store: wgpu::StoreOp::Store },
+        })
+    };
+    encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &[
+            attachment(&gbuffer.color_view, wgpu::Color { r, g, b, a }),
+            attachment(&gbuffer.linear_depth_bits_view, wgpu::Color::TRANSPARENT),
+        ],
+        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+            view: &gbuffer.depth_view,
+            depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Store }),
+            stencil_ops: None,
+        }),
+        timestamp_writes,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
+}

@@ -1,0 +1,89 @@
+//! The quad splat path: instanced screen-aligned round quads (shaders/splat_quad.wgsl).
+//!
+//! Why instanced quads and not point primitives: wgpu's point list has a
+//! fixed size of one pixel, and Potree's adaptive size needs splats of many
+//! pixels. The node buffer is bound as a per-instance vertex buffer (no
+//! storage binding, so no binding-size limit on this path), and each
+//! instance draws a 4-vertex triangle strip; the vertex shader places the
+//! corners around the projected centre. The depth is the centre's, constant
+//! over the splat, and tested reverse-Z against Depth32Float with
+//! `GreaterEqual`, not `Greater`: wgpu's GL backend maps depth [0, 1] to
+//! [-1, 1] in the vertex shader, which rounds depths under ~6e-8 (points
+//! beyond near / 6e-8, 800 km at a 5 cm near plane) to exactly the clear
+//! value 0; `GreaterEqual` still draws them. Equal depths: the last drawn wins.
+
+use super::gbuffer::GBuffer;
+use super::node::NodeChunk;
+
+pub(crate) const SHADER: &str = include_str!("../../shaders/splat_quad.wgsl");
+
+const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x3, 1 => Uint32];
+
+pub(crate) struct QuadSplatPass {
+    pipeline: wgpu::RenderPipeline,
+}
+
+impl QuadSplatPass {
+    pub fn new(device: &wgpu::Device, frame_layout: &wgpu::BindGroupLayout) -> QuadSplatPass {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("splat_quad.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("splat quad"),
+            bind_group_layouts: &[Some(frame_layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("splat quad"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: std::mem::size_of::<super::PointVertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Instance,
+                    attributes: &INSTANCE_ATTRIBUTES,
+                })],
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleStrip,
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: GBuffer::DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::GreaterEqual),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &super::renderer::gbuffer_color_targets(),
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        QuadSplatPass { pipeline }
+    }
+
+    /// Draws each chunk with its draw uniform (`offset` into the dynamic uniform).
+    pub fn draw(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        frame_bind_group: &wgpu::BindGroup,
+        draws: &[(u32, &NodeChunk)],
+    ) {
+        pass.set_pipeline(&self.pipeline);
+        for (offset, chunk) in draws {
+            pass.set_bind_group(0, frame_bind_group, &[*offset]);
+            pass.set_vertex_buffer(0, chunk.buffer.slice(..));
+            pass.draw(0..4, 0..chunk.points);
+        }
+    }
+}

@@ -1,0 +1,315 @@
+//! A streaming session: one dataset drawn frame after frame.
+//!
+//! Each frame reads as its steps:
+//!
+//! 1. **select** the nodes the camera needs (`stream::select`);
+//! 2. **request** the missing ones from the loader threads, in priority order;
+//! 3. **upload** what the loaders finished, up to a per-frame budget of points,
+//!    so a fast flight never stalls on uploads;
+//! 4. **draw** every selected node that is resident and whose parent is drawn
+//!    (additive LOD: a missing child only means less detail, never a hole);
+//! 5. **evict** least recently used nodes past the GPU byte budget.
+//!
+//! [`Session::converge`] repeats frames with a still camera until nothing is
+//! missing, which is what makes `pointao render` deterministic.
+
+use crate::camera::Camera;
+use crate::dataset::{Dataset, DatasetError, NodeKey};
+use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, Renderer};
+use crate::stream::loader::LoadKey;
+use crate::stream::{select, ColorMode, ColorScale, DecodedNode, Hierarchy, Loader, NodeCache, SelectionParams};
+use glam::DVec3;
+use std::collections::HashSet;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Streaming settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SessionOptions {
+    /// Most points drawn per frame.
+    pub point_budget: u64,
+    /// Nodes projecting smaller than this (pixels) are not drawn.
+    pub min_node_px: f64,
+    pub color: ColorMode,
+    /// GPU memory for resident nodes; 0: twice the point budget's worth.
+    pub gpu_budget_bytes: u64,
+    /// Most points uploaded per frame while streaming.
+    pub upload_points_per_frame: u64,
+    pub loader_threads: usize,
+    /// Most node loads in flight.
+    pub max_in_flight: usize,
+}
+
+impl Default for SessionOptions {
+    fn default() -> Self {
+        SessionOptions {
+            point_budget: 5_000_000,
+            min_node_px: 40.0,
+            color: ColorMode::Rgb,
+            gpu_budget_bytes: 0,
+            upload_points_per_frame: 500_000,
+            loader_threads: 2,
+            max_in_flight: 32,
+        }
+    }
+}
+
+/// What one frame did.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct FrameStats {
+    pub frame: u64,
+    /// Wall time of the whole frame, GPU work included, ms.
+    pub frame_ms: f64,
+    /// GPU time from timestamp queries, when the adapter has them.
+    pub gpu_ms: Option<f64>,
+    pub nodes_selected: usize,
+    pub points_selected: u64,
+    pub nodes_drawn: usize,
+    pub points_drawn: u64,
+    pub nodes_uploaded: usize,
+    pub bytes_uploaded: u64,
+    pub nodes_resident: usize,
+    pub gpu_bytes: u64,
+    pub loads_in_flight: usize,
+    /// Every selected node was drawn and nothing is loading.
+    pub complete: bool,
+}
+
+struct Resident {
+    gpu: GpuNode,
+    origin: DVec3,
+    spacing: f64,
+}
+
+pub struct Session {
+    pub dataset: Arc<Dataset>,
+    hierarchy: Hierarchy,
+    loader: Loader,
+    cache: NodeCache<LoadKey, Resident>,
+    pub options: SessionOptions,
+    frame: u64,
+}
+
+impl Session {
+    pub fn open(path: &Path, options: SessionOptions) -> Result<Session, DatasetError> {
+        Ok(Session::new(Arc::new(Dataset::open(path)?), options))
+    }
+
+    pub fn new(dataset: Arc<Dataset>, options: SessionOptions) -> Session {
+        let scale = ColorScale::for_dataset(&dataset);
+        let loader = Loader::new(dataset.clone(), scale, options.loader_threads, options.max_in_flight);
+        let budget = if options.gpu_budget_bytes > 0 {
+            options.gpu_budget_bytes
+        } else {
+            2 * options.point_budget * std::mem::size_of::<PointVertex>() as u64
+        };
+        Session {
+            hierarchy: Hierarchy::from_dataset(&dataset),
+            dataset,
+            loader,
+            cache: NodeCache::new(budget),
+            options,
+            frame: 0,
+        }
+    }
+
+    /// The colour mode in effect (modes whose attribute is not stored fall back to elevation).
+    pub fn color(&self) -> ColorMode {
+        self.options.color.resolve(&self.dataset)
+    }
+
+    /// A camera framing the whole dataset.
+    pub fn framing_camera(&self, fov_y_degrees: f64, aspect: f64) -> Camera {
+        let b = self.dataset.metadata.bounds;
+        let (lo, hi) = b.map(|b| (DVec3::from(b.min), DVec3::from(b.max))).unwrap_or((DVec3::ZERO, DVec3::ONE));
+        Camera::framing(lo, hi, fov_y_degrees, aspect)
+    }
+
+    /// Draws one frame. With `wait`, blocks until every selected node is loaded
+    /// and uploads without a per-frame limit.
+    pub fn frame(
+        &mut self,
+        ctx: &RenderContext,
+        renderer: &mut Renderer,
+        camera: &Camera,
+        params: &FrameParams,
+        wait: bool,
+    ) -> FrameStats {
+        let started = Instant::now();
+        self.frame += 1;
+        let frame = self.frame;
+        let color = self.color();
+        let (width, height) = (renderer.width(), renderer.height());
+
+        // 1. select
+        let sel = SelectionParams {
+            point_budget: self.options.point_budget,
+            min_node_px: self.options.min_node_px,
+            width,
+            height,
+        };
+        let selected = select(&self.hierarchy, camera, &sel);
+        let wanted: HashSet<NodeKey> = selected.iter().map(|s| s.key).collect();
+
+        // 2. request, most important first
+        for s in &selected {
+            if !self.cache.contains(&(s.key, color)) && !self.loader.request(s.key, color) {
+                break;
+            }
+        }
+
+        // 3. upload
+        let mut stats = FrameStats { frame, ..FrameStats::default() };
+        let mut uploaded_points = 0u64;
+        loop {
+            let ready: Vec<DecodedNode> = if wait {
+                self.loader.wait().into_iter().collect()
+            } else if uploaded_points < self.options.upload_points_per_frame {
+                self.loader.poll(1)
+            } else {
+                Vec::new()
+            };
+            if ready.is_empty() {
+                break;
+            }
+            for node in ready {
+                if !wanted.contains(&node.key) || node.mode != color {
+                    continue; // the view moved on; it will be requested again if needed
+                }
+                uploaded_points += node.positions.len() as u64;
+                let vertices: Vec<PointVertex> = node
+                    .positions
+                    .iter()
+                    .zip(&node.colors)
+                    .map(|(p, c)| PointVertex { position: *p, color: *c })
+                    .collect();
+                let gpu = renderer.upload(ctx, &vertices);
+                stats.nodes_uploaded += 1;
+                stats.bytes_uploaded += gpu.bytes();
+                let bytes = gpu.bytes();
+                self.cache.insert(
+                    (node.key, color),
+                    Resident { gpu, origin: node.origin, spacing: node.spacing },
+                    bytes,
+                    frame,
+                );
+            }
+            if wait {
+                // Everything selected has been requested once the loader had room for it.
+                for s in &selected {
+                    if !self.cache.contains(&(s.key, color)) && !self.loader.request(s.key, color) {
+                        break;
+                    }
+                }
+            }
+        }
+
+        // 4. draw: resident nodes whose parent is drawn
+        let mut drawn: HashSet<NodeKey> = HashSet::new();
+        let mut keys = Vec::new();
+        for s in &selected {
+            stats.nodes_selected += 1;
+            stats.points_selected += u64::from(s.points);
+            let parent_ok = s.key.parent().is_none_or(|p| drawn.contains(&p));
+            if parent_ok && self.cache.touch(&(s.key, color), frame).is_some() {
+                drawn.insert(s.key);
+                keys.push(s.key);
+            }
+        }
+        let eye = camera.eye;
+        let items: Vec<DrawItem> = keys
+            .iter()
+            .filter_map(|k| self.cache.peek(&(*k, color)))
+            .map(|r| DrawItem::new(&r.gpu, r.origin, eye, r.spacing))
+            .collect();
+        stats.nodes_drawn = items.len();
+        stats.points_drawn = items.iter().map(|i| u64::from(i.node.points())).sum();
+        stats.gpu_ms = renderer.render(ctx, params, &items);
+        drop(items);
+
+        // 5. evict
+        self.cache.evict(frame);
+        stats.nodes_resident = self.cache.len();
+        stats.gpu_bytes = self.cache.bytes();
+        stats.loads_in_flight = self.loader.in_flight();
+        stats.complete = stats.nodes_drawn == stats.nodes_selected && stats.loads_in_flight == 0;
+        stats.frame_ms = started.elapsed().as_secs_f64() * 1e3;
+        stats
+    }
+
+    /// Frames with a still camera until every selected node is drawn.
+    pub fn converge(
+        &mut self,
+        ctx: &RenderContext,
+        renderer: &mut Renderer,
+        camera: &Camera,
+        params: &FrameParams,
+    ) -> FrameStats {
+        let mut last = FrameStats::default();
+        for _ in 0..64 {
+            last = self.frame(ctx, renderer, camera, params, true);
+            if last.complete {
+                break;
+            }
+        }
+        last
+    }
+
+    /// Bytes of resident nodes and the budget.
+    pub fn gpu_memory(&self) -> (u64, u64) {
+        (self.cache.bytes(), self.cache.budget())
+    }
+
+    /// Whether a node (in the current colour mode) is resident on the GPU.
+    pub fn is_resident(&self, key: NodeKey) -> bool {
+        self.cache.contains(&(key, self.color()))
+    }
+
+    /// Nodes evicted since the session opened.
+    pub fn evicted(&self) -> u64 {
+        self.cache.evicted()
+    }
+}
+
+/// Which G-buffer layer an image shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Aov {
+    /// The shaded colour.
+    Color,
+    /// Linear depth, near white to far black over the frame's range; background black.
+    Depth,
+    /// View-space normals as RGB = (n + 1) / 2; background black.
+    Normal,
+}
+
+/// Reads one layer of the renderer's G-buffer as an image.
+pub fn aov_image(ctx: &RenderContext, renderer: &Renderer, aov: Aov) -> image::RgbaImage {
+    let (w, h) = (renderer.width(), renderer.height());
+    match aov {
+        Aov::Color => renderer.read_color(ctx),
+        Aov::Depth => {
+            let d = renderer.read_linear_depth(ctx);
+            let fg = d.iter().copied().filter(|v| *v > 0.0 && v.is_finite());
+            let (lo, hi) = fg.fold((f32::INFINITY, 0.0f32), |(lo, hi), v| (lo.min(v), hi.max(v)));
+            let span = (hi - lo).max(1e-6);
+            image::RgbaImage::from_fn(w, h, |x, y| {
+                let v = d[(y * w + x) as usize];
+                let l = if v > 0.0 && v.is_finite() { (255.0 * (1.0 - 0.85 * (v - lo) / span)) as u8 } else { 0 };
+                image::Rgba([l, l, l, 255])
+            })
+        }
+        Aov::Normal => {
+            let n = renderer.read_normals(ctx);
+            image::RgbaImage::from_fn(w, h, |x, y| {
+                let v = n[(y * w + x) as usize];
+                if v == [0.0; 3] {
+                    image::Rgba([0, 0, 0, 255])
+                } else {
+                    let c = |k: usize| ((v[k].clamp(-1.0, 1.0) + 1.0) * 127.5) as u8;
+                    image::Rgba([c(0), c(1), c(2), 255])
+                }
+            })
+        }
+    }
+}

@@ -1,0 +1,504 @@
+//! The winit application: the window, its surface, and one frame per redraw.
+//!
+//! [`Viewer`] owns what lives as long as the event loop (the session, the
+//! camera, the settings); [`Gpu`] what exists only while there is a window
+//! (surface, device, renderer, egui). The window is created in `resumed`, as
+//! winit 0.30 requires, and everything that can fail there or later ends the
+//! loop with a [`ViewError`] that [`run`] returns.
+//!
+//! Surface states: `Outdated` and `Suboptimal` reconfigure to the window's
+//! size, `Lost` recreates the surface, `Timeout` and `Occluded` skip the
+//! present; a zero-sized (minimised) window draws nothing until it is
+//! resized. A scripted run renders at its fixed size whatever the window's,
+//! so its screenshot has the size that was asked for.
+
+use super::controls::FlyControls;
+use super::hud::{self, FpsCounter, HudInfo};
+use super::settings::Settings;
+use super::{fonts, ViewError, ViewerOptions};
+use crate::camera::{Camera, CameraPath};
+use crate::render::{FrameParams, RenderContext, Renderer};
+use crate::session::{FrameStats, Session};
+use glam::DVec3;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use winit::application::ApplicationHandler;
+use winit::dpi::PhysicalSize;
+use winit::event::{ElementState, KeyEvent, MouseScrollDelta, StartCause, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+use winit::keyboard::{KeyCode, PhysicalKey};
+use winit::window::{Window, WindowId};
+
+/// Runs the event loop until the window closes or the script ends.
+pub fn run(session: Session, options: ViewerOptions) -> Result<(), ViewError> {
+    #[allow(unused_mut)]
+    let mut builder = EventLoop::builder();
+    // Tests call the viewer from a harness thread; X11 and Wayland allow that.
+    #[cfg(all(
+        unix,
+        not(target_vendor = "apple"),
+        not(target_os = "android"),
+        not(target_os = "emscripten"),
+        not(target_os = "redox")
+    ))]
+    winit::platform::x11::EventLoopBuilderExtX11::with_any_thread(&mut builder, true);
+    let event_loop = builder.build()?;
+    // The display handle lets the GL backend (EGL) make window surfaces too.
+    let display = Box::new(event_loop.owned_display_handle());
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_with_display_handle_from_env(display));
+    let mut viewer = Viewer::new(session, options, instance);
+    event_loop.run_app(&mut viewer)?;
+    match viewer.error.take() {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// A scripted run: frames along a camera path, then a screenshot.
+struct Script {
+    path: CameraPath,
+    frames: usize,
+    done: usize,
+    screenshot: Option<PathBuf>,
+}
+
+impl Script {
+    /// The next frame's camera, and whether it is the last frame.
+    fn next(&mut self) -> (Camera, bool) {
+        let t = if self.frames <= 1 { 1.0 } else { self.done as f64 / (self.frames - 1) as f64 };
+        self.done += 1;
+        (self.path.sample(t), self.done >= self.frames)
+    }
+}
+
+/// What exists only while there is a window.
+struct Gpu {
+    window: Arc<Window>,
+    surface: wgpu::Surface<'static>,
+    config: wgpu::SurfaceConfiguration,
+    ctx: RenderContext,
+    adapter: String,
+    renderer: Renderer,
+    egui_ctx: egui::Context,
+    egui_state: egui_winit::State,
+    egui_renderer: egui_wgpu::Renderer,
+}
+
+/// The application: state that outlives the window.
+struct Viewer {
+    instance: wgpu::Instance,
+    session: Session,
+    size: (u32, u32),
+    dataset_name: String,
+    camera: Camera,
+    controls: FlyControls,
+    settings: Settings,
+    script: Option<Script>,
+    gpu: Option<Gpu>,
+    stats: FrameStats,
+    fps: FpsCounter,
+    last_frame: Option<Instant>,
+    /// egui asked for a repaint at this time.
+    wake_at: Option<Instant>,
+    error: Option<ViewError>,
+}
+
+/// What the caller should do after trying to present.
+enum Presented {
+    Yes,
+    /// Skipped; try again on the next redraw.
+    Retry,
+}
+
+impl Viewer {
+    fn new(session: Session, options: ViewerOptions, instance: wgpu::Instance) -> Viewer {
+        let (lo, hi) = session
+            .dataset
+            .metadata
+            .bounds
+            .map(|b| (DVec3::from(b.min), DVec3::from(b.max)))
+            .unwrap_or((DVec3::ZERO, DVec3::ONE));
+        let scene_size = (hi - lo).length();
+        let aspect = f64::from(options.size.0) / f64::from(options.size.1);
+        let mut camera = session.framing_camera(options.fov_y_degrees, aspect);
+        // Framing puts the near plane just short of the scene; flying into
+        // it needs a much closer one (reverse-Z float depth makes that free).
+        camera.near = camera.near.min((scene_size * 1e-5).max(1e-3));
+        let controls = FlyControls::new(&camera, scene_size);
+        let settings = Settings::new(&session.options, options.splat, options.point_size);
+        let script = options.frames.map(|frames| Script {
+            path: options
+                .path
+                .clone()
+                .unwrap_or_else(|| CameraPath { fov: options.fov_y_degrees, ..CameraPath::flythrough(lo, hi) }),
+            frames,
+            done: 0,
+            screenshot: options.screenshot.clone(),
+        });
+        let dataset_name = session
+            .dataset
+            .path
+            .file_name()
+            .map_or_else(|| session.dataset.path.display().to_string(), |n| n.to_string_lossy().into_owned());
+        Viewer {
+            instance,
+            session,
+            size: options.size,
+            dataset_name,
+            camera,
+            controls,
+            settings,
+            script,
+            gpu: None,
+            stats: FrameStats::default(),
+            fps: FpsCounter::default(),
+            last_frame: None,
+            wake_at: None,
+            error: None,
+        }
+    }
+
+    fn fail(&mut self, event_loop: &ActiveEventLoop, error: ViewError) {
+        if self.error.is_none() {
+            self.error = Some(error);
+        }
+        event_loop.exit();
+    }
+
+    /// Creates the window, the surface, the device on an adapter that can
+    /// present to it, the renderer and egui.
+    fn open_window(&self, event_loop: &ActiveEventLoop) -> Result<Gpu, ViewError> {
+        let (w, h) = self.size;
+        let attributes = Window::default_attributes()
+            .with_title(format!("pointao — {}", self.dataset_name))
+            .with_inner_size(PhysicalSize::new(w, h));
+        let window = Arc::new(event_loop.create_window(attributes)?);
+        let surface = self.instance.create_surface(window.clone())?;
+        let ctx = RenderContext::for_surface(&self.instance, &surface)?;
+        let adapter = ctx.describe();
+        let caps = surface.get_capabilities(&ctx.adapter);
+        // egui wants a non-sRGB target; the blit handles either.
+        let format = caps
+            .formats
+            .iter()
+            .copied()
+            .find(|f| !f.is_srgb())
+            .or(caps.formats.first().copied())
+            .ok_or_else(|| ViewError::SurfaceUnsupported { adapter: adapter.clone() })?;
+        let size = window.inner_size();
+        let mut config = surface
+            .get_default_config(&ctx.adapter, size.width.max(1), size.height.max(1))
+            .ok_or_else(|| ViewError::SurfaceUnsupported { adapter: adapter.clone() })?;
+        config.format = format;
+        // A script runs as fast as it can; a user gets vsync.
+        config.present_mode =
+            if self.script.is_some() { wgpu::PresentMode::AutoNoVsync } else { wgpu::PresentMode::AutoVsync };
+        if size.width > 0 && size.height > 0 {
+            surface.configure(&ctx.device, &config);
+        }
+        let (rw, rh) = if self.script.is_some() { self.size } else { (config.width, config.height) };
+        let renderer = Renderer::new(&ctx, rw, rh);
+
+        let egui_ctx = egui::Context::default();
+        fonts::install(&egui_ctx);
+        let max_texture_side = ctx.device.limits().max_texture_dimension_2d as usize;
+        let egui_state = egui_winit::State::new(
+            egui_ctx.clone(),
+            egui::ViewportId::ROOT,
+            &window,
+            Some(window.scale_factor() as f32),
+            None,
+            Some(max_texture_side),
+        );
+        let egui_renderer = egui_wgpu::Renderer::new(&ctx.device, format, egui_wgpu::RendererOptions::default());
+        Ok(Gpu { window, surface, config, ctx, adapter, renderer, egui_ctx, egui_state, egui_renderer })
+    }
+
+    fn resized(&mut self, size: PhysicalSize<u32>) {
+        let scripted = self.script.is_some();
+        let Some(gpu) = self.gpu.as_mut() else { return };
+        if size.width == 0 || size.height == 0 {
+            return; // minimised: keep the old configuration, draw nothing
+        }
+        gpu.configure(size);
+        if !scripted {
+            gpu.renderer.resize(&gpu.ctx, size.width, size.height);
+        }
+        gpu.window.request_redraw();
+    }
+
+    /// A key went down or up (not taken by egui when down).
+    fn key(&mut self, event_loop: &ActiveEventLoop, event: &KeyEvent, egui_took_it: bool) {
+        let PhysicalKey::Code(code) = event.physical_key else { return };
+        if event.state == ElementState::Released {
+            self.controls.key(code, false); // always: a stuck key would fly forever
+            return;
+        }
+        if egui_took_it {
+            return;
+        }
+        if code == KeyCode::Escape {
+            event_loop.exit();
+        } else if !self.controls.key(code, true) && !event.repeat {
+            self.settings.apply_key(code);
+        }
+    }
+
+    /// One frame: move, stream and draw, overlay, present; ends a finished script.
+    fn redraw(&mut self, event_loop: &ActiveEventLoop) {
+        let Some(gpu) = self.gpu.as_mut() else { return };
+        let size = gpu.window.inner_size();
+        let visible = size.width > 0 && size.height > 0;
+        if !visible && self.script.is_none() {
+            return; // minimised: the next Resized brings a redraw
+        }
+        let now = Instant::now();
+        let dt = self.last_frame.map_or(0.0, |t| now.duration_since(t).as_secs_f64());
+        self.last_frame = Some(now);
+
+        // 1. move
+        let last = match self.script.as_mut() {
+            Some(script) => {
+                let (camera, last) = script.next();
+                self.camera = camera;
+                last
+            }
+            None => {
+                self.controls.update(&mut self.camera, dt);
+                false
+            }
+        };
+
+        // 2. stream and draw
+        let renderer = &mut gpu.renderer;
+        let mut params = FrameParams::new(&self.camera, renderer.width(), renderer.height());
+        self.settings.apply(&mut self.session.options, &mut params);
+        self.stats = if last {
+            self.session.converge(&gpu.ctx, renderer, &self.camera, &params)
+        } else {
+            self.session.frame(&gpu.ctx, renderer, &self.camera, &params, false)
+        };
+        self.fps.tick(now);
+
+        // 3. overlay
+        let before = self.settings;
+        let info = HudInfo {
+            stats: &self.stats,
+            fps: self.fps.fps(),
+            gpu_memory: self.session.gpu_memory(),
+            adapter: &gpu.adapter,
+            color_in_effect: self.session.color(),
+            scripted: self.script.as_ref().map(|s| (s.done, s.frames)),
+        };
+        let input = gpu.egui_state.take_egui_input(&gpu.window);
+        let settings = &mut self.settings;
+        let output = gpu.egui_ctx.run_ui(input, |ui| hud::show(ui, settings, &info));
+        gpu.egui_state.handle_platform_output(&gpu.window, output.platform_output);
+        let repaint = output.viewport_output.get(&egui::ViewportId::ROOT).map(|v| v.repaint_delay);
+        let primitives = gpu.egui_ctx.tessellate(output.shapes, output.pixels_per_point);
+
+        // 4. present
+        let presented = gpu.present(&self.instance, &primitives, &output.textures_delta, output.pixels_per_point);
+
+        // 5. what next
+        if last {
+            let screenshot = self.script.as_ref().and_then(|s| s.screenshot.clone());
+            if let Some(path) = screenshot {
+                let image = gpu.renderer.read_color(&gpu.ctx);
+                if let Err(source) = image.save_with_format(&path, image::ImageFormat::Png) {
+                    return self.fail(event_loop, ViewError::Screenshot { path, source });
+                }
+            }
+            event_loop.exit();
+            return;
+        }
+        let busy = self.script.is_some()
+            || self.controls.is_active()
+            || !self.stats.complete
+            || self.settings != before
+            || matches!(presented, Presented::Retry)
+            || repaint == Some(Duration::ZERO);
+        self.wake_at = None;
+        if std::env::var_os("SCRATCH_DEBUG").is_some() { eprintln!("busy={busy} active={} complete={} changed={} repaint={repaint:?}", self.controls.is_active(), self.stats.complete, self.settings != before); }
+        if busy {
+            gpu.window.request_redraw();
+        } else if let Some(delay) = repaint.filter(|d| *d < Duration::from_secs(3600)) {
+            self.wake_at = Some(now + delay);
+        }
+    }
+}
+
+impl Gpu {
+    fn configure(&mut self, size: PhysicalSize<u32>) {
+        self.config.width = size.width;
+        self.config.height = size.height;
+        self.surface.configure(&self.ctx.device, &self.config);
+    }
+
+    /// Blits the scene to the surface, draws egui over it and presents.
+    fn present(
+        &mut self,
+        instance: &wgpu::Instance,
+        primitives: &[egui::ClippedPrimitive],
+        textures: &egui::TexturesDelta,
+        pixels_per_point: f32,
+    ) -> Presented {
+        let (device, queue) = (&self.ctx.device, &self.ctx.queue);
+        // Texture updates apply even when this frame is not presented: the
+        // font atlas is sent once, as a delta.
+        for (id, deltas) in &textures.set {
+            for delta in deltas {
+                self.egui_renderer.update_texture(device, queue, *id, delta);
+            }
+        }
+        let result = self.present_inner(instance, primitives, pixels_per_point);
+        for id in &textures.free {
+            self.egui_renderer.free_texture(id);
+        }
+        result
+    }
+
+    fn present_inner(
+        &mut self,
+        instance: &wgpu::Instance,
+        primitives: &[egui::ClippedPrimitive],
+        pixels_per_point: f32,
+    ) -> Presented {
+        let size = self.window.inner_size();
+        if size.width == 0 || size.height == 0 {
+            return Presented::Yes; // minimised (scripted runs draw on)
+        }
+        let (frame, suboptimal) = match self.surface.get_current_texture() {
+            wgpu::CurrentSurfaceTexture::Success(frame) => (frame, false),
+            wgpu::CurrentSurfaceTexture::Suboptimal(frame) => (frame, true),
+            wgpu::CurrentSurfaceTexture::Timeout | wgpu::CurrentSurfaceTexture::Occluded => return Presented::Retry,
+            wgpu::CurrentSurfaceTexture::Outdated => {
+                self.configure(size);
+                return Presented::Retry;
+            }
+            wgpu::CurrentSurfaceTexture::Lost => {
+                match instance.create_surface(self.window.clone()) {
+                    Ok(surface) => {
+                        self.surface = surface;
+                        self.configure(size);
+                    }
+                    Err(e) => eprintln!("pointao view: cannot recreate the lost surface: {e}"),
+                }
+                return Presented::Retry;
+            }
+            other => {
+                eprintln!("pointao view: cannot get the next surface texture: {other:?}");
+                return Presented::Retry;
+            }
+        };
+        let view = frame
+            .texture
+            .create_view(&wgpu::TextureViewDescriptor { label: Some("viewer surface"), ..Default::default() });
+        self.renderer.blit_to(&self.ctx, &view, self.config.format);
+
+        let (device, queue) = (&self.ctx.device, &self.ctx.queue);
+        let screen =
+            egui_wgpu::ScreenDescriptor { size_in_pixels: [self.config.width, self.config.height], pixels_per_point };
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("egui") });
+        let mut commands = self.egui_renderer.update_buffers(device, queue, &mut encoder, primitives, &screen);
+        {
+            let pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("egui overlay"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
+                })],
+                ..Default::default()
+            });
+            self.egui_renderer.render(&mut pass.forget_lifetime(), primitives, &screen);
+        }
+        commands.push(encoder.finish());
+        queue.submit(commands);
+        queue.present(frame);
+        if suboptimal {
+            self.configure(size);
+        }
+        Presented::Yes
+    }
+}
+
+impl ApplicationHandler for Viewer {
+    fn new_events(&mut self, _event_loop: &ActiveEventLoop, cause: StartCause) {
+        if let (StartCause::ResumeTimeReached { .. }, Some(gpu)) = (cause, &self.gpu) {
+            self.wake_at = None;
+            gpu.window.request_redraw();
+        }
+    }
+
+    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
+        if self.gpu.is_some() {
+            return;
+        }
+        match self.open_window(event_loop) {
+            Ok(gpu) => {
+                gpu.window.request_redraw();
+                self.gpu = Some(gpu);
+            }
+            Err(e) => self.fail(event_loop, e),
+        }
+    }
+
+    fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        let scripted = self.script.is_some();
+        let Some(gpu) = self.gpu.as_mut() else { return };
+        let response = gpu.egui_state.on_window_event(&gpu.window, &event);
+        if std::env::var_os("SCRATCH_DEBUG").is_some() { eprintln!("event {event:?} repaint={}", response.repaint); }
+        if response.repaint {
+            gpu.window.request_redraw();
+        }
+        let over_egui = gpu.egui_ctx.is_pointer_over_egui() || gpu.egui_ctx.egui_wants_pointer_input();
+        let window = gpu.window.clone();
+        match event {
+            WindowEvent::CloseRequested => event_loop.exit(),
+            WindowEvent::Resized(size) => self.resized(size),
+            WindowEvent::RedrawRequested => self.redraw(event_loop),
+            // A script takes no input: its frames must not depend on the user.
+            _ if scripted => {}
+            WindowEvent::Focused(false) => self.controls.release_all(),
+            WindowEvent::KeyboardInput { event, .. } => {
+                self.key(event_loop, &event, response.consumed);
+                window.request_redraw();
+            }
+            WindowEvent::MouseInput { state, .. } => match state {
+                ElementState::Pressed if !response.consumed && !over_egui => self.controls.mouse_button(true),
+                ElementState::Released => self.controls.mouse_button(false),
+                ElementState::Pressed => {}
+            },
+            WindowEvent::CursorMoved { position, .. } => {
+                self.controls.cursor_moved(position.x, position.y);
+                if self.controls.is_active() {
+                    window.request_redraw();
+                }
+            }
+            WindowEvent::MouseWheel { delta, .. } if !response.consumed && !over_egui => {
+                let lines = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => f64::from(y),
+                    MouseScrollDelta::PixelDelta(p) => p.y / 40.0,
+                };
+                self.controls.wheel(lines);
+                window.request_redraw();
+            }
+            _ => {}
+        }
+    }
+
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+        event_loop.set_control_flow(match self.wake_at {
+            Some(t) => ControlFlow::WaitUntil(t),
+            None => ControlFlow::Wait,
+        });
+    }
+
+    fn exiting(&mut self, _event_loop: &ActiveEventLoop) {
+        // The surface goes before the window it draws to.
+        self.gpu = None;
+    }
+}

@@ -1,0 +1,151 @@
+//! Streaming: selection under a point budget, loader and cache behaviour, and
+//! precision at UTM-sized and larger coordinates, on the CPU adapter.
+
+mod common;
+use common::*;
+use glam::DVec3;
+use pointao::camera::{Camera, CameraPath};
+use pointao::convert::ConvertOptions;
+use pointao::dataset::Dataset;
+use pointao::render::{FrameParams, RenderContext, Renderer, SplatMode};
+use pointao::session::{Session, SessionOptions};
+use pointao::stream::{select, Hierarchy, SelectionParams};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// A converted synthetic scene of `points` points around `offset`.
+fn scene(dir: &Path, name: &str, points: u64, offset: [f64; 3]) -> PathBuf {
+    let las = dir.join(format!("{name}.las"));
+    let config = pointao::synth::SynthConfig { points, seed: 2, offset, ..Default::default() };
+    pointao::synth::write_scene(&las, &config, &mut |_| {}).unwrap();
+    let out = dir.join(format!("{name}.octree"));
+    let opts = ConvertOptions { max_leaf_points: 2_000, ..ConvertOptions::default() };
+    convert_to(&[las], &out, &opts);
+    out
+}
+
+fn ctx() -> RenderContext {
+    RenderContext::headless().unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn selection_never_exceeds_the_point_budget() {
+    let dir = tmp();
+    let ds = Dataset::open(&scene(dir.path(), "s", 150_000, [550_000.0, 4_180_000.0, 0.0])).unwrap();
+    let h = Hierarchy::from_dataset(&ds);
+    let b = ds.metadata.bounds.unwrap();
+    let path = CameraPath::flythrough(DVec3::from(b.min), DVec3::from(b.max));
+    for budget in [1_000u64, 20_000, 60_000, 1_000_000] {
+        let mut seen_any = false;
+        for i in 0..20 {
+            let cam = path.sample(i as f64 / 19.0);
+            let p = SelectionParams { point_budget: budget, min_node_px: 10.0, width: 320, height: 200 };
+            let sel = select(&h, &cam, &p);
+            let points: u64 = sel.iter().map(|s| u64::from(s.points)).sum();
+            assert!(points <= budget, "budget {budget}: selected {points}");
+            // Every selected node's parent is selected before it.
+            for (k, s) in sel.iter().enumerate() {
+                if let Some(parent) = s.key.parent() {
+                    assert!(sel[..k].iter().any(|o| o.key == parent), "{:?} before its parent", s.key);
+                }
+            }
+            seen_any |= !sel.is_empty();
+        }
+        assert!(seen_any || budget < 10_000);
+    }
+}
+
+#[test]
+fn a_still_camera_converges_to_the_same_image_whatever_the_thread_timing() {
+    let dir = tmp();
+    let ds = Arc::new(Dataset::open(&scene(dir.path(), "s", 120_000, [550_000.0, 4_180_000.0, 0.0])).unwrap());
+    let ctx = ctx();
+    let mut images = Vec::new();
+    for (threads, in_flight) in [(1, 1), (4, 16), (2, 3)] {
+        let opts = SessionOptions { loader_threads: threads, max_in_flight: in_flight, ..SessionOptions::default() };
+        let mut session = Session::new(ds.clone(), opts);
+        let mut r = Renderer::new(&ctx, 160, 100);
+        let cam = session.framing_camera(60.0, 1.6);
+        let stats = session.converge(&ctx, &mut r, &cam, &FrameParams::new(&cam, 160, 100));
+        assert!(stats.complete && stats.points_drawn == stats.points_selected);
+        images.push(r.read_color(&ctx));
+    }
+    assert!(images.windows(2).all(|w| w[0] == w[1]), "converged images differ between thread settings");
+    let lit = images[0].pixels().filter(|p| p.0[..3] != [0, 0, 0]).count();
+    assert!(lit > 160 * 100 / 4, "the scan covers the frame: {lit} pixels");
+}
+
+#[test]
+fn streaming_respects_the_gpu_budget_and_evicts_what_left_the_view() {
+    let dir = tmp();
+    let ds = Arc::new(Dataset::open(&scene(dir.path(), "s", 150_000, [550_000.0, 4_180_000.0, 0.0])).unwrap());
+    let ctx = ctx();
+    let budget_points = 40_000u64;
+    let gpu_budget = budget_points * 16 * 5 / 4; // room for one view, not two
+    let opts = SessionOptions {
+        point_budget: budget_points,
+        gpu_budget_bytes: gpu_budget,
+        upload_points_per_frame: 20_000,
+        min_node_px: 10.0,
+        ..SessionOptions::default()
+    };
+    let mut session = Session::new(ds.clone(), opts);
+    let mut r = Renderer::new(&ctx, 160, 100);
+    let b = ds.metadata.bounds.unwrap();
+    let (lo, hi) = (DVec3::from(b.min), DVec3::from(b.max));
+    let c = (lo + hi) * 0.5;
+    // Look closely at the west end, then at the east end.
+    let west = Camera::new(DVec3::new(lo.x + 100.0, c.y, hi.z + 60.0), DVec3::new(lo.x + 200.0, c.y, lo.z), 60.0);
+    let east = Camera::new(DVec3::new(hi.x - 100.0, c.y, hi.z + 60.0), DVec3::new(hi.x - 200.0, c.y, lo.z), 60.0);
+    let mut west_nodes = Vec::new();
+    for _ in 0..30 {
+        let s = session.frame(&ctx, &mut r, &west, &FrameParams::new(&west, 160, 100), false);
+        assert!(s.points_drawn <= budget_points);
+        assert!(s.gpu_bytes <= gpu_budget, "{} > {gpu_budget}", s.gpu_bytes);
+    }
+    let h = Hierarchy::from_dataset(&ds);
+    let p = SelectionParams { point_budget: budget_points, min_node_px: 10.0, width: 160, height: 100 };
+    for s in select(&h, &west, &p) {
+        if s.key.level >= 3 && session.is_resident(s.key) {
+            west_nodes.push(s.key);
+        }
+    }
+    assert!(!west_nodes.is_empty(), "the west view loaded detail nodes");
+    for _ in 0..60 {
+        let s = session.frame(&ctx, &mut r, &east, &FrameParams::new(&east, 160, 100), false);
+        assert!(s.gpu_bytes <= gpu_budget);
+    }
+    let still = west_nodes.iter().filter(|k| session.is_resident(**k)).count();
+    assert!(still < west_nodes.len(), "nodes that left the view were evicted ({still} of {} remain)", west_nodes.len());
+    assert!(session.evicted() > 0);
+}
+
+#[test]
+fn far_offsets_render_like_the_origin() {
+    let dir = tmp();
+    let ctx = ctx();
+    let mut images = Vec::new();
+    for (name, offset) in [("origin", [0.0, 0.0, 0.0]), ("far", [5e6, 5e6, 0.0])] {
+        let ds = Arc::new(Dataset::open(&scene(dir.path(), name, 100_000, offset)).unwrap());
+        let mut session = Session::new(ds, SessionOptions::default());
+        for splat in [SplatMode::Quad, SplatMode::Compute] {
+            let mut r = Renderer::new(&ctx, 200, 120);
+            let o = DVec3::from(offset);
+            // The same camera relative to the scene: low and close, where f32 world coordinates would jitter.
+            let cam = Camera::new(o + DVec3::new(-150.0, -420.0, 90.0), o + DVec3::new(0.0, 0.0, 40.0), 50.0);
+            session.converge(&ctx, &mut r, &cam, &FrameParams::new(&cam, 200, 120).with_splat(splat));
+            images.push((splat, r.read_color(&ctx), r.read_linear_depth(&ctx)));
+        }
+    }
+    for i in 0..2 {
+        let (splat, a, da) = &images[i];
+        let (_, b, db) = &images[i + 2];
+        let differ =
+            a.pixels().zip(b.pixels()).filter(|(p, q)| p.0.iter().zip(q.0).any(|(x, y)| x.abs_diff(y) > 8)).count();
+        let n = (a.width() * a.height()) as usize;
+        assert!(differ * 100 <= n, "{splat:?}: {differ} of {n} pixels differ between offset 0 and 5e6");
+        let depth_off =
+            da.iter().zip(db).filter(|(x, y)| **x > 0.0 && **y > 0.0 && ((**x - **y) / **x).abs() > 1e-3).count();
+        assert!(depth_off * 100 <= n, "{splat:?}: {depth_off} depth samples differ");
+    }
+}
