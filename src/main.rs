@@ -227,6 +227,9 @@ struct RenderArgs {
     aov: Aov,
     #[command(flatten)]
     view: ViewSettings,
+    /// Print the frame's statistics as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -275,6 +278,9 @@ struct DemoArgs {
     /// Point budget of the fly-through frames.
     #[arg(long, default_value_t = 1_000_000)]
     point_budget: u64,
+    /// Do not open the viewer at the end, even when a display exists.
+    #[arg(long)]
+    no_window: bool,
 }
 
 #[derive(Subcommand)]
@@ -546,6 +552,15 @@ fn render(a: &RenderArgs) -> Result<()> {
     };
     let stats = session.converge(&ctx, &mut renderer, &camera, &a.view.frame_params(&camera));
     save_png(aov_image(&ctx, &renderer, a.aov), &a.output)?;
+    if a.json {
+        let mut v = serde_json::to_value(&stats)?;
+        v["adapter"] = serde_json::json!(ctx.describe());
+        v["output"] = serde_json::json!(a.output.display().to_string());
+        v["eye"] = serde_json::json!(camera.eye.to_array());
+        v["target"] = serde_json::json!(camera.target.to_array());
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
     println!(
         "rendered {} points in {} nodes to {} ({}x{}, {:?} splats) on {}",
         count(stats.points_drawn),
@@ -599,5 +614,16 @@ fn demo(a: &DemoArgs) -> Result<()> {
     let dir = a.out.join("flythrough");
     render_path(&mut session, &ctx, &mut renderer, &path, a.frames, &dir, Aov::Color, &view)?;
     println!("fly-through: {} frames in {} ({})", a.frames, dir.display(), ctx.describe());
-    Ok(())
+    drop((session, renderer, ctx));
+
+    if a.no_window || !pointao::view::display_available() {
+        println!("no display (or --no-window): skipping the viewer; open it with `pointao view {}`", dataset.display());
+        return Ok(());
+    }
+    let options = pointao::view::ViewerOptions {
+        session: SessionOptions { point_budget: 2_000_000, ..SessionOptions::default() },
+        point_size: 1.5,
+        ..pointao::view::ViewerOptions::default()
+    };
+    Ok(pointao::view::run_viewer(&dataset, options)?)
 }

@@ -24,8 +24,18 @@ pub struct RenderContext {
 }
 
 impl RenderContext {
-    /// Headless: any adapter (GPU or CPU fallback).
+    /// Headless: any adapter (GPU or CPU fallback). Vulkan, Metal and DX12 are
+    /// tried first, GL only if they have no adapter: probing GL through EGL
+    /// costs time and prints Mesa warnings on machines without a desktop session.
     pub fn headless() -> Result<RenderContext, RenderError> {
+        if std::env::var_os("WGPU_BACKEND").is_none() {
+            let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+            desc.backends = wgpu::Backends::PRIMARY;
+            let primary = wgpu::Instance::new(desc);
+            if let Ok(adapter) = pollster::block_on(pick_adapter(&primary, None)) {
+                return pollster::block_on(Self::from_adapter(adapter));
+            }
+        }
         let instance = Self::new_instance();
         pollster::block_on(async {
             let adapter = pick_adapter(&instance, None).await?;

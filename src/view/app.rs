@@ -43,7 +43,14 @@ pub fn run(session: Session, options: ViewerOptions) -> Result<(), ViewError> {
         not(target_os = "redox")
     ))]
     winit::platform::x11::EventLoopBuilderExtX11::with_any_thread(&mut builder, true);
-    let event_loop = builder.build()?;
+    let event_loop = builder.build().map_err(|e| ViewError::DisplayUnreachable {
+        display: ["WAYLAND_DISPLAY", "DISPLAY"]
+            .iter()
+            .filter_map(|v| std::env::var(v).ok().filter(|s| !s.is_empty()))
+            .next()
+            .unwrap_or_default(),
+        reason: super::os_reason(&e),
+    })?;
     // The display handle lets the GL backend (EGL) make window surfaces too.
     let display = Box::new(event_loop.owned_display_handle());
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_with_display_handle_from_env(display));
@@ -320,7 +327,6 @@ impl Viewer {
             || matches!(presented, Presented::Retry)
             || repaint == Some(Duration::ZERO);
         self.wake_at = None;
-        if std::env::var_os("SCRATCH_DEBUG").is_some() { eprintln!("busy={busy} active={} complete={} changed={} repaint={repaint:?}", self.controls.is_active(), self.stats.complete, self.settings != before); }
         if busy {
             gpu.window.request_redraw();
         } else if let Some(delay) = repaint.filter(|d| *d < Duration::from_secs(3600)) {
@@ -450,8 +456,8 @@ impl ApplicationHandler for Viewer {
         let scripted = self.script.is_some();
         let Some(gpu) = self.gpu.as_mut() else { return };
         let response = gpu.egui_state.on_window_event(&gpu.window, &event);
-        if std::env::var_os("SCRATCH_DEBUG").is_some() { eprintln!("event {event:?} repaint={}", response.repaint); }
-        if response.repaint {
+        // egui asks for a repaint after every event, this one included.
+        if response.repaint && event != WindowEvent::RedrawRequested {
             gpu.window.request_redraw();
         }
         let over_egui = gpu.egui_ctx.is_pointer_over_egui() || gpu.egui_ctx.egui_wants_pointer_input();

@@ -113,10 +113,14 @@ pub enum ViewError {
     InvalidOption(String),
     #[error(transparent)]
     Render(#[from] RenderError),
+    #[error(
+        "cannot connect to display {display:?}: {reason} (is its server running? without one, run under xvfb-run)"
+    )]
+    DisplayUnreachable { display: String, reason: String },
     #[error("window system: {0}")]
-    EventLoop(#[from] winit::error::EventLoopError),
+    EventLoop(String),
     #[error("cannot create a window: {0}")]
-    Window(#[from] winit::error::OsError),
+    Window(String),
     #[error("cannot create a wgpu surface for the window: {0}")]
     Surface(#[from] wgpu::CreateSurfaceError),
     #[error("adapter {adapter:?} cannot present to this window")]
@@ -155,6 +159,27 @@ pub fn run_viewer(dataset: &Path, options: ViewerOptions) -> Result<(), ViewErro
     app::run(session, options)
 }
 
+/// winit's message without its "os error at FILE:LINE: " prefix.
+fn os_reason(error: &impl std::fmt::Display) -> String {
+    let s = error.to_string();
+    match s.strip_prefix("os error at ").and_then(|r| r.splitn(3, ':').nth(2)) {
+        Some(reason) => reason.trim().to_string(),
+        None => s,
+    }
+}
+
+impl From<winit::error::EventLoopError> for ViewError {
+    fn from(e: winit::error::EventLoopError) -> Self {
+        ViewError::EventLoop(os_reason(&e))
+    }
+}
+
+impl From<winit::error::OsError> for ViewError {
+    fn from(e: winit::error::OsError) -> Self {
+        ViewError::Window(os_reason(&e))
+    }
+}
+
 fn validate(o: &ViewerOptions) -> Result<(), ViewError> {
     let bad = |m: &str| Err(ViewError::InvalidOption(m.to_string()));
     if o.size.0 == 0 || o.size.1 == 0 || o.size.0 > 16384 || o.size.1 > 16384 {
@@ -187,6 +212,12 @@ mod tests {
         let e = run_viewer(Path::new("/nonexistent/pointao-dataset"), ViewerOptions::default()).unwrap_err();
         assert!(matches!(e, ViewError::NoSuchDataset { .. }), "{e}");
         assert!(e.to_string().contains("/nonexistent/pointao-dataset"), "{e}");
+    }
+
+    #[test]
+    fn os_errors_lose_their_source_location() {
+        assert_eq!(os_reason(&"os error at /a/b.rs:788: Failed to open"), "Failed to open");
+        assert_eq!(os_reason(&"plain"), "plain");
     }
 
     #[test]
