@@ -8,12 +8,18 @@
 //   depth_main:  atomicMax(depth_bits[pixel], bits(depth))   keeps the closest,
 //   color_main:  a second dispatch over the same points writes the colour of
 //                the point whose depth equals the winner (atomicMax on ties,
-//                so the result does not depend on thread order).
+//                so the result does not depend on thread order); it reads
+//                the winners through a read-only binding (a plain load).
 // 64-bit atomics (depth and colour in one word) are not portable in wgpu.
 // The resolve pass (splat_resolve.wgsl) then writes the G-buffer.
 //
-// Workgroups are 256 threads; big nodes use a 2-D grid of workgroups
-// (`draw.groups_x` wide) since a dimension holds at most 65535.
+// Points live in a few large pool buffers (src/render/node.rs); a frame
+// draws each pool buffer with one dispatch per pass, whatever the number of
+// nodes. The CPU splits every drawn node range into tasks of up to 4 × 256
+// points (one workgroup each, 4 points a thread: `Task`, its first point and its entry in the node
+// table `NodeDraw`, which holds eye_from_node and the range's end), so a
+// thread finds its point and node without a search. Dispatches of more than
+// 65535 tasks use a 2-D grid of workgroups (`dispatch.groups_x` wide).
 
 // Mirrors `FrameUniform` in src/render/gpu.rs (128 bytes).
 struct Frame {
@@ -34,14 +40,24 @@ struct Frame {
     _pad2: u32,
 };
 
-// Mirrors `DrawUniform` in src/render/gpu.rs (32 bytes).
-struct Draw {
-    eye_from_node: vec3<f32>,
-    spacing: f32,
-    point_count: u32,
+// Mirrors `DispatchUniform` in src/render/gpu.rs (16 bytes).
+struct Dispatch {
+    task_base: u32,
+    task_count: u32,
     groups_x: u32,
     _pad0: u32,
-    _pad1: u32,
+};
+
+// Mirrors `SplatTask` in src/render/gpu.rs (8 bytes).
+struct Task {
+    first: u32,
+    draw: u32,
+};
+
+// Mirrors `NodeDraw` in src/render/gpu.rs (16 bytes).
+struct NodeDraw {
+    eye_from_node: vec3<f32>,
+    end: u32,
 };
 
 // Mirrors `PointVertex` in src/render/gpu.rs (16 bytes).
@@ -51,24 +67,47 @@ struct PointVertex {
 };
 
 const WORKGROUP: u32 = 256u;
+// Points per thread and task: a task covers TASK_STEPS × WORKGROUP points
+// (`POINTS_PER_TASK` in src/render/splat_compute.rs).
+const TASK_STEPS: u32 = 4u;
 const CULLED: u32 = 0xffffffffu;
 // Depths below this (points beyond near × 1e30) are dropped, so that the
 // resolve's near / depth stays finite.
 const MIN_DEPTH: f32 = 1e-30;
 
 @group(0) @binding(0) var<uniform> frame: Frame;
-@group(0) @binding(1) var<uniform> draw: Draw;
+@group(0) @binding(1) var<uniform> dispatch: Dispatch;
+@group(0) @binding(2) var<storage, read> tasks: array<Task>;
+@group(0) @binding(3) var<storage, read> draws: array<NodeDraw>;
 @group(1) @binding(0) var<storage, read> points: array<PointVertex>;
 @group(2) @binding(0) var<storage, read_write> depth_bits: array<atomic<u32>>;
 @group(2) @binding(1) var<storage, read_write> colors: array<atomic<u32>>;
+// The same buffer as depth_bits, bound read-only for the colour pass (which
+// only reads the winners): a plain load, where an atomic one costs more.
+@group(2) @binding(2) var<storage, read> depth_winners: array<u32>;
 
-fn point_index(wg: vec3<u32>, local: u32) -> u32 {
-    return (wg.y * draw.groups_x + wg.x) * WORKGROUP + local;
+// A workgroup's task: the node range's eye_from_node and the points
+// [first, end) it covers, TASK_STEPS × 256 at most (this thread takes
+// first + local, first + local + 256, ...); empty past the dispatch's tasks.
+struct Job {
+    first: u32,
+    end: u32,
+    eye_from_node: vec3<f32>,
+};
+
+fn job(wg: vec3<u32>) -> Job {
+    let t = wg.y * dispatch.groups_x + wg.x;
+    if t >= dispatch.task_count {
+        return Job(0u, 0u, vec3<f32>(0.0));
+    }
+    let task = tasks[dispatch.task_base + t];
+    let draw = draws[task.draw];
+    return Job(task.first, min(draw.end, task.first + TASK_STEPS * WORKGROUP), draw.eye_from_node);
 }
 
 // (pixel index, depth bits) of point i, or (CULLED, 0).
-fn project(i: u32) -> vec2<u32> {
-    let clip = frame.clip_from_eye_relative * vec4<f32>(draw.eye_from_node + points[i].position, 1.0);
+fn project(i: u32, eye_from_node: vec3<f32>) -> vec2<u32> {
+    let clip = frame.clip_from_eye_relative * vec4<f32>(eye_from_node + points[i].position, 1.0);
     if !(clip.w >= frame.near) {
         return vec2<u32>(CULLED, 0u);
     }
@@ -88,31 +127,23 @@ fn project(i: u32) -> vec2<u32> {
 
 @compute @workgroup_size(256)
 fn depth_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) local: u32) {
-    let i = point_index(wg, local);
-    if i >= draw.point_count {
-        return;
-    }
-    let hit = project(i);
-    if hit.x == CULLED {
-        return;
-    }
-    // Most points lose: a plain load first saves most of the atomic traffic.
-    if atomicLoad(&depth_bits[hit.x]) < hit.y {
-        atomicMax(&depth_bits[hit.x], hit.y);
+    let j = job(wg);
+    for (var i = j.first + local; i < j.end; i += WORKGROUP) {
+        let hit = project(i, j.eye_from_node);
+        // Most points lose: a plain load first saves most of the atomic traffic.
+        if hit.x != CULLED && atomicLoad(&depth_bits[hit.x]) < hit.y {
+            atomicMax(&depth_bits[hit.x], hit.y);
+        }
     }
 }
 
 @compute @workgroup_size(256)
 fn color_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) local: u32) {
-    let i = point_index(wg, local);
-    if i >= draw.point_count {
-        return;
-    }
-    let hit = project(i);
-    if hit.x == CULLED {
-        return;
-    }
-    if atomicLoad(&depth_bits[hit.x]) == hit.y {
-        atomicMax(&colors[hit.x], points[i].color);
+    let j = job(wg);
+    for (var i = j.first + local; i < j.end; i += WORKGROUP) {
+        let hit = project(i, j.eye_from_node);
+        if hit.x != CULLED && depth_winners[hit.x] == hit.y {
+            atomicMax(&colors[hit.x], points[i].color);
+        }
     }
 }

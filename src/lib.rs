@@ -14,6 +14,7 @@ pub mod las;
 pub mod progress;
 pub mod render;
 pub mod session;
+pub mod shading;
 pub mod stream;
 pub mod synth;
 pub mod view;

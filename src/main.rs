@@ -7,7 +7,8 @@ use pointao::convert::{ConvertOptions, Sampling};
 use pointao::dataset::{AttributeKind, Dataset, ExportFilter};
 use pointao::progress::{count, Progress};
 use pointao::render::{FrameParams, RenderContext, Renderer, SplatMode};
-use pointao::session::{aov_image, Aov, Session, SessionOptions};
+use pointao::session::{output_image, Aov, Session, SessionOptions};
+use pointao::shading::{AoParams, ShadeParams, Shading, ShadingPass};
 use pointao::stream::ColorMode;
 use pointao::synth::SynthConfig;
 use std::path::{Path, PathBuf};
@@ -159,6 +160,50 @@ struct ExportArgs {
     json: bool,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Toggle {
+    Off,
+    On,
+}
+
+/// Shading settings shared by `render`, `view` and `demo`.
+#[derive(Args, Clone)]
+struct ShadingArgs {
+    /// Shading of the G-buffer: PointAO (local detail and global relations at once), SSAO, Eye-Dome Lighting, Phong with a headlight, or none.
+    #[arg(long, value_enum, default_value_t = Shading::PointAo)]
+    shading: Shading,
+    /// PointAO: hemispheres S_r (radii growing as j² + j·r0).
+    #[arg(long, default_value_t = 3)]
+    ao_hemispheres: u32,
+    /// PointAO: samples per hemisphere S_h.
+    #[arg(long, default_value_t = 32)]
+    ao_samples: u32,
+    /// PointAO: r0 of the radius factor j² + j·r0.
+    #[arg(long, default_value_t = 1.0)]
+    ao_r0: f32,
+    /// PointAO: darkening, colour × (1 − strength × AO).
+    #[arg(long, default_value_t = 1.0)]
+    ao_strength: f32,
+    /// PointAO: edge-aware blur of the AO term.
+    #[arg(long, value_enum, default_value_t = Toggle::Off)]
+    ao_blur: Toggle,
+}
+
+impl ShadingArgs {
+    fn params(&self, fov_y: f32) -> ShadeParams {
+        let mut p = ShadeParams::new(self.shading, fov_y);
+        p.ao = AoParams {
+            hemispheres: self.ao_hemispheres,
+            samples: self.ao_samples,
+            r0: self.ao_r0,
+            strength: self.ao_strength,
+            blur: self.ao_blur == Toggle::On,
+            ..p.ao
+        };
+        p
+    }
+}
+
 /// View settings shared by `render`, `view` and the render benchmark.
 #[derive(Args, Clone)]
 struct ViewSettings {
@@ -180,6 +225,8 @@ struct ViewSettings {
     /// Nodes projecting smaller than this many pixels are skipped.
     #[arg(long, default_value_t = 40.0)]
     min_node_px: f64,
+    #[command(flatten)]
+    shading: ShadingArgs,
     /// Splat diameter as a multiple of the node spacing (quad path); poisson
     /// neighbours sit 1–1.5 spacings apart, so 1.5 closes most gaps.
     #[arg(long, default_value_t = 1.5)]
@@ -285,6 +332,29 @@ struct DemoArgs {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Shading cost against accuracy: every PointAO/SSAO/EDL setting of a grid on one converged view, timed, and
+    /// compared with a ray-traced ground truth and with a converged PointAO (S_h = 1024).
+    Ao {
+        dataset: PathBuf,
+        /// Camera position X,Y,Z (default: a low view from the default fly-through).
+        #[arg(long, value_parser = parse_vec3, requires = "target")]
+        eye: Option<[f64; 3]>,
+        #[arg(long, value_parser = parse_vec3, requires = "eye")]
+        target: Option<[f64; 3]>,
+        /// Rays per pixel of the ground truth.
+        #[arg(long, default_value_t = 64)]
+        rays: u32,
+        /// Timed repeats per setting (the median is kept).
+        #[arg(long, default_value_t = 3)]
+        repeats: u32,
+        /// Write the error-against-ms plot here (PNG), and beside it NAME_converged.png against the converged PointAO.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        #[command(flatten)]
+        view: ViewSettings,
+        #[arg(long)]
+        json: bool,
+    },
     /// Fly a camera path through a dataset from a cold start: per frame ms, points, nodes, bytes uploaded; median and p95 per splat path.
     Render {
         dataset: PathBuf,
@@ -456,6 +526,9 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+        Command::Bench(BenchCommand::Ao { dataset, eye, target, rays, repeats, plot, view, json }) => {
+            bench_ao(&dataset, eye.zip(target), rays, repeats, plot.as_deref(), &view, json)
+        }
         Command::Bench(BenchCommand::Convert { inputs, runs, scratch, settings, json }) => {
             let opts = settings.options(false, true)?;
             let scratch = scratch.unwrap_or_else(std::env::temp_dir);
@@ -469,6 +542,83 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
     }
+}
+
+fn bench_ao(
+    dataset: &Path,
+    eye_target: Option<([f64; 3], [f64; 3])>,
+    rays: u32,
+    repeats: u32,
+    plot: Option<&Path>,
+    view: &ViewSettings,
+    json: bool,
+) -> Result<()> {
+    use pointao::shading::{bench, truth};
+    let mut session = Session::open(dataset, view.session())?;
+    let camera = match eye_target {
+        Some((e, t)) => Camera::new(e.into(), t.into(), view.fov),
+        None => {
+            let b = session.dataset.metadata.bounds.context("the dataset has no points")?;
+            let k = CameraPath::flythrough(b.min.into(), b.max.into()).keyframes[2];
+            Camera::new(k.eye.into(), k.target.into(), view.fov)
+        }
+    };
+    let ctx = RenderContext::headless()?;
+    let (w, h) = view.size;
+    let mut renderer = Renderer::new(&ctx, w, h);
+    let params = view.frame_params(&camera);
+    session.converge(&ctx, &mut renderer, &camera, &params);
+    let (points, spacing) = session.selected_points(&camera, w, h);
+    let progress = Progress::new(!json);
+    progress.println(&format!(
+        "ground truth: {} points as spheres, {rays} rays a pixel, {w}x{h}",
+        count(points.len() as u64)
+    ));
+    let tp =
+        truth::TruthParams { splat_radius: f64::from(view.point_size) * spacing * 0.5, rays, ..Default::default() };
+    let t = truth::ground_truth_ao(&points, &camera, w, h, &tp);
+    let mut pass = ShadingPass::new(&ctx, w, h);
+    let depth = renderer.read_linear_depth(&ctx);
+    let grid = bench::default_grid(params.fov_y);
+    let rows = bench::bench_ao(
+        &ctx,
+        &mut pass,
+        bench::Source::Renderer(&renderer),
+        &depth,
+        Some((&t.ao, &t.depth)),
+        &grid,
+        repeats,
+        params.fov_y,
+    );
+    progress.finish();
+    if let Some(p) = plot {
+        save_png(bench::plot(&rows, "RMSE against ray-traced AO vs ms per frame", |r| r.rmse_truth), p)?;
+        let converged = p.with_file_name(format!(
+            "{}_converged.png",
+            p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+        ));
+        save_png(
+            bench::plot(&rows, "RMSE against converged PointAO vs ms per frame", |r| Some(r.rmse_converged)),
+            &converged,
+        )?;
+    }
+    if json {
+        let v = serde_json::json!({
+            "dataset": dataset.display().to_string(),
+            "adapter": ctx.describe(),
+            "machine": pointao::bench::machine(),
+            "size": [w, h],
+            "eye": camera.eye.to_array(),
+            "target": camera.target.to_array(),
+            "truth": {"rays": rays, "points": points.len(), "splat_radius": tp.splat_radius},
+            "rows": rows,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!("machine: {}", pointao::bench::machine());
+        print!("{}", bench::markdown_table(&rows, &ctx.describe()));
+    }
+    Ok(())
 }
 
 fn synth(a: &SynthArgs) -> Result<()> {
@@ -523,11 +673,14 @@ fn render_path(
     let frames = frames.max(1);
     let progress = Progress::new(true);
     progress.phase("rendering", frames as u64);
+    let mut pass: Option<ShadingPass> = None;
     for i in 0..frames {
         let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
         let camera = path.sample(t);
-        session.converge(ctx, renderer, &camera, &view.frame_params(&camera));
-        save_png(aov_image(ctx, renderer, aov), &dir.join(format!("frame_{i:04}.png")))?;
+        let params = view.frame_params(&camera);
+        session.converge(ctx, renderer, &camera, &params);
+        let image = output_image(ctx, renderer, &mut pass, &view.shading.params(params.fov_y), aov);
+        save_png(image, &dir.join(format!("frame_{i:04}.png")))?;
         progress.inc(1);
     }
     progress.finish();
@@ -550,8 +703,10 @@ fn render(a: &RenderArgs) -> Result<()> {
         (Some(e), Some(t)) => Camera::new(e.into(), t.into(), a.view.fov),
         _ => session.framing_camera(a.view.fov, aspect),
     };
-    let stats = session.converge(&ctx, &mut renderer, &camera, &a.view.frame_params(&camera));
-    save_png(aov_image(&ctx, &renderer, a.aov), &a.output)?;
+    let params = a.view.frame_params(&camera);
+    let stats = session.converge(&ctx, &mut renderer, &camera, &params);
+    let image = output_image(&ctx, &renderer, &mut None, &a.view.shading.params(params.fov_y), a.aov);
+    save_png(image, &a.output)?;
     if a.json {
         let mut v = serde_json::to_value(&stats)?;
         v["adapter"] = serde_json::json!(ctx.describe());
@@ -605,6 +760,14 @@ fn demo(a: &DemoArgs) -> Result<()> {
         point_budget: a.point_budget,
         min_node_px: 40.0,
         point_size: 1.5,
+        shading: ShadingArgs {
+            shading: Shading::PointAo,
+            ao_hemispheres: 3,
+            ao_samples: 32,
+            ao_r0: 1.0,
+            ao_strength: 1.0,
+            ao_blur: Toggle::Off,
+        },
     };
     let mut session = Session::open(&dataset, view.session())?;
     let ctx = RenderContext::headless()?;
@@ -614,7 +777,24 @@ fn demo(a: &DemoArgs) -> Result<()> {
     let dir = a.out.join("flythrough");
     render_path(&mut session, &ctx, &mut renderer, &path, a.frames, &dir, Aov::Color, &view)?;
     println!("fly-through: {} frames in {} ({})", a.frames, dir.display(), ctx.describe());
-    drop((session, renderer, ctx));
+
+    // The same view with every shading, side by side, as the PointAO slides compare them.
+    let (w, h) = (640, 360);
+    renderer.resize(&ctx, w, h);
+    let camera = Camera::new(path.keyframes[2].eye.into(), path.keyframes[2].target.into(), 60.0);
+    let params = FrameParams { point_size: view.point_size, ..FrameParams::new(&camera, w, h).with_splat(view.splat) };
+    session.converge(&ctx, &mut renderer, &camera, &params);
+    let mut pass = ShadingPass::new(&ctx, w, h);
+    let panels = pointao::shading::bench::shade_all(
+        &ctx,
+        &mut pass,
+        pointao::shading::bench::Source::Renderer(&renderer),
+        params.fov_y,
+    );
+    let sheet = a.out.join("contact_sheet.png");
+    save_png(pointao::shading::bench::contact_sheet(&panels), &sheet)?;
+    println!("shadings side by side: {}", sheet.display());
+    drop((session, renderer, pass, ctx));
 
     if a.no_window || !pointao::view::display_available() {
         println!("no display (or --no-window): skipping the viewer; open it with `pointao view {}`", dataset.display());

@@ -16,6 +16,7 @@
 use crate::camera::Camera;
 use crate::dataset::{Dataset, DatasetError, NodeKey};
 use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, Renderer};
+use crate::shading::{term_to_grey, ShadeParams, Shading, ShadingPass};
 use crate::stream::loader::LoadKey;
 use crate::stream::{select, ColorMode, ColorScale, DecodedNode, Hierarchy, Loader, NodeCache, SelectionParams};
 use glam::DVec3;
@@ -266,6 +267,26 @@ impl Session {
         self.cache.contains(&(key, self.color()))
     }
 
+    /// World positions (f64) of the points a converged frame of `camera` draws,
+    /// and the finest node spacing among them: the scene a ground truth traces.
+    pub fn selected_points(&self, camera: &Camera, width: u32, height: u32) -> (Vec<DVec3>, f64) {
+        let p = SelectionParams {
+            point_budget: self.options.point_budget,
+            min_node_px: self.options.min_node_px,
+            width,
+            height,
+        };
+        let mut points = Vec::new();
+        let mut spacing = f64::INFINITY;
+        for s in select(&self.hierarchy, camera, &p) {
+            if let Some(node) = self.dataset.node(s.key) {
+                points.extend(self.dataset.world_positions(node).into_iter().map(DVec3::from));
+                spacing = spacing.min(self.dataset.metadata.grid.spacing(s.key.level));
+            }
+        }
+        (points, spacing)
+    }
+
     /// Nodes evicted since the session opened.
     pub fn evicted(&self) -> u64 {
         self.cache.evicted()
@@ -281,13 +302,55 @@ pub enum Aov {
     Depth,
     /// View-space normals as RGB = (n + 1) / 2; background black.
     Normal,
+    /// The occlusion term alone, as grey (white = open): the frame's AO
+    /// method, or PointAO when the shading has no occlusion term.
+    Ao,
+}
+
+/// The frame's output image: the shaded colour, a G-buffer layer, or the AO
+/// term. The shading pass is created (or re-created for a new size) on first use.
+pub fn output_image(
+    ctx: &RenderContext,
+    renderer: &Renderer,
+    pass: &mut Option<ShadingPass>,
+    params: &ShadeParams,
+    aov: Aov,
+) -> image::RgbaImage {
+    let (w, h) = (renderer.width(), renderer.height());
+    fn shaded<'p>(
+        pass: &'p mut Option<ShadingPass>,
+        ctx: &RenderContext,
+        renderer: &Renderer,
+        params: &ShadeParams,
+    ) -> &'p ShadingPass {
+        let (w, h) = (renderer.width(), renderer.height());
+        if pass.as_ref().is_none_or(|p| (p.width(), p.height()) != (w, h)) {
+            *pass = Some(ShadingPass::new(ctx, w, h));
+        }
+        let p = pass.as_mut().expect("just created");
+        p.run(ctx, renderer, params);
+        p
+    }
+    match aov {
+        Aov::Color if params.shading == Shading::None => renderer.read_color(ctx),
+        Aov::Color => shaded(pass, ctx, renderer, params).read_shaded(ctx),
+        Aov::Ao => {
+            let params = match params.shading {
+                Shading::PointAo | Shading::Ssao | Shading::Edl => *params,
+                _ => ShadeParams { shading: Shading::PointAo, ..*params },
+            };
+            let term = shaded(pass, ctx, renderer, &params).read_ao(ctx);
+            image::DynamicImage::ImageLuma8(term_to_grey(&term, w, h, params.gain())).to_rgba8()
+        }
+        Aov::Depth | Aov::Normal => aov_image(ctx, renderer, aov),
+    }
 }
 
 /// Reads one layer of the renderer's G-buffer as an image.
 pub fn aov_image(ctx: &RenderContext, renderer: &Renderer, aov: Aov) -> image::RgbaImage {
     let (w, h) = (renderer.width(), renderer.height());
     match aov {
-        Aov::Color => renderer.read_color(ctx),
+        Aov::Color | Aov::Ao => renderer.read_color(ctx),
         Aov::Depth => {
             let d = renderer.read_linear_depth(ctx);
             let fg = d.iter().copied().filter(|v| *v > 0.0 && v.is_finite());

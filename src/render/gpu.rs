@@ -74,3 +74,41 @@ pub struct DrawUniform {
     pub _pad: [u32; 2],
 }
 const _: () = assert!(std::mem::size_of::<DrawUniform>() == 32);
+
+/// One drawn node range of the compute path, in the frame's node table.
+/// Mirrors `NodeDraw` in shaders/splat_compute.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct NodeDraw {
+    /// (node origin − eye), computed in f64 and cast.
+    pub eye_from_node: [f32; 3],
+    /// One past the range's last point, an index into its pool buffer.
+    pub end: u32,
+}
+const _: () = assert!(std::mem::size_of::<NodeDraw>() == 16);
+
+/// One workgroup of the compute path: up to 256 points of one node range.
+/// Mirrors `Task` in shaders/splat_compute.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct SplatTask {
+    /// The workgroup's first point, an index into the pool buffer.
+    pub first: u32,
+    /// Index of the range in the node table.
+    pub draw: u32,
+}
+const _: () = assert!(std::mem::size_of::<SplatTask>() == 8);
+
+/// One compute dispatch (all the tasks of one pool buffer), bound with a
+/// dynamic offset. Mirrors `Dispatch` in shaders/splat_compute.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct DispatchUniform {
+    /// The dispatch's first task in the frame's task list.
+    pub task_base: u32,
+    pub task_count: u32,
+    /// Width of the 2-D grid of workgroups.
+    pub groups_x: u32,
+    pub _pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<DispatchUniform>() == 16);

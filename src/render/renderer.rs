@@ -4,12 +4,15 @@
 //! Per-draw constants (`DrawUniform`: eye_from_node, spacing, counts) go into
 //! one uniform buffer per frame, one slot per draw at the device's dynamic
 //! offset alignment, so a frame of thousands of nodes is one buffer write and
-//! one bind group with a dynamic offset, not a bind group per node.
+//! one bind group with a dynamic offset, not a bind group per node (quad
+//! path). Node points live in the renderer's pool ([`super::node`]); the
+//! compute path draws each pool buffer with one dispatch per pass, whatever
+//! the number of nodes ([`super::splat_compute`]).
 
 use super::blit::BlitPass;
 use super::gbuffer::{self, GBuffer};
 use super::gpu::{DrawUniform, FrameUniform, PointVertex};
-use super::node::{self, GpuNode, NodeChunk};
+use super::node::{self, GpuNode, NodeChunk, PointPool};
 use super::normals::NormalPass;
 use super::splat_compute::{self, ComputeSplatPass};
 use super::splat_quad::QuadSplatPass;
@@ -23,6 +26,7 @@ pub struct Renderer {
     frame_buffer: wgpu::Buffer,
     frame_layout: wgpu::BindGroupLayout,
     points_layout: wgpu::BindGroupLayout,
+    pool: PointPool,
     draws: DrawSlots,
     quad: QuadSplatPass,
     compute: ComputeSplatPass,
@@ -166,11 +170,12 @@ impl Renderer {
         Renderer {
             draws: DrawSlots::new(device, &frame_layout, &frame_buffer, 64),
             quad: QuadSplatPass::new(device, &frame_layout),
-            compute: ComputeSplatPass::new(device, &frame_layout, &points_layout),
+            compute: ComputeSplatPass::new(device, &points_layout),
             normals: NormalPass::new(device, &frame_buffer, &gbuffer),
             blit: BlitPass::new(device, &gbuffer),
             timer: GpuTimer::new(ctx),
             timing: true,
+            pool: PointPool::new(node::max_points_per_buffer(&limits)),
             max_points_per_buffer: node::max_points_per_buffer(&limits),
             max_groups_per_dimension: limits.max_compute_workgroups_per_dimension,
             gbuffer,
@@ -211,13 +216,15 @@ impl Renderer {
         self.timing = on;
     }
 
-    /// Copies the points to the GPU, split into buffers of at most
-    /// [`Renderer::max_points_per_buffer`] points (the storage binding limit).
+    /// Copies the points to the GPU, into the renderer's point pool, split into
+    /// ranges of at most [`Renderer::max_points_per_buffer`] points (the storage
+    /// binding limit). Dropping the node gives its ranges back. A node is drawn
+    /// only by the renderer that uploaded it (others skip it).
     ///
     /// # Panics
     /// With more than `u32::MAX` points.
     pub fn upload(&self, ctx: &RenderContext, points: &[PointVertex]) -> GpuNode {
-        node::upload(&ctx.device, &self.points_layout, self.max_points_per_buffer, points)
+        self.pool.upload(&ctx.device, &ctx.queue, &self.points_layout, points)
     }
 
     /// Draws the items into the G-buffer and reconstructs normals. Returns GPU
@@ -234,42 +241,51 @@ impl Renderer {
         let device = &ctx.device;
         ctx.queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame_uniform(frame, width, height)));
 
-        // One draw slot per buffer of every visible node.
-        let mut uniforms = Vec::new();
-        let mut chunks: Vec<(&NodeChunk, (u32, u32))> = Vec::new();
+        // Every range of every visible node of this renderer's pool.
+        let pool = self.pool.lock();
+        let mut ranges: Vec<(NodeChunk, &DrawItem)> = Vec::new();
         for item in items.iter().filter(|i| i.eye_from_node.iter().all(|v| v.is_finite())) {
-            for chunk in item.node.chunks.iter().filter(|c| c.points > 0) {
-                let grid = splat_compute::dispatch_grid(chunk.points, self.max_groups_per_dimension);
-                uniforms.push(DrawUniform {
-                    eye_from_node: item.eye_from_node,
-                    spacing: sane(item.spacing),
-                    point_count: chunk.points,
-                    groups_x: grid.0,
-                    _pad: [0; 2],
-                });
-                chunks.push((chunk, grid));
+            debug_assert!(item.node.points() == 0 || item.node.is_in(&self.pool), "a node of another renderer");
+            if item.node.is_in(&self.pool) {
+                ranges.extend(item.node.chunks.iter().filter(|c| c.points > 0).map(|c| (*c, item)));
             }
         }
-        let slots = u32::try_from(uniforms.len()).expect("fewer than 4G draws");
-        if slots > self.draws.capacity {
-            self.draws = DrawSlots::new(device, &self.frame_layout, &self.frame_buffer, slots.next_power_of_two());
-        }
-        let stride = self.draws.stride;
-        if !uniforms.is_empty() {
-            let mut bytes = vec![0u8; uniforms.len() * stride as usize];
-            for (i, u) in uniforms.iter().enumerate() {
-                let at = i * stride as usize;
-                bytes[at..at + std::mem::size_of::<DrawUniform>()].copy_from_slice(bytemuck::bytes_of(u));
-            }
-            ctx.queue.write_buffer(&self.draws.buffer, 0, &bytes);
-        }
-        let offsets = (0..slots).map(|i| i * stride);
 
         let timer = self.timer.as_ref().filter(|_| self.timing);
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         match frame.splat {
             SplatMode::Quad => {
-                let draws: Vec<(u32, &NodeChunk)> = offsets.zip(chunks.iter().map(|(c, _)| *c)).collect();
+                // One draw slot per range.
+                let slots = u32::try_from(ranges.len()).expect("fewer than 4G draws");
+                if slots > self.draws.capacity {
+                    self.draws =
+                        DrawSlots::new(device, &self.frame_layout, &self.frame_buffer, slots.next_power_of_two());
+                }
+                let stride = self.draws.stride as usize;
+                if !ranges.is_empty() {
+                    let mut bytes = vec![0u8; ranges.len() * stride];
+                    for (i, (chunk, item)) in ranges.iter().enumerate() {
+                        let uniform = DrawUniform {
+                            eye_from_node: item.eye_from_node,
+                            spacing: sane(item.spacing),
+                            point_count: chunk.points,
+                            groups_x: splat_compute::dispatch_grid(chunk.points, self.max_groups_per_dimension).0,
+                            _pad: [0; 2],
+                        };
+                        let at = i * stride;
+                        bytes[at..at + std::mem::size_of::<DrawUniform>()]
+                            .copy_from_slice(bytemuck::bytes_of(&uniform));
+                    }
+                    ctx.queue.write_buffer(&self.draws.buffer, 0, &bytes);
+                }
+                let draws: Vec<(u32, &wgpu::Buffer, NodeChunk)> = ranges
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, (chunk, _))| {
+                        let buffer = pool.buffers.get(chunk.buffer)?.as_ref()?;
+                        Some(((i * stride) as u32, &buffer.buffer, *chunk))
+                    })
+                    .collect();
                 let mut pass = begin_gbuffer_pass(
                     &mut encoder,
                     &self.gbuffer,
@@ -280,21 +296,23 @@ impl Renderer {
                 self.quad.draw(&mut pass, &self.draws.bind_group, &draws);
             }
             SplatMode::Compute => {
-                let draws: Vec<(u32, &NodeChunk, (u32, u32))> =
-                    offsets.zip(chunks.iter()).map(|(o, (c, g))| (o, *c, *g)).collect();
+                let ranges: Vec<(NodeChunk, [f32; 3])> = ranges.iter().map(|(c, i)| (*c, i.eye_from_node)).collect();
                 self.compute.rasterize(
                     device,
+                    &ctx.queue,
                     &mut encoder,
                     &self.frame_buffer,
                     (width, height),
-                    &self.draws.bind_group,
-                    &draws,
+                    &pool,
+                    &ranges,
+                    self.max_groups_per_dimension,
                     timer.map(GpuTimer::compute_begin),
                 );
                 let mut pass = begin_gbuffer_pass(&mut encoder, &self.gbuffer, "splat resolve", frame.background, None);
                 self.compute.resolve(&mut pass);
             }
         }
+        drop(pool);
         self.normals.encode(&mut encoder, timer.map(GpuTimer::compute_end));
         if let Some(timer) = timer {
             timer.resolve(&mut encoder);

@@ -9,17 +9,28 @@
 //!    larger is closer, and ordered like u32) into `depth_bits[w × h]`;
 //! 2. `color_main`: the same projection again, and the point whose depth
 //!    equals the stored winner writes its colour (`atomicMax`, so ties are
-//!    deterministic) into `colors[w × h]`;
+//!    deterministic) into `colors[w × h]`; it binds `depth_bits` read-only
+//!    (a plain load: on lavapipe an atomic load is a per-lane loop);
 //! 3. resolve: a full-screen triangle writes colour, linear depth (near /
 //!    depth) and `frag_depth` into the G-buffer, exactly the targets the quad
 //!    path writes.
 //!
 //! The two buffers (4 bytes a pixel each) are allocated the first time this
-//! path draws at a size. Nodes with more than 256 × 65535 points dispatch a
-//! 2-D grid of workgroups.
+//! path draws at a size.
+//!
+//! The cost of a frame does not depend on the number of nodes: the points
+//! live in the renderer's pool (a few large buffers, see [`super::node`]),
+//! and each pass is one dispatch per pool buffer over all the drawn points
+//! in it. Per frame the CPU uploads a node table (eye_from_node and end of
+//! every drawn range, [`NodeDraw`]) and a task list: every range cut into
+//! workgroups of up to 1024 points, 4 a thread ([`SplatTask`]: first point, table index),
+//! so each workgroup knows its node without a search; a dispatch of more than
+//! 65535 tasks uses a 2-D grid of workgroups.
 
 use super::gbuffer::GBuffer;
-use super::node::NodeChunk;
+use super::gpu::{DispatchUniform, NodeDraw, SplatTask};
+use super::node::{NodeChunk, PoolState};
+use std::num::NonZeroU64;
 
 pub(crate) const SHADER: &str = include_str!("../../shaders/splat_compute.wgsl");
 pub(crate) const RESOLVE_SHADER: &str = include_str!("../../shaders/splat_resolve.wgsl");
@@ -27,9 +38,17 @@ pub(crate) const RESOLVE_SHADER: &str = include_str!("../../shaders/splat_resolv
 /// Threads per workgroup, `WORKGROUP` in splat_compute.wgsl.
 pub(crate) const WORKGROUP: u32 = 256;
 
+/// Points per task (workgroup): `TASK_STEPS × WORKGROUP` in splat_compute.wgsl,
+/// so that the task's loads and the workgroup's start are shared by 4 points a thread.
+pub(crate) const POINTS_PER_TASK: u32 = 4 * WORKGROUP;
+
 /// The `(groups_x, groups_y)` grid that covers `points` threads.
 pub(crate) fn dispatch_grid(points: u32, max_per_dimension: u32) -> (u32, u32) {
-    let groups = points.div_ceil(WORKGROUP);
+    dispatch_grid_of_groups(points.div_ceil(WORKGROUP), max_per_dimension)
+}
+
+/// The `(groups_x, groups_y)` grid that covers `groups` workgroups.
+fn dispatch_grid_of_groups(groups: u32, max_per_dimension: u32) -> (u32, u32) {
     let x = groups.min(max_per_dimension.max(1));
     (x, if x == 0 { 0 } else { groups.div_ceil(x) })
 }
@@ -38,9 +57,64 @@ pub(crate) struct ComputeSplatPass {
     depth_pipeline: wgpu::ComputePipeline,
     color_pipeline: wgpu::ComputePipeline,
     resolve_pipeline: wgpu::RenderPipeline,
+    tables_layout: wgpu::BindGroupLayout,
     raster_layout: wgpu::BindGroupLayout,
+    color_layout: wgpu::BindGroupLayout,
     resolve_layout: wgpu::BindGroupLayout,
     targets: Option<RasterTargets>,
+    tables: Option<FrameTables>,
+}
+
+/// The per-frame task list, node table and per-dispatch uniforms, grown as needed.
+struct FrameTables {
+    tasks: wgpu::Buffer,
+    draws: wgpu::Buffer,
+    dispatches: wgpu::Buffer,
+    /// Capacities in elements.
+    task_capacity: usize,
+    draw_capacity: usize,
+    dispatch_capacity: usize,
+    bind_group: wgpu::BindGroup,
+}
+
+/// What one frame dispatches: the tables' contents and, per pool buffer, its dispatch.
+#[derive(Default)]
+struct FramePlan {
+    tasks: Vec<SplatTask>,
+    draws: Vec<NodeDraw>,
+    /// (pool buffer index, uniform, (groups_x, groups_y)).
+    dispatches: Vec<(usize, DispatchUniform, (u32, u32))>,
+}
+
+/// Cuts the ranges into workgroup tasks, grouped by pool buffer.
+/// `ranges` holds (chunk, eye_from_node).
+fn plan(ranges: &[(NodeChunk, [f32; 3])], max_groups_per_dimension: u32) -> FramePlan {
+    let mut order: Vec<usize> = (0..ranges.len()).filter(|&i| ranges[i].0.points > 0).collect();
+    order.sort_by_key(|&i| ranges[i].0.buffer);
+    let mut plan = FramePlan {
+        tasks: Vec::with_capacity(ranges.iter().map(|r| r.0.points.div_ceil(POINTS_PER_TASK) as usize).sum()),
+        draws: Vec::with_capacity(order.len()),
+        dispatches: Vec::new(),
+    };
+    let mut at = 0;
+    while at < order.len() {
+        let buffer = ranges[order[at]].0.buffer;
+        let task_base = plan.tasks.len();
+        while at < order.len() && ranges[order[at]].0.buffer == buffer {
+            let (chunk, eye_from_node) = ranges[order[at]];
+            let draw = plan.draws.len() as u32;
+            let end = chunk.first + chunk.points;
+            plan.draws.push(NodeDraw { eye_from_node, end });
+            plan.tasks
+                .extend((chunk.first..end).step_by(POINTS_PER_TASK as usize).map(|first| SplatTask { first, draw }));
+            at += 1;
+        }
+        let task_count = u32::try_from(plan.tasks.len() - task_base).expect("fewer than 4G tasks");
+        let grid = dispatch_grid_of_groups(task_count, max_groups_per_dimension);
+        let uniform = DispatchUniform { task_base: task_base as u32, task_count, groups_x: grid.0, _pad: 0 };
+        plan.dispatches.push((buffer, uniform, grid));
+    }
+    plan
 }
 
 /// The per-pixel winners, for one target size.
@@ -49,6 +123,7 @@ struct RasterTargets {
     depth_bits: wgpu::Buffer,
     colors: wgpu::Buffer,
     raster_bind_group: wgpu::BindGroup,
+    color_bind_group: wgpu::BindGroup,
     resolve_bind_group: wgpu::BindGroup,
 }
 
@@ -66,16 +141,38 @@ fn storage_entry(binding: u32, visibility: wgpu::ShaderStages, read_only: bool) 
 }
 
 impl ComputeSplatPass {
-    pub fn new(
-        device: &wgpu::Device,
-        frame_layout: &wgpu::BindGroupLayout,
-        points_layout: &wgpu::BindGroupLayout,
-    ) -> ComputeSplatPass {
+    pub fn new(device: &wgpu::Device, points_layout: &wgpu::BindGroupLayout) -> ComputeSplatPass {
+        let tables_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("splat compute frame tables"),
+            entries: &[
+                super::renderer::uniform_entry(0, wgpu::ShaderStages::COMPUTE),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: true,
+                        min_binding_size: NonZeroU64::new(std::mem::size_of::<DispatchUniform>() as u64),
+                    },
+                    count: None,
+                },
+                storage_entry(2, wgpu::ShaderStages::COMPUTE, true),
+                storage_entry(3, wgpu::ShaderStages::COMPUTE, true),
+            ],
+        });
         let raster_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("splat compute winners"),
             entries: &[
                 storage_entry(0, wgpu::ShaderStages::COMPUTE, false),
                 storage_entry(1, wgpu::ShaderStages::COMPUTE, false),
+            ],
+        });
+        // The colour pass only reads the depth winners: a plain load, not an atomic one.
+        let color_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("splat compute colour winners"),
+            entries: &[
+                storage_entry(1, wgpu::ShaderStages::COMPUTE, false),
+                storage_entry(2, wgpu::ShaderStages::COMPUTE, true),
             ],
         });
         let resolve_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -91,23 +188,25 @@ impl ComputeSplatPass {
             label: Some("splat_compute.wgsl"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
         });
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("splat compute"),
-            bind_group_layouts: &[Some(frame_layout), Some(points_layout), Some(&raster_layout)],
-            immediate_size: 0,
-        });
-        let compute = |label: &str, entry: &str| {
+        let layout = |winners: &wgpu::BindGroupLayout| {
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("splat compute"),
+                bind_group_layouts: &[Some(&tables_layout), Some(points_layout), Some(winners)],
+                immediate_size: 0,
+            })
+        };
+        let compute = |label: &str, entry: &str, layout: &wgpu::PipelineLayout| {
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(label),
-                layout: Some(&layout),
+                layout: Some(layout),
                 module: &module,
                 entry_point: Some(entry),
                 compilation_options: Default::default(),
                 cache: None,
             })
         };
-        let depth_pipeline = compute("splat compute depth", "depth_main");
-        let color_pipeline = compute("splat compute colour", "color_main");
+        let depth_pipeline = compute("splat compute depth", "depth_main", &layout(&raster_layout));
+        let color_pipeline = compute("splat compute colour", "color_main", &layout(&color_layout));
 
         let resolve_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("splat_resolve.wgsl"),
@@ -149,9 +248,12 @@ impl ComputeSplatPass {
             depth_pipeline,
             color_pipeline,
             resolve_pipeline,
+            tables_layout,
             raster_layout,
+            color_layout,
             resolve_layout,
             targets: None,
+            tables: None,
         }
     }
 
@@ -190,6 +292,14 @@ impl ComputeSplatPass {
                 wgpu::BindGroupEntry { binding: 1, resource: colors.as_entire_binding() },
             ],
         });
+        let color_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("splat compute colour winners"),
+            layout: &self.color_layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 1, resource: colors.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: depth_bits.as_entire_binding() },
+            ],
+        });
         let resolve_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("splat resolve"),
             layout: &self.resolve_layout,
@@ -199,35 +309,127 @@ impl ComputeSplatPass {
                 wgpu::BindGroupEntry { binding: 2, resource: colors.as_entire_binding() },
             ],
         });
-        self.targets =
-            Some(RasterTargets { size: (width, height), depth_bits, colors, raster_bind_group, resolve_bind_group });
+        self.targets = Some(RasterTargets {
+            size: (width, height),
+            depth_bits,
+            colors,
+            raster_bind_group,
+            color_bind_group,
+            resolve_bind_group,
+        });
     }
 
-    /// Clears the winners and rasterizes every chunk: all depth dispatches, then all colour dispatches.
-    /// `draws` holds (dynamic uniform offset, chunk, groups_x, groups_y).
+    /// Makes sure the frame tables hold `plan`, and writes it into them.
+    fn write_tables(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        frame_buffer: &wgpu::Buffer,
+        plan: &FramePlan,
+    ) {
+        let stride = dispatch_stride(device);
+        let fits = self.tables.as_ref().is_some_and(|t| {
+            t.task_capacity >= plan.tasks.len()
+                && t.draw_capacity >= plan.draws.len()
+                && t.dispatch_capacity >= plan.dispatches.len()
+        });
+        if !fits {
+            let old =
+                self.tables.as_ref().map_or((0, 0, 0), |t| (t.task_capacity, t.draw_capacity, t.dispatch_capacity));
+            let capacity = |old: usize, need: usize, min: usize| old.max(need.next_power_of_two()).max(min);
+            let task_capacity = capacity(old.0, plan.tasks.len(), 4096);
+            let draw_capacity = capacity(old.1, plan.draws.len(), 256);
+            let dispatch_capacity = capacity(old.2, plan.dispatches.len(), 4);
+            let buffer = |label, size: u64, usage| {
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size,
+                    usage: usage | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                })
+            };
+            let storage = wgpu::BufferUsages::STORAGE;
+            let tasks =
+                buffer("splat compute tasks", (task_capacity * std::mem::size_of::<SplatTask>()) as u64, storage);
+            let draws =
+                buffer("splat compute nodes", (draw_capacity * std::mem::size_of::<NodeDraw>()) as u64, storage);
+            let dispatches =
+                buffer("splat compute dispatches", dispatch_capacity as u64 * stride, wgpu::BufferUsages::UNIFORM);
+            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("splat compute frame tables"),
+                layout: &self.tables_layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: frame_buffer.as_entire_binding() },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                            buffer: &dispatches,
+                            offset: 0,
+                            size: NonZeroU64::new(std::mem::size_of::<DispatchUniform>() as u64),
+                        }),
+                    },
+                    wgpu::BindGroupEntry { binding: 2, resource: tasks.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: draws.as_entire_binding() },
+                ],
+            });
+            self.tables = Some(FrameTables {
+                tasks,
+                draws,
+                dispatches,
+                task_capacity,
+                draw_capacity,
+                dispatch_capacity,
+                bind_group,
+            });
+        }
+        let tables = self.tables.as_ref().expect("just made");
+        if !plan.tasks.is_empty() {
+            queue.write_buffer(&tables.tasks, 0, bytemuck::cast_slice(&plan.tasks));
+            queue.write_buffer(&tables.draws, 0, bytemuck::cast_slice(&plan.draws));
+            let mut bytes = vec![0u8; plan.dispatches.len() * stride as usize];
+            for (i, (_, uniform, _)) in plan.dispatches.iter().enumerate() {
+                let at = i * stride as usize;
+                bytes[at..at + std::mem::size_of::<DispatchUniform>()].copy_from_slice(bytemuck::bytes_of(uniform));
+            }
+            queue.write_buffer(&tables.dispatches, 0, &bytes);
+        }
+    }
+
+    /// Clears the winners and rasterizes the ranges: one depth dispatch per
+    /// pool buffer, then one colour dispatch per pool buffer.
+    /// `ranges` holds (chunk, eye_from_node).
     #[allow(clippy::too_many_arguments)]
     pub fn rasterize(
         &mut self,
         device: &wgpu::Device,
+        queue: &wgpu::Queue,
         encoder: &mut wgpu::CommandEncoder,
         frame_buffer: &wgpu::Buffer,
         size: (u32, u32),
-        frame_bind_group: &wgpu::BindGroup,
-        draws: &[(u32, &NodeChunk, (u32, u32))],
+        pool: &PoolState,
+        ranges: &[(NodeChunk, [f32; 3])],
+        max_groups_per_dimension: u32,
         timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
         self.ensure_targets(device, frame_buffer, size.0, size.1);
+        let plan = plan(ranges, max_groups_per_dimension);
+        self.write_tables(device, queue, frame_buffer, &plan);
+        let stride = dispatch_stride(device) as u32;
         let targets = self.targets.as_ref().expect("just made");
+        let tables = self.tables.as_ref().expect("just made");
         encoder.clear_buffer(&targets.depth_bits, 0, None);
         encoder.clear_buffer(&targets.colors, 0, None);
         let mut pass =
             encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("splat compute"), timestamp_writes });
-        pass.set_bind_group(2, &targets.raster_bind_group, &[]);
-        for pipeline in [&self.depth_pipeline, &self.color_pipeline] {
+        for (pipeline, winners) in
+            [(&self.depth_pipeline, &targets.raster_bind_group), (&self.color_pipeline, &targets.color_bind_group)]
+        {
             pass.set_pipeline(pipeline);
-            for (offset, chunk, (x, y)) in draws {
-                pass.set_bind_group(0, frame_bind_group, &[*offset]);
-                pass.set_bind_group(1, &chunk.bind_group, &[]);
+            pass.set_bind_group(2, winners, &[]);
+            for (i, (buffer, _, (x, y))) in plan.dispatches.iter().enumerate() {
+                let Some(Some(points)) = pool.buffers.get(*buffer) else { continue };
+                pass.set_bind_group(0, &tables.bind_group, &[i as u32 * stride]);
+                pass.set_bind_group(1, &points.bind_group, &[]);
                 pass.dispatch_workgroups(*x, *y, 1);
             }
         }
@@ -242,9 +444,38 @@ impl ComputeSplatPass {
     }
 }
 
+/// Bytes between the per-dispatch uniforms: the dynamic offset alignment.
+fn dispatch_stride(device: &wgpu::Device) -> u64 {
+    let alignment = u64::from(device.limits().min_uniform_buffer_offset_alignment.max(1));
+    (std::mem::size_of::<DispatchUniform>() as u64).div_ceil(alignment) * alignment
+}
+
 #[cfg(test)]
 mod tests {
-    use super::dispatch_grid;
+    use super::*;
+
+    #[test]
+    fn the_plan_cuts_ranges_into_workgroups_per_pool_buffer() {
+        let chunk = |buffer, first, points| NodeChunk { buffer, first, points };
+        let ranges = [
+            (chunk(1, 0, 1300), [1.0, 0.0, 0.0]),
+            (chunk(0, 1000, 1024), [2.0, 0.0, 0.0]),
+            (chunk(1, 500, 0), [3.0, 0.0, 0.0]),
+            (chunk(1, 1400, 10), [4.0, 0.0, 0.0]),
+        ];
+        let plan = plan(&ranges, 65535);
+        assert_eq!(plan.draws.len(), 3);
+        assert_eq!(plan.dispatches.len(), 2);
+        let (b0, u0, g0) = plan.dispatches[0];
+        assert_eq!((b0, u0.task_base, u0.task_count, g0), (0, 0, 1, (1, 1)));
+        let (b1, u1, g1) = plan.dispatches[1];
+        assert_eq!((b1, u1.task_base, u1.task_count, g1), (1, 1, 3, (3, 1)));
+        let firsts: Vec<u32> = plan.tasks.iter().map(|t| t.first).collect();
+        assert_eq!(firsts, vec![1000, 0, 1024, 1400]);
+        let ends: Vec<u32> = plan.tasks.iter().map(|t| plan.draws[t.draw as usize].end).collect();
+        assert_eq!(ends, vec![2024, 1300, 1300, 1410]);
+        assert_eq!(plan.draws[plan.tasks[3].draw as usize].eye_from_node, [4.0, 0.0, 0.0]);
+    }
 
     #[test]
     fn dispatch_grid_covers_every_point_within_the_dimension_limit() {

@@ -2,8 +2,8 @@
 //!
 //! Why instanced quads and not point primitives: wgpu's point list has a
 //! fixed size of one pixel, and Potree's adaptive size needs splats of many
-//! pixels. The node buffer is bound as a per-instance vertex buffer (no
-//! storage binding, so no binding-size limit on this path), and each
+//! pixels. The node's range of its pool buffer is bound as a per-instance
+//! vertex buffer (one draw per node range), and each
 //! instance draws a 4-vertex triangle strip; the vertex shader places the
 //! corners around the projected centre. The depth is the centre's, constant
 //! over the splat, and tested reverse-Z against Depth32Float with
@@ -72,17 +72,19 @@ impl QuadSplatPass {
         QuadSplatPass { pipeline }
     }
 
-    /// Draws each chunk with its draw uniform (`offset` into the dynamic uniform).
+    /// Draws each chunk (a range of `buffer`) with its draw uniform (`offset` into the dynamic uniform).
     pub fn draw(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
         frame_bind_group: &wgpu::BindGroup,
-        draws: &[(u32, &NodeChunk)],
+        draws: &[(u32, &wgpu::Buffer, NodeChunk)],
     ) {
+        const POINT_BYTES: u64 = std::mem::size_of::<super::PointVertex>() as u64;
         pass.set_pipeline(&self.pipeline);
-        for (offset, chunk) in draws {
+        for (offset, buffer, chunk) in draws {
+            let first = u64::from(chunk.first) * POINT_BYTES;
             pass.set_bind_group(0, frame_bind_group, &[*offset]);
-            pass.set_vertex_buffer(0, chunk.buffer.slice(..));
+            pass.set_vertex_buffer(0, buffer.slice(first..first + u64::from(chunk.points) * POINT_BYTES));
             pass.draw(0..4, 0..chunk.points);
         }
     }

@@ -1,0 +1,55 @@
+// Headlight Phong (Lambert + ambient, the light at the eye; CPU twin:
+// src/shading/cpu.rs `phong`). Writes 1 - (ambient + diffuse max(<n, L>, 0))
+// clamped to [0, 1]; 0 where there is no point or no normal.
+
+// Mirrors `ShadeUniform` in src/shading/gpu.rs (64 bytes).
+struct Shade {
+    width: u32,
+    height: u32,
+    rings: u32,
+    samples: u32,
+    tan_half_fov: f32,
+    aspect: f32,
+    delta0: f32,
+    k: f32,
+    bias: f32,
+    strength: f32,
+    ambient: f32,
+    diffuse: f32,
+    gain: f32,
+    plane: u32,
+    _pad1: u32,
+    _pad2: u32,
+};
+
+@group(0) @binding(0) var<uniform> shade: Shade;
+@group(0) @binding(1) var linear_depth: texture_2d<f32>;
+@group(0) @binding(2) var normals: texture_2d<f32>;
+@group(0) @binding(5) var term_out: texture_storage_2d<r32float, write>;
+
+fn depth_at(p: vec2<i32>) -> f32 {
+    let d = textureLoad(linear_depth, p, 0).x;
+    return select(0.0, d, d > 0.0 && d <= 3.0e38);
+}
+
+@compute @workgroup_size(8, 8)
+fn main(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= shade.width || id.y >= shade.height {
+        return;
+    }
+    let p = vec2<i32>(id.xy);
+    let zp = depth_at(p);
+    let n = textureLoad(normals, p, 0).xyz;
+    if zp <= 0.0 || dot(n, n) <= 0.0 {
+        textureStore(term_out, p, vec4<f32>(0.0));
+        return;
+    }
+    let t = shade.tan_half_fov;
+    let ndc_x = (f32(id.x) + 0.5) * 2.0 / f32(shade.width) - 1.0;
+    let ndc_y = 1.0 - (f32(id.y) + 0.5) * 2.0 / f32(shade.height);
+    let v = vec3<f32>(-ndc_x * t * shade.aspect, -ndc_y * t, 1.0);
+    let l = v / sqrt(dot(v, v));
+    let lambert = max(n.x * l.x + n.y * l.y + n.z * l.z, 0.0);
+    let term = clamp(1.0 - (shade.ambient + shade.diffuse * lambert), 0.0, 1.0);
+    textureStore(term_out, p, vec4<f32>(term, 0.0, 0.0, 0.0));
+}

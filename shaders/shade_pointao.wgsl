@@ -1,0 +1,125 @@
+// PointAO term (see src/shading/pointao.rs for the formulas, the traps and
+// the decisions; src/shading/pointao.rs `occlusion_at` is the CPU twin).
+// Writes the mean over hemispheres of AO_j (0 … 1); 0 on background.
+
+// Mirrors `ShadeUniform` in src/shading/gpu.rs (64 bytes).
+struct Shade {
+    width: u32,
+    height: u32,
+    rings: u32,
+    samples: u32,
+    tan_half_fov: f32,
+    aspect: f32,
+    delta0: f32,
+    k: f32,
+    bias: f32,
+    strength: f32,
+    ambient: f32,
+    diffuse: f32,
+    gain: f32,
+    plane: u32,
+    _pad1: u32,
+    _pad2: u32,
+};
+
+@group(0) @binding(0) var<uniform> shade: Shade;
+@group(0) @binding(1) var linear_depth: texture_2d<f32>;
+@group(0) @binding(2) var normals: texture_2d<f32>;
+// Two vec4 a sample: (offset.xy, length, 0), (direction.xyz, 0); see src/shading/pattern.rs.
+@group(0) @binding(4) var<storage, read> table: array<vec4<f32>>;
+@group(0) @binding(5) var term_out: texture_storage_2d<r32float, write>;
+
+// View distance, 0 for background; callers check the bounds.
+fn depth_at(p: vec2<i32>) -> f32 {
+    let d = textureLoad(linear_depth, p, 0).x;
+    return select(0.0, d, d > 0.0 && d <= 3.0e38);
+}
+
+fn on_target(p: vec2<i32>) -> bool {
+    return p.x >= 0 && p.y >= 0 && p.x < i32(shade.width) && p.y < i32(shade.height);
+}
+
+fn smooth_h(x: f32) -> f32 {
+    return x * x * (3.0 - 2.0 * x);
+}
+
+fn depth_weight(dd: f32, delta0: f32, delta_l: f32) -> f32 {
+    if dd > delta_l {
+        return 0.0;
+    }
+    if dd < delta0 {
+        // dd > 0 here, so delta0 > 0 where it divides.
+        return select(1.0, smooth_h(dd / delta0), shade.plane != 0u);
+    }
+    return 1.0 - smooth_h((dd - delta0) / (delta_l - delta0));
+}
+
+// The view-space ray through the centre of pixel p, at view distance 1.
+fn ray(p: vec2<i32>) -> vec3<f32> {
+    let t = shade.tan_half_fov;
+    let ndc_x = (f32(p.x) + 0.5) * 2.0 / f32(shade.width) - 1.0;
+    let ndc_y = 1.0 - (f32(p.y) + 0.5) * 2.0 / f32(shade.height);
+    return vec3<f32>(ndc_x * t * shade.aspect, ndc_y * t, -1.0);
+}
+
+fn dot_n(n: vec3<f32>, v: vec3<f32>) -> f32 {
+    return n.x * v.x + n.y * v.y + n.z * v.z;
+}
+
+@compute @workgroup_size(8, 8)
+fn main(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= shade.width || id.y >= shade.height {
+        return;
+    }
+    let p = vec2<i32>(id.xy);
+    let zp = depth_at(p);
+    if zp <= 0.0 {
+        textureStore(term_out, p, vec4<f32>(0.0));
+        return;
+    }
+    let n = textureLoad(normals, p, 0).xyz;
+    let plane = shade.plane != 0u;
+    let n_p = dot_n(n, ray(p)) * zp;
+    let rotation = (id.x & 3u) + 4u * (id.y & 3u);
+    let s_r = shade.rings;
+    let s_h = shade.samples;
+    let delta0 = shade.delta0;
+    var total = 0.0;
+    for (var j = 0u; j < s_r; j++) {
+        let t = 1.0 - f32(j) / f32(s_r);
+        let delta_l = max(t * t, delta0 + 1e-4);
+        var sum = 0.0;
+        var count = 0u;
+        let base = (rotation * s_r + j) * s_h;
+        for (var i = 0u; i < s_h; i++) {
+            let a = table[2u * (base + i)];
+            let dir = table[2u * (base + i) + 1u].xyz;
+            let dotn = dir.x * n.x + dir.y * n.y + dir.z * n.z;
+            let sign = select(1.0, -1.0, dotn < 0.0);
+            let q = p + vec2<i32>(sign * a.xy);
+            if !on_target(q) {
+                continue;
+            }
+            count += 1u;
+            let zq = depth_at(q);
+            if zq <= 0.0 {
+                continue;
+            }
+            var zr = zp;
+            if plane {
+                let n_q = dot_n(n, ray(q));
+                if n_q < -1e-3 {
+                    zr = n_p / n_q;
+                }
+            }
+            let dd = clamp((zr - zq) / zp, -1.0, 1.0);
+            if dd <= 0.0 {
+                continue;
+            }
+            let light = clamp(1.0 - abs(dotn), 0.0, 1.0);
+            sum += depth_weight(dd, delta0, delta_l) * light;
+        }
+        total += sum / f32(max(count, 1u));
+    }
+    textureStore(term_out, p, vec4<f32>(total / f32(s_r), 0.0, 0.0, 0.0));
+}

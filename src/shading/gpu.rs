@@ -1,0 +1,34 @@
+//! The uniform every shading pass reads, mirrored by `struct Shade` at the
+//! top of each `shaders/shade_*.wgsl` and `shaders/ao_blur.wgsl` (64 bytes).
+
+/// Mirrors `struct Shade` in shaders/shade_*.wgsl and shaders/ao_blur.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ShadeUniform {
+    pub width: u32,
+    pub height: u32,
+    /// PointAO: S_r; SSAO: 1; EDL: 1.
+    pub rings: u32,
+    /// PointAO: S_h; SSAO: samples; EDL: 8.
+    pub samples: u32,
+    pub tan_half_fov: f32,
+    pub aspect: f32,
+    /// PointAO's δ0 (clamped).
+    pub delta0: f32,
+    /// SSAO: world radius per metre of view distance.
+    pub k: f32,
+    /// SSAO: bias (relative depth).
+    pub bias: f32,
+    /// EDL: strength.
+    pub strength: f32,
+    /// Phong: ambient and diffuse.
+    pub ambient: f32,
+    pub diffuse: f32,
+    /// Compose: the gain on the term.
+    pub gain: f32,
+    /// PointAO: 1 when depths are compared with the pixel's tangent plane.
+    pub plane: u32,
+    pub _pad: [u32; 2],
+}
+
+const _: () = assert!(std::mem::size_of::<ShadeUniform>() == 64);

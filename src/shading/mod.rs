@@ -1,0 +1,246 @@
+//! Screen-space shading of the G-buffer: PointAO, SSAO, Eye-Dome Lighting, Phong.
+//!
+//! How a frame is shaded ([`ShadingPass::run`]), all in one compute pass:
+//! 1. **Term**: the method's pass (one WGSL file each, `shaders/shade_*.wgsl`)
+//!    reads linear depth and normal and writes one float per pixel, the
+//!    *term* (R32Float): occlusion in [0, 1] for PointAO and SSAO, the
+//!    darkening `1 − shade` for EDL and Phong, 0 for none and on background.
+//! 2. **Blur** (optional, `shaders/ao_blur.wgsl`): an edge-aware 5×5 filter of
+//!    the term whose weights fall to 0 across depth edges.
+//! 3. **Compose** (`shaders/shade_compose.wgsl`): shaded colour =
+//!    G-buffer colour × clamp(1 − gain × term, 0, 1), gain = the AO strength
+//!    for PointAO and SSAO and 1 otherwise. Colours are multiplied as stored
+//!    (sRGB-encoded bytes), as Potree does.
+//!
+//! Sample directions come from a fixed table (see [`pattern`]) made on the CPU
+//! and uploaded: a golden-ratio (spherical Fibonacci) set of unit vectors,
+//! rotated about the view axis by one of 16 angles chosen by the pixel's place
+//! in an interleaved 4×4 block (a Bayer order). The integer pixel offsets are
+//! rounded on the CPU, so the GPU and the CPU reference ([`cpu`]) sample
+//! exactly the same pixels and frames are deterministic.
+//!
+//! Every radius is given as a fraction of the target height (resolution
+//! independent); see [`pointao`] for how the PointAO radii map to pixels and
+//! for every trap of the slides' formulas and what this crate does about it.
+
+pub mod bench;
+pub mod cpu;
+pub mod font;
+pub mod gpu;
+mod pass;
+pub mod pattern;
+pub mod pointao;
+pub mod truth;
+
+pub use pass::{ShadingInputs, ShadingPass};
+
+/// Every WGSL file of the shading stage, (file name, source), for validation tests.
+pub const SHADERS: &[(&str, &str)] = &[
+    ("shade_pointao.wgsl", pass::POINTAO_SHADER),
+    ("shade_ssao.wgsl", pass::SSAO_SHADER),
+    ("shade_edl.wgsl", pass::EDL_SHADER),
+    ("shade_phong.wgsl", pass::PHONG_SHADER),
+    ("ao_blur.wgsl", pass::BLUR_SHADER),
+    ("shade_compose.wgsl", pass::COMPOSE_SHADER),
+    ("blit.wgsl", pass::BLIT_SHADER),
+];
+
+/// Which shading the frame gets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Shading {
+    /// The G-buffer colour as it is.
+    None,
+    /// Lambert with a headlight (the light at the eye).
+    Phong,
+    /// Eye-Dome Lighting as in Potree (8 neighbours in log2 depth).
+    Edl,
+    /// Normal-oriented hemisphere SSAO.
+    Ssao,
+    /// PointAO (Eichelbaum et al. 2013), screen space.
+    #[default]
+    #[value(name = "pointao")]
+    #[serde(rename = "pointao")]
+    PointAo,
+}
+
+impl Shading {
+    pub const ALL: [Shading; 5] = [Shading::None, Shading::Phong, Shading::Ssao, Shading::Edl, Shading::PointAo];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Shading::None => "none",
+            Shading::Phong => "phong",
+            Shading::Edl => "edl",
+            Shading::Ssao => "ssao",
+            Shading::PointAo => "pointao",
+        }
+    }
+}
+
+/// PointAO settings (defaults: the issue's).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AoParams {
+    /// S_r, hemispheres (clamped to 1..=16).
+    pub hemispheres: u32,
+    /// S_h, samples per hemisphere (clamped to 1..=4096).
+    pub samples: u32,
+    /// r0 of the radius factor (j² + j·r0), j counted from 1 (see [`pointao`]).
+    pub r0: f32,
+    /// The radius unit, fraction of the target height: hemisphere j samples at
+    /// `radius × height × ((j+1)² + (j+1)·r0)` pixels (at least 1 px).
+    pub radius: f32,
+    /// δ0 of the depth ramp, relative depth difference.
+    pub delta0: f32,
+    /// Darkening: colour × (1 − strength × AO).
+    pub strength: f32,
+    /// Edge-aware blur of the AO term.
+    pub blur: bool,
+    /// Off (the slides): Δd compares the sample's depth with the pixel's.
+    /// On: with the depth the pixel's tangent plane has at the sample, and
+    /// the weight rises smoothly from 0 at Δd = 0 to 1 at δ0, so slopes do
+    /// not occlude themselves (see [`pointao`]).
+    pub plane_reference: bool,
+}
+
+impl Default for AoParams {
+    fn default() -> AoParams {
+        AoParams {
+            hemispheres: 3,
+            samples: 32,
+            r0: 1.0,
+            radius: 0.03,
+            delta0: 0.001,
+            strength: 1.0,
+            blur: false,
+            plane_reference: false,
+        }
+    }
+}
+
+/// SSAO settings.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SsaoParams {
+    /// Samples (clamped to 1..=4096).
+    pub samples: u32,
+    /// Hemisphere radius, fraction of the target height (the world radius is
+    /// this × view distance × 2·tan(fov/2), so it is constant in pixels).
+    pub radius: f32,
+    /// Depth bias, relative to the view distance.
+    pub bias: f32,
+    pub strength: f32,
+    pub blur: bool,
+}
+
+impl Default for SsaoParams {
+    fn default() -> SsaoParams {
+        SsaoParams { samples: 32, radius: 0.03, bias: 0.002, strength: 1.0, blur: false }
+    }
+}
+
+/// Eye-Dome Lighting settings (Potree's names and defaults).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EdlParams {
+    /// Neighbour distance, pixels.
+    pub radius: f32,
+    pub strength: f32,
+}
+
+impl Default for EdlParams {
+    fn default() -> EdlParams {
+        EdlParams { radius: 1.4, strength: 0.4 }
+    }
+}
+
+/// Headlight Phong (Lambert + ambient; the light sits at the eye).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PhongParams {
+    pub ambient: f32,
+    pub diffuse: f32,
+}
+
+impl Default for PhongParams {
+    fn default() -> PhongParams {
+        PhongParams { ambient: 0.25, diffuse: 0.75 }
+    }
+}
+
+/// Everything [`ShadingPass::run`] needs besides the G-buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct ShadeParams {
+    pub shading: Shading,
+    /// Vertical field of view of the frame, radians (`FrameParams::fov_y`).
+    pub fov_y: f32,
+    pub ao: AoParams,
+    pub ssao: SsaoParams,
+    pub edl: EdlParams,
+    pub phong: PhongParams,
+}
+
+impl ShadeParams {
+    /// Default settings of every method for a frame of this field of view.
+    pub fn new(shading: Shading, fov_y: f32) -> ShadeParams {
+        ShadeParams { shading, fov_y, ..Default::default() }
+    }
+
+    /// Whether this method's term is blurred.
+    pub fn blur(&self) -> bool {
+        match self.shading {
+            Shading::PointAo => self.ao.blur,
+            Shading::Ssao => self.ssao.blur,
+            _ => false,
+        }
+    }
+
+    /// The compose pass's gain on the term.
+    pub fn gain(&self) -> f32 {
+        let g = match self.shading {
+            Shading::PointAo => self.ao.strength,
+            Shading::Ssao => self.ssao.strength,
+            _ => 1.0,
+        };
+        if g.is_finite() {
+            g.max(0.0)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The camera constants the passes need, for a `width × height` target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameConsts {
+    pub width: u32,
+    pub height: u32,
+    /// Vertical field of view, radians.
+    pub fov_y: f32,
+}
+
+impl FrameConsts {
+    pub fn new(width: u32, height: u32, fov_y: f32) -> FrameConsts {
+        FrameConsts { width: width.max(1), height: height.max(1), fov_y }
+    }
+
+    /// tan(fov_y / 2), kept finite and positive.
+    pub fn tan_half_fov(&self) -> f32 {
+        let t = (0.5 * self.fov_y).tan();
+        if t.is_finite() && t > 1e-6 {
+            t.min(1e6)
+        } else if t > 1e6 {
+            1e6
+        } else {
+            1e-6
+        }
+    }
+
+    pub fn aspect(&self) -> f32 {
+        self.width as f32 / self.height as f32
+    }
+}
+
+/// The term as a grey image of visibility: 255 × clamp(1 − gain × term, 0, 1)
+/// (`--aov ao`; white = unoccluded).
+pub fn term_to_grey(term: &[f32], width: u32, height: u32, gain: f32) -> image::GrayImage {
+    let pixels = term.iter().map(|&t| (255.0 * (1.0 - gain * t).clamp(0.0, 1.0)).round() as u8).collect();
+    image::GrayImage::from_raw(width, height, pixels).expect("one term a pixel")
+}

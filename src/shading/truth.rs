@@ -1,0 +1,358 @@
+//! Ground-truth ambient occlusion on the CPU, for evaluating the screen-space
+//! methods: every point is a sphere of the splat radius, one f64 primary ray
+//! per pixel centre through the same camera as the renderer (pixel (0, 0) at
+//! the top left, the same field of view and aspect), and `rays` cosine-weighted
+//! rays over the hemisphere of the surface normal at the nearest hit. The
+//! normal is the least-squares plane's through the sphere centres within 4
+//! radii of the hit sphere (turned to the eye; the view direction where there
+//! are too few), and the rays start 1.01 radii above the hit sphere's centre
+//! along it, so the bumps of the neighbouring spheres of a flat surface do
+//! not occlude it (a flat open surface gets AO 0).
+//! AO = the fraction of those rays that hit another sphere within
+//! `max_distance` (infinite: any hit). Background pixels get 0.
+//!
+//! The spheres sit in a bounding volume hierarchy (median split on the
+//! longest axis of the centroids, leaves of at most 4 spheres, flattened
+//! depth first) built once per call. Each pixel draws its rays from its own
+//! SplitMix64 stream seeded by (seed, pixel), so an image is deterministic
+//! for a seed and the pixels run in parallel (rayon).
+
+use crate::camera::Camera;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Settings of [`ground_truth_ao`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthParams {
+    /// Sphere radius of every point, world units (the splat radius).
+    pub splat_radius: f64,
+    /// Cosine-weighted rays per pixel.
+    pub rays: u32,
+    /// Occluders farther than this from the hit do not count (`f64::INFINITY`: all do).
+    pub max_distance: f64,
+    pub seed: u64,
+}
+
+impl Default for TruthParams {
+    fn default() -> TruthParams {
+        TruthParams { splat_radius: 0.05, rays: 256, max_distance: f64::INFINITY, seed: 1 }
+    }
+}
+
+/// What [`ground_truth_ao`] returns, row-major, top row first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TruthImage {
+    pub width: u32,
+    pub height: u32,
+    /// Occlusion 0 … 1; 0 on background.
+    pub ao: Vec<f32>,
+    /// View distance of the primary hit (as the G-buffer's linear depth); 0 = background.
+    pub depth: Vec<f32>,
+}
+
+#[derive(Clone, Copy)]
+struct Node {
+    min: DVec3,
+    max: DVec3,
+    /// Leaf: first sphere; inner: index of the right child (the left is next).
+    index: u32,
+    /// Spheres in a leaf, 0 for inner nodes.
+    count: u32,
+}
+
+/// A BVH over spheres of one radius.
+pub struct SphereBvh {
+    centres: Vec<DVec3>,
+    radius: f64,
+    nodes: Vec<Node>,
+}
+
+const LEAF: usize = 4;
+/// Neighbourhood of the normal estimate, in sphere radii.
+const NORMAL_RADII: f64 = 4.0;
+
+impl SphereBvh {
+    pub fn new(points: &[DVec3], radius: f64) -> SphereBvh {
+        let radius = if radius.is_finite() && radius > 0.0 { radius } else { 1e-6 };
+        let mut centres: Vec<DVec3> = points.iter().copied().filter(|p| p.is_finite()).collect();
+        let mut nodes = Vec::with_capacity(2 * centres.len() / LEAF + 1);
+        if !centres.is_empty() {
+            let n = centres.len();
+            build(&mut centres, 0, n, radius, &mut nodes);
+        }
+        SphereBvh { centres, radius, nodes }
+    }
+
+    /// The nearest hit along `dir` (unit) from `origin` beyond `t_min`: (t, sphere).
+    pub fn closest(&self, origin: DVec3, dir: DVec3, t_min: f64, skip: Option<usize>) -> Option<(f64, usize)> {
+        let mut best: Option<(f64, usize)> = None;
+        self.traverse(origin, dir, |i, t_max| {
+            if Some(i) == skip {
+                return t_max;
+            }
+            match sphere_hit(origin, dir, self.centres[i], self.radius, t_min) {
+                Some(t) if t < t_max => {
+                    best = Some((t, i));
+                    t
+                }
+                _ => t_max,
+            }
+        });
+        best
+    }
+
+    /// Whether any sphere but `skip` is hit within (t_min, t_max).
+    pub fn any(&self, origin: DVec3, dir: DVec3, t_min: f64, t_max: f64, skip: usize) -> bool {
+        let mut hit = false;
+        self.traverse_until(origin, dir, t_max, |i| {
+            if i != skip && sphere_hit(origin, dir, self.centres[i], self.radius, t_min).is_some_and(|t| t < t_max) {
+                hit = true;
+            }
+            hit
+        });
+        hit
+    }
+
+    fn traverse(&self, origin: DVec3, dir: DVec3, mut visit: impl FnMut(usize, f64) -> f64) {
+        let mut t_max = f64::INFINITY;
+        let inv = inverse(dir);
+        let mut stack = Vec::with_capacity(64);
+        if !self.nodes.is_empty() {
+            stack.push(0usize);
+        }
+        while let Some(n) = stack.pop() {
+            let node = self.nodes[n];
+            if !box_hit(origin, inv, node.min, node.max, t_max) {
+                continue;
+            }
+            if node.count > 0 {
+                for i in node.index as usize..(node.index + node.count) as usize {
+                    t_max = visit(i, t_max);
+                }
+            } else {
+                stack.push(node.index as usize);
+                stack.push(n + 1);
+            }
+        }
+    }
+
+    fn traverse_until(&self, origin: DVec3, dir: DVec3, t_max: f64, mut visit: impl FnMut(usize) -> bool) {
+        let inv = inverse(dir);
+        let mut stack = Vec::with_capacity(64);
+        if !self.nodes.is_empty() {
+            stack.push(0usize);
+        }
+        while let Some(n) = stack.pop() {
+            let node = self.nodes[n];
+            if !box_hit(origin, inv, node.min, node.max, t_max) {
+                continue;
+            }
+            if node.count > 0 {
+                for i in node.index as usize..(node.index + node.count) as usize {
+                    if visit(i) {
+                        return;
+                    }
+                }
+            } else {
+                stack.push(node.index as usize);
+                stack.push(n + 1);
+            }
+        }
+    }
+
+    /// Calls `visit` with every centre within `radius` of `c`.
+    pub fn within(&self, c: DVec3, radius: f64, mut visit: impl FnMut(DVec3)) {
+        let mut stack = Vec::with_capacity(64);
+        if !self.nodes.is_empty() {
+            stack.push(0usize);
+        }
+        let r2 = radius * radius;
+        while let Some(n) = stack.pop() {
+            let node = self.nodes[n];
+            if c.clamp(node.min, node.max).distance_squared(c) > r2 {
+                continue;
+            }
+            if node.count > 0 {
+                for i in node.index as usize..(node.index + node.count) as usize {
+                    if self.centres[i].distance_squared(c) <= r2 {
+                        visit(self.centres[i]);
+                    }
+                }
+            } else {
+                stack.push(node.index as usize);
+                stack.push(n + 1);
+            }
+        }
+    }
+
+    /// The normal of the least-squares plane through the centres within
+    /// `radius` of `c` (the covariance's smallest eigenvector, by inverse power
+    /// iteration); `None` with fewer than 4 neighbours or no clear plane.
+    pub fn surface_normal(&self, c: DVec3, radius: f64) -> Option<DVec3> {
+        let (mut n, mut sum) = (0.0, DVec3::ZERO);
+        let mut pts = Vec::new();
+        self.within(c, radius, |p| {
+            n += 1.0;
+            sum += p;
+            pts.push(p);
+        });
+        if pts.len() < 4 {
+            return None;
+        }
+        let mean = sum / n;
+        let mut cov = glam::DMat3::ZERO;
+        for p in &pts {
+            let d = *p - mean;
+            cov += glam::DMat3::from_cols(d * d.x, d * d.y, d * d.z);
+        }
+        let scale = cov.x_axis.x + cov.y_axis.y + cov.z_axis.z;
+        if scale.is_nan() || scale <= 0.0 {
+            return None;
+        }
+        let inv = (cov / scale + glam::DMat3::IDENTITY * 1e-9).inverse();
+        if !inv.is_finite() {
+            return None;
+        }
+        let mut v = DVec3::new(0.577, 0.577, 0.577);
+        for _ in 0..24 {
+            v = (inv * v).try_normalize()?;
+        }
+        Some(v)
+    }
+
+    /// The centre of sphere `i` (after the build's reordering).
+    pub fn centre(&self, i: usize) -> DVec3 {
+        self.centres[i]
+    }
+}
+
+fn build(centres: &mut [DVec3], start: usize, end: usize, radius: f64, nodes: &mut Vec<Node>) {
+    let slice = &mut centres[start..end];
+    let (lo, hi) = slice
+        .iter()
+        .fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), p| (a.min(*p), b.max(*p)));
+    let me = nodes.len();
+    nodes.push(Node { min: lo - DVec3::splat(radius), max: hi + DVec3::splat(radius), index: start as u32, count: 0 });
+    if end - start <= LEAF {
+        nodes[me].count = (end - start) as u32;
+        return;
+    }
+    let extent = hi - lo;
+    let axis = if extent.x >= extent.y && extent.x >= extent.z {
+        0
+    } else if extent.y >= extent.z {
+        1
+    } else {
+        2
+    };
+    let mid = (end - start) / 2;
+    slice.select_nth_unstable_by(mid, |a, b| a[axis].total_cmp(&b[axis]));
+    build(centres, start, start + mid, radius, nodes);
+    nodes[me].index = nodes.len() as u32;
+    build(centres, start + mid, end, radius, nodes);
+}
+
+fn inverse(d: DVec3) -> DVec3 {
+    let safe = |v: f64| if v.abs() < 1e-300 { 1e300_f64.copysign(v) } else { 1.0 / v };
+    DVec3::new(safe(d.x), safe(d.y), safe(d.z))
+}
+
+fn box_hit(origin: DVec3, inv: DVec3, min: DVec3, max: DVec3, t_max: f64) -> bool {
+    let t0 = (min - origin) * inv;
+    let t1 = (max - origin) * inv;
+    let near = t0.min(t1).max_element().max(0.0);
+    let far = t0.max(t1).min_element().min(t_max);
+    near <= far
+}
+
+/// The first t > t_min where the ray enters (or, from inside, leaves) the sphere.
+fn sphere_hit(origin: DVec3, dir: DVec3, centre: DVec3, radius: f64, t_min: f64) -> Option<f64> {
+    let oc = origin - centre;
+    let b = oc.dot(dir);
+    let c = oc.length_squared() - radius * radius;
+    let disc = b * b - c;
+    if disc < 0.0 {
+        return None;
+    }
+    let s = disc.sqrt();
+    [-b - s, -b + s].into_iter().find(|&t| t > t_min)
+}
+
+/// SplitMix64: the per-pixel random stream.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// The world-space direction of the ray through the centre of pixel (x, y).
+pub fn pixel_ray(camera: &Camera, x: u32, y: u32, width: u32, height: u32) -> DVec3 {
+    let t = (camera.fov_y * 0.5).tan();
+    let aspect = f64::from(width) / f64::from(height);
+    let ndc_x = (f64::from(x) + 0.5) * 2.0 / f64::from(width) - 1.0;
+    let ndc_y = 1.0 - (f64::from(y) + 0.5) * 2.0 / f64::from(height);
+    let view = DVec3::new(ndc_x * t * aspect, ndc_y * t, -1.0);
+    (camera.view_from_world_rotation().transpose() * view).normalize()
+}
+
+/// Ray-traced AO of `points` seen by `camera` on a `width × height` target.
+pub fn ground_truth_ao(points: &[DVec3], camera: &Camera, width: u32, height: u32, params: &TruthParams) -> TruthImage {
+    let bvh = SphereBvh::new(points, params.splat_radius);
+    ground_truth_ao_bvh(&bvh, camera, width, height, params)
+}
+
+/// [`ground_truth_ao`] with a BVH built once (several views or seeds).
+pub fn ground_truth_ao_bvh(
+    bvh: &SphereBvh,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    params: &TruthParams,
+) -> TruthImage {
+    let (width, height) = (width.max(1), height.max(1));
+    let forward = camera.forward();
+    let rays = params.rays.max(1);
+    let max_distance = if params.max_distance > 0.0 { params.max_distance } else { f64::INFINITY };
+    let per_pixel: Vec<(f32, f32)> = (0..width * height)
+        .into_par_iter()
+        .map(|i| {
+            let (x, y) = (i % width, i / width);
+            let dir = pixel_ray(camera, x, y, width, height);
+            let Some((t, sphere)) = bvh.closest(camera.eye, dir, camera.near, None) else { return (0.0, 0.0) };
+            let hit = camera.eye + dir * t;
+            let depth = (hit - camera.eye).dot(forward);
+            let centre = bvh.centre(sphere);
+            let to_eye = (camera.eye - centre).normalize_or(DVec3::Z);
+            let normal = bvh.surface_normal(centre, NORMAL_RADII * bvh.radius).unwrap_or(to_eye);
+            let normal = if normal.dot(to_eye) < 0.0 { -normal } else { normal };
+            let helper = if normal.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
+            let tangent = normal.cross(helper).normalize();
+            let bitangent = normal.cross(tangent);
+            let origin = centre + normal * (1.01 * bvh.radius);
+            let mut rng = Rng(params.seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ u64::from(i).wrapping_mul(0x9e37_79b9));
+            let mut occluded = 0u32;
+            for _ in 0..rays {
+                let (u, v) = (rng.next(), rng.next());
+                let r = u.sqrt();
+                let phi = std::f64::consts::TAU * v;
+                let d = tangent * (r * phi.cos()) + bitangent * (r * phi.sin()) + normal * (1.0 - u).max(0.0).sqrt();
+                if bvh.any(origin, d, 0.0, max_distance, sphere) {
+                    occluded += 1;
+                }
+            }
+            (occluded as f32 / rays as f32, depth as f32)
+        })
+        .collect();
+    TruthImage {
+        width,
+        height,
+        ao: per_pixel.iter().map(|p| p.0).collect(),
+        depth: per_pixel.iter().map(|p| p.1).collect(),
+    }
+}

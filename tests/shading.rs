@@ -1,0 +1,593 @@
+//! The shading stage (PointAO, SSAO, EDL, Phong, blur, compose) on whatever
+//! adapter `RenderContext::headless()` finds (lavapipe on a machine without a
+//! GPU); without an adapter the GPU tests fail, they never skip.
+//!
+//! Every GPU pass is compared per pixel with its CPU reference
+//! (`pointao::shading::cpu`) on synthetic G-buffers (analytic planes with
+//! bumps and holes), at several settings including the extremes. Targets are
+//! small (≤ 160 × 120).
+
+use glam::DVec3;
+use pointao::camera::Camera;
+use pointao::render::gpu::PointVertex;
+use pointao::render::{DrawItem, FrameParams, RenderContext, Renderer};
+use pointao::shading::{
+    cpu, AoParams, EdlParams, FrameConsts, ShadeParams, Shading, ShadingInputs, ShadingPass, SsaoParams,
+};
+use std::sync::{Mutex, OnceLock};
+
+const FOV: f32 = 1.0;
+
+fn ctx() -> &'static RenderContext {
+    static CTX: OnceLock<RenderContext> = OnceLock::new();
+    CTX.get_or_init(|| {
+        let ctx = RenderContext::headless().unwrap_or_else(|e| panic!("{e}"));
+        eprintln!("shading tests on {}", ctx.describe());
+        ctx
+    })
+}
+
+/// One pass for the file (a pass resizes itself to its inputs).
+fn pass() -> std::sync::MutexGuard<'static, ShadingPass> {
+    static PASS: OnceLock<Mutex<ShadingPass>> = OnceLock::new();
+    PASS.get_or_init(|| Mutex::new(ShadingPass::new(ctx(), 64, 64))).lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// A synthetic G-buffer.
+struct Scene {
+    color: image::RgbaImage,
+    depth: Vec<f32>,
+    normals: Vec<[f32; 3]>,
+}
+
+fn ray(x: u32, y: u32, frame: &FrameConsts) -> [f64; 3] {
+    let t = f64::from(frame.tan_half_fov());
+    let ndc_x = (f64::from(x) + 0.5) * 2.0 / f64::from(frame.width) - 1.0;
+    let ndc_y = 1.0 - (f64::from(y) + 0.5) * 2.0 / f64::from(frame.height);
+    [ndc_x * t * f64::from(frame.aspect()), ndc_y * t, -1.0]
+}
+
+/// The visible one of `planes` (view space: unit normal n towards the eye, n·X = c),
+/// taken as the nearest hit (a concave arrangement), as linear depth and normal.
+fn planes_scene(w: u32, h: u32, planes: &[([f64; 3], f64)], bumps: f64, holes: bool) -> Scene {
+    let frame = FrameConsts::new(w, h, FOV);
+    let mut depth = vec![0.0f32; (w * h) as usize];
+    let mut normals = vec![[0.0f32; 3]; (w * h) as usize];
+    for y in 0..h {
+        for x in 0..w {
+            let d = ray(x, y, &frame);
+            let i = (y * w + x) as usize;
+            let mut best: Option<(f64, [f64; 3])> = None;
+            for &(n, c) in planes {
+                let nd = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
+                if nd.abs() < 1e-9 {
+                    continue;
+                }
+                let t = c / nd;
+                if t > 0.0 && best.is_none_or(|(b, _)| t < b) {
+                    best = Some((t, n));
+                }
+            }
+            let hash = (x.wrapping_mul(73_856_093) ^ y.wrapping_mul(19_349_663)) % 97;
+            if let Some((t, n)) = best {
+                if holes && hash < 4 {
+                    continue;
+                }
+                let bump = 1.0 + bumps * ((f64::from(x) * 0.7).sin() * (f64::from(y) * 0.45).cos());
+                depth[i] = (t * bump) as f32;
+                let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                normals[i] = [(n[0] / len) as f32, (n[1] / len) as f32, (n[2] / len) as f32];
+            }
+        }
+    }
+    let color =
+        image::RgbaImage::from_fn(w, h, |x, y| image::Rgba([200, (x * 3 % 256) as u8, (y * 5 % 256) as u8, 255]));
+    Scene { color, depth, normals }
+}
+
+/// A V-shaped crack (two walls meeting 8 m away, each turned 35° from facing)
+/// with 1 % bumps in depth
+/// in front of a far wall, with bumps and holes; the top rows are background.
+fn crack_scene(w: u32, h: u32) -> Scene {
+    crack_scene_with(w, h, 0.01)
+}
+
+fn crack_scene_with(w: u32, h: u32, bumps: f64) -> Scene {
+    let a = 35f64.to_radians();
+    let planes = [([a.sin(), 0.0, a.cos()], -8.0 * a.cos()), ([-a.sin(), 0.0, a.cos()], -8.0 * a.cos())];
+    let mut s = planes_scene(w, h, &planes, bumps, true);
+    for i in 0..(w * 6) as usize {
+        s.depth[i] = 0.0;
+        s.normals[i] = [0.0; 3];
+    }
+    s
+}
+
+fn gpu(scene: &Scene, params: &ShadeParams) -> (Vec<f32>, image::RgbaImage) {
+    let ctx = ctx();
+    let inputs = ShadingInputs::upload(ctx, &scene.color, &scene.depth, &scene.normals);
+    let mut pass = pass();
+    pass.run_inputs(ctx, &inputs, params);
+    (pass.read_ao(ctx), pass.read_shaded(ctx))
+}
+
+fn assert_matches(scene: &Scene, params: &ShadeParams, what: &str) {
+    let (term, shaded) = gpu(scene, params);
+    let (want, want_shaded) = cpu::shade(&scene.color, &scene.depth, &scene.normals, params);
+    let w = scene.color.width() as usize;
+    let mut worst = (0.0f32, 0usize);
+    for (i, (g, c)) in term.iter().zip(&want).enumerate() {
+        assert!(g.is_finite() && (0.0..=1.0).contains(g), "{what}: GPU term {g} at ({}, {})", i % w, i / w);
+        let e = (g - c).abs();
+        if e > worst.0 {
+            worst = (e, i);
+        }
+    }
+    let (e, i) = worst;
+    assert!(e <= 1e-3, "{what}: GPU {} vs CPU {} at ({}, {})", term[i], want[i], i % w, i / w);
+    for (g, c) in shaded.pixels().zip(want_shaded.pixels()) {
+        for k in 0..4 {
+            assert!((i32::from(g.0[k]) - i32::from(c.0[k])).abs() <= 1, "{what}: shaded {g:?} vs {c:?}");
+        }
+    }
+    let occluded = want.iter().filter(|&&t| t > 1e-3).count();
+    eprintln!("{what}: max |GPU − CPU| = {e:.2e}, {occluded} pixels with a term");
+}
+
+fn with_ao(ao: AoParams) -> ShadeParams {
+    ShadeParams { ao, ..ShadeParams::new(Shading::PointAo, FOV) }
+}
+
+#[test]
+fn pointao_gpu_matches_cpu_at_every_setting() {
+    let scene = crack_scene(96, 72);
+    let d = AoParams::default();
+    let cases = [
+        ("default", d),
+        ("S_r = 1", AoParams { hemispheres: 1, ..d }),
+        ("S_h = 1", AoParams { samples: 1, ..d }),
+        ("S_r = 1, S_h = 1", AoParams { hemispheres: 1, samples: 1, ..d }),
+        ("r0 = 0", AoParams { r0: 0.0, ..d }),
+        ("huge radius", AoParams { radius: 10.0, ..d }),
+        ("tiny radius", AoParams { radius: 1e-9, ..d }),
+        ("radius 0.03", AoParams { radius: 0.03, ..d }),
+        ("S_r = 8, S_h = 12", AoParams { hemispheres: 8, samples: 12, radius: 0.01, ..d }),
+        ("δ0 above δ(l)", AoParams { delta0: 0.5, ..d }),
+        ("δ0 = 0", AoParams { delta0: 0.0, ..d }),
+        ("blur", AoParams { blur: true, radius: 0.02, ..d }),
+        ("strength 3", AoParams { strength: 3.0, ..d }),
+        ("plane reference", AoParams { plane_reference: true, ..d }),
+        ("plane reference, δ0 = 0", AoParams { plane_reference: true, delta0: 0.0, ..d }),
+        ("plane reference, δ0 = 0.05, S_r = 1", AoParams { plane_reference: true, delta0: 0.05, hemispheres: 1, ..d }),
+        ("plane reference, blur", AoParams { plane_reference: true, blur: true, ..d }),
+    ];
+    for (what, ao) in cases {
+        assert_matches(&scene, &with_ao(ao), &format!("pointao {what}"));
+    }
+}
+
+#[test]
+fn ssao_gpu_matches_cpu_at_every_setting() {
+    let scene = crack_scene(96, 72);
+    let d = SsaoParams::default();
+    let cases = [
+        ("default", d),
+        ("96 samples", SsaoParams { samples: 96, ..d }),
+        ("1 sample", SsaoParams { samples: 1, ..d }),
+        ("huge radius", SsaoParams { radius: 10.0, ..d }),
+        ("tiny radius", SsaoParams { radius: 1e-9, ..d }),
+        ("no bias", SsaoParams { bias: 0.0, ..d }),
+        ("blur", SsaoParams { blur: true, ..d }),
+    ];
+    for (what, ssao) in cases {
+        assert_matches(&scene, &ShadeParams { ssao, ..ShadeParams::new(Shading::Ssao, FOV) }, &format!("ssao {what}"));
+    }
+}
+
+#[test]
+fn edl_phong_and_none_gpu_match_cpu() {
+    let scene = crack_scene(96, 72);
+    let d = EdlParams::default();
+    for (what, edl) in [
+        ("default", d),
+        ("radius 0", EdlParams { radius: 0.0, ..d }),
+        ("radius 6", EdlParams { radius: 6.0, ..d }),
+        ("huge radius", EdlParams { radius: 1e6, ..d }),
+        ("strength 0", EdlParams { strength: 0.0, ..d }),
+        ("strength 5", EdlParams { strength: 5.0, ..d }),
+    ] {
+        assert_matches(&scene, &ShadeParams { edl, ..ShadeParams::new(Shading::Edl, FOV) }, &format!("edl {what}"));
+    }
+    assert_matches(&scene, &ShadeParams::new(Shading::Phong, FOV), "phong");
+    let (term, shaded) = gpu(&scene, &ShadeParams::new(Shading::None, FOV));
+    assert!(term.iter().all(|&t| t == 0.0), "none: the term is 0");
+    assert_eq!(shaded, scene.color, "none: the colour as it is");
+}
+
+/// Depth buffers that stress the arithmetic: all zero, one point, the near
+/// plane next to 1e7 m, denormal-small and huge depths, random normals.
+fn extreme_scenes(w: u32, h: u32) -> Vec<(&'static str, Scene)> {
+    let n = (w * h) as usize;
+    let color = image::RgbaImage::from_pixel(w, h, image::Rgba([128, 128, 128, 255]));
+    let scene = |depth: Vec<f32>, normals: Vec<[f32; 3]>| Scene { color: color.clone(), depth, normals };
+    let facing = vec![[0.0, 0.0, 1.0]; n];
+    let mut one = vec![0.0; n];
+    one[n / 2 + w as usize / 2] = 5.0;
+    let mut seed = 12345u64;
+    let mut rnd = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mixed: Vec<f32> = (0..n)
+        .map(|i| match i % 5 {
+            0 => 0.05,
+            1 => 1e7,
+            2 => 0.0,
+            3 => 1e-30,
+            _ => 3e38,
+        })
+        .collect();
+    let random_normals: Vec<[f32; 3]> = (0..n)
+        .map(|_| {
+            let v = [rnd() - 0.5, rnd() - 0.5, rnd() - 0.5];
+            let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-9);
+            [(v[0] / l) as f32, (v[1] / l) as f32, (v[2] / l) as f32]
+        })
+        .collect();
+    let random_depth: Vec<f32> = (0..n).map(|_| 10f64.powf(rnd() * 9.0 - 2.0) as f32).collect();
+    vec![
+        ("empty frame", scene(vec![0.0; n], vec![[0.0; 3]; n])),
+        ("single point", scene(one, facing.clone())),
+        ("near plane and 1e7 m", scene(mixed, random_normals.clone())),
+        ("random depths 1 cm … 10,000 km", scene(random_depth, random_normals)),
+        ("no normals", scene(vec![3.0; n], vec![[0.0; 3]; n])),
+    ]
+}
+
+#[test]
+fn no_nan_or_inf_for_extreme_depths_and_gpu_still_matches_cpu() {
+    for (what, scene) in extreme_scenes(48, 40) {
+        for shading in [Shading::PointAo, Shading::Ssao, Shading::Edl, Shading::Phong] {
+            for blur in [false, true] {
+                let mut params = ShadeParams::new(shading, FOV);
+                params.ao.blur = blur;
+                params.ssao.blur = blur;
+                assert_matches(&scene, &params, &format!("{what}, {shading:?}, blur {blur}"));
+                if shading == Shading::PointAo {
+                    params.ao.plane_reference = true;
+                    assert_matches(&scene, &params, &format!("{what}, PointAO plane reference, blur {blur}"));
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_flat_plane_facing_the_camera_is_unoccluded() {
+    let scene = planes_scene(96, 72, &[([0.0, 0.0, 1.0], -20.0)], 0.0, false);
+    for ao in [AoParams::default(), AoParams { radius: 0.03, hemispheres: 5, ..Default::default() }] {
+        let (term, _) = gpu(&scene, &with_ao(ao));
+        let max = term.iter().cloned().fold(0.0f32, f32::max);
+        assert!(max < 1e-3, "facing plane: PointAO up to {max}");
+    }
+    let (term, _) = gpu(&scene, &ShadeParams::new(Shading::Ssao, FOV));
+    let mean = term.iter().sum::<f32>() / term.len() as f32;
+    assert!(mean < 0.02, "facing plane: SSAO mean {mean}");
+}
+
+#[test]
+fn with_the_plane_reference_a_tilted_open_plane_is_unoccluded_and_the_crack_still_dark() {
+    let a = 50f64.to_radians();
+    let tilted = planes_scene(96, 72, &[([a.sin(), 0.3, a.cos()], -12.0)], 0.0, false);
+    let slides = gpu(&tilted, &with_ao(AoParams::default())).0;
+    let plane = gpu(&tilted, &with_ao(AoParams { plane_reference: true, ..Default::default() })).0;
+    let mean = |t: &[f32]| t.iter().sum::<f32>() / t.len() as f32;
+    eprintln!("tilted plane: slides' form {:.3}, plane reference {:.4}", mean(&slides), mean(&plane));
+    assert!(
+        mean(&plane) < 0.01 && mean(&plane) < 0.2 * mean(&slides),
+        "tilted plane {} vs {}",
+        mean(&plane),
+        mean(&slides)
+    );
+    let (w, h) = (128, 96);
+    let scene = crack_scene_with(w, h, 0.0);
+    let (term, _) = gpu(&scene, &with_ao(AoParams { radius: 0.01, plane_reference: true, ..Default::default() }));
+    let crack = mean_over(&term, &scene.depth, w, w / 2 - 3..w / 2 + 3);
+    let open = (mean_over(&term, &scene.depth, w, 8..32) + mean_over(&term, &scene.depth, w, w - 32..w - 8)) / 2.0;
+    eprintln!("PointAO plane reference: crack {crack:.3}, open wall {open:.3}");
+    assert!(crack > open + 0.05 && crack > 3.0 * open, "crack {crack} vs open wall {open}");
+}
+
+/// Mean term over the pixels whose column is in `cols` (rows below the background band).
+fn mean_over(term: &[f32], depth: &[f32], w: u32, cols: std::ops::Range<u32>) -> f32 {
+    let (mut sum, mut n) = (0.0, 0);
+    for (i, (&t, &d)) in term.iter().zip(depth).enumerate() {
+        let x = i as u32 % w;
+        if cols.contains(&x) && d > 0.0 && i as u32 / w > 10 {
+            sum += t;
+            n += 1;
+        }
+    }
+    sum / n.max(1) as f32
+}
+
+#[test]
+fn a_crack_between_two_walls_is_darker_than_the_open_wall() {
+    let (w, h) = (128, 96);
+    let scene = crack_scene(w, h);
+    let params = with_ao(AoParams { radius: 0.01, ..Default::default() });
+    let (term, shaded) = gpu(&scene, &params);
+    let crack = mean_over(&term, &scene.depth, w, w / 2 - 3..w / 2 + 3);
+    let open = (mean_over(&term, &scene.depth, w, 8..32) + mean_over(&term, &scene.depth, w, w - 32..w - 8)) / 2.0;
+    eprintln!("PointAO: crack {crack:.3}, open wall {open:.3}");
+    assert!(crack > open + 0.05 && crack > 1.5 * open, "crack {crack} vs open wall {open}");
+    let luma = |x0: u32, x1: u32| {
+        let (mut s, mut n) = (0.0, 0);
+        for y in 20..h {
+            for x in x0..x1 {
+                if scene.depth[(y * w + x) as usize] > 0.0 {
+                    s += f64::from(shaded.get_pixel(x, y).0[0]) / f64::from(scene.color.get_pixel(x, y).0[0]);
+                    n += 1;
+                }
+            }
+        }
+        s / f64::from(n.max(1))
+    };
+    assert!(luma(w / 2 - 3, w / 2 + 3) < luma(8, 32), "the shaded crack is darker");
+}
+
+#[test]
+fn shading_the_renderers_gbuffer_runs_for_points_at_the_near_plane_far_away_alone_and_for_nothing() {
+    let ctx = ctx();
+    let (w, h) = (64u32, 48u32);
+    let mut renderer = Renderer::new(ctx, w, h);
+    let camera = Camera::new(DVec3::ZERO, DVec3::new(0.0, 10.0, 0.0), 60.0);
+    let frame = FrameParams::new(&camera, w, h);
+    let grid = |distance: f64, extent: f64| -> Vec<PointVertex> {
+        let mut v = Vec::new();
+        for i in 0..40 {
+            for k in 0..40 {
+                let p = [(f64::from(i) / 39.0 - 0.5) * extent, distance, (f64::from(k) / 39.0 - 0.5) * extent];
+                v.push(PointVertex::new([p[0] as f32, p[1] as f32, p[2] as f32], [180, 160, 140, 255]));
+            }
+        }
+        v
+    };
+    let near = camera.near * 1.01;
+    let scenes: Vec<(&str, Vec<PointVertex>)> = vec![
+        ("empty frame", vec![]),
+        ("a single point", vec![PointVertex::new([0.0, 10.0, 0.0], [255; 4])]),
+        ("points at the near plane", grid(near, near)),
+        ("points at 1e7 m", grid(1e7, 1e7)),
+    ];
+    let mut pass = ShadingPass::new(ctx, w, h);
+    for (what, points) in scenes {
+        let node = renderer.upload(ctx, &points);
+        let items = [DrawItem::new(&node, DVec3::ZERO, camera.eye, 0.01)];
+        renderer.render(ctx, &frame, if points.is_empty() { &[] } else { &items });
+        let depth = renderer.read_linear_depth(ctx);
+        let normals = renderer.read_normals(ctx);
+        let color = renderer.read_color(ctx);
+        for shading in Shading::ALL {
+            for blur in [false, true] {
+                let mut params = ShadeParams::new(shading, frame.fov_y);
+                params.ao.blur = blur;
+                params.ssao.blur = blur;
+                pass.run(ctx, &renderer, &params);
+                let term = pass.read_ao(ctx);
+                assert!(
+                    term.iter().all(|t| t.is_finite() && (0.0..=1.0).contains(t)),
+                    "{what}, {shading:?}: term out of [0, 1] or not finite"
+                );
+                let (want, _) = cpu::shade(&color, &depth, &normals, &params);
+                let e = term.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+                assert!(e <= 1e-3, "{what}, {shading:?}, blur {blur}: GPU vs CPU {e}");
+                let _ = pass.read_shaded(ctx);
+            }
+        }
+    }
+}
+
+#[test]
+fn every_shading_wgsl_file_validates_and_mirrors_the_uniform() {
+    use wgpu::naga;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    for (name, embedded) in pointao::shading::SHADERS {
+        let source = std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(*embedded, source, "{name}: compiled in is what is on disk");
+        let module = naga::front::wgsl::parse_str(&source)
+            .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(&source)));
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{name} does not validate:\n{}", e.emit_to_string(&source)));
+        for (_, ty) in module.types.iter() {
+            if let (Some(n), naga::TypeInner::Struct { span, .. }) = (&ty.name, &ty.inner) {
+                if n == "Shade" {
+                    assert_eq!(*span as usize, std::mem::size_of::<pointao::shading::gpu::ShadeUniform>(), "{name}");
+                }
+            }
+        }
+    }
+}
+
+/// Ground and a back wall of points meeting in a corner (the "crack").
+fn corner_points() -> Vec<DVec3> {
+    let mut p = Vec::new();
+    for i in 0..40 {
+        for k in 0..40 {
+            let (u, v) = (f64::from(i) * 0.25 - 5.0, f64::from(k) * 0.25);
+            p.push(DVec3::new(u, v - 8.0, 0.0)); // ground, y ∈ [−8, 2)
+            if k < 24 {
+                p.push(DVec3::new(u, 2.0, v)); // wall at y = 2, z ∈ [0, 6)
+            }
+        }
+    }
+    p
+}
+
+#[test]
+fn ground_truth_ao_converges_two_seeds_agree() {
+    use pointao::shading::truth::{ground_truth_ao, TruthParams};
+    let camera = Camera::new(DVec3::new(0.0, -9.0, 3.0), DVec3::new(0.0, 2.0, 0.5), 50.0);
+    let points = corner_points();
+    let (w, h) = (32, 24);
+    let rmse = |rays: u32| {
+        let a = ground_truth_ao(
+            &points,
+            &camera,
+            w,
+            h,
+            &TruthParams { splat_radius: 0.15, rays, seed: 1, ..Default::default() },
+        );
+        let b = ground_truth_ao(
+            &points,
+            &camera,
+            w,
+            h,
+            &TruthParams { splat_radius: 0.15, rays, seed: 2, ..Default::default() },
+        );
+        assert_eq!(a.depth, b.depth, "primary hits do not depend on the seed");
+        assert!(a.ao.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
+        let fg: Vec<usize> = (0..a.ao.len()).filter(|&i| a.depth[i] > 0.0).collect();
+        assert!(fg.len() > a.ao.len() / 2, "the scene covers the view");
+        let e = (fg.iter().map(|&i| f64::from(a.ao[i] - b.ao[i]).powi(2)).sum::<f64>() / fg.len() as f64).sqrt();
+        (e, a)
+    };
+    let (coarse, _) = rmse(32);
+    let (fine, image) = rmse(512);
+    eprintln!("ground truth: seed-to-seed RMSE {coarse:.4} at 32 rays, {fine:.4} at 512");
+    assert!(fine < 0.035, "512 rays: two seeds differ by RMSE {fine}");
+    assert!(fine < 0.5 * coarse, "the error falls with the ray count: {coarse} → {fine}");
+    // The corner (where ground meets wall) is more occluded than the open ground in front.
+    let at = |p: DVec3| {
+        let (px, _, _) = camera.project(p, w, h).unwrap();
+        image.ao[(px[1] as u32 * w + px[0] as u32) as usize]
+    };
+    let corner = at(DVec3::new(0.0, 1.8, 0.1));
+    let open = at(DVec3::new(0.0, -5.0, 0.0));
+    eprintln!("ground truth: corner {corner:.3}, open ground {open:.3}");
+    assert!(corner > open, "corner {corner} vs open ground {open}");
+}
+
+/// The corner scene plus a 2 m box on the ground, 0.125 m spacing.
+fn bench_points() -> Vec<DVec3> {
+    let mut p = Vec::new();
+    let s = 0.125;
+    for i in 0..80 {
+        for k in 0..80 {
+            let (u, v) = (f64::from(i) * s - 5.0, f64::from(k) * s);
+            p.push(DVec3::new(u, v - 8.0, 0.0));
+            if k < 48 {
+                p.push(DVec3::new(u, 2.0, v));
+            }
+        }
+    }
+    for i in 0..16 {
+        for k in 0..16 {
+            let (a, b) = (f64::from(i) * s, f64::from(k) * s);
+            p.push(DVec3::new(-3.0 + a, -3.0, b)); // front face
+            p.push(DVec3::new(-3.0, -3.0 + a, b)); // left face
+            p.push(DVec3::new(-1.0, -3.0 + a, b)); // right face
+            p.push(DVec3::new(-3.0 + a, -3.0 + b, 2.0)); // top
+        }
+    }
+    p
+}
+
+/// Renders `points` (one node at the origin) as splats of diameter 2 × spacing.
+fn render_points(points: &[DVec3], camera: &Camera, w: u32, h: u32, spacing: f64) -> (Renderer, FrameParams) {
+    let ctx = ctx();
+    let mut renderer = Renderer::new(ctx, w, h);
+    let vertices: Vec<PointVertex> =
+        points.iter().map(|p| PointVertex::new(p.as_vec3().to_array(), [200, 190, 170, 255])).collect();
+    let node = renderer.upload(ctx, &vertices);
+    let frame = FrameParams { point_size: 2.0, ..FrameParams::new(camera, w, h) };
+    renderer.render(ctx, &frame, &[DrawItem::new(&node, DVec3::ZERO, camera.eye, spacing)]);
+    (renderer, frame)
+}
+
+fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::bench::AoSetting>>, out: Option<&str>) {
+    use pointao::shading::bench::{self, Source};
+    use pointao::shading::truth::{ground_truth_ao, TruthParams};
+    let ctx = ctx();
+    let camera = Camera::new(DVec3::new(1.0, -11.0, 4.0), DVec3::new(-0.5, 1.0, 0.8), 50.0);
+    let points = bench_points();
+    let (renderer, frame) = render_points(&points, &camera, w, h, 0.125);
+    let depth = renderer.read_linear_depth(ctx);
+    let truth = ground_truth_ao(
+        &points,
+        &camera,
+        w,
+        h,
+        &TruthParams { splat_radius: 0.125, rays, seed: 1, ..Default::default() },
+    );
+    let mut pass = ShadingPass::new(ctx, w, h);
+    let grid = grid.unwrap_or_else(|| bench::default_grid(frame.fov_y));
+    let rows = bench::bench_ao(
+        ctx,
+        &mut pass,
+        Source::Renderer(&renderer),
+        &depth,
+        Some((&truth.ao, &truth.depth)),
+        &grid,
+        3,
+        frame.fov_y,
+    );
+    assert_eq!(rows.len(), grid.len());
+    for r in &rows {
+        assert!(r.ms.is_finite() && r.ms >= 0.0, "{r:?}");
+        assert!(r.rmse_truth.is_some_and(f64::is_finite) && r.rmse_converged.is_finite(), "{r:?}");
+        assert!(r.ssim_truth.is_some_and(|s| s.is_finite() && s <= 1.0 + 1e-9), "{r:?}");
+    }
+    let table = bench::markdown_table(&rows, &ctx.describe());
+    let plot = bench::plot(&rows, "BENCH AO: RMSE VS TRUTH", |r| r.rmse_truth);
+    let panels = bench::shade_all(ctx, &mut pass, Source::Renderer(&renderer), frame.fov_y);
+    let mut panels = panels;
+    panels.push((
+        "truth".into(),
+        image::DynamicImage::ImageLuma8(pointao::shading::term_to_grey(&truth.ao, w, h, 1.0)).to_rgba8(),
+    ));
+    let sheet = bench::contact_sheet(&panels);
+    assert_eq!(sheet.height(), h + 5 * 2 + 12 + 6);
+    if let Some(dir) = out {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("bench_ao.md"), &table).unwrap();
+        std::fs::write(dir.join("bench_ao.json"), serde_json::to_string_pretty(&rows).unwrap()).unwrap();
+        plot.save(dir.join("bench_ao.png")).unwrap();
+        sheet.save(dir.join("contact_sheet.png")).unwrap();
+        let grey = pointao::shading::term_to_grey(&truth.ao, w, h, 1.0);
+        grey.save(dir.join("truth_ao.png")).unwrap();
+        // The AO term alone (`--aov ao`) of each method at its defaults.
+        let mut terms = vec![("truth".to_string(), image::DynamicImage::ImageLuma8(grey).to_rgba8())];
+        for shading in [Shading::Ssao, Shading::Edl, Shading::PointAo] {
+            let params = ShadeParams::new(shading, frame.fov_y);
+            pass.run(ctx, &renderer, &params);
+            let term = pointao::shading::term_to_grey(&pass.read_ao(ctx), w, h, params.gain());
+            terms.push((shading.name().to_string(), image::DynamicImage::ImageLuma8(term).to_rgba8()));
+        }
+        bench::contact_sheet(&terms).save(dir.join("aov_ao.png")).unwrap();
+        eprintln!("{table}");
+    }
+}
+
+#[test]
+fn bench_ao_rows_plot_and_contact_sheet_on_a_small_scene() {
+    use pointao::shading::bench::AoSetting;
+    let fov = 50f32.to_radians();
+    let mut pointao = ShadeParams::new(Shading::PointAo, fov);
+    pointao.ao.samples = 8;
+    let grid = vec![
+        AoSetting { method: "pointao".into(), settings: "S_h=8".into(), params: pointao },
+        AoSetting { method: "ssao".into(), settings: "default".into(), params: ShadeParams::new(Shading::Ssao, fov) },
+        AoSetting { method: "edl".into(), settings: "default".into(), params: ShadeParams::new(Shading::Edl, fov) },
+    ];
+    bench_report(64, 48, 32, Some(grid), None);
+}
+
+/// The full grid at 320 × 240, written to target/shading_report/ (run with `--ignored`).
+#[test]
+#[ignore]
+fn bench_ao_report() {
+    bench_report(320, 240, 256, None, Some("target/shading_report"));
+}
