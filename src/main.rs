@@ -307,6 +307,7 @@ impl ViewArgs {
             frames: self.frames,
             path,
             screenshot: self.screenshot.clone(),
+            shading: self.view.shading.params(self.view.fov.to_radians() as f32),
         })
     }
 }

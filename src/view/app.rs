@@ -19,6 +19,7 @@ use super::{fonts, ViewError, ViewerOptions};
 use crate::camera::{Camera, CameraPath};
 use crate::render::{FrameParams, RenderContext, Renderer};
 use crate::session::{FrameStats, Session};
+use crate::shading::{ShadeParams, Shading, ShadingPass};
 use glam::DVec3;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -87,6 +88,9 @@ struct Gpu {
     ctx: RenderContext,
     adapter: String,
     renderer: Renderer,
+    /// Shades the renderer's G-buffer; `shaded` says whether this frame used it.
+    shading: ShadingPass,
+    shaded: bool,
     egui_ctx: egui::Context,
     egui_state: egui_winit::State,
     egui_renderer: egui_wgpu::Renderer,
@@ -104,6 +108,8 @@ struct Viewer {
     script: Option<Script>,
     gpu: Option<Gpu>,
     stats: FrameStats,
+    /// The shading pass's own GPU ms in the last frame, when measured.
+    shade_ms: Option<f64>,
     fps: FpsCounter,
     last_frame: Option<Instant>,
     /// egui asked for a repaint at this time.
@@ -133,7 +139,8 @@ impl Viewer {
         // it needs a much closer one (reverse-Z float depth makes that free).
         camera.near = camera.near.min((scene_size * 1e-5).max(1e-3));
         let controls = FlyControls::new(&camera, scene_size);
-        let settings = Settings::new(&session.options, options.splat, options.point_size);
+        let settings =
+            Settings { shade: options.shading, ..Settings::new(&session.options, options.splat, options.point_size) };
         let script = options.frames.map(|frames| Script {
             path: options
                 .path
@@ -159,6 +166,7 @@ impl Viewer {
             script,
             gpu: None,
             stats: FrameStats::default(),
+            shade_ms: None,
             fps: FpsCounter::default(),
             last_frame: None,
             wake_at: None,
@@ -206,6 +214,7 @@ impl Viewer {
         }
         let (rw, rh) = if self.script.is_some() { self.size } else { (config.width, config.height) };
         let renderer = Renderer::new(&ctx, rw, rh);
+        let shading = ShadingPass::new(&ctx, rw, rh);
 
         let egui_ctx = egui::Context::default();
         fonts::install(&egui_ctx);
@@ -219,7 +228,19 @@ impl Viewer {
             Some(max_texture_side),
         );
         let egui_renderer = egui_wgpu::Renderer::new(&ctx.device, format, egui_wgpu::RendererOptions::default());
-        Ok(Gpu { window, surface, config, ctx, adapter, renderer, egui_ctx, egui_state, egui_renderer })
+        Ok(Gpu {
+            window,
+            surface,
+            config,
+            ctx,
+            adapter,
+            renderer,
+            shading,
+            shaded: false,
+            egui_ctx,
+            egui_state,
+            egui_renderer,
+        })
     }
 
     fn resized(&mut self, size: PhysicalSize<u32>) {
@@ -286,6 +307,9 @@ impl Viewer {
         } else {
             self.session.frame(&gpu.ctx, renderer, &self.camera, &params, false)
         };
+        let shade = ShadeParams { fov_y: params.fov_y, ..self.settings.shade };
+        gpu.shaded = shade.shading != Shading::None;
+        self.shade_ms = if gpu.shaded { gpu.shading.run(&gpu.ctx, &gpu.renderer, &shade) } else { None };
         self.fps.tick(now);
 
         // 3. overlay
@@ -297,6 +321,7 @@ impl Viewer {
             adapter: &gpu.adapter,
             color_in_effect: self.session.color(),
             scripted: self.script.as_ref().map(|s| (s.done, s.frames)),
+            shade_ms: self.shade_ms,
         };
         let input = gpu.egui_state.take_egui_input(&gpu.window);
         let settings = &mut self.settings;
@@ -312,7 +337,8 @@ impl Viewer {
         if last {
             let screenshot = self.script.as_ref().and_then(|s| s.screenshot.clone());
             if let Some(path) = screenshot {
-                let image = gpu.renderer.read_color(&gpu.ctx);
+                let image =
+                    if gpu.shaded { gpu.shading.read_shaded(&gpu.ctx) } else { gpu.renderer.read_color(&gpu.ctx) };
                 if let Err(source) = image.save_with_format(&path, image::ImageFormat::Png) {
                     return self.fail(event_loop, ViewError::Screenshot { path, source });
                 }
@@ -401,7 +427,11 @@ impl Gpu {
         let view = frame
             .texture
             .create_view(&wgpu::TextureViewDescriptor { label: Some("viewer surface"), ..Default::default() });
-        self.renderer.blit_to(&self.ctx, &view, self.config.format);
+        if self.shaded {
+            self.shading.blit_to(&self.ctx, &view, self.config.format);
+        } else {
+            self.renderer.blit_to(&self.ctx, &view, self.config.format);
+        }
 
         let (device, queue) = (&self.ctx.device, &self.ctx.queue);
         let screen =

@@ -2,13 +2,14 @@
 //! side panel for the settings.
 //!
 //! Both only read the frame's [`FrameStats`] and edit a [`Settings`]; they
-//! hold no state of their own beyond the smoothed frame rate. The panel shows
-//! only settings that exist: shading methods will get their section when the
-//! shading stage lands.
+//! hold no state of their own beyond the smoothed frame rate. The panel
+//! switches the shading live and shows PointAO's S_r and S_h, so their cost
+//! appears in the HUD's frame and shading times.
 
 use super::settings::{color_name, splat_name, Settings, COLOR_MODES, POINT_BUDGET_RANGE, POINT_SIZE_RANGE};
 use crate::render::SplatMode;
 use crate::session::FrameStats;
+use crate::shading::Shading;
 use crate::stream::ColorMode;
 use std::time::Instant;
 
@@ -57,6 +58,8 @@ pub struct HudInfo<'a> {
     pub color_in_effect: ColorMode,
     /// Scripted run: (frame, of frames).
     pub scripted: Option<(usize, usize)>,
+    /// GPU ms of the shading pass in the last frame, when measured.
+    pub shade_ms: Option<f64>,
 }
 
 /// Draws the HUD and the panel for one frame; edits `settings`.
@@ -91,6 +94,9 @@ fn hud(ui: &mut egui::Ui, info: &HudInfo<'_>) {
         row("fps", info.fps.map_or("–".into(), |f| format!("{f:.1}")));
         let gpu = s.gpu_ms.map_or(String::new(), |g| format!(" (GPU {g:.2})"));
         row("frame", format!("{:.1} ms{gpu}", s.frame_ms));
+        if let Some(ms) = info.shade_ms {
+            row("shading", format!("{ms:.2} ms GPU"));
+        }
         row("points", format!("{} of {} selected", count(s.points_drawn), count(s.points_selected)));
         row("nodes", format!("{} drawn, {} resident", s.nodes_drawn, s.nodes_resident));
         let state = if s.complete { "complete" } else { "streaming" };
@@ -129,6 +135,22 @@ fn panel(ui: &mut egui::Ui, settings: &mut Settings, info: &HudInfo<'_>) {
     ui.label("Splats");
     for mode in [SplatMode::Quad, SplatMode::Compute] {
         ui.radio_value(&mut settings.splat, mode, splat_name(mode));
+    }
+    ui.add_space(6.0);
+
+    ui.label("Shading");
+    egui::ComboBox::from_id_salt("pointao-shading").selected_text(settings.shade.shading.name()).show_ui(ui, |ui| {
+        for s in Shading::ALL {
+            ui.selectable_value(&mut settings.shade.shading, s, s.name());
+        }
+    });
+    if settings.shade.shading == Shading::PointAo {
+        let ao = &mut settings.shade.ao;
+        ui.add(egui::Slider::new(&mut ao.hemispheres, 1..=8).text("S_r"));
+        ui.add(egui::Slider::new(&mut ao.samples, 1..=256).logarithmic(true).text("S_h"));
+        ui.add(egui::Slider::new(&mut ao.r0, 0.0..=4.0).text("r0"));
+        ui.add(egui::Slider::new(&mut ao.strength, 0.0..=4.0).text("strength"));
+        ui.checkbox(&mut ao.blur, "edge-aware blur");
     }
     ui.add_space(6.0);
 
@@ -209,6 +231,7 @@ mod tests {
             adapter: "test",
             color_in_effect: ColorMode::Elevation,
             scripted: None,
+            shade_ms: Some(1.5),
         };
         let input = egui::RawInput {
             screen_rect: Some(egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(800.0, 600.0))),

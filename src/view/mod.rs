@@ -82,6 +82,8 @@ pub struct ViewerOptions {
     pub path: Option<CameraPath>,
     /// PNG written at the end of a scripted run.
     pub screenshot: Option<PathBuf>,
+    /// Shading at start (switchable live in the panel).
+    pub shading: crate::shading::ShadeParams,
 }
 
 impl Default for ViewerOptions {
@@ -95,6 +97,7 @@ impl Default for ViewerOptions {
             frames: None,
             path: None,
             screenshot: None,
+            shading: crate::shading::ShadeParams::new(crate::shading::Shading::PointAo, 1.0),
         }
     }
 }

@@ -20,6 +20,8 @@ pub const POINT_SIZE_RANGE: (f32, f32) = (0.1, 8.0);
 pub const COLOR_MODES: [ColorMode; 4] =
     [ColorMode::Rgb, ColorMode::Intensity, ColorMode::Elevation, ColorMode::Classification];
 
+use crate::shading::{ShadeParams, Shading};
+
 /// What the user can change while viewing.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings {
@@ -27,6 +29,9 @@ pub struct Settings {
     pub splat: SplatMode,
     pub color: ColorMode,
     pub point_size: f32,
+    /// Shading of the G-buffer, with every method's parameters (its `fov_y`
+    /// is set from the frame).
+    pub shade: ShadeParams,
     /// Whether the settings panel is shown.
     pub show_panel: bool,
     /// Whether the HUD is shown.
@@ -40,6 +45,7 @@ impl Settings {
             splat,
             color: session.color,
             point_size: point_size.clamp(POINT_SIZE_RANGE.0, POINT_SIZE_RANGE.1),
+            shade: ShadeParams::new(Shading::PointAo, 1.0),
             show_panel: true,
             show_hud: true,
         }
