@@ -1,18 +1,18 @@
-//! Copy of the G-buffer colour to a surface (shaders/blit.wgsl).
+//! Copy of a colour texture to a surface (shaders/blit.wgsl).
 //!
-//! The viewer presents the colour target (or, later, the shaded image) to
-//! its swapchain with one full-screen triangle. A pipeline is made per
+//! The viewer presents the G-buffer colour, or the shading stage's shaded
+//! image, to its swapchain with one full-screen triangle. A pipeline is made per
 //! surface format on first use and kept. The colour target holds sRGB
 //! bytes in a Unorm texture, so an `*Srgb` surface gets an entry point that
 //! decodes first and the bytes on screen equal the bytes in the G-buffer.
 
-use super::gbuffer::GBuffer;
 use super::RenderContext;
 use std::sync::Mutex;
 
 pub(crate) const SHADER: &str = include_str!("../../shaders/blit.wgsl");
 
-pub(crate) struct BlitPass {
+/// Draws one source texture (Rgba8Unorm holding sRGB bytes) onto a target.
+pub struct BlitPass {
     module: wgpu::ShaderModule,
     layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
@@ -22,7 +22,8 @@ pub(crate) struct BlitPass {
 }
 
 impl BlitPass {
-    pub fn new(device: &wgpu::Device, gbuffer: &GBuffer) -> BlitPass {
+    /// A blit of `source`; [`BlitPass::set_source`] points it at a new texture.
+    pub fn new(device: &wgpu::Device, source: &wgpu::TextureView) -> BlitPass {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("blit"),
             entries: &[
@@ -59,7 +60,7 @@ impl BlitPass {
             min_filter: wgpu::FilterMode::Linear,
             ..Default::default()
         });
-        let bind_group = Self::bind_group(device, &layout, &sampler, gbuffer);
+        let bind_group = Self::bind_group(device, &layout, &sampler, source);
         BlitPass { module, layout, pipeline_layout, sampler, bind_group, pipelines: Mutex::new(Vec::new()) }
     }
 
@@ -67,20 +68,21 @@ impl BlitPass {
         device: &wgpu::Device,
         layout: &wgpu::BindGroupLayout,
         sampler: &wgpu::Sampler,
-        gbuffer: &GBuffer,
+        source: &wgpu::TextureView,
     ) -> wgpu::BindGroup {
         device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("blit"),
             layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&gbuffer.color_view) },
+                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(source) },
                 wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(sampler) },
             ],
         })
     }
 
-    pub fn resize(&mut self, device: &wgpu::Device, gbuffer: &GBuffer) {
-        self.bind_group = Self::bind_group(device, &self.layout, &self.sampler, gbuffer);
+    /// Blits from `source` from now on (after its texture was re-created).
+    pub fn set_source(&mut self, device: &wgpu::Device, source: &wgpu::TextureView) {
+        self.bind_group = Self::bind_group(device, &self.layout, &self.sampler, source);
     }
 
     fn pipeline(&self, device: &wgpu::Device, format: wgpu::TextureFormat) -> wgpu::RenderPipeline {
@@ -113,6 +115,7 @@ impl BlitPass {
         pipeline
     }
 
+    /// Draws the source onto `target` (scaled if the sizes differ).
     pub fn blit(&self, ctx: &RenderContext, target: &wgpu::TextureView, format: wgpu::TextureFormat) {
         let pipeline = self.pipeline(&ctx.device, format);
         let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("blit") });

@@ -39,8 +39,10 @@ mod splat_compute;
 mod splat_quad;
 mod timer;
 
+pub use blit::BlitPass;
 pub use context::RenderContext;
 pub use gbuffer::GBuffer;
+pub(crate) use gbuffer::{map_and_read, read_texture};
 pub use gpu::PointVertex;
 pub use node::GpuNode;
 pub use renderer::Renderer;

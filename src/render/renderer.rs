@@ -172,7 +172,7 @@ impl Renderer {
             quad: QuadSplatPass::new(device, &frame_layout),
             compute: ComputeSplatPass::new(device, &points_layout),
             normals: NormalPass::new(device, &frame_buffer, &gbuffer),
-            blit: BlitPass::new(device, &gbuffer),
+            blit: BlitPass::new(device, &gbuffer.color_view),
             timer: GpuTimer::new(ctx),
             timing: true,
             pool: PointPool::new(node::max_points_per_buffer(&limits)),
@@ -194,7 +194,7 @@ impl Renderer {
         self.gbuffer = GBuffer::new(&ctx.device, width, height);
         self.compute.resize();
         self.normals.resize(&ctx.device, &self.frame_buffer, &self.gbuffer);
-        self.blit.resize(&ctx.device, &self.gbuffer);
+        self.blit.set_source(&ctx.device, &self.gbuffer.color_view);
     }
 
     pub fn width(&self) -> u32 {

@@ -42,7 +42,6 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("shade_phong.wgsl", pass::PHONG_SHADER),
     ("ao_blur.wgsl", pass::BLUR_SHADER),
     ("shade_compose.wgsl", pass::COMPOSE_SHADER),
-    ("blit.wgsl", pass::BLIT_SHADER),
 ];
 
 /// Which shading the frame gets.

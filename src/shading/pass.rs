@@ -8,8 +8,7 @@
 
 use super::gpu::ShadeUniform;
 use super::{cpu, pattern, pointao, FrameConsts, ShadeParams, Shading};
-use crate::render::{GBuffer, RenderContext, Renderer};
-use std::sync::Mutex;
+use crate::render::{map_and_read, read_texture, BlitPass, GBuffer, RenderContext, Renderer};
 
 pub(crate) const POINTAO_SHADER: &str = include_str!("../../shaders/shade_pointao.wgsl");
 pub(crate) const SSAO_SHADER: &str = include_str!("../../shaders/shade_ssao.wgsl");
@@ -17,7 +16,6 @@ pub(crate) const EDL_SHADER: &str = include_str!("../../shaders/shade_edl.wgsl")
 pub(crate) const PHONG_SHADER: &str = include_str!("../../shaders/shade_phong.wgsl");
 pub(crate) const BLUR_SHADER: &str = include_str!("../../shaders/ao_blur.wgsl");
 pub(crate) const COMPOSE_SHADER: &str = include_str!("../../shaders/shade_compose.wgsl");
-pub(crate) const BLIT_SHADER: &str = include_str!("../../shaders/blit.wgsl");
 
 const TERM_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
 const SHADED_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -117,7 +115,6 @@ struct Targets {
     /// The blurred term.
     blurred: Target,
     shaded: Target,
-    blit_bind_group: wgpu::BindGroup,
 }
 
 /// What the current table was made for (method, its settings, size).
@@ -142,11 +139,8 @@ pub struct ShadingPass {
     timer: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer, f64)>,
     timing: bool,
     last_term_is_blurred: bool,
-    blit_module: wgpu::ShaderModule,
-    blit_layout: wgpu::BindGroupLayout,
-    blit_pipeline_layout: wgpu::PipelineLayout,
-    blit_sampler: wgpu::Sampler,
-    blit_pipelines: Mutex<Vec<(wgpu::TextureFormat, wgpu::RenderPipeline)>>,
+    /// Presents the shaded colour (the renderer's blit, pointed at our target).
+    blit: BlitPass,
 }
 
 fn texture_entry(binding: u32, filterable: bool, stages: wgpu::ShaderStages) -> wgpu::BindGroupLayoutEntry {
@@ -283,25 +277,8 @@ impl ShadingPass {
                 buffer("shading timestamps readback", wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ);
             (set, resolve, readback, f64::from(ctx.queue.get_timestamp_period()))
         });
-        let blit_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("shaded blit"),
-            entries: &[
-                texture_entry(0, true, wgpu::ShaderStages::FRAGMENT),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                    count: None,
-                },
-            ],
-        });
-        let blit_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("shaded blit"),
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
-            ..Default::default()
-        });
-        let targets = Self::targets(device, &blit_layout, &blit_sampler, width.max(1), height.max(1));
+        let targets = Self::targets(device, width.max(1), height.max(1));
+        let blit = BlitPass::new(device, &targets.shaded.view);
         ShadingPass {
             pointao: pipeline("shade_pointao.wgsl", POINTAO_SHADER, &method_layout),
             ssao: pipeline("shade_ssao.wgsl", SSAO_SHADER, &method_layout),
@@ -319,44 +296,17 @@ impl ShadingPass {
             timer,
             timing: true,
             last_term_is_blurred: false,
-            blit_module: device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some("blit.wgsl (shaded)"),
-                source: wgpu::ShaderSource::Wgsl(BLIT_SHADER.into()),
-            }),
-            blit_pipeline_layout: device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("shaded blit"),
-                bind_group_layouts: &[Some(&blit_layout)],
-                immediate_size: 0,
-            }),
-            blit_layout,
-            blit_sampler,
-            blit_pipelines: Mutex::new(Vec::new()),
+            blit,
         }
     }
 
-    fn targets(
-        device: &wgpu::Device,
-        blit_layout: &wgpu::BindGroupLayout,
-        sampler: &wgpu::Sampler,
-        width: u32,
-        height: u32,
-    ) -> Targets {
-        let shaded = target(device, "shaded colour", SHADED_FORMAT, width, height);
-        let blit_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("shaded blit"),
-            layout: blit_layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&shaded.view) },
-                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(sampler) },
-            ],
-        });
+    fn targets(device: &wgpu::Device, width: u32, height: u32) -> Targets {
         Targets {
             width,
             height,
             term: target(device, "shading term", TERM_FORMAT, width, height),
             blurred: target(device, "shading term blurred", TERM_FORMAT, width, height),
-            shaded,
-            blit_bind_group,
+            shaded: target(device, "shaded colour", SHADED_FORMAT, width, height),
         }
     }
 
@@ -404,7 +354,8 @@ impl ShadingPass {
         let device = &ctx.device;
         let (width, height) = (views.width.max(1), views.height.max(1));
         if (width, height) != (self.targets.width, self.targets.height) {
-            self.targets = Self::targets(device, &self.blit_layout, &self.blit_sampler, width, height);
+            self.targets = Self::targets(device, width, height);
+            self.blit.set_source(device, &self.targets.shaded.view);
         }
         let frame = FrameConsts::new(width, height, params.fov_y);
         let mut uniform = ShadeUniform {
@@ -564,103 +515,6 @@ impl ShadingPass {
     /// Copies the shaded colour to a surface texture (scaled if the sizes
     /// differ), as `Renderer::blit_to` does for the unshaded colour.
     pub fn blit_to(&self, ctx: &RenderContext, target: &wgpu::TextureView, format: wgpu::TextureFormat) {
-        let pipeline = self.blit_pipeline(&ctx.device, format);
-        let mut encoder =
-            ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("shaded blit") });
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("shaded blit"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: target,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                ..Default::default()
-            });
-            pass.set_pipeline(&pipeline);
-            pass.set_bind_group(0, &self.targets.blit_bind_group, &[]);
-            pass.draw(0..3, 0..1);
-        }
-        ctx.queue.submit([encoder.finish()]);
+        self.blit.blit(ctx, target, format);
     }
-
-    fn blit_pipeline(&self, device: &wgpu::Device, format: wgpu::TextureFormat) -> wgpu::RenderPipeline {
-        let mut pipelines = self.blit_pipelines.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-        if let Some((_, pipeline)) = pipelines.iter().find(|(f, _)| *f == format) {
-            return pipeline.clone();
-        }
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some(&format!("shaded blit to {format:?}")),
-            layout: Some(&self.blit_pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &self.blit_module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: None,
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &self.blit_module,
-                entry_point: Some(if format.is_srgb() { "fs_srgb_target" } else { "fs_main" }),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        pipelines.push((format, pipeline.clone()));
-        pipeline
-    }
-}
-
-/// Copies a whole 2-D texture to the CPU, rows unpadded.
-fn read_texture(ctx: &RenderContext, texture: &wgpu::Texture, bytes_per_texel: u32) -> Vec<u8> {
-    let (width, height) = (texture.width(), texture.height());
-    let row = width * bytes_per_texel;
-    let padded = row.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-    let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("shading readback"),
-        size: u64::from(padded) * u64::from(height),
-        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-        mapped_at_creation: false,
-    });
-    let mut encoder =
-        ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("shading readback") });
-    encoder.copy_texture_to_buffer(
-        texture.as_image_copy(),
-        wgpu::TexelCopyBufferInfo {
-            buffer: &buffer,
-            layout: wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(padded),
-                rows_per_image: Some(height),
-            },
-        },
-        wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-    );
-    ctx.queue.submit([encoder.finish()]);
-    let bytes = map_and_read(ctx, &buffer);
-    let mut out = Vec::with_capacity((row * height) as usize);
-    for y in 0..height as usize {
-        out.extend_from_slice(&bytes[y * padded as usize..y * padded as usize + row as usize]);
-    }
-    out
-}
-
-fn map_and_read(ctx: &RenderContext, buffer: &wgpu::Buffer) -> Vec<u8> {
-    let (sender, receiver) = std::sync::mpsc::channel();
-    buffer.map_async(wgpu::MapMode::Read, .., move |result| {
-        let _ = sender.send(result);
-    });
-    ctx.device.poll(wgpu::PollType::wait_indefinitely()).expect("GPU device lost while waiting for a readback");
-    receiver.recv().expect("buffer map callback did not run").expect("mapping a readback buffer failed");
-    let bytes = buffer.get_mapped_range(..).expect("readback buffer is mapped").to_vec();
-    buffer.unmap();
-    bytes
 }
