@@ -15,24 +15,7 @@
 // Positions are computed in units of the centre pixel's depth, so the
 // arithmetic is scale-free: the same numbers at 5 cm and at 10,000 km.
 
-// Mirrors `FrameUniform` in src/render/gpu.rs (128 bytes).
-struct Frame {
-    clip_from_eye_relative: mat4x4<f32>,
-    viewport: vec2<f32>,
-    inv_viewport: vec2<f32>,
-    proj_scale: f32,
-    tan_half_fov: f32,
-    aspect: f32,
-    near: f32,
-    point_size: f32,
-    min_point_px: f32,
-    max_point_px: f32,
-    width: u32,
-    height: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
-};
+// `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
 
 // A depth step larger than this fraction of the depth is an edge, not a slope
 // (at 60° fov and 256 px that still accepts surfaces up to ~87° from facing).

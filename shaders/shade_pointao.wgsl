@@ -2,25 +2,7 @@
 // the decisions; src/shading/pointao.rs `occlusion_at` is the CPU twin).
 // Writes the mean over hemispheres of AO_j (0 … 1); 0 on background.
 
-// Mirrors `ShadeUniform` in src/shading/gpu.rs (64 bytes).
-struct Shade {
-    width: u32,
-    height: u32,
-    rings: u32,
-    samples: u32,
-    tan_half_fov: f32,
-    aspect: f32,
-    delta0: f32,
-    k: f32,
-    bias: f32,
-    strength: f32,
-    ambient: f32,
-    diffuse: f32,
-    gain: f32,
-    plane: u32,
-    _pad1: u32,
-    _pad2: u32,
-};
+// `Shade` (ShadeUniform) comes from shade.wgsl, prepended at compile time.
 
 @group(0) @binding(0) var<uniform> shade: Shade;
 @group(0) @binding(1) var linear_depth: texture_2d<f32>;

@@ -21,24 +21,7 @@
 // thread finds its point and node without a search. Dispatches of more than
 // 65535 tasks use a 2-D grid of workgroups (`dispatch.groups_x` wide).
 
-// Mirrors `FrameUniform` in src/render/gpu.rs (128 bytes).
-struct Frame {
-    clip_from_eye_relative: mat4x4<f32>,
-    viewport: vec2<f32>,
-    inv_viewport: vec2<f32>,
-    proj_scale: f32,
-    tan_half_fov: f32,
-    aspect: f32,
-    near: f32,
-    point_size: f32,
-    min_point_px: f32,
-    max_point_px: f32,
-    width: u32,
-    height: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
-};
+// `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
 
 // Mirrors `DispatchUniform` in src/render/gpu.rs (16 bytes).
 struct Dispatch {

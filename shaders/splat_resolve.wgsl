@@ -5,24 +5,7 @@
 // not know which path drew the frame. Pixels no point reached are
 // discarded and keep the render pass's clear values (background, 0, 0).
 
-// Mirrors `FrameUniform` in src/render/gpu.rs (128 bytes).
-struct Frame {
-    clip_from_eye_relative: mat4x4<f32>,
-    viewport: vec2<f32>,
-    inv_viewport: vec2<f32>,
-    proj_scale: f32,
-    tan_half_fov: f32,
-    aspect: f32,
-    near: f32,
-    point_size: f32,
-    min_point_px: f32,
-    max_point_px: f32,
-    width: u32,
-    height: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
-};
+// `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<storage, read> depth_bits: array<u32>;

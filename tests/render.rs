@@ -113,31 +113,33 @@ fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
         .filter(|n| n.ends_with(".wgsl"))
         .collect();
     on_disk.sort();
-    // Every shader the renderer compiles in is a file in shaders/ (other passes may add more files).
-    for (name, _) in pointao::render::SHADERS {
-        assert!(on_disk.iter().any(|n| n == name), "{name} is compiled in but not in shaders/");
+    // WGSL has no includes: these preludes are prepended to the passes that use them.
+    let preludes = ["frame.wgsl", "shade.wgsl"];
+    let compiled_in =
+        |name: &str| pointao::render::SHADERS.iter().chain(pointao::shading::SHADERS).any(|(n, _)| *n == name);
+    for name in &on_disk {
+        assert!(preludes.contains(&name.as_str()) || compiled_in(name), "shaders/{name} is compiled in nowhere");
     }
     let expected = [
         ("Frame", std::mem::size_of::<FrameUniform>()),
         ("Draw", std::mem::size_of::<DrawUniform>()),
         ("PointVertex", std::mem::size_of::<PointVertex>()),
     ];
-    for name in &on_disk {
-        let source = std::fs::read_to_string(dir.join(name)).unwrap();
-        let module = naga::front::wgsl::parse_str(&source)
-            .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(&source)));
+    for (name, compiled) in pointao::render::SHADERS {
+        let file = std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        // What the renderer compiles is the file on disk, after at most a prelude.
+        assert!(compiled.ends_with(&file), "{name}: compiled in is not the file on disk");
+        let source = *compiled;
+        let module = naga::front::wgsl::parse_str(source)
+            .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(source)));
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
             .validate(&module)
-            .unwrap_or_else(|e| panic!("{name} does not validate:\n{}", e.emit_to_string(&source)));
-        // What the renderer compiles is what is on disk.
-        if let Some((_, embedded)) = pointao::render::SHADERS.iter().find(|(n, _)| n == name) {
-            assert_eq!(*embedded, source, "{name}");
-            // The renderer's structs have the size of their Rust mirrors.
-            for (_, ty) in module.types.iter() {
-                if let (Some(ty_name), naga::TypeInner::Struct { span, .. }) = (&ty.name, &ty.inner) {
-                    if let Some((_, size)) = expected.iter().find(|(n, _)| n == ty_name) {
-                        assert_eq!(*span as usize, *size, "{name}: {ty_name} is {span} bytes, its Rust mirror {size}");
-                    }
+            .unwrap_or_else(|e| panic!("{name} does not validate:\n{}", e.emit_to_string(source)));
+        // The renderer's structs have the size of their Rust mirrors.
+        for (_, ty) in module.types.iter() {
+            if let (Some(ty_name), naga::TypeInner::Struct { span, .. }) = (&ty.name, &ty.inner) {
+                if let Some((_, size)) = expected.iter().find(|(n, _)| n == ty_name) {
+                    assert_eq!(*span as usize, *size, "{name}: {ty_name} is {span} bytes, its Rust mirror {size}");
                 }
             }
         }

@@ -393,13 +393,15 @@ fn every_shading_wgsl_file_validates_and_mirrors_the_uniform() {
     use wgpu::naga;
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
     for (name, embedded) in pointao::shading::SHADERS {
-        let source = std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
-        assert_eq!(*embedded, source, "{name}: compiled in is what is on disk");
-        let module = naga::front::wgsl::parse_str(&source)
-            .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(&source)));
+        let file = std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        // Compiled in is the file on disk after the shade.wgsl prelude.
+        assert!(embedded.ends_with(&file), "{name}: compiled in is not what is on disk");
+        let source = *embedded;
+        let module = naga::front::wgsl::parse_str(source)
+            .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(source)));
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
             .validate(&module)
-            .unwrap_or_else(|e| panic!("{name} does not validate:\n{}", e.emit_to_string(&source)));
+            .unwrap_or_else(|e| panic!("{name} does not validate:\n{}", e.emit_to_string(source)));
         for (_, ty) in module.types.iter() {
             if let (Some(n), naga::TypeInner::Struct { span, .. }) = (&ty.name, &ty.inner) {
                 if n == "Shade" {

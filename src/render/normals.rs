@@ -15,7 +15,8 @@
 
 use super::gbuffer::GBuffer;
 
-pub(crate) const SHADER: &str = include_str!("../../shaders/normals.wgsl");
+pub(crate) const SHADER: &str =
+    concat!(include_str!("../../shaders/frame.wgsl"), include_str!("../../shaders/normals.wgsl"));
 
 /// `@workgroup_size(8, 8)` in normals.wgsl.
 const TILE: u32 = 8;

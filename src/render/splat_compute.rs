@@ -32,8 +32,10 @@ use super::gpu::{DispatchUniform, NodeDraw, SplatTask};
 use super::node::{NodeChunk, PoolState};
 use std::num::NonZeroU64;
 
-pub(crate) const SHADER: &str = include_str!("../../shaders/splat_compute.wgsl");
-pub(crate) const RESOLVE_SHADER: &str = include_str!("../../shaders/splat_resolve.wgsl");
+pub(crate) const SHADER: &str =
+    concat!(include_str!("../../shaders/frame.wgsl"), include_str!("../../shaders/splat_compute.wgsl"));
+pub(crate) const RESOLVE_SHADER: &str =
+    concat!(include_str!("../../shaders/frame.wgsl"), include_str!("../../shaders/splat_resolve.wgsl"));
 
 /// Threads per workgroup, `WORKGROUP` in splat_compute.wgsl.
 pub(crate) const WORKGROUP: u32 = 256;

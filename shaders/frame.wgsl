@@ -1,0 +1,20 @@
+// Per-frame constants shared by the splat, resolve and normal passes; the
+// renderer prepends this file to each of them (WGSL has no includes).
+// Mirrors `FrameUniform` in src/render/gpu.rs (128 bytes).
+struct Frame {
+    clip_from_eye_relative: mat4x4<f32>,
+    viewport: vec2<f32>,
+    inv_viewport: vec2<f32>,
+    proj_scale: f32,
+    tan_half_fov: f32,
+    aspect: f32,
+    near: f32,
+    point_size: f32,
+    min_point_px: f32,
+    max_point_px: f32,
+    width: u32,
+    height: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+};

@@ -1,0 +1,21 @@
+// The shading passes' uniform; the shading stage prepends this file to each
+// of its passes (WGSL has no includes).
+// Mirrors `ShadeUniform` in src/shading/gpu.rs (64 bytes).
+struct Shade {
+    width: u32,
+    height: u32,
+    rings: u32,
+    samples: u32,
+    tan_half_fov: f32,
+    aspect: f32,
+    delta0: f32,
+    k: f32,
+    bias: f32,
+    strength: f32,
+    ambient: f32,
+    diffuse: f32,
+    gain: f32,
+    plane: u32,
+    _pad1: u32,
+    _pad2: u32,
+};
