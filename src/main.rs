@@ -333,6 +333,25 @@ struct DemoArgs {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Point budget against accuracy: per budget, the converged frame's time and its error against the full-detail image.
+    Lod {
+        dataset: PathBuf,
+        /// Camera position X,Y,Z (default: a low view from the default fly-through).
+        #[arg(long, value_parser = parse_vec3, requires = "target")]
+        eye: Option<[f64; 3]>,
+        #[arg(long, value_parser = parse_vec3, requires = "eye")]
+        target: Option<[f64; 3]>,
+        /// Budgets to measure, comma-separated.
+        #[arg(long, value_delimiter = ',', default_values_t = [100_000u64, 250_000, 500_000, 1_000_000, 2_000_000, 5_000_000])]
+        budgets: Vec<u64>,
+        /// Still frames timed per budget (the median is kept).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        #[command(flatten)]
+        view: ViewSettings,
+        #[arg(long)]
+        json: bool,
+    },
     /// Shading cost against accuracy: every PointAO/SSAO/EDL setting of a grid on one converged view, timed, and
     /// compared with a ray-traced ground truth and with a converged PointAO (S_h = 1024).
     Ao {
@@ -527,6 +546,38 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+        Command::Bench(BenchCommand::Lod { dataset, eye, target, budgets, repeats, view, json }) => {
+            let mut session = Session::open(&dataset, view.session())?;
+            let camera = bench_camera(&session, eye.zip(target), view.fov)?;
+            let ctx = RenderContext::headless()?;
+            let params = view.frame_params(&camera);
+            let shade = view.shading.params(params.fov_y);
+            let rows = pointao::bench::lod::bench_lod(
+                &ctx,
+                &mut session,
+                &camera,
+                &params,
+                &shade,
+                view.size,
+                &budgets,
+                repeats,
+            );
+            if json {
+                let v = serde_json::json!({
+                    "dataset": dataset.display().to_string(),
+                    "adapter": ctx.describe(),
+                    "machine": pointao::bench::machine(),
+                    "size": [view.size.0, view.size.1],
+                    "shading": shade.shading.name(),
+                    "rows": rows,
+                });
+                println!("{}", serde_json::to_string_pretty(&v)?);
+            } else {
+                println!("adapter: {}\nmachine: {}", ctx.describe(), pointao::bench::machine());
+                print!("{}", pointao::bench::lod::table(&rows));
+            }
+            Ok(())
+        }
         Command::Bench(BenchCommand::Ao { dataset, eye, target, rays, repeats, plot, view, json }) => {
             bench_ao(&dataset, eye.zip(target), rays, repeats, plot.as_deref(), &view, json)
         }
@@ -545,6 +596,18 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
+/// The camera of the shading and LOD benches: as given, or a low view from the default fly-through.
+fn bench_camera(session: &Session, eye_target: Option<([f64; 3], [f64; 3])>, fov: f64) -> Result<Camera> {
+    Ok(match eye_target {
+        Some((e, t)) => Camera::new(e.into(), t.into(), fov),
+        None => {
+            let b = session.dataset.metadata.bounds.context("the dataset has no points")?;
+            let k = CameraPath::flythrough(b.min.into(), b.max.into()).keyframes[2];
+            Camera::new(k.eye.into(), k.target.into(), fov)
+        }
+    })
+}
+
 fn bench_ao(
     dataset: &Path,
     eye_target: Option<([f64; 3], [f64; 3])>,
@@ -556,14 +619,7 @@ fn bench_ao(
 ) -> Result<()> {
     use pointao::shading::{bench, truth};
     let mut session = Session::open(dataset, view.session())?;
-    let camera = match eye_target {
-        Some((e, t)) => Camera::new(e.into(), t.into(), view.fov),
-        None => {
-            let b = session.dataset.metadata.bounds.context("the dataset has no points")?;
-            let k = CameraPath::flythrough(b.min.into(), b.max.into()).keyframes[2];
-            Camera::new(k.eye.into(), k.target.into(), view.fov)
-        }
-    };
+    let camera = bench_camera(&session, eye_target, view.fov)?;
     let ctx = RenderContext::headless()?;
     let (w, h) = view.size;
     let mut renderer = Renderer::new(&ctx, w, h);

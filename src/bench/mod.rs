@@ -4,6 +4,7 @@
 //! machine's core count and quotes the median of its runs.
 
 pub mod convert;
+pub mod lod;
 pub mod memory;
 pub mod render;
 
