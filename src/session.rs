@@ -219,10 +219,27 @@ impl Session {
             }
         }
         let eye = camera.eye;
+        // Additive LOD: where children are drawn, the parent's points are
+        // interleaved with theirs, so its splats take the spacing of the
+        // deepest drawn level below it (as Potree's adaptive size does per
+        // pixel, here per node) instead of covering its children's detail.
+        let mut deepest: std::collections::HashMap<NodeKey, u8> = keys.iter().map(|k| (*k, k.level)).collect();
+        for k in &keys {
+            let mut up = k.parent();
+            while let Some(p) = up {
+                match deepest.get_mut(&p) {
+                    Some(d) if *d < k.level => *d = k.level,
+                    Some(_) => break,
+                    None => break,
+                }
+                up = p.parent();
+            }
+        }
+        let grid = &self.dataset.metadata.grid;
         let items: Vec<DrawItem> = keys
             .iter()
-            .filter_map(|k| self.cache.peek(&(*k, color)))
-            .map(|r| DrawItem::new(&r.gpu, r.origin, eye, r.spacing))
+            .filter_map(|k| self.cache.peek(&(*k, color)).map(|r| (k, r)))
+            .map(|(k, r)| DrawItem::new(&r.gpu, r.origin, eye, grid.spacing(deepest[k]).min(r.spacing)))
             .collect();
         stats.nodes_drawn = items.len();
         stats.points_drawn = items.iter().map(|i| u64::from(i.node.points())).sum();
