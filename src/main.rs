@@ -66,6 +66,9 @@ struct SynthArgs {
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args, Clone)]
@@ -682,10 +685,10 @@ fn synth(a: &SynthArgs) -> Result<()> {
     let defaults = SynthConfig::default();
     let config =
         SynthConfig { points: a.points, seed: a.seed, offset: a.offset.unwrap_or(defaults.offset), scale: a.scale };
-    write_synth(&a.output, &config, !a.quiet)
+    write_synth(&a.output, &config, !a.quiet && !a.json, a.json)
 }
 
-fn write_synth(path: &Path, config: &SynthConfig, show: bool) -> Result<()> {
+fn write_synth(path: &Path, config: &SynthConfig, show: bool, json: bool) -> Result<()> {
     let progress = Progress::new(show);
     progress.phase("synthesising", config.points);
     let mut last = 0;
@@ -695,6 +698,17 @@ fn write_synth(path: &Path, config: &SynthConfig, show: bool) -> Result<()> {
         last = n;
     })?;
     progress.finish();
+    if json {
+        let v = serde_json::json!({
+            "path": path.display().to_string(),
+            "points": s.points,
+            "seed": config.seed,
+            "seconds": t.elapsed().as_secs_f64(),
+            "bounds": {"min": s.min, "max": s.max},
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
     println!(
         "wrote {} points in {:.2} s to {} (x {:.1}..{:.1}, y {:.1}..{:.1}, z {:.1}..{:.1})",
         count(s.points),
@@ -794,7 +808,7 @@ fn demo(a: &DemoArgs) -> Result<()> {
     if reuse {
         println!("reusing {} ({} points)", scene.display(), count(a.points));
     } else {
-        write_synth(&scene, &config, true)?;
+        write_synth(&scene, &config, true, false)?;
     }
     let dataset = a.out.join("scene.octree");
     let opts = ConvertOptions { progress: true, force: true, ..ConvertOptions::default() };
