@@ -3,25 +3,14 @@
 // falls to 0 across depth edges; background and off-screen neighbours are
 // left out, background pixels keep their term.
 
-// `Shade` (ShadeUniform) comes from shade.wgsl, prepended at compile time.
+// `Shade`, the `shade` and `linear_depth` bindings, `depth_at`, `on_target` and
+// `smooth_h` come from shade.wgsl and shade_depth.wgsl, prepended at compile time.
 
-@group(0) @binding(0) var<uniform> shade: Shade;
-@group(0) @binding(1) var linear_depth: texture_2d<f32>;
 @group(0) @binding(2) var term_in: texture_2d<f32>;
 @group(0) @binding(3) var term_out: texture_storage_2d<r32float, write>;
 
 // Mirrors BLUR_EDGE in src/shading/cpu.rs.
 const EDGE: f32 = 0.05;
-
-// View distance, 0 for background; callers check the bounds.
-fn depth_at(p: vec2<i32>) -> f32 {
-    let d = textureLoad(linear_depth, p, 0).x;
-    return select(0.0, d, d > 0.0 && d <= 3.0e38);
-}
-
-fn on_target(p: vec2<i32>) -> bool {
-    return p.x >= 0 && p.y >= 0 && p.x < i32(shade.width) && p.y < i32(shade.height);
-}
 
 fn binomial(i: i32) -> f32 {
     switch i {

@@ -4,25 +4,11 @@
 // adds 100 (Potree's silhouette); off-screen and background neighbours add
 // nothing. Writes 1 - exp(-300 strength response).
 
-// `Shade` (ShadeUniform) comes from shade.wgsl, prepended at compile time.
+// `Shade`, the `shade` and `linear_depth` bindings, `depth_at`, `on_target` and
+// `smooth_h` come from shade.wgsl and shade_depth.wgsl, prepended at compile time.
 
-@group(0) @binding(0) var<uniform> shade: Shade;
-@group(0) @binding(1) var linear_depth: texture_2d<f32>;
 @group(0) @binding(4) var<storage, read> table: array<vec4<f32>>;
 @group(0) @binding(5) var term_out: texture_storage_2d<r32float, write>;
-// View distance, 0 for background; callers check the bounds.
-fn depth_at(p: vec2<i32>) -> f32 {
-    let d = textureLoad(linear_depth, p, 0).x;
-    return select(0.0, d, d > 0.0 && d <= 3.0e38);
-}
-
-fn on_target(p: vec2<i32>) -> bool {
-    return p.x >= 0 && p.y >= 0 && p.x < i32(shade.width) && p.y < i32(shade.height);
-}
-
-fn smooth_h(x: f32) -> f32 {
-    return x * x * (3.0 - 2.0 * x);
-}
 
 @compute @workgroup_size(8, 8)
 fn main(@builtin(global_invocation_id) id: vec3<u32>) {

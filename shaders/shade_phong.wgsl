@@ -2,17 +2,11 @@
 // src/shading/cpu.rs `phong`). Writes 1 - (ambient + diffuse max(<n, L>, 0))
 // clamped to [0, 1]; 0 where there is no point or no normal.
 
-// `Shade` (ShadeUniform) comes from shade.wgsl, prepended at compile time.
+// `Shade`, the `shade` and `linear_depth` bindings, `depth_at`, `on_target` and
+// `smooth_h` come from shade.wgsl and shade_depth.wgsl, prepended at compile time.
 
-@group(0) @binding(0) var<uniform> shade: Shade;
-@group(0) @binding(1) var linear_depth: texture_2d<f32>;
 @group(0) @binding(2) var normals: texture_2d<f32>;
 @group(0) @binding(5) var term_out: texture_storage_2d<r32float, write>;
-
-fn depth_at(p: vec2<i32>) -> f32 {
-    let d = textureLoad(linear_depth, p, 0).x;
-    return select(0.0, d, d > 0.0 && d <= 3.0e38);
-}
 
 @compute @workgroup_size(8, 8)
 fn main(@builtin(global_invocation_id) id: vec3<u32>) {

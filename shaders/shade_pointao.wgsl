@@ -2,28 +2,13 @@
 // the decisions; src/shading/pointao.rs `occlusion_at` is the CPU twin).
 // Writes the mean over hemispheres of AO_j (0 … 1); 0 on background.
 
-// `Shade` (ShadeUniform) comes from shade.wgsl, prepended at compile time.
+// `Shade`, the `shade` and `linear_depth` bindings, `depth_at`, `on_target` and
+// `smooth_h` come from shade.wgsl and shade_depth.wgsl, prepended at compile time.
 
-@group(0) @binding(0) var<uniform> shade: Shade;
-@group(0) @binding(1) var linear_depth: texture_2d<f32>;
 @group(0) @binding(2) var normals: texture_2d<f32>;
 // Two vec4 a sample: (offset.xy, length, 0), (direction.xyz, 0); see src/shading/pattern.rs.
 @group(0) @binding(4) var<storage, read> table: array<vec4<f32>>;
 @group(0) @binding(5) var term_out: texture_storage_2d<r32float, write>;
-
-// View distance, 0 for background; callers check the bounds.
-fn depth_at(p: vec2<i32>) -> f32 {
-    let d = textureLoad(linear_depth, p, 0).x;
-    return select(0.0, d, d > 0.0 && d <= 3.0e38);
-}
-
-fn on_target(p: vec2<i32>) -> bool {
-    return p.x >= 0 && p.y >= 0 && p.x < i32(shade.width) && p.y < i32(shade.height);
-}
-
-fn smooth_h(x: f32) -> f32 {
-    return x * x * (3.0 - 2.0 * x);
-}
 
 fn depth_weight(dd: f32, delta0: f32, delta_l: f32) -> f32 {
     if dd > delta_l {
