@@ -6,10 +6,17 @@
 // positive float in (0, 1] where larger is closer, and positive floats order
 // like their bit patterns as u32: so
 //   depth_main:  atomicMax(depth_bits[pixel], bits(depth))   keeps the closest,
-//   color_main:  a second dispatch over the same points writes the colour of
-//                the point whose depth equals the winner (atomicMax on ties,
-//                so the result does not depend on thread order); it reads
-//                the winners through a read-only binding (a plain load).
+//                and writes each point's verdict to its hint slot: (pixel,
+//                depth bits) if the point was at least as close as the
+//                pixel's depth when it got there, else CULLED. A point that
+//                loses then can never win (depths only grow), so the final
+//                winner and every point tied with it are candidates.
+//   color_main:  a second dispatch over the same points reads the hints, not
+//                the positions: a candidate whose depth equals the final
+//                winner writes its colour (atomicMax on ties, so the result
+//                does not depend on thread order). It reads the winners
+//                through a read-only binding (a plain load). Most points are
+//                not candidates, and none is projected twice.
 // 64-bit atomics (depth and colour in one word) are not portable in wgpu.
 // The resolve pass (splat_resolve.wgsl) then writes the G-buffer.
 //
@@ -31,10 +38,11 @@ struct Dispatch {
     _pad0: u32,
 };
 
-// Mirrors `SplatTask` in src/render/gpu.rs (8 bytes).
+// Mirrors `SplatTask` in src/render/gpu.rs (12 bytes).
 struct Task {
     first: u32,
     draw: u32,
+    slot: u32,
 };
 
 // Mirrors `NodeDraw` in src/render/gpu.rs (16 bytes).
@@ -68,24 +76,30 @@ const MIN_DEPTH: f32 = 1e-30;
 // The same buffer as depth_bits, bound read-only for the colour pass (which
 // only reads the winners): a plain load, where an atomic one costs more.
 @group(2) @binding(2) var<storage, read> depth_winners: array<u32>;
+// The dispatch's hint slots, one per point: (pixel, depth bits) or (CULLED, 0).
+// Written by the depth pass, read by the colour pass.
+@group(3) @binding(0) var<storage, read_write> hints_out: array<vec2<u32>>;
+@group(3) @binding(1) var<storage, read> hints: array<vec2<u32>>;
 
 // A workgroup's task: the node range's eye_from_node and the points
 // [first, end) it covers, TASK_STEPS × 256 at most (this thread takes
-// first + local, first + local + 256, ...); empty past the dispatch's tasks.
+// first + local, first + local + 256, ...), whose hints start at `slot`;
+// empty past the dispatch's tasks.
 struct Job {
     first: u32,
     end: u32,
+    slot: u32,
     eye_from_node: vec3<f32>,
 };
 
 fn job(wg: vec3<u32>) -> Job {
     let t = wg.y * dispatch.groups_x + wg.x;
     if t >= dispatch.task_count {
-        return Job(0u, 0u, vec3<f32>(0.0));
+        return Job(0u, 0u, 0u, vec3<f32>(0.0));
     }
     let task = tasks[dispatch.task_base + t];
     let draw = draws[task.draw];
-    return Job(task.first, min(draw.end, task.first + TASK_STEPS * WORKGROUP), draw.eye_from_node);
+    return Job(task.first, min(draw.end, task.first + TASK_STEPS * WORKGROUP), task.slot, draw.eye_from_node);
 }
 
 // (pixel index, depth bits) of point i, or (CULLED, 0).
@@ -113,10 +127,15 @@ fn depth_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_in
     let j = job(wg);
     for (var i = j.first + local; i < j.end; i += WORKGROUP) {
         let hit = project(i, j.eye_from_node);
-        // Most points lose: a plain load first saves most of the atomic traffic.
-        if hit.x != CULLED && atomicLoad(&depth_bits[hit.x]) < hit.y {
-            atomicMax(&depth_bits[hit.x], hit.y);
+        var hint = vec2<u32>(CULLED, 0u);
+        // Most points lose: a load first saves most of the read-modify-writes.
+        // Ties pass (<=), so every point tied with the winner is a candidate.
+        if hit.x != CULLED && atomicLoad(&depth_bits[hit.x]) <= hit.y {
+            if atomicMax(&depth_bits[hit.x], hit.y) <= hit.y {
+                hint = hit;
+            }
         }
+        hints_out[j.slot + (i - j.first)] = hint;
     }
 }
 
@@ -124,9 +143,9 @@ fn depth_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_in
 fn color_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) local: u32) {
     let j = job(wg);
     for (var i = j.first + local; i < j.end; i += WORKGROUP) {
-        let hit = project(i, j.eye_from_node);
-        if hit.x != CULLED && depth_winners[hit.x] == hit.y {
-            atomicMax(&colors[hit.x], points[i].color);
+        let hint = hints[j.slot + (i - j.first)];
+        if hint.x != CULLED && depth_winners[hint.x] == hint.y {
+            atomicMax(&colors[hint.x], points[i].color);
         }
     }
 }

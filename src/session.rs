@@ -64,6 +64,9 @@ pub struct FrameStats {
     pub frame_ms: f64,
     /// GPU time from timestamp queries, when the adapter has them.
     pub gpu_ms: Option<f64>,
+    /// GPU time of the splat work alone (quad pass, or compute rasterizer and
+    /// resolve), without the normal pass.
+    pub splat_gpu_ms: Option<f64>,
     pub nodes_selected: usize,
     pub points_selected: u64,
     pub nodes_drawn: usize,
@@ -236,6 +239,15 @@ impl Session {
             }
         }
         let grid = &self.dataset.metadata.grid;
+        // Front to back (by node centre): near points win their pixels first,
+        // so both splat paths reject more of the rest with a depth test that
+        // does not write (early-z for quads, the plain-load filter and fewer
+        // colour candidates for compute).
+        let distance = |k: &NodeKey| {
+            let (min, max) = grid.node_bounds(*k);
+            ((DVec3::from(min) + DVec3::from(max)) * 0.5 - eye).length_squared()
+        };
+        keys.sort_by(|a, b| distance(a).total_cmp(&distance(b)));
         let items: Vec<DrawItem> = keys
             .iter()
             .filter_map(|k| self.cache.peek(&(*k, color)).map(|r| (k, r)))
@@ -243,7 +255,9 @@ impl Session {
             .collect();
         stats.nodes_drawn = items.len();
         stats.points_drawn = items.iter().map(|i| u64::from(i.node.points())).sum();
-        stats.gpu_ms = renderer.render(ctx, params, &items);
+        let gpu = renderer.render(ctx, params, &items);
+        stats.gpu_ms = gpu.map(|g| g.frame_ms);
+        stats.splat_gpu_ms = gpu.map(|g| g.splat_ms);
         drop(items);
 
         // 5. evict

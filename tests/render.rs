@@ -557,7 +557,7 @@ fn throughput_of_each_splat_path() {
             let ms = renderer.render(ctx, &frame, &items);
             ctx.device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
             wall.push(start.elapsed().as_secs_f64() * 1e3);
-            gpu.extend(ms);
+            gpu.extend(ms.map(|g| g.frame_ms));
         }
         wall.remove(0); // the first frame compiles pipelines and allocates
         if !gpu.is_empty() {
@@ -576,5 +576,32 @@ fn throughput_of_each_splat_path() {
         );
         let covered = renderer.read_linear_depth(ctx).iter().filter(|d| **d > 0.0).count();
         eprintln!("  covered {covered} of {} px", size.0 * size.1);
+    }
+}
+
+/// The compute path's colour pass reads the depth pass's hints: the nearest
+/// point of a pixel gives its colour whatever the drawing order, and points
+/// tied at the same depth give the largest colour (deterministic), not the
+/// one a thread happened to reach first.
+#[test]
+fn compute_splats_keep_the_nearest_point_and_break_ties_by_colour() {
+    let camera = Camera::new(UTM + DVec3::new(0.0, -50.0, 0.0), UTM, 40.0);
+    let size = (64, 48);
+    let (px, _, _) = camera.project(UTM, size.0, size.1).unwrap();
+    let (x, y) = (px[0] as u32, px[1] as u32);
+    let near = UTM + DVec3::new(0.0, -10.0, 0.0);
+    let colour = |i: u32| [(i % 200) as u8, (i / 200 % 200) as u8, 7, 255];
+    // Many far points on the centre's ray, one near point among them, then
+    // thousands of exact duplicates of a middle point with different colours.
+    let mut points: Vec<PointVertex> = (0..3000).map(|i| vertex(UTM, UTM, colour(i))).collect();
+    points.insert(1234, vertex(UTM, near, [1, 2, 3, 255]));
+    let frame = render(&camera, size, UTM, &points, 0.01, SplatMode::Compute);
+    assert_eq!(frame.color.get_pixel(x, y).0, [1, 2, 3, 255], "the nearest point wins");
+
+    let tied: Vec<PointVertex> = (0..3000).map(|i| vertex(UTM, UTM, colour(i))).collect();
+    let brightest = (0..3000).map(|i| u32::from_le_bytes(colour(i))).max().unwrap().to_le_bytes();
+    for _ in 0..3 {
+        let frame = render(&camera, size, UTM, &tied, 0.01, SplatMode::Compute);
+        assert_eq!(frame.color.get_pixel(x, y).0, brightest, "ties resolve to the largest packed colour");
     }
 }

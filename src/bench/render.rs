@@ -21,8 +21,13 @@ pub struct PathSummary {
     pub median_frame_ms: f64,
     pub p95_frame_ms: f64,
     pub median_gpu_ms: Option<f64>,
+    /// Median GPU time of the splat work alone (no normal pass).
+    pub median_splat_gpu_ms: Option<f64>,
     /// Median over frames of points drawn / frame time.
     pub points_per_second: f64,
+    /// Median over frames of points drawn / splat GPU time: the splat path's
+    /// own throughput, without the per-frame costs both paths share.
+    pub splat_points_per_second: Option<f64>,
     pub median_points_drawn: f64,
     pub total_bytes_uploaded: u64,
 }
@@ -73,14 +78,23 @@ pub fn bench_render(
         }
         let ms: Vec<f64> = stats.iter().map(|s| s.frame_ms).collect();
         let gpu: Vec<f64> = stats.iter().filter_map(|s| s.gpu_ms).collect();
-        let pps: Vec<f64> = stats.iter().map(|s| s.points_drawn as f64 / (s.frame_ms * 1e-3).max(1e-9)).collect();
+        let splat_gpu: Vec<f64> = stats.iter().filter_map(|s| s.splat_gpu_ms).collect();
+        let per_second = |points: u64, ms: f64| points as f64 / (ms * 1e-3).max(1e-9);
+        let pps: Vec<f64> = stats.iter().map(|s| per_second(s.points_drawn, s.frame_ms)).collect();
+        let splat_pps: Vec<f64> = stats
+            .iter()
+            .filter(|s| s.points_drawn > 0)
+            .filter_map(|s| Some(per_second(s.points_drawn, s.splat_gpu_ms?)))
+            .collect();
         let drawn: Vec<f64> = stats.iter().map(|s| s.points_drawn as f64).collect();
         paths.push(PathSummary {
             splat: format!("{splat:?}").to_lowercase(),
             median_frame_ms: median(&ms),
             p95_frame_ms: p95(&ms),
             median_gpu_ms: (!gpu.is_empty()).then(|| median(&gpu)),
+            median_splat_gpu_ms: (!splat_gpu.is_empty()).then(|| median(&splat_gpu)),
             points_per_second: median(&pps),
+            splat_points_per_second: (!splat_pps.is_empty()).then(|| median(&splat_pps)),
             median_points_drawn: median(&drawn),
             total_bytes_uploaded: stats.iter().map(|s| s.bytes_uploaded).sum(),
             frames: stats,
@@ -100,22 +114,28 @@ pub fn bench_render(
 impl RenderBench {
     pub fn table(&self) -> String {
         let mut out = String::from(
-            "| splat | frames | median ms | p95 ms | p95/median | median GPU ms | median points drawn | M points/s | MB uploaded |\n|---|---|---|---|---|---|---|---|---|\n",
+            "| splat | frames | median ms | p95 ms | p95/median | median GPU ms | median splat GPU ms | median points drawn | M points/s | splat M points/s | MB uploaded |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for p in &self.paths {
             out += &format!(
-                "| {} | {} | {:.1} | {:.1} | {:.2} | {} | {:.0} | {:.2} | {:.1} |\n",
+                "| {} | {} | {:.1} | {:.1} | {:.2} | {} | {} | {:.0} | {:.2} | {} | {:.1} |\n",
                 p.splat,
                 p.frames.len(),
                 p.median_frame_ms,
                 p.p95_frame_ms,
                 p.p95_frame_ms / p.median_frame_ms,
-                p.median_gpu_ms.map(|g| format!("{g:.1}")).unwrap_or_else(|| "-".into()),
+                ms_or_dash(p.median_gpu_ms),
+                ms_or_dash(p.median_splat_gpu_ms),
                 p.median_points_drawn,
                 p.points_per_second / 1e6,
+                p.splat_points_per_second.map_or_else(|| "-".into(), |v| format!("{:.2}", v / 1e6)),
                 p.total_bytes_uploaded as f64 / 1e6,
             );
         }
         out
     }
+}
+
+fn ms_or_dash(ms: Option<f64>) -> String {
+    ms.map_or_else(|| "-".into(), |g| format!("{g:.1}"))
 }

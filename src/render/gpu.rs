@@ -87,8 +87,8 @@ pub struct NodeDraw {
 }
 const _: () = assert!(std::mem::size_of::<NodeDraw>() == 16);
 
-/// One workgroup of the compute path: up to 256 points of one node range.
-/// Mirrors `Task` in shaders/splat_compute.wgsl.
+/// One workgroup of the compute path: up to `POINTS_PER_TASK` points of one
+/// node range. Mirrors `Task` in shaders/splat_compute.wgsl.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
 pub struct SplatTask {
@@ -96,8 +96,11 @@ pub struct SplatTask {
     pub first: u32,
     /// Index of the range in the node table.
     pub draw: u32,
+    /// The first point's slot in its dispatch's hint buffer (the depth pass's
+    /// verdict on each point, which the colour pass reads instead of projecting again).
+    pub slot: u32,
 }
-const _: () = assert!(std::mem::size_of::<SplatTask>() == 8);
+const _: () = assert!(std::mem::size_of::<SplatTask>() == 12);
 
 /// One compute dispatch (all the tasks of one pool buffer), bound with a
 /// dynamic offset. Mirrors `Dispatch` in shaders/splat_compute.wgsl.

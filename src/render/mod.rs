@@ -38,6 +38,7 @@ mod renderer;
 mod splat_compute;
 mod splat_quad;
 mod timer;
+pub use timer::GpuTimes;
 
 pub use blit::BlitPass;
 pub use context::RenderContext;

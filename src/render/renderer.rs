@@ -16,7 +16,7 @@ use super::node::{self, GpuNode, NodeChunk, PointPool};
 use super::normals::NormalPass;
 use super::splat_compute::{self, ComputeSplatPass};
 use super::splat_quad::QuadSplatPass;
-use super::timer::GpuTimer;
+use super::timer::{GpuTimer, GpuTimes};
 use super::{DrawItem, FrameParams, RenderContext, SplatMode};
 use std::num::NonZeroU64;
 
@@ -227,8 +227,8 @@ impl Renderer {
         self.pool.upload(&ctx.device, &ctx.queue, &self.points_layout, points)
     }
 
-    /// Draws the items into the G-buffer and reconstructs normals. Returns GPU
-    /// time in ms when timestamp queries exist (and timing is on).
+    /// Draws the items into the G-buffer and reconstructs normals. Returns the
+    /// GPU times when timestamp queries exist (and timing is on).
     ///
     /// Items with a non-finite `eye_from_node` are skipped; a non-finite or
     /// negative spacing counts as 0 (the splat gets `min_point_px`).
@@ -236,7 +236,7 @@ impl Renderer {
     /// # Panics
     /// In [`SplatMode::Compute`], when `width × height × 4` bytes exceed the
     /// device's storage binding limit (128 MiB on lavapipe: about 33M pixels).
-    pub fn render(&mut self, ctx: &RenderContext, frame: &FrameParams, items: &[DrawItem]) -> Option<f64> {
+    pub fn render(&mut self, ctx: &RenderContext, frame: &FrameParams, items: &[DrawItem]) -> Option<GpuTimes> {
         let (width, height) = (self.gbuffer.width, self.gbuffer.height);
         let device = &ctx.device;
         ctx.queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame_uniform(frame, width, height)));
@@ -291,7 +291,7 @@ impl Renderer {
                     &self.gbuffer,
                     "splat quad",
                     frame.background,
-                    timer.map(GpuTimer::render_begin),
+                    timer.map(GpuTimer::render_splats),
                 );
                 self.quad.draw(&mut pass, &self.draws.bind_group, &draws);
             }
@@ -308,7 +308,13 @@ impl Renderer {
                     self.max_groups_per_dimension,
                     timer.map(GpuTimer::compute_begin),
                 );
-                let mut pass = begin_gbuffer_pass(&mut encoder, &self.gbuffer, "splat resolve", frame.background, None);
+                let mut pass = begin_gbuffer_pass(
+                    &mut encoder,
+                    &self.gbuffer,
+                    "splat resolve",
+                    frame.background,
+                    timer.map(GpuTimer::render_splats_end),
+                );
                 self.compute.resolve(&mut pass);
             }
         }
@@ -319,6 +325,12 @@ impl Renderer {
         }
         ctx.queue.submit([encoder.finish()]);
         timer.and_then(|t| t.read(ctx))
+    }
+
+    /// GPU bytes of the compute path's per-point hints (8 a drawn point, kept
+    /// between frames; 0 until that path draws). Not part of the node budget.
+    pub fn hint_bytes(&self) -> u64 {
+        self.compute.hint_bytes()
     }
 
     pub fn gbuffer(&self) -> &GBuffer {

@@ -6,17 +6,23 @@
 //! pixel is many times faster (Schütz et al. 2021). wgpu has no portable
 //! 64-bit atomics, so depth and colour cannot be packed in one word; instead
 //! 1. `depth_main`: `atomicMax` of the depth's bits (reverse-Z: positive,
-//!    larger is closer, and ordered like u32) into `depth_bits[w × h]`;
-//! 2. `color_main`: the same projection again, and the point whose depth
-//!    equals the stored winner writes its colour (`atomicMax`, so ties are
-//!    deterministic) into `colors[w × h]`; it binds `depth_bits` read-only
-//!    (a plain load: on lavapipe an atomic load is a per-lane loop);
+//!    larger is closer, and ordered like u32) into `depth_bits[w × h]`, and
+//!    a hint per point (8 bytes: pixel and depth bits if the point was at
+//!    least as close as its pixel when it got there, else "culled");
+//! 2. `color_main`: each point reads its hint instead of its position, and a
+//!    candidate whose depth equals the stored winner writes its colour
+//!    (`atomicMax`, so ties are deterministic) into `colors[w × h]`; it binds
+//!    `depth_bits` read-only (a plain load: on lavapipe an atomic load is a
+//!    per-lane loop). Reading hints rather than projecting again halved the
+//!    colour pass on lavapipe;
 //! 3. resolve: a full-screen triangle writes colour, linear depth (near /
 //!    depth) and `frag_depth` into the G-buffer, exactly the targets the quad
 //!    path writes.
 //!
-//! The two buffers (4 bytes a pixel each) are allocated the first time this
-//! path draws at a size.
+//! The two per-pixel buffers (4 bytes a pixel each) are allocated the first
+//! time this path draws at a size; the hint buffers (8 bytes a drawn point,
+//! one per pool buffer so that each fits a storage binding) grow with the
+//! points drawn and are dropped with their pool buffer.
 //!
 //! The cost of a frame does not depend on the number of nodes: the points
 //! live in the renderer's pool (a few large buffers, see [`super::node`]),
@@ -63,9 +69,25 @@ pub(crate) struct ComputeSplatPass {
     raster_layout: wgpu::BindGroupLayout,
     color_layout: wgpu::BindGroupLayout,
     resolve_layout: wgpu::BindGroupLayout,
+    hints_write_layout: wgpu::BindGroupLayout,
+    hints_read_layout: wgpu::BindGroupLayout,
     targets: Option<RasterTargets>,
     tables: Option<FrameTables>,
+    /// Per pool buffer index, the hint slots of its dispatch.
+    hints: Vec<Option<HintBuffer>>,
 }
+
+/// One dispatch's hint slots (8 bytes a point), bound writable for the depth
+/// pass and read-only for the colour pass.
+struct HintBuffer {
+    /// Capacity in points.
+    capacity: u32,
+    write_group: wgpu::BindGroup,
+    read_group: wgpu::BindGroup,
+}
+
+/// Bytes of one hint slot: `vec2<u32>` (pixel, depth bits).
+const HINT_BYTES: u64 = 8;
 
 /// The per-frame task list, node table and per-dispatch uniforms, grown as needed.
 struct FrameTables {
@@ -84,14 +106,24 @@ struct FrameTables {
 struct FramePlan {
     tasks: Vec<SplatTask>,
     draws: Vec<NodeDraw>,
-    /// (pool buffer index, uniform, (groups_x, groups_y)).
-    dispatches: Vec<(usize, DispatchUniform, (u32, u32))>,
+    dispatches: Vec<PlannedDispatch>,
+}
+
+/// One dispatch per pass: all the drawn points of one pool buffer.
+#[derive(Debug, Clone, Copy)]
+struct PlannedDispatch {
+    buffer: usize,
+    uniform: DispatchUniform,
+    grid: (u32, u32),
+    /// Points drawn, and so hint slots used.
+    points: u32,
 }
 
 /// Cuts the ranges into workgroup tasks, grouped by pool buffer.
 /// `ranges` holds (chunk, eye_from_node).
 fn plan(ranges: &[(NodeChunk, [f32; 3])], max_groups_per_dimension: u32) -> FramePlan {
     let mut order: Vec<usize> = (0..ranges.len()).filter(|&i| ranges[i].0.points > 0).collect();
+    // Stable: within a pool buffer, ranges keep the caller's (front-to-back) order.
     order.sort_by_key(|&i| ranges[i].0.buffer);
     let mut plan = FramePlan {
         tasks: Vec::with_capacity(ranges.iter().map(|r| r.0.points.div_ceil(POINTS_PER_TASK) as usize).sum()),
@@ -102,19 +134,25 @@ fn plan(ranges: &[(NodeChunk, [f32; 3])], max_groups_per_dimension: u32) -> Fram
     while at < order.len() {
         let buffer = ranges[order[at]].0.buffer;
         let task_base = plan.tasks.len();
+        // Slots count the dispatch's points: no range shares a point of the pool buffer.
+        let mut slots = 0u32;
         while at < order.len() && ranges[order[at]].0.buffer == buffer {
             let (chunk, eye_from_node) = ranges[order[at]];
             let draw = plan.draws.len() as u32;
             let end = chunk.first + chunk.points;
             plan.draws.push(NodeDraw { eye_from_node, end });
-            plan.tasks
-                .extend((chunk.first..end).step_by(POINTS_PER_TASK as usize).map(|first| SplatTask { first, draw }));
+            plan.tasks.extend((chunk.first..end).step_by(POINTS_PER_TASK as usize).map(|first| SplatTask {
+                first,
+                draw,
+                slot: slots + (first - chunk.first),
+            }));
+            slots += chunk.points;
             at += 1;
         }
         let task_count = u32::try_from(plan.tasks.len() - task_base).expect("fewer than 4G tasks");
         let grid = dispatch_grid_of_groups(task_count, max_groups_per_dimension);
         let uniform = DispatchUniform { task_base: task_base as u32, task_count, groups_x: grid.0, _pad: 0 };
-        plan.dispatches.push((buffer, uniform, grid));
+        plan.dispatches.push(PlannedDispatch { buffer, uniform, grid, points: slots });
     }
     plan
 }
@@ -177,6 +215,14 @@ impl ComputeSplatPass {
                 storage_entry(2, wgpu::ShaderStages::COMPUTE, true),
             ],
         });
+        let hints_layout = |label, binding, read_only| {
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some(label),
+                entries: &[storage_entry(binding, wgpu::ShaderStages::COMPUTE, read_only)],
+            })
+        };
+        let hints_write_layout = hints_layout("splat compute hints (depth pass)", 0, false);
+        let hints_read_layout = hints_layout("splat compute hints (colour pass)", 1, true);
         let resolve_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("splat resolve"),
             entries: &[
@@ -190,10 +236,10 @@ impl ComputeSplatPass {
             label: Some("splat_compute.wgsl"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
         });
-        let layout = |winners: &wgpu::BindGroupLayout| {
+        let layout = |winners: &wgpu::BindGroupLayout, hints: &wgpu::BindGroupLayout| {
             device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
                 label: Some("splat compute"),
-                bind_group_layouts: &[Some(&tables_layout), Some(points_layout), Some(winners)],
+                bind_group_layouts: &[Some(&tables_layout), Some(points_layout), Some(winners), Some(hints)],
                 immediate_size: 0,
             })
         };
@@ -207,8 +253,8 @@ impl ComputeSplatPass {
                 cache: None,
             })
         };
-        let depth_pipeline = compute("splat compute depth", "depth_main", &layout(&raster_layout));
-        let color_pipeline = compute("splat compute colour", "color_main", &layout(&color_layout));
+        let depth_pipeline = compute("splat compute depth", "depth_main", &layout(&raster_layout, &hints_write_layout));
+        let color_pipeline = compute("splat compute colour", "color_main", &layout(&color_layout, &hints_read_layout));
 
         let resolve_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("splat_resolve.wgsl"),
@@ -254,8 +300,11 @@ impl ComputeSplatPass {
             raster_layout,
             color_layout,
             resolve_layout,
+            hints_write_layout,
+            hints_read_layout,
             targets: None,
             tables: None,
+            hints: Vec::new(),
         }
     }
 
@@ -319,6 +368,50 @@ impl ComputeSplatPass {
             color_bind_group,
             resolve_bind_group,
         });
+    }
+
+    /// Makes sure every dispatch of `plan` has hint slots for its points, and
+    /// drops those of pool buffers that are gone.
+    fn ensure_hints(&mut self, device: &wgpu::Device, pool: &PoolState, plan: &FramePlan) {
+        self.hints.resize_with(self.hints.len().max(pool.buffers.len()), || None);
+        for (i, hints) in self.hints.iter_mut().enumerate() {
+            if !matches!(pool.buffers.get(i), Some(Some(_))) {
+                *hints = None;
+            }
+        }
+        // A dispatch draws at most its pool buffer's points, and a pool buffer
+        // of 16-byte points fits one binding: 8-byte hints fit too.
+        let max_points = (device.limits().max_storage_buffer_binding_size / HINT_BYTES).min(u64::from(u32::MAX)) as u32;
+        for d in &plan.dispatches {
+            if self.hints[d.buffer].as_ref().is_some_and(|h| h.capacity >= d.points) {
+                continue;
+            }
+            let capacity = d.points.max(1 << 16).checked_next_power_of_two().unwrap_or(u32::MAX).min(max_points);
+            debug_assert!(capacity >= d.points, "a pool buffer's points fit one binding of hints");
+            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("splat compute hints"),
+                size: u64::from(capacity) * HINT_BYTES,
+                usage: wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            });
+            let group = |layout, binding| {
+                device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("splat compute hints"),
+                    layout,
+                    entries: &[wgpu::BindGroupEntry { binding, resource: buffer.as_entire_binding() }],
+                })
+            };
+            self.hints[d.buffer] = Some(HintBuffer {
+                capacity,
+                write_group: group(&self.hints_write_layout, 0),
+                read_group: group(&self.hints_read_layout, 1),
+            });
+        }
+    }
+
+    /// GPU bytes of the hint buffers.
+    pub fn hint_bytes(&self) -> u64 {
+        self.hints.iter().flatten().map(|h| u64::from(h.capacity) * HINT_BYTES).sum()
     }
 
     /// Makes sure the frame tables hold `plan`, and writes it into them.
@@ -389,9 +482,9 @@ impl ComputeSplatPass {
             queue.write_buffer(&tables.tasks, 0, bytemuck::cast_slice(&plan.tasks));
             queue.write_buffer(&tables.draws, 0, bytemuck::cast_slice(&plan.draws));
             let mut bytes = vec![0u8; plan.dispatches.len() * stride as usize];
-            for (i, (_, uniform, _)) in plan.dispatches.iter().enumerate() {
+            for (i, d) in plan.dispatches.iter().enumerate() {
                 let at = i * stride as usize;
-                bytes[at..at + std::mem::size_of::<DispatchUniform>()].copy_from_slice(bytemuck::bytes_of(uniform));
+                bytes[at..at + std::mem::size_of::<DispatchUniform>()].copy_from_slice(bytemuck::bytes_of(&d.uniform));
             }
             queue.write_buffer(&tables.dispatches, 0, &bytes);
         }
@@ -416,6 +509,7 @@ impl ComputeSplatPass {
         self.ensure_targets(device, frame_buffer, size.0, size.1);
         let plan = plan(ranges, max_groups_per_dimension);
         self.write_tables(device, queue, frame_buffer, &plan);
+        self.ensure_hints(device, pool, &plan);
         let stride = dispatch_stride(device) as u32;
         let targets = self.targets.as_ref().expect("just made");
         let tables = self.tables.as_ref().expect("just made");
@@ -423,16 +517,23 @@ impl ComputeSplatPass {
         encoder.clear_buffer(&targets.colors, 0, None);
         let mut pass =
             encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("splat compute"), timestamp_writes });
-        for (pipeline, winners) in
-            [(&self.depth_pipeline, &targets.raster_bind_group), (&self.color_pipeline, &targets.color_bind_group)]
-        {
+        for depth_pass in [true, false] {
+            let (pipeline, winners) = if depth_pass {
+                (&self.depth_pipeline, &targets.raster_bind_group)
+            } else {
+                (&self.color_pipeline, &targets.color_bind_group)
+            };
             pass.set_pipeline(pipeline);
             pass.set_bind_group(2, winners, &[]);
-            for (i, (buffer, _, (x, y))) in plan.dispatches.iter().enumerate() {
-                let Some(Some(points)) = pool.buffers.get(*buffer) else { continue };
+            for (i, d) in plan.dispatches.iter().enumerate() {
+                let (Some(Some(points)), Some(Some(hints))) = (pool.buffers.get(d.buffer), self.hints.get(d.buffer))
+                else {
+                    continue;
+                };
                 pass.set_bind_group(0, &tables.bind_group, &[i as u32 * stride]);
                 pass.set_bind_group(1, &points.bind_group, &[]);
-                pass.dispatch_workgroups(*x, *y, 1);
+                pass.set_bind_group(3, if depth_pass { &hints.write_group } else { &hints.read_group }, &[]);
+                pass.dispatch_workgroups(d.grid.0, d.grid.1, 1);
             }
         }
     }
@@ -468,14 +569,23 @@ mod tests {
         let plan = plan(&ranges, 65535);
         assert_eq!(plan.draws.len(), 3);
         assert_eq!(plan.dispatches.len(), 2);
-        let (b0, u0, g0) = plan.dispatches[0];
-        assert_eq!((b0, u0.task_base, u0.task_count, g0), (0, 0, 1, (1, 1)));
-        let (b1, u1, g1) = plan.dispatches[1];
-        assert_eq!((b1, u1.task_base, u1.task_count, g1), (1, 1, 3, (3, 1)));
+        let d0 = plan.dispatches[0];
+        assert_eq!(
+            (d0.buffer, d0.uniform.task_base, d0.uniform.task_count, d0.grid, d0.points),
+            (0, 0, 1, (1, 1), 1024)
+        );
+        let d1 = plan.dispatches[1];
+        assert_eq!(
+            (d1.buffer, d1.uniform.task_base, d1.uniform.task_count, d1.grid, d1.points),
+            (1, 1, 3, (3, 1), 1310)
+        );
         let firsts: Vec<u32> = plan.tasks.iter().map(|t| t.first).collect();
         assert_eq!(firsts, vec![1000, 0, 1024, 1400]);
         let ends: Vec<u32> = plan.tasks.iter().map(|t| plan.draws[t.draw as usize].end).collect();
         assert_eq!(ends, vec![2024, 1300, 1300, 1410]);
+        // Hint slots number each dispatch's points from 0, in range order.
+        let slots: Vec<u32> = plan.tasks.iter().map(|t| t.slot).collect();
+        assert_eq!(slots, vec![0, 0, 1024, 1300]);
         assert_eq!(plan.draws[plan.tasks[3].draw as usize].eye_from_node, [4.0, 0.0, 0.0]);
     }
 

@@ -1,7 +1,8 @@
 //! GPU time of a frame from timestamp queries.
 //!
-//! Two timestamps: the start of the first pass of the frame and the end of
-//! the last, written by the passes themselves (`timestamp_writes`, which
+//! Three timestamps: the start of the first pass of the frame, the end of
+//! the splat work (for the compute path, the end of its resolve) and the end
+//! of the last pass, written by the passes themselves (`timestamp_writes`, which
 //! needs only `Features::TIMESTAMP_QUERY`, not the inside-passes feature).
 //! Reading them back waits for the frame to finish, so a frame with timing
 //! does not overlap the next one; [`super::Renderer::set_gpu_timing`] turns it off.
@@ -16,7 +17,17 @@ pub(crate) struct GpuTimer {
     period_ns: f64,
 }
 
-const BYTES: u64 = 2 * std::mem::size_of::<u64>() as u64;
+const QUERIES: u32 = 3;
+const BYTES: u64 = QUERIES as u64 * std::mem::size_of::<u64>() as u64;
+
+/// GPU time of one frame, ms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpuTimes {
+    /// The whole frame: splats, resolve, normals.
+    pub frame_ms: f64,
+    /// The splat work alone: the quad pass, or the compute rasterizer and its resolve.
+    pub splat_ms: f64,
+}
 
 impl GpuTimer {
     /// `None` when the device has no timestamp queries.
@@ -27,7 +38,7 @@ impl GpuTimer {
         let query_set = ctx.device.create_query_set(&wgpu::QuerySetDescriptor {
             label: Some("frame timestamps"),
             ty: wgpu::QueryType::Timestamp,
-            count: 2,
+            count: QUERIES,
         });
         let buffer = |label, usage| {
             ctx.device.create_buffer(&wgpu::BufferDescriptor {
@@ -43,11 +54,21 @@ impl GpuTimer {
         Some(GpuTimer { query_set, resolve, readback, period_ns: f64::from(ctx.queue.get_timestamp_period()) })
     }
 
-    pub fn render_begin(&self) -> wgpu::RenderPassTimestampWrites<'_> {
+    /// The splat render pass of the quad path: the frame's start and the splats' end.
+    pub fn render_splats(&self) -> wgpu::RenderPassTimestampWrites<'_> {
         wgpu::RenderPassTimestampWrites {
             query_set: &self.query_set,
             beginning_of_pass_write_index: Some(0),
-            end_of_pass_write_index: None,
+            end_of_pass_write_index: Some(1),
+        }
+    }
+
+    /// The resolve pass of the compute path: the splats' end.
+    pub fn render_splats_end(&self) -> wgpu::RenderPassTimestampWrites<'_> {
+        wgpu::RenderPassTimestampWrites {
+            query_set: &self.query_set,
+            beginning_of_pass_write_index: None,
+            end_of_pass_write_index: Some(1),
         }
     }
 
@@ -63,21 +84,23 @@ impl GpuTimer {
         wgpu::ComputePassTimestampWrites {
             query_set: &self.query_set,
             beginning_of_pass_write_index: None,
-            end_of_pass_write_index: Some(1),
+            end_of_pass_write_index: Some(2),
         }
     }
 
     /// After the last pass: copies the timestamps where [`GpuTimer::read`] finds them.
     pub fn resolve(&self, encoder: &mut wgpu::CommandEncoder) {
-        encoder.resolve_query_set(&self.query_set, 0..2, &self.resolve, 0);
+        encoder.resolve_query_set(&self.query_set, 0..QUERIES, &self.resolve, 0);
         encoder.copy_buffer_to_buffer(&self.resolve, 0, &self.readback, 0, BYTES);
     }
 
-    /// After the submission: the frame's GPU time, ms (waits for the GPU).
-    pub fn read(&self, ctx: &RenderContext) -> Option<f64> {
+    /// After the submission: the frame's GPU times (waits for the GPU);
+    /// `None` if the ticks are out of order (a wrapped or reset counter).
+    pub fn read(&self, ctx: &RenderContext) -> Option<GpuTimes> {
         let bytes = super::gbuffer::map_and_read(ctx, &self.readback);
         let tick = |i: usize| u64::from_le_bytes(bytes[i * 8..i * 8 + 8].try_into().expect("8 bytes"));
-        let (start, end) = (tick(0), tick(1));
-        (end >= start).then(|| (end - start) as f64 * self.period_ns / 1e6)
+        let (start, splats, end) = (tick(0), tick(1), tick(2));
+        let ms = |ticks: u64| ticks as f64 * self.period_ns / 1e6;
+        (start <= splats && splats <= end).then(|| GpuTimes { frame_ms: ms(end - start), splat_ms: ms(splats - start) })
     }
 }

@@ -318,6 +318,7 @@ impl Viewer {
             stats: &self.stats,
             fps: self.fps.fps(),
             gpu_memory: self.session.gpu_memory(),
+            hint_bytes: gpu.renderer.hint_bytes(),
             adapter: &gpu.adapter,
             color_in_effect: self.session.color(),
             scripted: self.script.as_ref().map(|s| (s.done, s.frames)),

@@ -52,6 +52,8 @@ pub struct HudInfo<'a> {
     pub fps: Option<f64>,
     /// Bytes of resident nodes and the budget ([`crate::session::Session::gpu_memory`]).
     pub gpu_memory: (u64, u64),
+    /// Bytes of the compute splat path's per-point hints ([`crate::render::Renderer::hint_bytes`]).
+    pub hint_bytes: u64,
     /// "name (backend, type)" of the adapter.
     pub adapter: &'a str,
     /// The colour mode in effect (a mode whose attribute is missing falls back).
@@ -102,6 +104,9 @@ fn hud(ui: &mut egui::Ui, info: &HudInfo<'_>) {
         let state = if s.complete { "complete" } else { "streaming" };
         row("loads", format!("{} in flight ({state})", s.loads_in_flight));
         row("GPU memory", format!("{:.0} / {:.0} MiB", mib(info.gpu_memory.0), mib(info.gpu_memory.1)));
+        if info.hint_bytes > 0 {
+            row("compute hints", format!("{:.0} MiB", mib(info.hint_bytes)));
+        }
         row("adapter", info.adapter.to_string());
         if let Some((i, n)) = info.scripted {
             row("scripted", format!("frame {i} of {n}"));
@@ -228,6 +233,7 @@ mod tests {
             stats: &stats,
             fps: Some(60.0),
             gpu_memory: (1 << 20, 1 << 30),
+            hint_bytes: 0,
             adapter: "test",
             color_in_effect: ColorMode::Elevation,
             scripted: None,
