@@ -367,6 +367,10 @@ enum BenchCommand {
         /// Rays per pixel of the ground truth.
         #[arg(long, default_value_t = 64)]
         rays: u32,
+        /// Ground truth: occluders farther than this from the surface (world units, metres) do not count.
+        /// Unset: any occluder counts (global AO). A few metres measures local detail only.
+        #[arg(long)]
+        truth_distance: Option<f64>,
         /// Timed repeats per setting (the median is kept).
         #[arg(long, default_value_t = 3)]
         repeats: u32,
@@ -581,8 +585,16 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Bench(BenchCommand::Ao { dataset, eye, target, rays, repeats, plot, view, json }) => {
-            bench_ao(&dataset, eye.zip(target), rays, repeats, plot.as_deref(), &view, json)
+        Command::Bench(BenchCommand::Ao { dataset, eye, target, rays, truth_distance, repeats, plot, view, json }) => {
+            let truth = pointao::shading::truth::TruthParams {
+                rays,
+                max_distance: truth_distance.unwrap_or(f64::INFINITY),
+                ..Default::default()
+            };
+            if truth.max_distance.is_nan() || truth.max_distance <= 0.0 {
+                anyhow::bail!("--truth-distance must be a positive number of metres");
+            }
+            bench_ao(&dataset, eye.zip(target), &truth, repeats, plot.as_deref(), &view, json)
         }
         Command::Bench(BenchCommand::Convert { inputs, runs, scratch, settings, json }) => {
             let opts = settings.options(false, true)?;
@@ -614,7 +626,7 @@ fn bench_camera(session: &Session, eye_target: Option<([f64; 3], [f64; 3])>, fov
 fn bench_ao(
     dataset: &Path,
     eye_target: Option<([f64; 3], [f64; 3])>,
-    rays: u32,
+    truth_params: &pointao::shading::truth::TruthParams,
     repeats: u32,
     plot: Option<&Path>,
     view: &ViewSettings,
@@ -628,15 +640,22 @@ fn bench_ao(
     let mut renderer = Renderer::new(&ctx, w, h);
     let params = view.frame_params(&camera);
     session.converge(&ctx, &mut renderer, &camera, &params);
-    let (points, spacing) = session.selected_points(&camera, w, h);
+    // Each point a sphere of its splat's radius (point size × its adaptive spacing / 2).
+    let spheres: Vec<_> = session
+        .selected_points(&camera, w, h)
+        .into_iter()
+        .map(|(p, spacing)| (p, f64::from(view.point_size) * spacing * 0.5))
+        .collect();
+    let (min_radius, max_radius) =
+        spheres.iter().fold((f64::INFINITY, 0.0_f64), |(lo, hi), &(_, r)| (lo.min(r), hi.max(r)));
+    let rays = truth_params.rays;
     let progress = Progress::new(!json);
     progress.println(&format!(
-        "ground truth: {} points as spheres, {rays} rays a pixel, {w}x{h}",
-        count(points.len() as u64)
+        "ground truth: {} points as spheres of {min_radius:.3}–{max_radius:.3} m, {rays} rays a pixel, occluders within {} m, {w}x{h}",
+        count(spheres.len() as u64),
+        truth_params.max_distance
     ));
-    let tp =
-        truth::TruthParams { splat_radius: f64::from(view.point_size) * spacing * 0.5, rays, ..Default::default() };
-    let t = truth::ground_truth_ao(&points, &camera, w, h, &tp);
+    let t = truth::ground_truth_ao_spheres(&spheres, &camera, w, h, truth_params);
     let mut pass = ShadingPass::new(&ctx, w, h);
     let depth = renderer.read_linear_depth(&ctx);
     let grid = bench::default_grid(params.fov_y);
@@ -651,6 +670,7 @@ fn bench_ao(
         params.fov_y,
     );
     progress.finish();
+    let baseline = bench::truth_baseline(&t.ao, &t.depth, &depth, rays);
     if let Some(p) = plot {
         save_png(bench::plot(&rows, "RMSE against ray-traced AO vs ms per frame", |r| r.rmse_truth), p)?;
         let converged = p.with_file_name(format!(
@@ -670,12 +690,23 @@ fn bench_ao(
             "size": [w, h],
             "eye": camera.eye.to_array(),
             "target": camera.target.to_array(),
-            "truth": {"rays": rays, "points": points.len(), "splat_radius": tp.splat_radius},
+            "truth": {
+                "rays": rays,
+                "points": spheres.len(),
+                "min_radius": min_radius,
+                "max_radius": max_radius,
+                "max_distance": truth_params.max_distance.is_finite().then_some(truth_params.max_distance),
+                "baseline": baseline,
+            },
             "rows": rows,
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         println!("machine: {}", pointao::bench::machine());
+        println!(
+            "truth on {} pixels: a constant scores RMSE {:.4} (no occlusion term at all); its sampling noise is {:.4} (the floor)",
+            baseline.pixels, baseline.constant_rmse, baseline.noise_rmse
+        );
         print!("{}", bench::markdown_table(&rows, &ctx.describe()));
     }
     Ok(())

@@ -20,7 +20,7 @@ use crate::shading::{term_to_grey, ShadeParams, Shading, ShadingPass};
 use crate::stream::loader::LoadKey;
 use crate::stream::{select, ColorMode, ColorScale, DecodedNode, Hierarchy, Loader, NodeCache, SelectionParams};
 use glam::DVec3;
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
@@ -226,18 +226,7 @@ impl Session {
         // interleaved with theirs, so its splats take the spacing of the
         // deepest drawn level below it (as Potree's adaptive size does per
         // pixel, here per node) instead of covering its children's detail.
-        let mut deepest: std::collections::HashMap<NodeKey, u8> = keys.iter().map(|k| (*k, k.level)).collect();
-        for k in &keys {
-            let mut up = k.parent();
-            while let Some(p) = up {
-                match deepest.get_mut(&p) {
-                    Some(d) if *d < k.level => *d = k.level,
-                    Some(_) => break,
-                    None => break,
-                }
-                up = p.parent();
-            }
-        }
+        let deepest = deepest_levels(&keys);
         let grid = &self.dataset.metadata.grid;
         // Front to back (by node centre): near points win their pixels first,
         // so both splat paths reject more of the rest with a depth test that
@@ -299,29 +288,51 @@ impl Session {
     }
 
     /// World positions (f64) of the points a converged frame of `camera` draws,
-    /// and the finest node spacing among them: the scene a ground truth traces.
-    pub fn selected_points(&self, camera: &Camera, width: u32, height: u32) -> (Vec<DVec3>, f64) {
+    /// each with the spacing its splat takes (its node's, or the deepest
+    /// selected level's below it, as [`Session::frame`] sizes the quads): the
+    /// scene a ground truth traces.
+    pub fn selected_points(&self, camera: &Camera, width: u32, height: u32) -> Vec<(DVec3, f64)> {
         let p = SelectionParams {
             point_budget: self.options.point_budget,
             min_node_px: self.options.min_node_px,
             width,
             height,
         };
+        let keys: Vec<NodeKey> = select(&self.hierarchy, camera, &p).iter().map(|s| s.key).collect();
+        let deepest = deepest_levels(&keys);
+        let grid = &self.dataset.metadata.grid;
         let mut points = Vec::new();
-        let mut spacing = f64::INFINITY;
-        for s in select(&self.hierarchy, camera, &p) {
-            if let Some(node) = self.dataset.node(s.key) {
-                points.extend(self.dataset.world_positions(node).into_iter().map(DVec3::from));
-                spacing = spacing.min(self.dataset.metadata.grid.spacing(s.key.level));
+        for k in &keys {
+            if let Some(node) = self.dataset.node(*k) {
+                let spacing = grid.spacing(deepest[k]);
+                points.extend(self.dataset.world_positions(node).into_iter().map(|p| (DVec3::from(p), spacing)));
             }
         }
-        (points, spacing)
+        points
     }
 
     /// Nodes evicted since the session opened.
     pub fn evicted(&self) -> u64 {
         self.cache.evicted()
     }
+}
+
+/// Per node, the deepest level among it and its descendants in `keys` (a
+/// set closed under parents, as the drawn and the selected nodes are): the
+/// level whose spacing its splats take under additive LOD.
+fn deepest_levels(keys: &[NodeKey]) -> HashMap<NodeKey, u8> {
+    let mut deepest: HashMap<NodeKey, u8> = keys.iter().map(|k| (*k, k.level)).collect();
+    for k in keys {
+        let mut up = k.parent();
+        while let Some(p) = up {
+            match deepest.get_mut(&p) {
+                Some(d) if *d < k.level => *d = k.level,
+                _ => break,
+            }
+            up = p.parent();
+        }
+    }
+    deepest
 }
 
 /// Which G-buffer layer an image shows.

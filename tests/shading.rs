@@ -471,6 +471,54 @@ fn ground_truth_ao_converges_two_seeds_agree() {
     assert!(corner > open, "corner {corner} vs open ground {open}");
 }
 
+/// Per-point radii: the same radius for all traces the same image as one
+/// radius (whatever `splat_radius` says); a point grown to cover a gap closes it (the primary ray that
+/// passed through now hits), and the sampling-noise estimate of the truth's
+/// baseline matches the seed-to-seed difference it predicts.
+#[test]
+fn ground_truth_takes_a_radius_per_point_and_knows_its_noise() {
+    use pointao::shading::bench::truth_baseline;
+    use pointao::shading::truth::{ground_truth_ao, ground_truth_ao_spheres, TruthParams};
+    let camera = Camera::new(DVec3::new(0.0, -9.0, 3.0), DVec3::new(0.0, 2.0, 0.5), 50.0);
+    let points = corner_points();
+    let (w, h) = (32, 24);
+    let params = TruthParams { splat_radius: 0.15, rays: 64, seed: 3, ..Default::default() };
+    let one = ground_truth_ao(&points, &camera, w, h, &params);
+    let spheres: Vec<(DVec3, f64)> = points.iter().map(|&p| (p, 0.15)).collect();
+    // The per-point radii rule, not `splat_radius`.
+    let each = ground_truth_ao_spheres(&spheres, &camera, w, h, &TruthParams { splat_radius: 0.5, ..params });
+    assert_eq!(one, each, "uniform radii of 0.15 trace as one radius of 0.15");
+
+    // One point far in front of the wall, tiny: the ray through the centre
+    // pixel misses it; grown to 1 m it is the primary hit there.
+    let (cx, cy) = (w / 2, h / 2);
+    let dir = pointao::shading::truth::pixel_ray(&camera, cx, cy, w, h);
+    let lone = camera.eye + dir * 4.0;
+    let mut with_lone = spheres.clone();
+    with_lone.push((lone + DVec3::new(0.3, 0.0, 0.3), 0.01));
+    let missed = ground_truth_ao_spheres(&with_lone, &camera, w, h, &params);
+    with_lone.last_mut().unwrap().1 = 1.0;
+    let hit = ground_truth_ao_spheres(&with_lone, &camera, w, h, &params);
+    let at = |img: &pointao::shading::truth::TruthImage| f64::from(img.depth[(cy * w + cx) as usize]);
+    assert!(at(&missed) > 6.0, "a 1 cm sphere 0.4 m off the ray is missed: depth {}", at(&missed));
+    assert!(at(&hit) < 4.5, "grown to 1 m it is hit: depth {}", at(&hit));
+
+    // Two seeds differ by √2 × the noise of one.
+    let other = ground_truth_ao(&points, &camera, w, h, &TruthParams { seed: 4, ..params });
+    let base = truth_baseline(&one.ao, &one.depth, &one.depth, params.rays);
+    let fg: Vec<usize> = (0..one.ao.len()).filter(|&i| one.depth[i] > 0.0).collect();
+    let seed_rmse =
+        (fg.iter().map(|&i| f64::from(one.ao[i] - other.ao[i]).powi(2)).sum::<f64>() / fg.len() as f64).sqrt();
+    let predicted = std::f64::consts::SQRT_2 * base.noise_rmse;
+    eprintln!(
+        "truth noise: predicted seed-to-seed RMSE {predicted:.4}, measured {seed_rmse:.4}; constant {:.4}",
+        base.constant_rmse
+    );
+    assert!((seed_rmse / predicted - 1.0).abs() < 0.3, "noise estimate {predicted} vs measured {seed_rmse}");
+    assert!(base.constant_rmse > base.noise_rmse, "the scene has more structure than noise");
+    assert_eq!(base.pixels, fg.len());
+}
+
 /// The corner scene plus a 2 m box on the ground, 0.125 m spacing.
 fn bench_points() -> Vec<DVec3> {
     let mut p = Vec::new();

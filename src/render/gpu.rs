@@ -110,8 +110,9 @@ pub struct DispatchUniform {
     /// The dispatch's first task in the frame's task list.
     pub task_base: u32,
     pub task_count: u32,
-    /// Width of the 2-D grid of workgroups.
+    /// Width of the 2-D grid of workgroups (both passes).
     pub groups_x: u32,
-    pub _pad: u32,
+    /// Points drawn, and hint slots used, by the dispatch.
+    pub points: u32,
 }
 const _: () = assert!(std::mem::size_of::<DispatchUniform>() == 16);

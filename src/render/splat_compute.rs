@@ -7,14 +7,16 @@
 //! 64-bit atomics, so depth and colour cannot be packed in one word; instead
 //! 1. `depth_main`: `atomicMax` of the depth's bits (reverse-Z: positive,
 //!    larger is closer, and ordered like u32) into `depth_bits[w × h]`, and
-//!    a hint per point (8 bytes: pixel and depth bits if the point was at
-//!    least as close as its pixel when it got there, else "culled");
-//! 2. `color_main`: each point reads its hint instead of its position, and a
-//!    candidate whose depth equals the stored winner writes its colour
-//!    (`atomicMax`, so ties are deterministic) into `colors[w × h]`; it binds
-//!    `depth_bits` read-only (a plain load: on lavapipe an atomic load is a
-//!    per-lane loop). Reading hints rather than projecting again halved the
-//!    colour pass on lavapipe;
+//!    a hint per point (12 bytes: pixel, depth bits and colour if the point
+//!    was at least as close as its pixel when it got there, else "culled");
+//! 2. `color_main`: over the hint slots alone, a candidate whose depth
+//!    equals the stored winner writes its colour (`atomicMax`, so ties are
+//!    deterministic) into `colors[w × h]`; it binds `depth_bits` read-only.
+//!    On lavapipe each storage access with a per-thread address is a loop
+//!    over the SIMD lanes, taken or not, so the passes make as few as they
+//!    can: measured in pairs on the 2-core machine, dropping the depth pass's
+//!    "is it closer" load before the atomic saved about 8%, and the hints
+//!    (no second projection, no second read of the points) about 10–15%;
 //! 3. resolve: a full-screen triangle writes colour, linear depth (near /
 //!    depth) and `frag_depth` into the G-buffer, exactly the targets the quad
 //!    path writes.
@@ -77,7 +79,7 @@ pub(crate) struct ComputeSplatPass {
     hints: Vec<Option<HintBuffer>>,
 }
 
-/// One dispatch's hint slots (8 bytes a point), bound writable for the depth
+/// One dispatch's hint slots (12 bytes a point), bound writable for the depth
 /// pass and read-only for the colour pass.
 struct HintBuffer {
     /// Capacity in points.
@@ -86,8 +88,8 @@ struct HintBuffer {
     read_group: wgpu::BindGroup,
 }
 
-/// Bytes of one hint slot: `vec2<u32>` (pixel, depth bits).
-const HINT_BYTES: u64 = 8;
+/// Bytes of one hint slot: `Hint` (pixel, depth bits, colour) in splat_compute.wgsl.
+const HINT_BYTES: u64 = 12;
 
 /// The per-frame task list, node table and per-dispatch uniforms, grown as needed.
 struct FrameTables {
@@ -114,7 +116,10 @@ struct FramePlan {
 struct PlannedDispatch {
     buffer: usize,
     uniform: DispatchUniform,
+    /// The depth pass's grid: one workgroup a task.
     grid: (u32, u32),
+    /// The colour pass's grid, as wide: one workgroup per `POINTS_PER_TASK` hint slots.
+    color_grid: (u32, u32),
     /// Points drawn, and so hint slots used.
     points: u32,
 }
@@ -151,8 +156,10 @@ fn plan(ranges: &[(NodeChunk, [f32; 3])], max_groups_per_dimension: u32) -> Fram
         }
         let task_count = u32::try_from(plan.tasks.len() - task_base).expect("fewer than 4G tasks");
         let grid = dispatch_grid_of_groups(task_count, max_groups_per_dimension);
-        let uniform = DispatchUniform { task_base: task_base as u32, task_count, groups_x: grid.0, _pad: 0 };
-        plan.dispatches.push(PlannedDispatch { buffer, uniform, grid, points: slots });
+        let uniform = DispatchUniform { task_base: task_base as u32, task_count, groups_x: grid.0, points: slots };
+        // Slots never outnumber the tasks' points, so this grid is no wider.
+        let color_grid = (grid.0, slots.div_ceil(POINTS_PER_TASK).div_ceil(grid.0.max(1)));
+        plan.dispatches.push(PlannedDispatch { buffer, uniform, grid, color_grid, points: slots });
     }
     plan
 }
@@ -533,7 +540,8 @@ impl ComputeSplatPass {
                 pass.set_bind_group(0, &tables.bind_group, &[i as u32 * stride]);
                 pass.set_bind_group(1, &points.bind_group, &[]);
                 pass.set_bind_group(3, if depth_pass { &hints.write_group } else { &hints.read_group }, &[]);
-                pass.dispatch_workgroups(d.grid.0, d.grid.1, 1);
+                let (x, y) = if depth_pass { d.grid } else { d.color_grid };
+                pass.dispatch_workgroups(x, y, 1);
             }
         }
     }

@@ -116,11 +116,7 @@ pub fn bench_ao(
     repeats: u32,
     fov_y: f32,
 ) -> Vec<AoRow> {
-    let mask: Vec<bool> = depth
-        .iter()
-        .enumerate()
-        .map(|(i, &d)| d > 0.0 && truth.is_none_or(|(_, td)| td.get(i).is_some_and(|&t| t > 0.0)))
-        .collect();
+    let mask = foreground(depth, truth.map(|t| t.1));
     let (w, h) = source_size(source);
     let mut converged = ShadeParams::new(Shading::PointAo, fov_y);
     converged.ao.samples = 1024;
@@ -150,6 +146,40 @@ pub fn bench_ao(
             }
         })
         .collect()
+}
+
+/// Pixels compared: where the G-buffer has depth (and the truth, if any, a hit).
+fn foreground(depth: &[f32], truth_depth: Option<&[f32]>) -> Vec<bool> {
+    depth
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| d > 0.0 && truth_depth.is_none_or(|td| td.get(i).is_some_and(|&t| t > 0.0)))
+        .collect()
+}
+
+/// What the RMSE against the truth can be read against, on the pixels compared.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct TruthBaseline {
+    /// RMSE of the best constant (the truth's standard deviation): what an
+    /// image with no occlusion term at all scores after the a·AO + b fit.
+    pub constant_rmse: f64,
+    /// The truth's own sampling noise, √(mean v(1 − v)/(rays − 1)) over the
+    /// pixels (each pixel is a mean of `rays` hit-or-miss rays): no method
+    /// can score far below it.
+    pub noise_rmse: f64,
+    pub pixels: usize,
+}
+
+/// The baseline of a truth image (`truth`, `truth_depth`) on `depth`'s foreground.
+pub fn truth_baseline(truth: &[f32], truth_depth: &[f32], depth: &[f32], rays: u32) -> TruthBaseline {
+    let mask = foreground(depth, Some(truth_depth));
+    let values: Vec<f64> = truth.iter().zip(&mask).filter(|(_, &m)| m).map(|(&v, _)| f64::from(v)).collect();
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let variance = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+    let per_ray = f64::from(rays.max(2) - 1);
+    let noise = values.iter().map(|v| v * (1.0 - v) / per_ray).sum::<f64>() / n;
+    TruthBaseline { constant_rmse: variance.sqrt(), noise_rmse: noise.sqrt(), pixels: values.len() }
 }
 
 fn source_size(source: Source<'_>) -> (u32, u32) {

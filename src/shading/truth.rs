@@ -1,5 +1,7 @@
 //! Ground-truth ambient occlusion on the CPU, for evaluating the screen-space
-//! methods: every point is a sphere of the splat radius, one f64 primary ray
+//! methods: every point is a sphere of its splat radius (one radius for all,
+//! or one per point: [`ground_truth_ao_spheres`], so that points of coarse
+//! levels cover what their splats cover on screen), one f64 primary ray
 //! per pixel centre through the same camera as the renderer (pixel (0, 0) at
 //! the top left, the same field of view and aspect), and `rays` cosine-weighted
 //! rays over the hemisphere of the surface normal at the nearest hit. The
@@ -60,10 +62,10 @@ struct Node {
     count: u32,
 }
 
-/// A BVH over spheres of one radius.
+/// A BVH over spheres, each with its own radius.
 pub struct SphereBvh {
-    centres: Vec<DVec3>,
-    radius: f64,
+    /// (centre, radius), in the build's order.
+    spheres: Vec<(DVec3, f64)>,
     nodes: Vec<Node>,
 }
 
@@ -72,15 +74,23 @@ const LEAF: usize = 4;
 const NORMAL_RADII: f64 = 4.0;
 
 impl SphereBvh {
+    /// Spheres of one radius.
     pub fn new(points: &[DVec3], radius: f64) -> SphereBvh {
-        let radius = if radius.is_finite() && radius > 0.0 { radius } else { 1e-6 };
-        let mut centres: Vec<DVec3> = points.iter().copied().filter(|p| p.is_finite()).collect();
-        let mut nodes = Vec::with_capacity(2 * centres.len() / LEAF + 1);
-        if !centres.is_empty() {
-            let n = centres.len();
-            build(&mut centres, 0, n, radius, &mut nodes);
+        SphereBvh::with_radii(points.iter().map(|&p| (p, radius)))
+    }
+
+    /// Spheres of their own radii: (centre, radius). Non-finite centres are
+    /// dropped; a radius that is not a positive finite number becomes 1e-6.
+    pub fn with_radii(spheres: impl IntoIterator<Item = (DVec3, f64)>) -> SphereBvh {
+        let sane = |r: f64| if r.is_finite() && r > 0.0 { r } else { 1e-6 };
+        let mut spheres: Vec<(DVec3, f64)> =
+            spheres.into_iter().filter(|(p, _)| p.is_finite()).map(|(p, r)| (p, sane(r))).collect();
+        let mut nodes = Vec::with_capacity(2 * spheres.len() / LEAF + 1);
+        if !spheres.is_empty() {
+            let n = spheres.len();
+            build(&mut spheres, 0, n, &mut nodes);
         }
-        SphereBvh { centres, radius, nodes }
+        SphereBvh { spheres, nodes }
     }
 
     /// The nearest hit along `dir` (unit) from `origin` beyond `t_min`: (t, sphere).
@@ -90,7 +100,8 @@ impl SphereBvh {
             if Some(i) == skip {
                 return t_max;
             }
-            match sphere_hit(origin, dir, self.centres[i], self.radius, t_min) {
+            let (centre, radius) = self.spheres[i];
+            match sphere_hit(origin, dir, centre, radius, t_min) {
                 Some(t) if t < t_max => {
                     best = Some((t, i));
                     t
@@ -105,7 +116,8 @@ impl SphereBvh {
     pub fn any(&self, origin: DVec3, dir: DVec3, t_min: f64, t_max: f64, skip: usize) -> bool {
         let mut hit = false;
         self.traverse_until(origin, dir, t_max, |i| {
-            if i != skip && sphere_hit(origin, dir, self.centres[i], self.radius, t_min).is_some_and(|t| t < t_max) {
+            let (centre, radius) = self.spheres[i];
+            if i != skip && sphere_hit(origin, dir, centre, radius, t_min).is_some_and(|t| t < t_max) {
                 hit = true;
             }
             hit
@@ -169,13 +181,14 @@ impl SphereBvh {
         let r2 = radius * radius;
         while let Some(n) = stack.pop() {
             let node = self.nodes[n];
+            // Node bounds include the radii: a looser test, still exact on centres.
             if c.clamp(node.min, node.max).distance_squared(c) > r2 {
                 continue;
             }
             if node.count > 0 {
-                for i in node.index as usize..(node.index + node.count) as usize {
-                    if self.centres[i].distance_squared(c) <= r2 {
-                        visit(self.centres[i]);
+                for &(centre, _) in &self.spheres[node.index as usize..(node.index + node.count) as usize] {
+                    if centre.distance_squared(c) <= r2 {
+                        visit(centre);
                     }
                 }
             } else {
@@ -222,21 +235,28 @@ impl SphereBvh {
 
     /// The centre of sphere `i` (after the build's reordering).
     pub fn centre(&self, i: usize) -> DVec3 {
-        self.centres[i]
+        self.spheres[i].0
+    }
+
+    /// The radius of sphere `i`.
+    pub fn radius(&self, i: usize) -> f64 {
+        self.spheres[i].1
     }
 }
 
-fn build(centres: &mut [DVec3], start: usize, end: usize, radius: f64, nodes: &mut Vec<Node>) {
-    let slice = &mut centres[start..end];
-    let (lo, hi) = slice
-        .iter()
-        .fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), p| (a.min(*p), b.max(*p)));
+fn build(spheres: &mut [(DVec3, f64)], start: usize, end: usize, nodes: &mut Vec<Node>) {
+    let slice = &mut spheres[start..end];
+    let inf = DVec3::splat(f64::INFINITY);
+    let (lo, hi, min, max) = slice.iter().fold((inf, -inf, inf, -inf), |(lo, hi, min, max), &(p, r)| {
+        (lo.min(p), hi.max(p), min.min(p - DVec3::splat(r)), max.max(p + DVec3::splat(r)))
+    });
     let me = nodes.len();
-    nodes.push(Node { min: lo - DVec3::splat(radius), max: hi + DVec3::splat(radius), index: start as u32, count: 0 });
+    nodes.push(Node { min, max, index: start as u32, count: 0 });
     if end - start <= LEAF {
         nodes[me].count = (end - start) as u32;
         return;
     }
+    // Split on the centres' longest axis.
     let extent = hi - lo;
     let axis = if extent.x >= extent.y && extent.x >= extent.z {
         0
@@ -246,10 +266,10 @@ fn build(centres: &mut [DVec3], start: usize, end: usize, radius: f64, nodes: &m
         2
     };
     let mid = (end - start) / 2;
-    slice.select_nth_unstable_by(mid, |a, b| a[axis].total_cmp(&b[axis]));
-    build(centres, start, start + mid, radius, nodes);
+    slice.select_nth_unstable_by(mid, |a, b| a.0[axis].total_cmp(&b.0[axis]));
+    build(spheres, start, start + mid, nodes);
     nodes[me].index = nodes.len() as u32;
-    build(centres, start + mid, end, radius, nodes);
+    build(spheres, start + mid, end, nodes);
 }
 
 fn inverse(d: DVec3) -> DVec3 {
@@ -301,9 +321,21 @@ pub fn pixel_ray(camera: &Camera, x: u32, y: u32, width: u32, height: u32) -> DV
     (camera.view_from_world_rotation().transpose() * view).normalize()
 }
 
-/// Ray-traced AO of `points` seen by `camera` on a `width × height` target.
+/// Ray-traced AO of `points` (spheres of `params.splat_radius`) seen by `camera` on a `width × height` target.
 pub fn ground_truth_ao(points: &[DVec3], camera: &Camera, width: u32, height: u32, params: &TruthParams) -> TruthImage {
     let bvh = SphereBvh::new(points, params.splat_radius);
+    ground_truth_ao_bvh(&bvh, camera, width, height, params)
+}
+
+/// [`ground_truth_ao`] with a radius per point, (centre, radius) (`params.splat_radius` is not used).
+pub fn ground_truth_ao_spheres(
+    spheres: &[(DVec3, f64)],
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    params: &TruthParams,
+) -> TruthImage {
+    let bvh = SphereBvh::with_radii(spheres.iter().copied());
     ground_truth_ao_bvh(&bvh, camera, width, height, params)
 }
 
@@ -327,14 +359,14 @@ pub fn ground_truth_ao_bvh(
             let Some((t, sphere)) = bvh.closest(camera.eye, dir, camera.near, None) else { return (0.0, 0.0) };
             let hit = camera.eye + dir * t;
             let depth = (hit - camera.eye).dot(forward);
-            let centre = bvh.centre(sphere);
+            let (centre, radius) = (bvh.centre(sphere), bvh.radius(sphere));
             let to_eye = (camera.eye - centre).normalize_or(DVec3::Z);
-            let normal = bvh.surface_normal(centre, NORMAL_RADII * bvh.radius).unwrap_or(to_eye);
+            let normal = bvh.surface_normal(centre, NORMAL_RADII * radius).unwrap_or(to_eye);
             let normal = if normal.dot(to_eye) < 0.0 { -normal } else { normal };
             let helper = if normal.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
             let tangent = normal.cross(helper).normalize();
             let bitangent = normal.cross(tangent);
-            let origin = centre + normal * (1.01 * bvh.radius);
+            let origin = centre + normal * (1.01 * radius);
             let mut rng = Rng(params.seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ u64::from(i).wrapping_mul(0x9e37_79b9));
             let mut occluded = 0u32;
             for _ in 0..rays {
