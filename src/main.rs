@@ -374,7 +374,8 @@ enum BenchCommand {
         /// Timed repeats per setting (the median is kept).
         #[arg(long, default_value_t = 3)]
         repeats: u32,
-        /// Write the error-against-ms plot here (PNG), and beside it NAME_converged.png against the converged PointAO.
+        /// Write the error-against-ms plot here (PNG), beside it NAME_converged.png against the converged PointAO,
+        /// and NAME_terms.png: the truth beside the default PointAO, SSAO and EDL terms after their fit.
         #[arg(long)]
         plot: Option<PathBuf>,
         #[command(flatten)]
@@ -623,6 +624,12 @@ fn bench_camera(session: &Session, eye_target: Option<([f64; 3], [f64; 3])>, fov
     })
 }
 
+/// `DIR/NAME.png` → `DIR/NAME_SUFFIX.png`.
+fn sibling_png(p: &Path, suffix: &str) -> PathBuf {
+    let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    p.with_file_name(format!("{stem}_{suffix}.png"))
+}
+
 fn bench_ao(
     dataset: &Path,
     eye_target: Option<([f64; 3], [f64; 3])>,
@@ -672,15 +679,33 @@ fn bench_ao(
     progress.finish();
     let baseline = bench::truth_baseline(&t.ao, &t.depth, &depth, rays);
     if let Some(p) = plot {
-        save_png(bench::plot(&rows, "RMSE against ray-traced AO vs ms per frame", |r| r.rmse_truth), p)?;
-        let converged = p.with_file_name(format!(
-            "{}_converged.png",
-            p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
-        ));
+        let references = [("A CONSTANT (NO AO)", baseline.constant_rmse), ("TRUTH NOISE", baseline.noise_rmse)];
+        save_png(bench::plot(&rows, "RMSE against ray-traced AO vs ms per frame", |r| r.rmse_truth, &references), p)?;
+        let converged = sibling_png(p, "converged");
         save_png(
-            bench::plot(&rows, "RMSE against converged PointAO vs ms per frame", |r| Some(r.rmse_converged)),
+            bench::plot(&rows, "RMSE against converged PointAO vs ms per frame", |r| Some(r.rmse_converged), &[]),
             &converged,
         )?;
+        // What the numbers mean, to look at: the truth and the fitted terms of the defaults.
+        let defaults: Vec<&bench::AoSetting> = grid
+            .iter()
+            .filter(|s| {
+                matches!(
+                    (s.method.as_str(), s.settings.as_str()),
+                    ("pointao", "S_r=3 S_h=32") | ("ssao", "samples=96") | ("edl", _)
+                )
+            })
+            .collect();
+        let terms = sibling_png(p, "terms");
+        let sheet = bench::fitted_terms_sheet(
+            &ctx,
+            &mut pass,
+            bench::Source::Renderer(&renderer),
+            &depth,
+            (&t.ao, &t.depth),
+            &defaults,
+        );
+        save_png(sheet, &terms)?;
     }
     if json {
         let v = serde_json::json!({

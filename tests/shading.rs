@@ -590,7 +590,19 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::be
         assert!(r.ssim_truth.is_some_and(|s| s.is_finite() && s <= 1.0 + 1e-9), "{r:?}");
     }
     let table = bench::markdown_table(&rows, &ctx.describe());
-    let plot = bench::plot(&rows, "BENCH AO: RMSE VS TRUTH", |r| r.rmse_truth);
+    let base = bench::truth_baseline(&truth.ao, &truth.depth, &depth, rays);
+    assert!(base.noise_rmse > 0.0 && base.noise_rmse < base.constant_rmse, "{base:?}");
+    let plot = bench::plot(
+        &rows,
+        "BENCH AO: RMSE VS TRUTH",
+        |r| r.rmse_truth,
+        &[("CONSTANT", base.constant_rmse), ("NOISE", base.noise_rmse)],
+    );
+    // The truth beside two fitted terms: three panels of the frame's size.
+    let two: Vec<&bench::AoSetting> = grid.iter().take(2).collect();
+    let terms =
+        bench::fitted_terms_sheet(ctx, &mut pass, Source::Renderer(&renderer), &depth, (&truth.ao, &truth.depth), &two);
+    assert_eq!(terms.width(), 3 * (w + 6) + 6);
     let panels = bench::shade_all(ctx, &mut pass, Source::Renderer(&renderer), frame.fov_y);
     let mut panels = panels;
     panels.push((

@@ -357,8 +357,15 @@ fn put(img: &mut image::RgbaImage, x: i64, y: i64, c: image::Rgba<u8>) {
     }
 }
 
-/// Error (`error(row)`, e.g. RMSE vs truth) against ms, one curve per method.
-pub fn plot(rows: &[AoRow], title: &str, error: impl Fn(&AoRow) -> Option<f64>) -> image::RgbaImage {
+/// Error (`error(row)`, e.g. RMSE vs truth) against ms, one curve per method,
+/// with dashed horizontal `references` (label, error), e.g. what a constant
+/// image scores and the truth's noise floor.
+pub fn plot(
+    rows: &[AoRow],
+    title: &str,
+    error: impl Fn(&AoRow) -> Option<f64>,
+    references: &[(&str, f64)],
+) -> image::RgbaImage {
     let (w, h) = (900u32, 560u32);
     let (left, right, top, bottom) = (80.0, 200.0, 40.0, 60.0);
     let mut img = image::RgbaImage::from_pixel(w, h, image::Rgba([255, 255, 255, 255]));
@@ -366,7 +373,7 @@ pub fn plot(rows: &[AoRow], title: &str, error: impl Fn(&AoRow) -> Option<f64>) 
     let grey = image::Rgba([220, 220, 220, 255]);
     let points: Vec<(&AoRow, f64)> = rows.iter().filter_map(|r| error(r).map(|e| (r, e))).collect();
     let max_ms = points.iter().map(|(r, _)| r.ms).fold(0.0, f64::max).max(1e-6) * 1.05;
-    let max_err = points.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-6) * 1.05;
+    let max_err = points.iter().map(|p| p.1).chain(references.iter().map(|r| r.1)).fold(0.0, f64::max).max(1e-6) * 1.05;
     let (pw, ph) = (f64::from(w) - left - right, f64::from(h) - top - bottom);
     let to_px = |ms: f64, e: f64| (left + ms / max_ms * pw, top + ph - e / max_err * ph);
     for k in 0..=5 {
@@ -406,6 +413,16 @@ pub fn plot(rows: &[AoRow], title: &str, error: impl Fn(&AoRow) -> Option<f64>) 
         2,
         black,
     );
+    for &(label, e) in references.iter().filter(|r| r.1.is_finite()) {
+        let (x0, y) = to_px(0.0, e);
+        let mut x = x0;
+        while x < left + pw {
+            line(&mut img, (x, y), ((x + 8.0).min(left + pw), y), image::Rgba([120, 120, 120, 255]), 1);
+            x += 14.0;
+        }
+        let tx = (left + pw) as i64 - 8 - i64::from(font::text_width(label, 2));
+        font::draw_text(&mut img, tx, y as i64 - 14, label, 2, image::Rgba([90, 90, 90, 255]));
+    }
     let mut methods: Vec<&str> = Vec::new();
     for (r, _) in &points {
         if !methods.contains(&r.method.as_str()) {
@@ -463,6 +480,35 @@ pub fn shade_all(
         .collect()
 }
 
+/// The truth beside each setting's term after its a·AO + b fit to the truth,
+/// all as grey visibility (white = open) on the same scale, so that what the
+/// RMSE column measures can be seen. Pixels outside the compared foreground
+/// are black.
+pub fn fitted_terms_sheet(
+    ctx: &RenderContext,
+    pass: &mut ShadingPass,
+    source: Source<'_>,
+    depth: &[f32],
+    truth: (&[f32], &[f32]),
+    settings: &[&AoSetting],
+) -> image::RgbaImage {
+    let mask = foreground(depth, Some(truth.1));
+    let (w, h) = source_size(source);
+    let grey = |term: &[f32]| {
+        let masked: Vec<f32> = term.iter().zip(&mask).map(|(&t, &m)| if m { t } else { 1.0 }).collect();
+        image::DynamicImage::ImageLuma8(super::term_to_grey(&masked, w, h, 1.0)).to_rgba8()
+    };
+    let mut panels = vec![("ray-traced truth".to_string(), grey(truth.0))];
+    for setting in settings {
+        source.run(ctx, pass, &setting.params);
+        let term = pass.read_ao(ctx);
+        let (a, b) = fit(&term, truth.0, &mask);
+        let fitted: Vec<f32> = term.iter().map(|&t| (a * f64::from(t) + b) as f32).collect();
+        panels.push((format!("{} {}", setting.method, setting.settings), grey(&fitted)));
+    }
+    contact_sheet(&panels)
+}
+
 /// Panels side by side, each under a label, on a dark background.
 pub fn contact_sheet(panels: &[(String, image::RgbaImage)]) -> image::RgbaImage {
     let gap = 6u32;
@@ -514,7 +560,7 @@ mod tests {
         let rows = [row("pointao", 1.0, 0.2), row("pointao", 2.0, 0.1), row("ssao", 1.5, 0.15)];
         let table = markdown_table(&rows, "test adapter");
         assert_eq!(table.lines().filter(|l| l.starts_with("| pointao") || l.starts_with("| ssao")).count(), 3);
-        let img = plot(&rows, "TEST", |r| r.rmse_truth);
+        let img = plot(&rows, "TEST", |r| r.rmse_truth, &[("CONSTANT", 0.3)]);
         assert_eq!(img.dimensions(), (900, 560));
         let red = img.pixels().filter(|p| p.0 == [220, 50, 47, 255]).count();
         assert!(red > 50, "the first curve is drawn ({red} px)");
