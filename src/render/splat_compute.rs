@@ -14,9 +14,10 @@
 //!    deterministic) into `colors[w × h]`; it binds `depth_bits` read-only.
 //!    On lavapipe each storage access with a per-thread address is a loop
 //!    over the SIMD lanes, taken or not, so the passes make as few as they
-//!    can: measured in pairs on the 2-core machine, dropping the depth pass's
-//!    "is it closer" load before the atomic saved about 8%, and the hints
-//!    (no second projection, no second read of the points) about 10–15%;
+//!    can: measured in pairs on the 2-core machine (one still 2.0M-point
+//!    view), the hints and the single atomic took the splat time from 69 to
+//!    60 ms (median of 4); dropping the "is it closer" load before the
+//!    atomic was about 8% of it, the colour in the hint about 3%;
 //! 3. resolve: a full-screen triangle writes colour, linear depth (near /
 //!    depth) and `frag_depth` into the G-buffer, exactly the targets the quad
 //!    path writes.
