@@ -236,7 +236,9 @@ impl Session {
             let (min, max) = grid.node_bounds(*k);
             ((DVec3::from(min) + DVec3::from(max)) * 0.5 - eye).length_squared()
         };
-        keys.sort_by(|a, b| distance(a).total_cmp(&distance(b)));
+        // Once per node, not per comparison; squared distances are finite and
+        // non-negative, and such floats order like their bits.
+        keys.sort_by_cached_key(|k| distance(k).to_bits());
         let items: Vec<DrawItem> = keys
             .iter()
             .filter_map(|k| self.cache.peek(&(*k, color)).map(|r| (k, r)))

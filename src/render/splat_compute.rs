@@ -23,7 +23,7 @@
 //!    path writes.
 //!
 //! The two per-pixel buffers (4 bytes a pixel each) are allocated the first
-//! time this path draws at a size; the hint buffers (8 bytes a drawn point,
+//! time this path draws at a size; the hint buffers (12 bytes a drawn point,
 //! one per pool buffer so that each fits a storage binding) grow with the
 //! points drawn and are dropped with their pool buffer.
 //!
@@ -119,10 +119,9 @@ struct PlannedDispatch {
     uniform: DispatchUniform,
     /// The depth pass's grid: one workgroup a task.
     grid: (u32, u32),
-    /// The colour pass's grid, as wide: one workgroup per `POINTS_PER_TASK` hint slots.
+    /// The colour pass's grid, as wide: one workgroup per `POINTS_PER_TASK`
+    /// hint slots (`uniform.points` of them).
     color_grid: (u32, u32),
-    /// Points drawn, and so hint slots used.
-    points: u32,
 }
 
 /// Cuts the ranges into workgroup tasks, grouped by pool buffer.
@@ -160,7 +159,7 @@ fn plan(ranges: &[(NodeChunk, [f32; 3])], max_groups_per_dimension: u32) -> Fram
         let uniform = DispatchUniform { task_base: task_base as u32, task_count, groups_x: grid.0, points: slots };
         // Slots never outnumber the tasks' points, so this grid is no wider.
         let color_grid = (grid.0, slots.div_ceil(POINTS_PER_TASK).div_ceil(grid.0.max(1)));
-        plan.dispatches.push(PlannedDispatch { buffer, uniform, grid, color_grid, points: slots });
+        plan.dispatches.push(PlannedDispatch { buffer, uniform, grid, color_grid });
     }
     plan
 }
@@ -388,14 +387,15 @@ impl ComputeSplatPass {
             }
         }
         // A dispatch draws at most its pool buffer's points, and a pool buffer
-        // of 16-byte points fits one binding: 8-byte hints fit too.
+        // of 16-byte points fits one binding: 12-byte hints fit too.
         let max_points = (device.limits().max_storage_buffer_binding_size / HINT_BYTES).min(u64::from(u32::MAX)) as u32;
         for d in &plan.dispatches {
-            if self.hints[d.buffer].as_ref().is_some_and(|h| h.capacity >= d.points) {
+            let points = d.uniform.points;
+            if self.hints[d.buffer].as_ref().is_some_and(|h| h.capacity >= points) {
                 continue;
             }
-            let capacity = d.points.max(1 << 16).checked_next_power_of_two().unwrap_or(u32::MAX).min(max_points);
-            debug_assert!(capacity >= d.points, "a pool buffer's points fit one binding of hints");
+            let capacity = points.max(1 << 16).checked_next_power_of_two().unwrap_or(u32::MAX).min(max_points);
+            debug_assert!(capacity >= points, "a pool buffer's points fit one binding of hints");
             let buffer = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("splat compute hints"),
                 size: u64::from(capacity) * HINT_BYTES,
@@ -580,12 +580,12 @@ mod tests {
         assert_eq!(plan.dispatches.len(), 2);
         let d0 = plan.dispatches[0];
         assert_eq!(
-            (d0.buffer, d0.uniform.task_base, d0.uniform.task_count, d0.grid, d0.points),
+            (d0.buffer, d0.uniform.task_base, d0.uniform.task_count, d0.grid, d0.uniform.points),
             (0, 0, 1, (1, 1), 1024)
         );
         let d1 = plan.dispatches[1];
         assert_eq!(
-            (d1.buffer, d1.uniform.task_base, d1.uniform.task_count, d1.grid, d1.points),
+            (d1.buffer, d1.uniform.task_base, d1.uniform.task_count, d1.grid, d1.uniform.points),
             (1, 1, 3, (3, 1), 1310)
         );
         let firsts: Vec<u32> = plan.tasks.iter().map(|t| t.first).collect();
