@@ -10,31 +10,23 @@ use super::gpu::ShadeUniform;
 use super::{cpu, pattern, pointao, FrameConsts, ShadeParams, Shading};
 use crate::render::{map_and_read, read_texture, BlitPass, GBuffer, RenderContext, Renderer};
 
-pub(crate) const POINTAO_SHADER: &str = concat!(
-    include_str!("../../shaders/shade.wgsl"),
-    include_str!("../../shaders/shade_depth.wgsl"),
-    include_str!("../../shaders/shade_pointao.wgsl")
-);
-pub(crate) const SSAO_SHADER: &str = concat!(
-    include_str!("../../shaders/shade.wgsl"),
-    include_str!("../../shaders/shade_depth.wgsl"),
-    include_str!("../../shaders/shade_ssao.wgsl")
-);
-pub(crate) const EDL_SHADER: &str = concat!(
-    include_str!("../../shaders/shade.wgsl"),
-    include_str!("../../shaders/shade_depth.wgsl"),
-    include_str!("../../shaders/shade_edl.wgsl")
-);
-pub(crate) const PHONG_SHADER: &str = concat!(
-    include_str!("../../shaders/shade.wgsl"),
-    include_str!("../../shaders/shade_depth.wgsl"),
-    include_str!("../../shaders/shade_phong.wgsl")
-);
-pub(crate) const BLUR_SHADER: &str = concat!(
-    include_str!("../../shaders/shade.wgsl"),
-    include_str!("../../shaders/shade_depth.wgsl"),
-    include_str!("../../shaders/ao_blur.wgsl")
-);
+/// A pass that reads the G-buffer's depth: `shaders/FILE` after the
+/// shade.wgsl and shade_depth.wgsl preludes (WGSL has no includes).
+macro_rules! depth_pass_shader {
+    ($file:literal) => {
+        concat!(
+            include_str!("../../shaders/shade.wgsl"),
+            include_str!("../../shaders/shade_depth.wgsl"),
+            include_str!(concat!("../../shaders/", $file))
+        )
+    };
+}
+
+pub(crate) const POINTAO_SHADER: &str = depth_pass_shader!("shade_pointao.wgsl");
+pub(crate) const SSAO_SHADER: &str = depth_pass_shader!("shade_ssao.wgsl");
+pub(crate) const EDL_SHADER: &str = depth_pass_shader!("shade_edl.wgsl");
+pub(crate) const PHONG_SHADER: &str = depth_pass_shader!("shade_phong.wgsl");
+pub(crate) const BLUR_SHADER: &str = depth_pass_shader!("ao_blur.wgsl");
 pub(crate) const COMPOSE_SHADER: &str =
     concat!(include_str!("../../shaders/shade.wgsl"), include_str!("../../shaders/shade_compose.wgsl"));
 
