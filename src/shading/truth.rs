@@ -22,6 +22,7 @@
 use crate::camera::Camera;
 use glam::DVec3;
 use rayon::prelude::*;
+use std::cell::Cell;
 
 /// Settings of [`ground_truth_ao`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -95,100 +96,72 @@ impl SphereBvh {
 
     /// The nearest hit along `dir` (unit) from `origin` beyond `t_min`: (t, sphere).
     pub fn closest(&self, origin: DVec3, dir: DVec3, t_min: f64, skip: Option<usize>) -> Option<(f64, usize)> {
-        let mut best: Option<(f64, usize)> = None;
-        self.traverse(origin, dir, |i, t_max| {
-            if Some(i) == skip {
-                return t_max;
-            }
-            let (centre, radius) = self.spheres[i];
-            match sphere_hit(origin, dir, centre, radius, t_min) {
-                Some(t) if t < t_max => {
-                    best = Some((t, i));
-                    t
+        let inv = inverse(dir);
+        // The box test needs the nearest hit so far, which the visits update.
+        let best = Cell::new(None::<(f64, usize)>);
+        let t_max = || best.get().map_or(f64::INFINITY, |b| b.0);
+        self.walk(
+            |node| box_hit(origin, inv, node.min, node.max, t_max()),
+            |i| {
+                let (centre, radius) = self.spheres[i];
+                if Some(i) != skip {
+                    if let Some(t) = sphere_hit(origin, dir, centre, radius, t_min).filter(|&t| t < t_max()) {
+                        best.set(Some((t, i)));
+                    }
                 }
-                _ => t_max,
-            }
-        });
-        best
+                false
+            },
+        );
+        best.get()
     }
 
     /// Whether any sphere but `skip` is hit within (t_min, t_max).
     pub fn any(&self, origin: DVec3, dir: DVec3, t_min: f64, t_max: f64, skip: usize) -> bool {
+        let inv = inverse(dir);
         let mut hit = false;
-        self.traverse_until(origin, dir, t_max, |i| {
-            let (centre, radius) = self.spheres[i];
-            if i != skip && sphere_hit(origin, dir, centre, radius, t_min).is_some_and(|t| t < t_max) {
-                hit = true;
-            }
-            hit
-        });
+        self.walk(
+            |node| box_hit(origin, inv, node.min, node.max, t_max),
+            |i| {
+                let (centre, radius) = self.spheres[i];
+                hit = i != skip && sphere_hit(origin, dir, centre, radius, t_min).is_some_and(|t| t < t_max);
+                hit
+            },
+        );
         hit
     }
 
-    fn traverse(&self, origin: DVec3, dir: DVec3, mut visit: impl FnMut(usize, f64) -> f64) {
-        let mut t_max = f64::INFINITY;
-        let inv = inverse(dir);
-        let mut stack = Vec::with_capacity(64);
-        if !self.nodes.is_empty() {
-            stack.push(0usize);
-        }
-        while let Some(n) = stack.pop() {
-            let node = self.nodes[n];
-            if !box_hit(origin, inv, node.min, node.max, t_max) {
-                continue;
-            }
-            if node.count > 0 {
-                for i in node.index as usize..(node.index + node.count) as usize {
-                    t_max = visit(i, t_max);
+    /// Calls `visit` with every centre within `radius` of `c`.
+    pub fn within(&self, c: DVec3, radius: f64, mut visit: impl FnMut(DVec3)) {
+        let r2 = radius * radius;
+        self.walk(
+            // Node bounds include the radii: a looser test, still exact on centres.
+            |node| c.clamp(node.min, node.max).distance_squared(c) <= r2,
+            |i| {
+                let centre = self.spheres[i].0;
+                if centre.distance_squared(c) <= r2 {
+                    visit(centre);
                 }
-            } else {
-                stack.push(node.index as usize);
-                stack.push(n + 1);
-            }
-        }
+                false
+            },
+        );
     }
 
-    fn traverse_until(&self, origin: DVec3, dir: DVec3, t_max: f64, mut visit: impl FnMut(usize) -> bool) {
-        let inv = inverse(dir);
+    /// Depth-first over the nodes that `enter` accepts, calling `visit` on
+    /// each sphere of their leaves until it returns true (stop).
+    fn walk(&self, mut enter: impl FnMut(&Node) -> bool, mut visit: impl FnMut(usize) -> bool) {
         let mut stack = Vec::with_capacity(64);
         if !self.nodes.is_empty() {
             stack.push(0usize);
         }
         while let Some(n) = stack.pop() {
             let node = self.nodes[n];
-            if !box_hit(origin, inv, node.min, node.max, t_max) {
+            if !enter(&node) {
                 continue;
             }
             if node.count > 0 {
                 for i in node.index as usize..(node.index + node.count) as usize {
                     if visit(i) {
                         return;
-                    }
-                }
-            } else {
-                stack.push(node.index as usize);
-                stack.push(n + 1);
-            }
-        }
-    }
-
-    /// Calls `visit` with every centre within `radius` of `c`.
-    pub fn within(&self, c: DVec3, radius: f64, mut visit: impl FnMut(DVec3)) {
-        let mut stack = Vec::with_capacity(64);
-        if !self.nodes.is_empty() {
-            stack.push(0usize);
-        }
-        let r2 = radius * radius;
-        while let Some(n) = stack.pop() {
-            let node = self.nodes[n];
-            // Node bounds include the radii: a looser test, still exact on centres.
-            if c.clamp(node.min, node.max).distance_squared(c) > r2 {
-                continue;
-            }
-            if node.count > 0 {
-                for &(centre, _) in &self.spheres[node.index as usize..(node.index + node.count) as usize] {
-                    if centre.distance_squared(c) <= r2 {
-                        visit(centre);
                     }
                 }
             } else {
