@@ -6,9 +6,11 @@
 //! runs in seconds on a CPU adapter. Images of different backends differ
 //! slightly, so every comparison has a tolerance, stated beside it.
 
+mod common;
+
 use glam::{DVec3, Vec3};
 use pointao::camera::Camera;
-use pointao::render::gpu::{DrawUniform, FrameUniform, PointVertex};
+use pointao::render::gpu::{DispatchUniform, DrawUniform, FrameUniform, NodeDraw, PointVertex, SplatTask};
 use pointao::render::{DrawItem, FrameParams, GpuNode, RenderContext, Renderer, SplatMode};
 use std::sync::OnceLock;
 
@@ -105,7 +107,6 @@ fn assert_finite(frame: &Frame, what: &str) {
 
 #[test]
 fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
-    use wgpu::naga;
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
     let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
         .unwrap()
@@ -120,30 +121,15 @@ fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
     for name in &on_disk {
         assert!(preludes.contains(&name.as_str()) || compiled_in(name), "shaders/{name} is compiled in nowhere");
     }
-    let expected = [
+    let mirrors = [
         ("Frame", std::mem::size_of::<FrameUniform>()),
         ("Draw", std::mem::size_of::<DrawUniform>()),
         ("PointVertex", std::mem::size_of::<PointVertex>()),
+        ("Task", std::mem::size_of::<SplatTask>()),
+        ("NodeDraw", std::mem::size_of::<NodeDraw>()),
+        ("Dispatch", std::mem::size_of::<DispatchUniform>()),
     ];
-    for (name, compiled) in pointao::render::SHADERS {
-        let file = std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
-        // What the renderer compiles is the file on disk, after at most a prelude.
-        assert!(compiled.ends_with(&file), "{name}: compiled in is not the file on disk");
-        let source = *compiled;
-        let module = naga::front::wgsl::parse_str(source)
-            .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(source)));
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
-            .validate(&module)
-            .unwrap_or_else(|e| panic!("{name} does not validate:\n{}", e.emit_to_string(source)));
-        // The renderer's structs have the size of their Rust mirrors.
-        for (_, ty) in module.types.iter() {
-            if let (Some(ty_name), naga::TypeInner::Struct { span, .. }) = (&ty.name, &ty.inner) {
-                if let Some((_, size)) = expected.iter().find(|(n, _)| n == ty_name) {
-                    assert_eq!(*span as usize, *size, "{name}: {ty_name} is {span} bytes, its Rust mirror {size}");
-                }
-            }
-        }
-    }
+    common::validate_wgsl(pointao::render::SHADERS, &mirrors);
 }
 
 #[test]

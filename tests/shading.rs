@@ -7,6 +7,8 @@
 //! bumps and holes), at several settings including the extremes. Targets are
 //! small (≤ 160 × 120).
 
+mod common;
+
 use glam::DVec3;
 use pointao::camera::Camera;
 use pointao::render::gpu::PointVertex;
@@ -390,26 +392,11 @@ fn shading_the_renderers_gbuffer_runs_for_points_at_the_near_plane_far_away_alon
 
 #[test]
 fn every_shading_wgsl_file_validates_and_mirrors_the_uniform() {
-    use wgpu::naga;
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
-    for (name, embedded) in pointao::shading::SHADERS {
-        let file = std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
-        // Compiled in is the file on disk after the shade.wgsl prelude.
-        assert!(embedded.ends_with(&file), "{name}: compiled in is not what is on disk");
-        let source = *embedded;
-        let module = naga::front::wgsl::parse_str(source)
-            .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(source)));
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
-            .validate(&module)
-            .unwrap_or_else(|e| panic!("{name} does not validate:\n{}", e.emit_to_string(source)));
-        for (_, ty) in module.types.iter() {
-            if let (Some(n), naga::TypeInner::Struct { span, .. }) = (&ty.name, &ty.inner) {
-                if n == "Shade" {
-                    assert_eq!(*span as usize, std::mem::size_of::<pointao::shading::gpu::ShadeUniform>(), "{name}");
-                }
-            }
-        }
-    }
+    // Compiled in is the file on disk after the shade.wgsl (and shade_depth.wgsl) preludes.
+    common::validate_wgsl(
+        pointao::shading::SHADERS,
+        &[("Shade", std::mem::size_of::<pointao::shading::gpu::ShadeUniform>())],
+    );
 }
 
 /// Ground and a back wall of points meeting in a corner (the "crack").

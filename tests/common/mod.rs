@@ -114,3 +114,27 @@ pub fn write_las(path: &Path, points: &[[f64; 3]], scale: [f64; 3], offset: [f64
     }
     w.close().unwrap();
 }
+
+/// Every `(file name, compiled source)` is the file in `shaders/` after at
+/// most a prelude, parses and validates with naga, and each struct named in
+/// `mirrors` has the size of its Rust mirror.
+pub fn validate_wgsl(shaders: &[(&str, &str)], mirrors: &[(&str, usize)]) {
+    use wgpu::naga;
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    for &(name, source) in shaders {
+        let file = std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(source.ends_with(&file), "{name}: compiled in is not the file on disk");
+        let module = naga::front::wgsl::parse_str(source)
+            .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(source)));
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{name} does not validate:\n{}", e.emit_to_string(source)));
+        for (_, ty) in module.types.iter() {
+            if let (Some(ty_name), naga::TypeInner::Struct { span, .. }) = (&ty.name, &ty.inner) {
+                if let Some((_, size)) = mirrors.iter().find(|(n, _)| n == ty_name) {
+                    assert_eq!(*span as usize, *size, "{name}: {ty_name} is {span} bytes, its Rust mirror {size}");
+                }
+            }
+        }
+    }
+}
