@@ -182,8 +182,20 @@ pub struct CameraPath {
     pub keyframes: Vec<Keyframe>,
 }
 
+/// Vertical field of view of a view or path that names none, degrees.
+pub const DEFAULT_FOV_DEGREES: f64 = 60.0;
+
+/// Whether a vertical field of view can be projected: finite, within (0, 180) degrees.
+pub fn check_fov(fov_y_degrees: f64) -> Result<(), String> {
+    if fov_y_degrees > 0.0 && fov_y_degrees < 180.0 {
+        Ok(())
+    } else {
+        Err(format!("field of view {fov_y_degrees} must be within (0, 180) degrees"))
+    }
+}
+
 fn default_fov() -> f64 {
-    60.0
+    DEFAULT_FOV_DEGREES
 }
 
 fn catmull_rom(p0: DVec3, p1: DVec3, p2: DVec3, p3: DVec3, t: f64) -> DVec3 {
@@ -240,7 +252,7 @@ impl CameraPath {
             Keyframe { eye: p(0.75, 0.6, 0.8 * h), target: p(0.9, 0.75, 0.2 * h) },
             Keyframe { eye: p(0.95, 0.9, 1.5 * h), target: [c.x, c.y, min.z] },
         ];
-        CameraPath { fov: 60.0, keyframes }
+        CameraPath { fov: DEFAULT_FOV_DEGREES, keyframes }
     }
 }
 

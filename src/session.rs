@@ -56,6 +56,30 @@ impl Default for SessionOptions {
     }
 }
 
+/// The one check of a view's settings, shared by `render`, the benches and
+/// the viewer, so no command draws a black image from settings another refuses.
+pub fn check_view(
+    size: (u32, u32),
+    fov_y_degrees: f64,
+    point_size: f32,
+    options: &SessionOptions,
+) -> Result<(), String> {
+    if size.0 == 0 || size.1 == 0 || size.0 > 16384 || size.1 > 16384 {
+        return Err(format!("image size {}x{} must be within 1..=16384 on each side", size.0, size.1));
+    }
+    crate::camera::check_fov(fov_y_degrees)?;
+    if !(point_size.is_finite() && point_size > 0.0) {
+        return Err(format!("point size {point_size} must be a positive number"));
+    }
+    if options.point_budget == 0 {
+        return Err("point budget must be at least 1".into());
+    }
+    if !(options.min_node_px.is_finite() && options.min_node_px >= 0.0) {
+        return Err(format!("minimum node size {} px must be a number of at least 0", options.min_node_px));
+    }
+    Ok(())
+}
+
 /// What one frame did.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct FrameStats {
@@ -338,7 +362,7 @@ fn deepest_levels(keys: &[NodeKey]) -> HashMap<NodeKey, u8> {
 }
 
 /// Which G-buffer layer an image shows.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Aov {
     /// The shaded colour.
     Color,

@@ -43,7 +43,7 @@ const NEIGHBOURS: [isize; 27] = {
     out
 };
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Sampling {
     /// Minimum-distance (poisson-disk) sampling: the quality default.
     Poisson,

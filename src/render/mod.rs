@@ -78,7 +78,7 @@ pub enum RenderError {
 }
 
 /// Which splat path draws the frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SplatMode {
     /// Instanced round quads, sized by node spacing (Potree's adaptive size).
     #[default]
@@ -104,6 +104,10 @@ impl<'a> DrawItem<'a> {
     }
 }
 
+/// Splat diameter as a multiple of the node spacing, unless a user says
+/// otherwise: poisson neighbours sit 1–1.5 spacings apart, so 1.5 closes most gaps.
+pub const DEFAULT_POINT_SIZE: f32 = 1.5;
+
 /// The per-frame settings of [`Renderer::render`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrameParams {
@@ -126,7 +130,7 @@ pub struct FrameParams {
 
 impl FrameParams {
     /// The camera's projection for a `width × height` target, with the default
-    /// settings: quad splats, point size 1, 1–32 px, black background.
+    /// settings: quad splats, [`DEFAULT_POINT_SIZE`], 1–32 px, black background.
     pub fn new(camera: &Camera, width: u32, height: u32) -> FrameParams {
         let aspect = f64::from(width.max(1)) / f64::from(height.max(1));
         FrameParams {
@@ -134,7 +138,7 @@ impl FrameParams {
             fov_y: camera.fov_y as f32,
             near: camera.near as f32,
             splat: SplatMode::Quad,
-            point_size: 1.0,
+            point_size: DEFAULT_POINT_SIZE,
             min_point_px: 1.0,
             max_point_px: 32.0,
             background: [0.0, 0.0, 0.0, 1.0],

@@ -45,7 +45,7 @@ pub const SHADERS: &[(&str, &str)] = &[
 ];
 
 /// Which shading the frame gets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Shading {
     /// The G-buffer colour as it is.
@@ -58,7 +58,6 @@ pub enum Shading {
     Ssao,
     /// PointAO (Eichelbaum et al. 2013), screen space.
     #[default]
-    #[value(name = "pointao")]
     #[serde(rename = "pointao")]
     PointAo,
 }

@@ -11,7 +11,7 @@ use crate::dataset::{AttributeKind, Dataset, NodeKey};
 use glam::DVec3;
 
 /// How points are coloured.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ColorMode {
     /// The scan's RGB (elevation where the dataset has none).
     Rgb,

@@ -91,8 +91,8 @@ impl Default for ViewerOptions {
         ViewerOptions {
             session: SessionOptions::default(),
             splat: SplatMode::Quad,
-            point_size: 1.0,
-            fov_y_degrees: 60.0,
+            point_size: crate::render::DEFAULT_POINT_SIZE,
+            fov_y_degrees: crate::camera::DEFAULT_FOV_DEGREES,
             size: (1280, 800),
             frames: None,
             path: None,
@@ -185,23 +185,12 @@ impl From<winit::error::OsError> for ViewError {
 
 fn validate(o: &ViewerOptions) -> Result<(), ViewError> {
     let bad = |m: &str| Err(ViewError::InvalidOption(m.to_string()));
-    if o.size.0 == 0 || o.size.1 == 0 || o.size.0 > 16384 || o.size.1 > 16384 {
-        return bad(&format!("window size {}x{} must be within 1..=16384 on each side", o.size.0, o.size.1));
-    }
+    crate::session::check_view(o.size, o.fov_y_degrees, o.point_size, &o.session).map_err(ViewError::InvalidOption)?;
     if o.frames == Some(0) {
         return bad("frames must be at least 1");
     }
     if o.screenshot.is_some() && o.frames.is_none() {
         return bad("a screenshot needs a scripted run (frames)");
-    }
-    if !(o.fov_y_degrees > 0.0 && o.fov_y_degrees < 180.0) {
-        return bad(&format!("field of view {} must be within (0, 180) degrees", o.fov_y_degrees));
-    }
-    if !(o.point_size.is_finite() && o.point_size > 0.0) {
-        return bad(&format!("point size {} must be positive", o.point_size));
-    }
-    if o.session.point_budget == 0 {
-        return bad("point budget must be at least 1");
     }
     Ok(())
 }

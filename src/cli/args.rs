@@ -1,0 +1,318 @@
+//! Flags shared by several commands, flattened into each once, and the value
+//! parsers behind them. Defaults come from the library (`SessionOptions`,
+//! `AoParams`, `DEFAULT_POINT_SIZE`, …), so a default lives in one place.
+
+use anyhow::Result;
+use clap::Args;
+use pointao::camera::Camera;
+use pointao::render::{FrameParams, DEFAULT_POINT_SIZE};
+use pointao::session::SessionOptions;
+use pointao::shading::{AoParams, ShadeParams};
+
+/// A CLI mirror of a library enum: the library stays free of clap, and the
+/// variants' help texts live beside the flag that offers them.
+macro_rules! cli_enum {
+    ($(#[$meta:meta])* $name:ident => $lib:path { $($(#[$vmeta:meta])* $variant:ident => $lib_variant:ident),+ $(,)? }) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+        pub enum $name { $($(#[$vmeta])* $variant),+ }
+
+        impl From<$name> for $lib {
+            fn from(v: $name) -> $lib {
+                match v { $($name::$variant => <$lib>::$lib_variant),+ }
+            }
+        }
+    };
+}
+
+cli_enum! {
+    /// How points are coloured.
+    ColorArg => pointao::stream::ColorMode {
+        /// The scan's RGB (elevation where the dataset has none).
+        Rgb => Rgb,
+        /// Return intensity as grey, stretched to the dataset's range.
+        Intensity => Intensity,
+        /// Height as a colour ramp over the dataset's z range.
+        Elevation => Elevation,
+        /// ASPRS classes in a fixed palette.
+        Classification => Classification,
+    }
+}
+
+cli_enum! {
+    /// Which splat path draws the frame.
+    SplatArg => pointao::render::SplatMode {
+        /// Instanced round quads, sized by node spacing (Potree's adaptive size).
+        Quad => Quad,
+        /// Compute-shader rasterizer.
+        Compute => Compute,
+    }
+}
+
+cli_enum! {
+    /// Which shading the frame gets.
+    ShadingArg => pointao::shading::Shading {
+        /// The G-buffer colour as it is.
+        None => None,
+        /// Lambert with a headlight (the light at the eye).
+        Phong => Phong,
+        /// Eye-Dome Lighting as in Potree (8 neighbours in log2 depth).
+        Edl => Edl,
+        /// Normal-oriented hemisphere SSAO.
+        Ssao => Ssao,
+        /// PointAO (Eichelbaum et al. 2013), screen space.
+        #[value(name = "pointao")]
+        PointAo => PointAo,
+    }
+}
+
+cli_enum! {
+    /// Which G-buffer layer an image shows.
+    AovArg => pointao::session::Aov {
+        /// The shaded colour.
+        Color => Color,
+        /// Linear depth, near white to far black over the frame's range; background black.
+        Depth => Depth,
+        /// View-space normals as RGB = (n + 1) / 2; background black.
+        Normal => Normal,
+        /// The occlusion term alone, as grey (white = open).
+        Ao => Ao,
+    }
+}
+
+cli_enum! {
+    /// How inner nodes pick their points.
+    SamplingArg => pointao::convert::Sampling {
+        /// Minimum-distance (poisson-disk) sampling: the quality default.
+        Poisson => Poisson,
+        /// One random point per spacing-sized cell: faster, less even.
+        Random => Random,
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Toggle {
+    Off,
+    On,
+}
+
+impl Toggle {
+    pub fn on(self) -> bool {
+        self == Toggle::On
+    }
+}
+
+/// Shading settings shared by `render`, `view`, `demo` and the benches.
+#[derive(Args, Clone)]
+pub struct ShadingArgs {
+    /// Shading of the G-buffer: PointAO (local detail and global relations at once), SSAO, Eye-Dome Lighting, Phong with a headlight, or none.
+    #[arg(long, value_enum, default_value_t = ShadingArg::PointAo)]
+    pub shading: ShadingArg,
+    /// PointAO: hemispheres S_r (radii growing as j² + j·r0).
+    #[arg(long, default_value_t = AoParams::default().hemispheres)]
+    pub ao_hemispheres: u32,
+    /// PointAO: samples per hemisphere S_h.
+    #[arg(long, default_value_t = AoParams::default().samples)]
+    pub ao_samples: u32,
+    /// PointAO: r0 of the radius factor j² + j·r0.
+    #[arg(long, default_value_t = AoParams::default().r0)]
+    pub ao_r0: f32,
+    /// PointAO: darkening, colour × (1 − strength × AO).
+    #[arg(long, default_value_t = AoParams::default().strength)]
+    pub ao_strength: f32,
+    /// PointAO: edge-aware blur of the AO term.
+    #[arg(long, value_enum, default_value_t = if AoParams::default().blur { Toggle::On } else { Toggle::Off })]
+    pub ao_blur: Toggle,
+}
+
+impl ShadingArgs {
+    pub fn params(&self, fov_y: f32) -> ShadeParams {
+        let mut p = ShadeParams::new(self.shading.into(), fov_y);
+        p.ao = AoParams {
+            hemispheres: self.ao_hemispheres,
+            samples: self.ao_samples,
+            r0: self.ao_r0,
+            strength: self.ao_strength,
+            blur: self.ao_blur.on(),
+            ..p.ao
+        };
+        p
+    }
+}
+
+/// Where the camera stands, for the commands that take one view.
+#[derive(Args, Clone, Copy)]
+pub struct CameraArgs {
+    /// Camera position X,Y,Z in the dataset's world coordinates (negatives allowed: --eye -10,5,2).
+    /// Default: `render` frames the whole scan, the benches take a low view from the default fly-through.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, requires = "target")]
+    pub eye: Option<[f64; 3]>,
+    /// Point the camera looks at, X,Y,Z.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, requires = "eye")]
+    pub target: Option<[f64; 3]>,
+}
+
+impl CameraArgs {
+    pub fn eye_target(&self) -> Option<([f64; 3], [f64; 3])> {
+        self.eye.zip(self.target)
+    }
+}
+
+/// View settings shared by `render`, `view` and the benches.
+#[derive(Args, Clone)]
+pub struct ViewArgs {
+    /// Image size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Vertical field of view, degrees (0 < fov < 180).
+    #[arg(long, default_value_t = pointao::camera::DEFAULT_FOV_DEGREES)]
+    pub fov: f64,
+    /// How points are coloured (rgb falls back to elevation where a scan has no colour).
+    #[arg(long, value_enum, default_value_t = ColorArg::Rgb)]
+    pub color: ColorArg,
+    /// Splat path: instanced round quads, or the compute rasterizer.
+    #[arg(long, value_enum, default_value_t = SplatArg::Quad)]
+    pub splat: SplatArg,
+    /// Most points drawn per frame (at least 1; 5000000 or 5e6).
+    #[arg(long, default_value_t = SessionOptions::default().point_budget, value_parser = parse_count)]
+    pub point_budget: u64,
+    /// Nodes projecting smaller than this many pixels are skipped.
+    #[arg(long, default_value_t = SessionOptions::default().min_node_px)]
+    pub min_node_px: f64,
+    #[command(flatten)]
+    pub shading: ShadingArgs,
+    /// Splat diameter as a multiple of the node spacing; poisson neighbours
+    /// sit 1–1.5 spacings apart, so the default 1.5 closes most gaps.
+    #[arg(long, default_value_t = DEFAULT_POINT_SIZE)]
+    pub point_size: f32,
+}
+
+impl ViewArgs {
+    /// The view flags at their defaults, as a user who passes none gets them
+    /// (for commands such as `demo` that render without offering every flag).
+    pub fn defaults() -> ViewArgs {
+        #[derive(clap::Parser)]
+        struct Only {
+            #[command(flatten)]
+            view: ViewArgs,
+        }
+        <Only as clap::Parser>::parse_from(["pointao"]).view
+    }
+
+    pub fn session(&self) -> SessionOptions {
+        SessionOptions {
+            point_budget: self.point_budget,
+            min_node_px: self.min_node_px,
+            color: self.color.into(),
+            ..SessionOptions::default()
+        }
+    }
+
+    /// The one check of a view's settings, the same as the viewer's.
+    pub fn validate(&self) -> Result<()> {
+        pointao::session::check_view(self.size, self.fov, self.point_size, &self.session()).map_err(anyhow::Error::msg)
+    }
+
+    pub fn frame_params(&self, camera: &Camera) -> FrameParams {
+        FrameParams {
+            point_size: self.point_size,
+            ..FrameParams::new(camera, self.size.0, self.size.1).with_splat(self.splat.into())
+        }
+    }
+}
+
+/// `X,Y,Z`, three finite numbers.
+pub fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
+    match parse_numbers(s, 3)?[..] {
+        [x, y, z] => Ok([x, y, z]),
+        _ => unreachable!("parse_numbers checks the count"),
+    }
+}
+
+/// `MINX,MINY,MINZ,MAXX,MAXY,MAXZ`, each minimum at most its maximum.
+pub fn parse_bbox(s: &str) -> Result<([f64; 3], [f64; 3]), String> {
+    let v = parse_numbers(s, 6)?;
+    let (lo, hi) = ([v[0], v[1], v[2]], [v[3], v[4], v[5]]);
+    if let Some(a) = (0..3).find(|&a| lo[a] > hi[a]) {
+        let axis = ['X', 'Y', 'Z'][a];
+        return Err(format!("MIN{axis} {} is larger than MAX{axis} {}", lo[a], hi[a]));
+    }
+    Ok((lo, hi))
+}
+
+/// `n` comma-separated finite numbers.
+fn parse_numbers(s: &str, n: usize) -> Result<Vec<f64>, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>().map_err(|_| format!("{:?} is not a number", t.trim())))
+        .collect::<Result<_, _>>()?;
+    if v.len() != n || !v.iter().all(|c| c.is_finite()) {
+        return Err(format!("expected {n} finite comma-separated numbers, got {s:?}"));
+    }
+    Ok(v)
+}
+
+/// `WIDTHxHEIGHT`, 1..=16384 on each side.
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WIDTHxHEIGHT, got {s:?}"))?;
+    let (w, h): (u32, u32) = (
+        w.trim().parse().map_err(|_| format!("bad width in {s:?}"))?,
+        h.trim().parse().map_err(|_| format!("bad height in {s:?}"))?,
+    );
+    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err(format!("size must be 1..16384 on each side, got {s:?}"));
+    }
+    Ok((w, h))
+}
+
+/// A count of at least 1, as an integer or in scientific notation (`5000000`, `5e6`, `1e12`).
+pub fn parse_count(s: &str) -> Result<u64, String> {
+    let t = s.trim().replace('_', "");
+    if let Ok(n) = t.parse::<u64>() {
+        return if n >= 1 { Ok(n) } else { Err("must be at least 1".into()) };
+    }
+    let v: f64 = t.parse().map_err(|_| format!("{s:?} is not a count (try 5000000 or 5e6)"))?;
+    if !(v.is_finite() && v >= 1.0 && v.fract() == 0.0 && v <= u64::MAX as f64) {
+        return Err(format!("{s:?} must be a whole number of at least 1"));
+    }
+    Ok(v as u64)
+}
+
+/// A byte size: `2G`, `512M`, `1500000000` (K, M, G, T are powers of 1024).
+pub fn parse_bytes(s: &str) -> Result<u64, String> {
+    let t = s.trim().to_ascii_uppercase();
+    let t = t.trim_end_matches("IB").trim_end_matches('B');
+    let (num, mult) = match t.chars().last() {
+        Some('K') => (&t[..t.len() - 1], 1u64 << 10),
+        Some('M') => (&t[..t.len() - 1], 1 << 20),
+        Some('G') => (&t[..t.len() - 1], 1 << 30),
+        Some('T') => (&t[..t.len() - 1], 1 << 40),
+        _ => (t, 1),
+    };
+    let v: f64 = num.trim().parse().map_err(|_| format!("not a size: {s:?} (try 2G or 512M)"))?;
+    if !(v.is_finite() && v > 0.0) {
+        return Err(format!("size must be positive: {s:?}"));
+    }
+    Ok((v * mult as f64) as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_take_scientific_notation() {
+        assert_eq!(parse_count("1e12"), Ok(1_000_000_000_000));
+        assert_eq!(parse_count("5_000_000"), Ok(5_000_000));
+        assert!(parse_count("0").is_err());
+        assert!(parse_count("1.5").is_err());
+        assert!(parse_count("nan").is_err());
+    }
+
+    #[test]
+    fn bbox_takes_negatives_and_checks_order() {
+        assert_eq!(parse_bbox("-1,-2,-3,4,5,6"), Ok(([-1.0, -2.0, -3.0], [4.0, 5.0, 6.0])));
+        assert!(parse_bbox("1,2,3,0,5,6").unwrap_err().contains("MINX"));
+        assert!(parse_bbox("1,2,3").is_err());
+    }
+}

@@ -1,0 +1,323 @@
+//! `pointao bench …`: convert, render, LOD and AO benchmarks, each a table or `--json`.
+
+use super::args::{CameraArgs, SplatArg, ViewArgs};
+use super::convert::ConvertSettings;
+use super::{save_png, sibling_png};
+use anyhow::{Context, Result};
+use clap::Subcommand;
+use pointao::camera::{Camera, CameraPath};
+use pointao::dataset::Dataset;
+use pointao::progress::{count, Progress};
+use pointao::render::{RenderContext, Renderer};
+use pointao::session::Session;
+use pointao::shading::ShadingPass;
+use std::path::{Path, PathBuf};
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Point budget against accuracy: per budget, the converged frame's time and its error against the full-detail image.
+    Lod {
+        /// Dataset folder (written by `pointao convert`).
+        dataset: PathBuf,
+        #[command(flatten)]
+        camera: CameraArgs,
+        /// Budgets to measure, comma-separated.
+        #[arg(long, value_delimiter = ',', default_values_t = [100_000u64, 250_000, 500_000, 1_000_000, 2_000_000, 5_000_000])]
+        budgets: Vec<u64>,
+        /// Still frames timed per budget (the median is kept).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        #[command(flatten)]
+        view: ViewArgs,
+        /// Print the rows as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Shading cost against accuracy: every PointAO/SSAO/EDL setting of a grid on one converged view, timed, and
+    /// compared with a ray-traced ground truth and with a converged PointAO (S_h = 1024).
+    Ao {
+        /// Dataset folder (written by `pointao convert`).
+        dataset: PathBuf,
+        #[command(flatten)]
+        camera: CameraArgs,
+        /// Rays per pixel of the ground truth.
+        #[arg(long, default_value_t = 64)]
+        rays: u32,
+        /// Ground truth: occluders farther than this from the surface (world units, metres) do not count.
+        /// Unset: any occluder counts (global AO). A few metres measures local detail only.
+        #[arg(long)]
+        truth_distance: Option<f64>,
+        /// Timed repeats per setting (the median is kept).
+        #[arg(long, default_value_t = 3)]
+        repeats: u32,
+        /// Write the error-against-ms plot here (PNG), beside it NAME_converged.png against the converged PointAO,
+        /// and NAME_terms.png: the truth beside the default PointAO, SSAO and EDL terms after their fit.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        #[command(flatten)]
+        view: ViewArgs,
+        /// Print the rows as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Fly a camera path through a dataset from a cold start: per frame ms, points, nodes, bytes uploaded; median and p95 per splat path.
+    Render {
+        /// Dataset folder (written by `pointao convert`).
+        dataset: PathBuf,
+        /// Camera path JSON (default: a fly-through across the scan).
+        #[arg(long)]
+        path: Option<PathBuf>,
+        /// Frames along the path.
+        #[arg(long, default_value_t = 120)]
+        frames: usize,
+        /// Splat paths to measure (default: both).
+        #[arg(long, value_enum, value_delimiter = ',', default_values_t = [SplatArg::Quad, SplatArg::Compute])]
+        splats: Vec<SplatArg>,
+        #[command(flatten)]
+        view: ViewArgs,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Convert a LAS/LAZ input several times: points/s, seconds per phase, peak RSS, bytes per point.
+    Convert {
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        /// Number of runs (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Folder for the scratch dataset (default: the system temp folder).
+        #[arg(long)]
+        scratch: Option<PathBuf>,
+        #[command(flatten)]
+        settings: ConvertSettings,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run(b: BenchCommand) -> Result<()> {
+    match b {
+        BenchCommand::Render { dataset, path, frames, splats, view, json } => {
+            view.validate()?;
+            render(&dataset, path.as_deref(), frames, &splats, &view, json)
+        }
+        BenchCommand::Lod { dataset, camera, budgets, repeats, view, json } => {
+            view.validate()?;
+            lod(&dataset, camera, &budgets, repeats, &view, json)
+        }
+        BenchCommand::Ao { dataset, camera, rays, truth_distance, repeats, plot, view, json } => {
+            view.validate()?;
+            let truth = pointao::shading::truth::TruthParams {
+                rays,
+                max_distance: truth_distance.unwrap_or(f64::INFINITY),
+                ..Default::default()
+            };
+            if truth.max_distance.is_nan() || truth.max_distance <= 0.0 {
+                anyhow::bail!("--truth-distance must be a positive number of metres");
+            }
+            ao(&dataset, camera, &truth, repeats, plot.as_deref(), &view, json)
+        }
+        BenchCommand::Convert { inputs, runs, scratch, settings, json } => {
+            let opts = settings.options(false, true)?;
+            let scratch = scratch.unwrap_or_else(std::env::temp_dir);
+            let b = pointao::bench::convert::bench_convert(&inputs, &scratch, &opts, runs)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&b)?);
+            } else {
+                println!("machine: {}", b.machine);
+                println!("{}\n{}", b.table_header(), b.table_row());
+            }
+            Ok(())
+        }
+    }
+}
+
+fn render(
+    dataset: &Path,
+    path: Option<&Path>,
+    frames: usize,
+    splats: &[SplatArg],
+    view: &ViewArgs,
+    json: bool,
+) -> Result<()> {
+    let ds = std::sync::Arc::new(Dataset::open(dataset)?);
+    let path = match path {
+        Some(p) => CameraPath::load(p).map_err(anyhow::Error::msg)?,
+        None => {
+            let b = ds.metadata.bounds.context("the dataset has no points")?;
+            CameraPath::flythrough(b.min.into(), b.max.into())
+        }
+    };
+    let ctx = RenderContext::headless()?;
+    let splats: Vec<_> = splats.iter().map(|&s| s.into()).collect();
+    let b = pointao::bench::render::bench_render(
+        &ctx,
+        ds,
+        &path,
+        frames,
+        view.size,
+        &splats,
+        view.session(),
+        view.point_size,
+    );
+    if json {
+        println!("{}", serde_json::to_string_pretty(&b)?);
+    } else {
+        println!(
+            "adapter: {}\nmachine: {}\n{}x{}, point budget {}",
+            b.adapter,
+            b.machine,
+            b.width,
+            b.height,
+            count(b.point_budget)
+        );
+        print!("{}", b.table());
+    }
+    Ok(())
+}
+
+fn lod(dataset: &Path, camera: CameraArgs, budgets: &[u64], repeats: usize, view: &ViewArgs, json: bool) -> Result<()> {
+    let mut session = Session::open(dataset, view.session())?;
+    let camera = bench_camera(&session, camera, view.fov)?;
+    let ctx = RenderContext::headless()?;
+    let params = view.frame_params(&camera);
+    let shade = view.shading.params(params.fov_y);
+    let rows =
+        pointao::bench::lod::bench_lod(&ctx, &mut session, &camera, &params, &shade, view.size, budgets, repeats);
+    if json {
+        let v = serde_json::json!({
+            "dataset": dataset.display().to_string(),
+            "adapter": ctx.describe(),
+            "machine": pointao::bench::machine(),
+            "size": [view.size.0, view.size.1],
+            "shading": shade.shading.name(),
+            "rows": rows,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!("adapter: {}\nmachine: {}", ctx.describe(), pointao::bench::machine());
+        print!("{}", pointao::bench::lod::table(&rows));
+    }
+    Ok(())
+}
+
+/// The camera of the shading and LOD benches: as given, or a low view from the default fly-through.
+fn bench_camera(session: &Session, camera: CameraArgs, fov: f64) -> Result<Camera> {
+    Ok(match camera.eye_target() {
+        Some((e, t)) => Camera::new(e.into(), t.into(), fov),
+        None => {
+            let b = session.dataset.metadata.bounds.context("the dataset has no points")?;
+            let k = CameraPath::flythrough(b.min.into(), b.max.into()).keyframes[2];
+            Camera::new(k.eye.into(), k.target.into(), fov)
+        }
+    })
+}
+
+fn ao(
+    dataset: &Path,
+    camera: CameraArgs,
+    truth_params: &pointao::shading::truth::TruthParams,
+    repeats: u32,
+    plot: Option<&Path>,
+    view: &ViewArgs,
+    json: bool,
+) -> Result<()> {
+    use pointao::shading::{bench, truth};
+    let mut session = Session::open(dataset, view.session())?;
+    let camera = bench_camera(&session, camera, view.fov)?;
+    let ctx = RenderContext::headless()?;
+    let (w, h) = view.size;
+    let mut renderer = Renderer::new(&ctx, w, h);
+    let params = view.frame_params(&camera);
+    session.converge(&ctx, &mut renderer, &camera, &params);
+    // Each point a sphere of its splat's radius (point size × its adaptive spacing / 2).
+    let spheres: Vec<_> = session
+        .selected_points(&camera, w, h)
+        .into_iter()
+        .map(|(p, spacing)| (p, f64::from(view.point_size) * spacing * 0.5))
+        .collect();
+    let (min_radius, max_radius) =
+        spheres.iter().fold((f64::INFINITY, 0.0_f64), |(lo, hi), &(_, r)| (lo.min(r), hi.max(r)));
+    let rays = truth_params.rays;
+    let progress = Progress::new(!json);
+    progress.println(&format!(
+        "ground truth: {} points as spheres of {min_radius:.3}–{max_radius:.3} m, {rays} rays a pixel, occluders within {} m, {w}x{h}",
+        count(spheres.len() as u64),
+        truth_params.max_distance
+    ));
+    let t = truth::ground_truth_ao_spheres(&spheres, &camera, w, h, truth_params);
+    let mut pass = ShadingPass::new(&ctx, w, h);
+    let depth = renderer.read_linear_depth(&ctx);
+    let grid = bench::default_grid(params.fov_y);
+    let rows = bench::bench_ao(
+        &ctx,
+        &mut pass,
+        bench::Source::Renderer(&renderer),
+        &depth,
+        Some((&t.ao, &t.depth)),
+        &grid,
+        repeats,
+        params.fov_y,
+    );
+    progress.finish();
+    let baseline = bench::truth_baseline(&t.ao, &t.depth, &depth, rays);
+    if let Some(p) = plot {
+        let references = [("A CONSTANT (NO AO)", baseline.constant_rmse), ("TRUTH NOISE", baseline.noise_rmse)];
+        save_png(bench::plot(&rows, "RMSE against ray-traced AO vs ms per frame", |r| r.rmse_truth, &references), p)?;
+        let converged = sibling_png(p, "converged");
+        save_png(
+            bench::plot(&rows, "RMSE against converged PointAO vs ms per frame", |r| Some(r.rmse_converged), &[]),
+            &converged,
+        )?;
+        // What the numbers mean, to look at: the truth and the fitted terms of the defaults.
+        let defaults: Vec<&bench::AoSetting> = grid
+            .iter()
+            .filter(|s| {
+                matches!(
+                    (s.method.as_str(), s.settings.as_str()),
+                    ("pointao", "S_r=3 S_h=32") | ("ssao", "samples=96") | ("edl", _)
+                )
+            })
+            .collect();
+        let terms = sibling_png(p, "terms");
+        let sheet = bench::fitted_terms_sheet(
+            &ctx,
+            &mut pass,
+            bench::Source::Renderer(&renderer),
+            &depth,
+            (&t.ao, &t.depth),
+            &defaults,
+        );
+        save_png(sheet, &terms)?;
+    }
+    if json {
+        let v = serde_json::json!({
+            "dataset": dataset.display().to_string(),
+            "adapter": ctx.describe(),
+            "machine": pointao::bench::machine(),
+            "size": [w, h],
+            "eye": camera.eye.to_array(),
+            "target": camera.target.to_array(),
+            "truth": {
+                "rays": rays,
+                "points": spheres.len(),
+                "min_radius": min_radius,
+                "max_radius": max_radius,
+                "max_distance": truth_params.max_distance.is_finite().then_some(truth_params.max_distance),
+                "baseline": baseline,
+            },
+            "rows": rows,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!("machine: {}", pointao::bench::machine());
+        println!(
+            "truth on {} pixels: a constant scores RMSE {:.4} (no occlusion term at all); its sampling noise is {:.4} (the floor)",
+            baseline.pixels, baseline.constant_rmse, baseline.noise_rmse
+        );
+        print!("{}", bench::markdown_table(&rows, &ctx.describe()));
+    }
+    Ok(())
+}

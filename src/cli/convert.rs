@@ -1,0 +1,108 @@
+//! `pointao convert`, and the conversion settings `bench convert` shares.
+
+use super::args::{parse_bytes, SamplingArg};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use pointao::convert::ConvertOptions;
+use pointao::dataset::AttributeKind;
+use pointao::progress::count;
+use std::path::PathBuf;
+
+/// How to convert; shared by `convert` and `bench convert`.
+#[derive(Args, Clone)]
+pub struct ConvertSettings {
+    /// Attributes to store besides positions, comma-separated (intensity, returns, classification,
+    /// scan_angle, user_data, point_source_id, gps_time, rgb, nir, waveform, extra_bytes).
+    /// Default: all the input has. Leave out extra_bytes to drop extra bytes.
+    #[arg(long, value_delimiter = ',')]
+    attributes: Option<Vec<String>>,
+    /// How inner nodes pick their points: poisson (minimum distance, best quality) or random (faster).
+    #[arg(long, value_enum, default_value_t = SamplingArg::Poisson)]
+    sampling: SamplingArg,
+    /// Peak memory to plan for, e.g. 2G, 512M, 1500000000.
+    #[arg(long, default_value = "2G", value_parser = parse_bytes)]
+    memory_limit: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Split nodes holding more points than this.
+    #[arg(long, default_value_t = ConvertOptions::default().max_leaf_points)]
+    max_leaf_points: usize,
+    /// Largest chunk indexed in memory (default: derived from --memory-limit). For tuning.
+    #[arg(long, hide = true)]
+    max_chunk_points: Option<u64>,
+}
+
+impl ConvertSettings {
+    pub fn options(&self, progress: bool, force: bool) -> Result<ConvertOptions> {
+        let attributes = match &self.attributes {
+            None => None,
+            Some(names) => Some(
+                names
+                    .iter()
+                    .map(|n| AttributeKind::from_name(n).with_context(|| format!("unknown attribute {n:?}")))
+                    .collect::<Result<Vec<_>>>()?,
+            ),
+        };
+        if self.max_leaf_points == 0 {
+            bail!("--max-leaf-points must be at least 1");
+        }
+        let defaults = ConvertOptions::default();
+        Ok(ConvertOptions {
+            attributes,
+            sampling: self.sampling.into(),
+            memory_limit: self.memory_limit,
+            threads: self.threads.unwrap_or(defaults.threads).max(1),
+            force,
+            progress,
+            max_leaf_points: self.max_leaf_points,
+            max_chunk_points: self.max_chunk_points,
+        })
+    }
+}
+
+#[derive(Args)]
+pub struct ConvertArgs {
+    /// LAS/LAZ files, or folders of them.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Output dataset folder.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Replace an existing dataset (kept until the new one is complete).
+    #[arg(long)]
+    force: bool,
+    #[command(flatten)]
+    settings: ConvertSettings,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: &ConvertArgs) -> Result<()> {
+    let opts = a.settings.options(!a.quiet && !a.json, a.force)?;
+    let report = pointao::convert::convert(&a.inputs, &a.output, &opts)?;
+    if a.json {
+        let mut v = serde_json::to_value(&report)?;
+        v["peak_rss_bytes"] = serde_json::json!(pointao::bench::memory::peak_rss_bytes());
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    for n in &report.notes {
+        eprintln!("note: {n}");
+    }
+    println!(
+        "converted {} points in {:.2} s ({:.2} M pts/s) into {} nodes, {} levels, {:.1} bytes/point: {}",
+        count(report.points),
+        report.seconds,
+        report.points as f64 / report.seconds.max(1e-9) / 1e6,
+        count(report.nodes),
+        report.levels,
+        report.dataset_bytes as f64 / report.points.max(1) as f64,
+        a.output.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,41 @@
+//! `pointao export`: a dataset's points back out to LAS/LAZ.
+
+use super::args::parse_bbox;
+use anyhow::Result;
+use clap::Args;
+use pointao::dataset::{Dataset, ExportFilter};
+use pointao::progress::count;
+use std::path::PathBuf;
+
+#[derive(Args)]
+pub struct ExportArgs {
+    /// Dataset folder (written by `pointao convert`).
+    dataset: PathBuf,
+    /// Output file; `.laz` compresses.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Keep points inside MINX,MINY,MINZ,MAXX,MAXY,MAXZ (world coordinates, inclusive; negatives allowed).
+    #[arg(long, value_parser = parse_bbox, allow_hyphen_values = true)]
+    bbox: Option<([f64; 3], [f64; 3])>,
+    /// Keep only levels 0..=L (a coarser cloud).
+    #[arg(long)]
+    max_level: Option<u8>,
+    /// Replace an existing file.
+    #[arg(long)]
+    force: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: &ExportArgs) -> Result<()> {
+    let ds = Dataset::open(&a.dataset)?;
+    let filter = ExportFilter { bbox: a.bbox, max_level: a.max_level };
+    let s = pointao::dataset::export(&ds, &a.output, &filter, a.force)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+    } else {
+        println!("exported {} points from {} nodes to {}", count(s.points), count(s.nodes), a.output.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,118 @@
+//! The commands, one file each, every one a thin layer over the library:
+//! parse flags into library options, call the library, print the report
+//! (text, or one JSON object with `--json`).
+
+mod args;
+mod bench;
+mod convert;
+mod demo;
+mod export;
+mod render;
+mod synth;
+mod view;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+
+#[derive(Parser)]
+#[command(name = "pointao", version, about = "Out-of-core LiDAR point cloud streaming renderer with PointAO")]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Write a deterministic synthetic airborne LiDAR scene (terrain, river, buildings, trees, a suspension bridge).
+    Synth(synth::SynthArgs),
+    /// Convert LAS/LAZ tiles (files or folders) into an octree dataset.
+    Convert(convert::ConvertArgs),
+    /// Describe a LAS/LAZ file or a dataset folder.
+    Info {
+        path: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a dataset's points back to LAS/LAZ, optionally only a box or the top levels.
+    Export(export::ExportArgs),
+    /// Render a view (or a camera path) of a dataset to PNG, headless, after every node it needs is loaded.
+    Render(render::RenderArgs),
+    /// Fly through a dataset in a window: WASD/QE move, mouse drag looks, wheel sets speed; a panel and HUD.
+    View(view::ViewCmdArgs),
+    /// Synthesise the default scene, convert it, render a fly-through and a contact sheet, open the viewer.
+    Demo(demo::DemoArgs),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Synth(a) => synth::run(&a),
+        Command::Convert(a) => convert::run(&a),
+        Command::Info { path, json } => {
+            let v = pointao::info::info(&path)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&v)?);
+            } else {
+                print!("{}", pointao::info::to_text(&v));
+            }
+            Ok(())
+        }
+        Command::Export(a) => export::run(&a),
+        Command::Render(a) => render::run(&a),
+        Command::View(a) => view::run(&a),
+        Command::Demo(a) => demo::run(&a),
+        Command::Bench(b) => bench::run(b),
+    }
+}
+
+/// An error and its causes on one line, each said once: a cause whose text
+/// its parent already quotes (`cannot write X: disk full` caused by `disk
+/// full`) is not repeated.
+pub fn one_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line.replace('\n', " ")
+}
+
+pub fn save_png(img: image::RgbaImage, path: &Path) -> Result<()> {
+    img.save(path).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// `DIR/NAME.png` → `DIR/NAME_SUFFIX.png`.
+pub fn sibling_png(p: &Path, suffix: &str) -> PathBuf {
+    let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    p.with_file_name(format!("{stem}_{suffix}.png"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("cannot write out.las: {source}")]
+    struct Outer {
+        source: std::io::Error,
+    }
+
+    #[test]
+    fn a_cause_already_quoted_is_not_repeated() {
+        let io = std::io::Error::other("failed to fill whole buffer");
+        let e = anyhow::Error::new(Outer { source: io });
+        assert_eq!(one_line(&e), "cannot write out.las: failed to fill whole buffer");
+        let e = anyhow::anyhow!("disk full").context("cannot write x");
+        assert_eq!(one_line(&e), "cannot write x: disk full");
+    }
+}

@@ -1,0 +1,40 @@
+//! `pointao view`: the interactive viewer, or a scripted flight that saves its last frame.
+
+use super::args::ViewArgs;
+use anyhow::Result;
+use clap::Args;
+use pointao::camera::CameraPath;
+use std::path::PathBuf;
+
+#[derive(Args)]
+pub struct ViewCmdArgs {
+    /// Dataset folder (written by `pointao convert`).
+    dataset: PathBuf,
+    /// Scripted run (tests): render N frames along `--path` (default: a fly-through), save the last, exit.
+    #[arg(long)]
+    frames: Option<usize>,
+    /// Where the scripted run saves its last frame (PNG).
+    #[arg(long, requires = "frames")]
+    screenshot: Option<PathBuf>,
+    /// Camera path JSON for the scripted run.
+    #[arg(long)]
+    path: Option<PathBuf>,
+    #[command(flatten)]
+    view: ViewArgs,
+}
+
+pub fn run(a: &ViewCmdArgs) -> Result<()> {
+    let path = a.path.as_deref().map(CameraPath::load).transpose().map_err(anyhow::Error::msg)?;
+    let options = pointao::view::ViewerOptions {
+        session: a.view.session(),
+        splat: a.view.splat.into(),
+        point_size: a.view.point_size,
+        fov_y_degrees: a.view.fov,
+        size: a.view.size,
+        frames: a.frames,
+        path,
+        screenshot: a.screenshot.clone(),
+        shading: a.view.shading.params(a.view.fov.to_radians() as f32),
+    };
+    Ok(pointao::view::run_viewer(&a.dataset, options)?)
+}
