@@ -5,7 +5,15 @@ mod cli;
 use clap::Parser;
 
 fn main() {
-    let cli = cli::Cli::parse();
+    let cli = match cli::Cli::try_parse() {
+        Ok(cli) => cli,
+        // --help and --version print as clap lays them out; a bad flag gets one line, like every other error.
+        Err(e) if e.use_stderr() => {
+            eprintln!("pointao: {} (see --help)", cli::clap_one_line(&e));
+            std::process::exit(2);
+        }
+        Err(e) => e.exit(),
+    };
     if let Err(e) = cli::run(cli) {
         eprintln!("pointao: {}", cli::one_line(&e));
         std::process::exit(1);

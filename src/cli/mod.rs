@@ -87,6 +87,14 @@ pub fn one_line(e: &anyhow::Error) -> String {
     line.replace('\n', " ")
 }
 
+/// A clap error's first paragraph on one line, without the `error:` prefix
+/// (the usage and the hint that follow it are what `--help` is for).
+pub fn clap_one_line(e: &clap::Error) -> String {
+    let text = e.render().to_string();
+    let para: Vec<&str> = text.lines().take_while(|l| !l.trim().is_empty()).map(str::trim).collect();
+    para.join(" ").trim_start_matches("error:").trim().to_string()
+}
+
 pub fn save_png(img: image::RgbaImage, path: &Path) -> Result<()> {
     img.save(path).with_context(|| format!("cannot write {}", path.display()))
 }

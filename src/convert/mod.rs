@@ -22,6 +22,7 @@ mod output;
 pub mod sampler;
 pub mod schema;
 mod spill;
+mod upper;
 mod writer;
 
 pub use sampler::Sampling;
@@ -33,10 +34,9 @@ use crate::dataset::{
 use crate::las::{InputError, InputFile};
 use crate::progress::Progress;
 use crossbeam::channel::unbounded;
-use index::{chunk_rule, encode, Indexer, PointSet, Residue, Rule};
+use index::{chunk_rule, Indexer, PointSet};
 use sampler::Sampler;
 use schema::Schema;
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -57,10 +57,18 @@ pub enum ConvertError {
     Output { path: PathBuf, source: std::io::Error },
     #[error("{}: coordinates span {span} lattice steps on the {axis} axis at scale {scale}; at most 2^32 fit", path.display())]
     Extent { path: PathBuf, axis: char, span: u128, scale: f64 },
-    #[error("--memory-limit {limit} bytes is too small for {threads} threads: at least {needed} bytes are needed")]
+    #[error(
+        "--memory-limit {} is too small for {threads} threads: the plan needs at least {} ({needed} bytes)",
+        mib(*limit), mib(*needed)
+    )]
     MemoryLimit { limit: u64, needed: u64, threads: usize },
     #[error("internal error: {0}")]
     Internal(String),
+}
+
+/// A byte count as a user would write it to `--memory-limit`.
+fn mib(bytes: u64) -> String {
+    format!("{:.1} MiB", bytes as f64 / (1u64 << 20) as f64)
 }
 
 impl ConvertError {
@@ -133,22 +141,26 @@ const BASELINE_BYTES: u64 = 24 << 20;
 /// Fixed costs come first (the baseline, each worker's 16 MiB sampling grid,
 /// the counting grids); what remains is split: 15 % for the batches in
 /// flight, 15 % for the distribution buffers, 50 % for the chunks being
-/// indexed, and the rest as headroom for the writer's backlog and the levels
-/// above the chunks.
+/// indexed (and later the groups of residues above them, see [`upper`]), and
+/// the rest as headroom for the writer's backlog and allocator slack.
 struct Budget {
+    limit: u64,
+    /// What the fixed costs leave of the limit, bytes.
+    free: f64,
+    threads: u64,
     batch_points: u64,
-    buffer_bytes: usize,
     max_chunk_points: u64,
     writer_backlog: usize,
 }
 
+/// Bytes a point takes while a chunk is indexed: the records twice while
+/// sorting, 12 bytes of sort keys, then Morton codes, node lists and candidates.
+fn indexing_bytes_per_point(record_len: usize) -> u64 {
+    2 * record_len as u64 + 48
+}
+
 impl Budget {
-    fn new(
-        opts: &ConvertOptions,
-        record_len: usize,
-        grid_level: u8,
-        chunk_guess: usize,
-    ) -> Result<Budget, ConvertError> {
+    fn new(opts: &ConvertOptions, record_len: usize, grid_level: u8) -> Result<Budget, ConvertError> {
         let threads = opts.threads.max(1) as u64;
         let sampler = Sampler::bytes(opts.sampling);
         let fixed = BASELINE_BYTES + threads * sampler + (threads + 2) * count::grid_bytes(grid_level);
@@ -159,17 +171,30 @@ impl Budget {
         let free = (opts.memory_limit - fixed) as f64;
         let t = threads as f64;
         let batch_points = ((0.15 * free) / ((t + 2.0) * record_len as f64)).clamp(1024.0, 1_000_000.0) as u64;
-        let buffer_bytes = ((0.15 * free) / (t * chunk_guess.max(1) as f64)).clamp(4096.0, 1024.0 * 1024.0) as usize;
-        // Indexing holds the records twice while sorting, 12 bytes of sort keys,
-        // then Morton codes, node lists and candidates (~48 bytes a point).
-        let per_point = 2.0 * record_len as f64 + 48.0;
+        let per_point = indexing_bytes_per_point(record_len) as f64;
         let derived = ((0.50 * free) / (t * per_point)).clamp(opts.max_leaf_points as f64, MAX_CHUNK_POINTS) as u64;
         Ok(Budget {
+            limit: opts.memory_limit,
+            free,
+            threads,
             batch_points,
-            buffer_bytes,
             max_chunk_points: opts.max_chunk_points.unwrap_or(derived).max(1),
             writer_backlog: 4 * opts.threads.max(1),
         })
+    }
+
+    /// Each worker's buffer per chunk while distributing, from the real
+    /// number of chunks (every worker holds one buffer for each).
+    fn buffer_bytes(&self, chunks: usize) -> usize {
+        ((0.15 * self.free) / (self.threads as f64 * chunks.max(1) as f64)).clamp(4096.0, 1024.0 * 1024.0) as usize
+    }
+
+    fn upper(&self, record_len: usize) -> upper::UpperBudget {
+        upper::UpperBudget {
+            points_per_worker: self.max_chunk_points,
+            bytes_per_point: indexing_bytes_per_point(record_len),
+            limit: self.limit,
+        }
     }
 }
 
@@ -191,8 +216,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     let schema = Schema::for_inputs(&files, opts.attributes.as_deref())?;
     let total: u64 = files.iter().map(|f| f.points()).sum();
     let mut grid = header_grid(&files, &schema)?;
-    let chunk_guess = (total / (MAX_CHUNK_POINTS as u64 / 2)) as usize + 1;
-    let budget = Budget::new(opts, schema.record_len, count::grid_level(&grid, total), chunk_guess)?;
+    let budget = Budget::new(opts, schema.record_len, count::grid_level(&grid, total))?;
     phase("open", t);
 
     // 2. count
@@ -221,6 +245,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         counts = count::count(&decoded, &[], &schema, &grid, opts.threads, budget.batch_points, &progress)?;
     }
     let plan = count::plan_chunks(&counts, budget.max_chunk_points);
+    let buffer_bytes = budget.buffer_bytes(plan.chunks.len());
     phase("count", t);
 
     // 3. distribute
@@ -236,7 +261,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         &chunk_dir,
         opts.threads,
         budget.batch_points,
-        budget.buffer_bytes,
+        buffer_bytes,
         &progress,
     )?;
     for s in spills.iter().flatten() {
@@ -248,13 +273,23 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     let t = Instant::now();
     progress.phase("indexing", total);
     let writer = OctreeWriter::start(&staging.dir().join(OCTREE_FILE), budget.writer_backlog)?;
-    let residues = index_chunks(&plan, &chunk_dir, &grid, &schema, opts, &writer, &progress)?;
+    let store = upper::ResidueStore::create(&staging.dir().join("residues.bin"), schema.record_len)?;
+    let residues = index_chunks(&plan, &chunk_dir, &grid, &schema, opts, &writer, &store, &progress)?;
     std::fs::remove_dir_all(&chunk_dir).map_err(|e| ConvertError::output(&chunk_dir, e))?;
     phase("index", t);
 
     // 5. finish: the levels above the chunks, then hierarchy and metadata.
     let t = Instant::now();
-    index_upper_levels(residues, &grid, &schema, opts, &writer)?;
+    upper::index_upper_levels(
+        residues,
+        &store,
+        &grid,
+        &schema.stored,
+        opts,
+        &writer,
+        &budget.upper(schema.record_len),
+    )?;
+    store.remove()?;
     let (mut records, octree_bytes) = writer.finish()?;
     if records.is_empty() {
         records.push(NodeRecord {
@@ -352,7 +387,9 @@ fn checked_grid(path: &Path, schema: &Schema, lo: [i64; 3], hi: [i64; 3]) -> Res
     Ok(grid)
 }
 
-/// Indexes every chunk on the worker threads, largest first; returns the chunk roots' residues.
+/// Indexes every chunk on the worker threads, largest first; the chunk roots'
+/// residues go to `store` as each chunk finishes, so they never pile up in memory.
+#[allow(clippy::too_many_arguments)]
 fn index_chunks(
     plan: &count::ChunkPlan,
     dir: &Path,
@@ -360,8 +397,9 @@ fn index_chunks(
     schema: &Schema,
     opts: &ConvertOptions,
     writer: &OctreeWriter,
+    store: &upper::ResidueStore,
     progress: &Progress,
-) -> Result<Vec<Residue>, ConvertError> {
+) -> Result<Vec<upper::Pending>, ConvertError> {
     let mut order: Vec<usize> = (0..plan.chunks.len()).collect();
     order.sort_by_key(|&i| std::cmp::Reverse(plan.chunks[i].points));
     let (tx, rx) = unbounded();
@@ -391,7 +429,8 @@ fn index_chunks(
                         let mut indexer =
                             Indexer { grid, stored: &schema.stored, sampler: &mut sampler, emit: &mut emit };
                         let residue = indexer.run(set, chunk.key, &rule)?;
-                        residues.lock().expect("no poisoned lock").push(residue);
+                        let pending = store.put(residue)?;
+                        residues.lock().expect("no poisoned lock").push(pending);
                         progress.inc(chunk.points);
                     }
                     Ok(())
@@ -404,38 +443,6 @@ fn index_chunks(
         Ok(())
     })?;
     Ok(residues.into_inner().expect("no poisoned lock"))
-}
-
-/// Samples the nodes above the chunks from the chunk roots' residues and
-/// writes them, the chunk roots included.
-fn index_upper_levels(
-    residues: Vec<Residue>,
-    grid: &Grid,
-    schema: &Schema,
-    opts: &ConvertOptions,
-    writer: &OctreeWriter,
-) -> Result<(), ConvertError> {
-    if residues.is_empty() {
-        return Ok(());
-    }
-    let masks: HashMap<NodeKey, u8> = residues.iter().map(|r| (r.key, r.child_mask)).collect();
-    let mut set = PointSet::new(schema.record_len);
-    for r in &residues {
-        let all: Vec<u32> = (0..r.points.len() as u32).collect();
-        set.extend_from(&r.points, &all);
-    }
-    drop(residues);
-    let rule = |key: NodeKey, _: &PointSet, _: std::ops::Range<usize>| match masks.get(&key) {
-        Some(&child_mask) => Rule::Leaf { child_mask },
-        None => Rule::Split,
-    };
-    let sender = writer.sender();
-    let mut emit = |node| sender.send(node).map_err(|_| ConvertError::Internal("the writer stopped".into()));
-    let mut sampler = Sampler::new(opts.sampling);
-    let mut indexer = Indexer { grid, stored: &schema.stored, sampler: &mut sampler, emit: &mut emit };
-    let root = indexer.run(set, NodeKey::ROOT, &rule)?;
-    let all: Vec<u32> = (0..root.points.len() as u32).collect();
-    emit(encode(grid, &schema.stored, NodeKey::ROOT, root.child_mask, &root.points, &all))
 }
 
 #[allow(clippy::too_many_arguments)]
