@@ -15,6 +15,7 @@ pub mod progress;
 pub mod render;
 pub mod session;
 pub mod shading;
+pub mod staging;
 pub mod stream;
 pub mod synth;
 pub mod view;

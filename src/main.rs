@@ -457,6 +457,11 @@ fn parse_bytes(s: &str) -> Result<u64, String> {
 
 fn main() {
     let cli = Cli::parse();
+    if let Err(e) = pointao::staging::clean_up_on_signals() {
+        eprintln!(
+            "pointao: warning: cannot set up signal handling ({e}); an interrupted run may leave a staging folder"
+        );
+    }
     if let Err(e) = run(cli) {
         eprintln!("pointao: {e:#}");
         std::process::exit(1);

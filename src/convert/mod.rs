@@ -10,9 +10,10 @@
 //!
 //! Memory is bounded by `--memory-limit`, split between the batches in flight,
 //! the distribution buffers and the chunks being indexed; the chunk size follows
-//! from it. Everything is written into a temporary folder that is renamed into
-//! place only when complete, so a failed or killed run never leaves something
-//! that looks like a dataset, and `--force` loses the old dataset only on success.
+//! from it. Everything is written into a staging folder ([`crate::staging`])
+//! that is renamed into place only when complete, so a failed or killed run
+//! never leaves something that looks like a dataset, and `--force` loses the
+//! old dataset only on success.
 
 mod batches;
 pub mod count;
@@ -49,10 +50,8 @@ pub enum ConvertError {
     Input(#[from] InputError),
     #[error("no input files (give LAS/LAZ files or folders holding them)")]
     NoInput,
-    #[error("{}: output exists (use --force to replace it)", path.display())]
-    OutputExists { path: PathBuf },
-    #[error("{}: exists and is not a pointao dataset; refusing to replace it", path.display())]
-    OutputNotADataset { path: PathBuf },
+    #[error(transparent)]
+    Staging(#[from] crate::staging::StagingError),
     #[error("cannot write {}: {source}", path.display())]
     Output { path: PathBuf, source: std::io::Error },
     #[error("{}: coordinates span {span} lattice steps on the {axis} axis at scale {scale}; at most 2^32 fit", path.display())]
@@ -182,7 +181,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
 
     // 1. open
     let t = Instant::now();
-    let staging = output::Staging::prepare(out, opts.force)?;
+    let staging = output::prepare(out, opts.force)?;
     let paths = crate::las::expand_inputs(inputs)?;
     if paths.is_empty() {
         return Err(ConvertError::NoInput);
@@ -201,7 +200,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     let spills = files
         .iter()
         .enumerate()
-        .map(|(i, f)| f.compressed.then(|| spill::Spill::create(f, staging.dir(), i)).transpose())
+        .map(|(i, f)| f.compressed.then(|| spill::Spill::create(f, staging.path(), i)).transpose())
         .collect::<Result<Vec<_>, _>>()?;
     let mut counts = count::count(&files, &spills, &schema, &grid, opts.threads, budget.batch_points, &progress)?;
     // From here on, LAZ tiles are read from their decoded spills.
@@ -225,7 +224,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
 
     // 3. distribute
     let t = Instant::now();
-    let chunk_dir = staging.dir().join("chunks");
+    let chunk_dir = staging.path().join("chunks");
     std::fs::create_dir(&chunk_dir).map_err(|e| ConvertError::output(&chunk_dir, e))?;
     progress.phase("distributing", total);
     distribute::distribute(
@@ -247,7 +246,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     // 4. index
     let t = Instant::now();
     progress.phase("indexing", total);
-    let writer = OctreeWriter::start(&staging.dir().join(OCTREE_FILE), budget.writer_backlog)?;
+    let writer = OctreeWriter::start(&staging.path().join(OCTREE_FILE), budget.writer_backlog)?;
     let residues = index_chunks(&plan, &chunk_dir, &grid, &schema, opts, &writer, &progress)?;
     std::fs::remove_dir_all(&chunk_dir).map_err(|e| ConvertError::output(&chunk_dir, e))?;
     phase("index", t);
@@ -269,7 +268,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     for r in &records {
         r.write_to(&mut hierarchy);
     }
-    let hier_path = staging.dir().join(HIERARCHY_FILE);
+    let hier_path = staging.path().join(HIERARCHY_FILE);
     std::fs::write(&hier_path, &hierarchy).map_err(|e| ConvertError::output(&hier_path, e))?;
     let stored_points: u64 = records.iter().map(|r| u64::from(r.points)).sum();
     if stored_points != total {
@@ -278,7 +277,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     let levels = records.iter().map(|r| u32::from(r.key.level)).max().unwrap_or(0) + 1;
     let metadata =
         build_metadata(&files, &schema, &grid, &counts, opts, &budget, records.len() as u64, levels, octree_bytes);
-    let meta_path = staging.dir().join(METADATA_FILE);
+    let meta_path = staging.path().join(METADATA_FILE);
     let json = serde_json::to_string_pretty(&metadata).map_err(|e| ConvertError::Internal(e.to_string()))?;
     std::fs::write(&meta_path, json).map_err(|e| ConvertError::output(&meta_path, e))?;
     let dataset_bytes =

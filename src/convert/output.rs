@@ -1,73 +1,59 @@
-//! Writing a dataset into a temporary folder and renaming it into place.
+//! Where a conversion writes: a [`Staging`] folder that becomes the dataset,
+//! and what `--force` may replace.
+//!
+//! `--force` replaces only a folder that is a pointao dataset (its
+//! `metadata.json` parses and names the format) and holds nothing but the
+//! three files a dataset consists of, so a folder of the user's (or a dataset
+//! with the input LAS or notes put inside it) is never deleted.
 
 use super::ConvertError;
-use crate::dataset::METADATA_FILE;
-use std::path::{Path, PathBuf};
+use crate::dataset::{FORMAT_NAME, HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE};
+use crate::staging::{kind_name, Kind, Refusal, Staging};
+use std::path::Path;
 
-/// A temporary folder beside the output; removed on drop unless committed.
-pub struct Staging {
-    out: PathBuf,
-    tmp: PathBuf,
-    committed: bool,
+/// Prepares the staging folder for a dataset at `out`.
+pub fn prepare(out: &Path, force: bool) -> Result<Staging, ConvertError> {
+    Ok(Staging::prepare(out, Kind::Folder, force, Box::new(replaceable_dataset))?)
 }
 
-impl Staging {
-    /// Checks that `out` may be written (refusing to replace anything but a
-    /// dataset, and a dataset only with `force`) and creates the temporary folder.
-    pub fn prepare(out: &Path, force: bool) -> Result<Staging, ConvertError> {
-        if out.exists() {
-            if !force {
-                return Err(ConvertError::OutputExists { path: out.to_path_buf() });
-            }
-            if !out.join(METADATA_FILE).is_file() {
-                return Err(ConvertError::OutputNotADataset { path: out.to_path_buf() });
-            }
+/// Whether `path` is a dataset folder that `--force` may replace.
+pub fn replaceable_dataset(path: &Path) -> Result<(), Refusal> {
+    let meta = std::fs::symlink_metadata(path).map_err(|e| Refusal::NotADataset { why: e.to_string() })?;
+    if !meta.is_dir() {
+        return Err(Refusal::NotAFolder { kind: kind_name(meta.file_type()) });
+    }
+    let text = match std::fs::read(path.join(METADATA_FILE)) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(Refusal::NotADataset { why: format!("no {METADATA_FILE}") })
         }
-        let name = out.file_name().ok_or_else(|| {
-            ConvertError::output(out, std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a folder name"))
-        })?;
-        let parent = match out.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
+        Err(e) => return Err(Refusal::NotADataset { why: format!("{METADATA_FILE}: {e}") }),
+    };
+    let format = serde_json::from_slice::<serde_json::Value>(&text)
+        .map_err(|_| Refusal::NotADataset { why: format!("{METADATA_FILE} is not JSON") })?
+        .get("format")
+        .and_then(|f| f.as_str().map(str::to_string));
+    if format.as_deref() != Some(FORMAT_NAME) {
+        let why = match format {
+            Some(f) => format!("{METADATA_FILE} names format {f:?}, not {FORMAT_NAME:?}"),
+            None => format!("{METADATA_FILE} names no format"),
         };
-        std::fs::create_dir_all(&parent).map_err(|e| ConvertError::output(&parent, e))?;
-        let tmp = parent.join(format!(".{}.pointao-tmp-{}", name.to_string_lossy(), std::process::id()));
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp).map_err(|e| ConvertError::output(&tmp, e))?;
-        }
-        std::fs::create_dir(&tmp).map_err(|e| ConvertError::output(out, e))?;
-        Ok(Staging { out: out.to_path_buf(), tmp, committed: false })
+        return Err(Refusal::NotADataset { why });
     }
-
-    pub fn dir(&self) -> &Path {
-        &self.tmp
+    let entries = std::fs::read_dir(path).map_err(|e| Refusal::NotADataset { why: e.to_string() })?;
+    let mut foreign = Vec::new();
+    for entry in entries {
+        let entry = entry.map_err(|e| Refusal::NotADataset { why: e.to_string() })?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let is_file = entry.file_type().is_ok_and(|t| t.is_file());
+        if !is_file || ![METADATA_FILE, HIERARCHY_FILE, OCTREE_FILE].contains(&name.as_str()) {
+            foreign.push(name);
+        }
     }
-
-    /// Moves the finished dataset into place; an old one is removed only after that.
-    pub fn commit(mut self) -> Result<(), ConvertError> {
-        let old = self.tmp.with_extension("old");
-        let had_old = self.out.exists();
-        if had_old {
-            std::fs::rename(&self.out, &old).map_err(|e| ConvertError::output(&self.out, e))?;
-        }
-        if let Err(e) = std::fs::rename(&self.tmp, &self.out) {
-            if had_old {
-                let _ = std::fs::rename(&old, &self.out);
-            }
-            return Err(ConvertError::output(&self.out, e));
-        }
-        self.committed = true;
-        if had_old {
-            let _ = std::fs::remove_dir_all(&old);
-        }
+    if foreign.is_empty() {
         Ok(())
-    }
-}
-
-impl Drop for Staging {
-    fn drop(&mut self) {
-        if !self.committed {
-            let _ = std::fs::remove_dir_all(&self.tmp);
-        }
+    } else {
+        foreign.sort();
+        Err(Refusal::Foreign { names: foreign })
     }
 }

@@ -3,14 +3,18 @@
 //! Each point's LAS record is reassembled from the stored attribute blocks
 //! (attributes not stored are written as zero) at the dataset's point format,
 //! scale and offset, so with no filter the file holds exactly the points that
-//! went in. The file is written beside the target and renamed at the end.
+//! went in. The file is written in a staging folder beside the target and
+//! moved into place at the end ([`crate::staging`]); `--force` replaces only a
+//! regular file that is not one of the source dataset's own files.
 
 use super::{Dataset, NodeKey};
 use crate::convert::unhex;
+use crate::staging::{kind_name, Kind, Refusal, Staging, StagingError};
 use las::{point::Format, Builder, PointDataBuilder, Transform, Vector, Version, Vlr, Writer};
 use std::collections::VecDeque;
 use std::fs::File;
 use std::io::BufWriter;
+use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
@@ -20,8 +24,8 @@ pub enum ExportError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("cannot write {}: {source}", path.display())]
     Las { path: PathBuf, source: las::Error },
-    #[error("{}: output exists (use --force to replace it)", path.display())]
-    Exists { path: PathBuf },
+    #[error(transparent)]
+    Staging(#[from] StagingError),
 }
 
 /// Which points to export.
@@ -39,19 +43,29 @@ pub struct ExportSummary {
     pub nodes: u64,
 }
 
-struct TempFile(PathBuf, bool);
-impl Drop for TempFile {
-    fn drop(&mut self) {
-        if !self.1 {
-            let _ = std::fs::remove_file(&self.0);
+/// What `export --force` may replace: a regular file that is none of the
+/// source dataset's files (compared by device and inode, so no path spelling
+/// or link gets around it).
+fn replaceable_file(ds: &Dataset) -> impl Fn(&Path) -> Result<(), Refusal> + Send + Sync + 'static {
+    let sources: Vec<(PathBuf, (u64, u64))> = [super::METADATA_FILE, super::HIERARCHY_FILE, super::OCTREE_FILE]
+        .iter()
+        .map(|f| ds.path.join(f))
+        .filter_map(|p| std::fs::metadata(&p).ok().map(|m| (p, (m.dev(), m.ino()))))
+        .collect();
+    move |path: &Path| {
+        let meta = std::fs::symlink_metadata(path).map_err(|_| Refusal::NotAFile { kind: "missing file" })?;
+        if !meta.is_file() {
+            return Err(Refusal::NotAFile { kind: kind_name(meta.file_type()) });
+        }
+        match sources.iter().find(|(_, id)| *id == (meta.dev(), meta.ino())) {
+            Some((file, _)) => Err(Refusal::Source { file: file.clone() }),
+            None => Ok(()),
         }
     }
 }
 
 pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> Result<ExportSummary, ExportError> {
-    if out.exists() && !force {
-        return Err(ExportError::Exists { path: out.to_path_buf() });
-    }
+    let staging = Staging::prepare(out, Kind::File, force, Box::new(replaceable_file(ds)))?;
     let m = &ds.metadata;
     let g = &m.grid;
     let las_err = |source| ExportError::Las { path: out.to_path_buf(), source };
@@ -102,10 +116,7 @@ pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> R
     }
     let header = builder.into_header().map_err(las_err)?;
 
-    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let mut tmp = TempFile(parent.join(format!(".{name}.pointao-tmp-{}", std::process::id())), false);
-    let file = File::create(&tmp.0).map_err(|source| ExportError::Io { path: out.to_path_buf(), source })?;
+    let file = File::create(staging.path()).map_err(|source| ExportError::Io { path: out.to_path_buf(), source })?;
     let mut writer = Writer::new(BufWriter::with_capacity(1 << 20, file), header).map_err(las_err)?;
     let written = write_points(ds, filter, shift, &mut writer).and_then(|s| writer.close().map(|()| s));
     let summary = match written {
@@ -117,8 +128,7 @@ pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> R
         }
     };
     drop(writer);
-    std::fs::rename(&tmp.0, out).map_err(|source| ExportError::Io { path: out.to_path_buf(), source })?;
-    tmp.1 = true;
+    staging.commit()?;
     Ok(summary)
 }
 

@@ -1,0 +1,570 @@
+//! Writing an output (a dataset folder or an exported file) beside its
+//! target and moving it into place in one step, so that a failed, killed or
+//! raced run never leaves half an output and never replaces what it may not.
+//!
+//! This module sits below every stage (`convert` and `dataset::export` both
+//! use it, and it imports neither): it knows files and folders, not datasets.
+//! Which existing output `--force` may replace is a [`Check`] the caller
+//! passes; it runs before any work and again at commit.
+//!
+//! Layout: a run writing `DIR/NAME` owns one hidden folder
+//! `DIR/.NAME.pointao-tmp-PID-SEQ/` holding
+//!
+//! - `owner`: who owns the folder, as lines `pid P`, `start T` (the process
+//!   start time from `/proc/P/stat`, so a reused PID is not mistaken for the
+//!   owner), `boot B` (the kernel boot id) and `target NAME`;
+//! - `new`: the output being written (a folder or a file);
+//! - `old`: only while a `--force` swap falls back to two renames (see below).
+//!
+//! Commit (Linux): without `--force`, `renameat2(new, NAME, RENAME_NOREPLACE)`
+//! moves the output in only if nothing appeared at `NAME` meanwhile (plain
+//! `rename` would silently replace an empty folder). With `--force`, the
+//! target must still be the very file or folder checked at the start (same
+//! device and inode) and still pass the check; `RENAME_EXCHANGE` then swaps
+//! old and new atomically, the displaced one is checked once more (swapped
+//! back if it is not what was checked) and only then removed. There is no
+//! moment at which `NAME` is missing. Where the file system lacks
+//! `RENAME_EXCHANGE`, the old output is renamed to `old` first; a kill between
+//! the two renames leaves it there for the next run to restore.
+//!
+//! Recovery: every run first sweeps the staging folders beside its target.
+//! A folder whose owner is dead is removed; if it holds an `old` whose target
+//! is missing, `old` is first moved back. Each action is one line on stderr.
+//! A folder of a live process is never touched. [`clean_up_on_signals`]
+//! removes the staging folders of this process on SIGINT, SIGTERM and SIGHUP
+//! before the process dies of the signal, and makes SIGXFSZ an ordinary
+//! write error, so only SIGKILL (or a power cut) leaves a folder behind.
+
+use std::ffi::CString;
+use std::fs::FileType;
+use std::io::ErrorKind;
+use std::os::unix::ffi::OsStrExt;
+use std::os::unix::fs::{FileTypeExt, MetadataExt};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicI32, AtomicU32, Ordering};
+use std::sync::{Mutex, MutexGuard};
+
+/// Marks a hidden staging entry beside an output.
+const TAG: &str = ".pointao-tmp-";
+const OWNER: &str = "owner";
+const NEW: &str = "new";
+const OLD: &str = "old";
+
+/// Why an existing output may not be replaced.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Refusal {
+    #[error("is a {kind}, not a regular file")]
+    NotAFile { kind: &'static str },
+    #[error("is a {kind}, not a dataset folder")]
+    NotAFolder { kind: &'static str },
+    #[error("is not a pointao dataset ({why})")]
+    NotADataset { why: String },
+    #[error("holds {} which a dataset never has", names.join(", "))]
+    Foreign { names: Vec<String> },
+    #[error("is {}, a file of the dataset being exported", file.display())]
+    Source { file: PathBuf },
+}
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StagingError {
+    #[error("{}: output exists (use --force to replace it)", path.display())]
+    Exists { path: PathBuf },
+    #[error("{}: {refusal}; refusing to replace it", path.display())]
+    Refused { path: PathBuf, refusal: Refusal },
+    #[error("{}: appeared while this run was writing it; left it as it is and discarded this run's output", path.display())]
+    Appeared { path: PathBuf },
+    #[error("{}: was replaced by something else while this run was writing it; left it as it is and discarded this run's output", path.display())]
+    Changed { path: PathBuf },
+    #[error("cannot write {}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StagingError + '_ {
+    move |source| StagingError::Io { path: path.to_path_buf(), source }
+}
+
+/// Whether an existing output may be replaced (run at the start and at commit).
+pub type Check = Box<dyn Fn(&Path) -> Result<(), Refusal> + Send + Sync>;
+
+/// What the output is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Folder,
+    File,
+}
+
+/// A staging folder beside the output; removed on drop unless committed.
+pub struct Staging {
+    out: PathBuf,
+    dir: PathBuf,
+    /// `dir/new`.
+    new: PathBuf,
+    force: bool,
+    /// Device and inode of what was at `out` when the run started.
+    replaces: Option<(u64, u64)>,
+    check: Check,
+    committed: bool,
+    /// The folder holds something not ours (a failed swap back): never remove it.
+    keep: bool,
+}
+
+impl Staging {
+    /// Refuses an existing `out` unless `force` is given and `check` passes,
+    /// recovers what killed runs left beside it, and creates the staging
+    /// folder (with an empty `new` folder for [`Kind::Folder`]).
+    pub fn prepare(out: &Path, kind: Kind, force: bool, check: Check) -> Result<Staging, StagingError> {
+        let name = out.file_name().ok_or_else(|| StagingError::Io {
+            path: out.to_path_buf(),
+            source: std::io::Error::new(ErrorKind::InvalidInput, "not a file or folder name"),
+        })?;
+        let parent = match out.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        if parent.is_dir() {
+            sweep(&parent, name.as_bytes(), kind, &check);
+        }
+        let replaces = match std::fs::symlink_metadata(out) {
+            Ok(_) if !force => return Err(StagingError::Exists { path: out.to_path_buf() }),
+            Ok(meta) => {
+                check(out).map_err(|refusal| StagingError::Refused { path: out.to_path_buf(), refusal })?;
+                Some((meta.dev(), meta.ino()))
+            }
+            Err(e) if e.kind() == ErrorKind::NotFound => None,
+            Err(e) => return Err(io(out)(e)),
+        };
+        std::fs::create_dir_all(&parent).map_err(io(&parent))?;
+        static SEQ: AtomicU32 = AtomicU32::new(0);
+        let seq = SEQ.fetch_add(1, Ordering::Relaxed);
+        let mut dir_name = std::ffi::OsString::from(".");
+        dir_name.push(name);
+        dir_name.push(format!("{TAG}{}-{seq}", std::process::id()));
+        let dir = parent.join(dir_name);
+        {
+            let mut live = live();
+            std::fs::create_dir(&dir).map_err(io(out))?;
+            live.push(dir.clone());
+        }
+        let new = dir.join(NEW);
+        let staging =
+            Staging { out: out.to_path_buf(), dir, new, force, replaces, check, committed: false, keep: false };
+        let owner = Owner::me(name.as_bytes());
+        std::fs::write(staging.dir.join(OWNER), owner.to_text()).map_err(io(out))?;
+        if kind == Kind::Folder {
+            std::fs::create_dir(&staging.new).map_err(io(out))?;
+        }
+        Ok(staging)
+    }
+
+    /// Where the output is written: a folder for [`Kind::Folder`], a file
+    /// (not yet created) for [`Kind::File`].
+    pub fn path(&self) -> &Path {
+        &self.new
+    }
+
+    /// Moves the finished output into place (see the module docs).
+    pub fn commit(mut self) -> Result<(), StagingError> {
+        let mut live = live();
+        let new = self.new.clone();
+        let result = self.swap(&new);
+        if result.is_ok() {
+            self.committed = true;
+            live.retain(|d| *d != self.dir);
+            drop(live);
+            // Only the displaced old output and `owner` are left; a failure
+            // here leaves them to the next run's sweep.
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+        result
+    }
+
+    fn swap(&mut self, new: &Path) -> Result<(), StagingError> {
+        let out = &self.out;
+        let meta = match std::fs::symlink_metadata(out) {
+            Err(e) if e.kind() == ErrorKind::NotFound => return move_into_place(new, out),
+            Err(e) => return Err(io(out)(e)),
+            Ok(meta) => meta,
+        };
+        let id = Some((meta.dev(), meta.ino()));
+        if !self.force || self.replaces.is_none() {
+            return Err(StagingError::Appeared { path: out.clone() });
+        }
+        if id != self.replaces {
+            return Err(StagingError::Changed { path: out.clone() });
+        }
+        (self.check)(out).map_err(|refusal| StagingError::Refused { path: out.clone(), refusal })?;
+        match rename2(new, out, Rename::Exchange) {
+            Ok(()) => {
+                // `new` now holds what was at `out`: it must be what was checked.
+                let displaced = std::fs::symlink_metadata(new).map(|m| (m.dev(), m.ino())).ok();
+                let still = displaced == self.replaces && (self.check)(new).is_ok();
+                if !still {
+                    if let Err(e) = rename2(new, out, Rename::Exchange) {
+                        self.keep = true;
+                        return Err(io(out)(e));
+                    }
+                    return Err(StagingError::Changed { path: out.clone() });
+                }
+                Ok(())
+            }
+            Err(e) if unsupported(&e) => {
+                let old = self.dir.join(OLD);
+                std::fs::rename(out, &old).map_err(io(out))?;
+                let moved = std::fs::symlink_metadata(&old).map(|m| (m.dev(), m.ino())).ok();
+                if moved != self.replaces {
+                    self.keep = rename2(&old, out, Rename::NoReplace).is_err();
+                    return Err(StagingError::Changed { path: out.clone() });
+                }
+                let placed = move_into_place(new, out);
+                if placed.is_err() {
+                    self.keep = rename2(&old, out, Rename::NoReplace).is_err();
+                }
+                placed
+            }
+            Err(e) => Err(io(out)(e)),
+        }
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        if !self.committed {
+            let mut live = live();
+            if !self.keep {
+                let _ = std::fs::remove_dir_all(&self.dir);
+            }
+            live.retain(|d| *d != self.dir);
+        }
+    }
+}
+
+/// Renames `new` to `out` unless something is at `out`.
+fn move_into_place(new: &Path, out: &Path) -> Result<(), StagingError> {
+    match rename2(new, out, Rename::NoReplace) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == ErrorKind::AlreadyExists || e.raw_os_error() == Some(libc::ENOTEMPTY) => {
+            Err(StagingError::Appeared { path: out.to_path_buf() })
+        }
+        Err(e) if unsupported(&e) => {
+            // No RENAME_NOREPLACE on this file system: a file is linked (which
+            // fails if the name exists); a folder is renamed after a last
+            // look, the only step here that is not atomic.
+            if std::fs::symlink_metadata(new).is_ok_and(|m| m.is_file()) {
+                match std::fs::hard_link(new, out) {
+                    Ok(()) => {
+                        let _ = std::fs::remove_file(new);
+                        Ok(())
+                    }
+                    Err(e) if e.kind() == ErrorKind::AlreadyExists => {
+                        Err(StagingError::Appeared { path: out.to_path_buf() })
+                    }
+                    Err(e) => Err(io(out)(e)),
+                }
+            } else if std::fs::symlink_metadata(out).is_ok() {
+                Err(StagingError::Appeared { path: out.to_path_buf() })
+            } else {
+                std::fs::rename(new, out).map_err(io(out))
+            }
+        }
+        Err(e) => Err(io(out)(e)),
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Rename {
+    NoReplace,
+    Exchange,
+}
+
+fn unsupported(e: &std::io::Error) -> bool {
+    matches!(e.raw_os_error(), Some(libc::EINVAL | libc::ENOSYS | libc::ENOTSUP))
+}
+
+fn cstr(p: &Path) -> std::io::Result<CString> {
+    CString::new(p.as_os_str().as_bytes()).map_err(|_| std::io::Error::new(ErrorKind::InvalidInput, "NUL in path"))
+}
+
+#[cfg(target_os = "linux")]
+fn rename2(from: &Path, to: &Path, how: Rename) -> std::io::Result<()> {
+    let (a, b) = (cstr(from)?, cstr(to)?);
+    let flags = match how {
+        Rename::NoReplace => libc::RENAME_NOREPLACE,
+        Rename::Exchange => libc::RENAME_EXCHANGE,
+    };
+    // SAFETY: both paths are NUL-terminated and outlive the call.
+    let r =
+        unsafe { libc::syscall(libc::SYS_renameat2, libc::AT_FDCWD, a.as_ptr(), libc::AT_FDCWD, b.as_ptr(), flags) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn rename2(from: &Path, to: &Path, _how: Rename) -> std::io::Result<()> {
+    let _ = (cstr(from)?, cstr(to)?);
+    Err(std::io::Error::from_raw_os_error(libc::ENOTSUP))
+}
+
+/// The owner of a staging folder, as written to its `owner` file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Owner {
+    pid: u32,
+    start: u64,
+    boot: String,
+    target: Vec<u8>,
+}
+
+impl Owner {
+    fn me(target: &[u8]) -> Owner {
+        let pid = std::process::id();
+        Owner { pid, start: start_time(pid).unwrap_or(0), boot: boot_id(), target: target.to_vec() }
+    }
+
+    fn to_text(&self) -> Vec<u8> {
+        let mut t = format!("pid {}\nstart {}\nboot {}\ntarget ", self.pid, self.start, self.boot).into_bytes();
+        t.extend_from_slice(&self.target);
+        t.push(b'\n');
+        t
+    }
+
+    fn parse(bytes: &[u8]) -> Option<Owner> {
+        let mut o = Owner { pid: 0, start: 0, boot: String::new(), target: Vec::new() };
+        let mut seen = 0;
+        for line in bytes.split(|&b| b == b'\n') {
+            let (key, value) = match line.iter().position(|&b| b == b' ') {
+                Some(i) => (&line[..i], &line[i + 1..]),
+                None => continue,
+            };
+            let text = std::str::from_utf8(value).ok();
+            match key {
+                b"pid" => o.pid = text?.parse().ok()?,
+                b"start" => o.start = text?.parse().ok()?,
+                b"boot" => o.boot = text?.to_string(),
+                b"target" => o.target = value.to_vec(),
+                _ => continue,
+            }
+            seen += 1;
+        }
+        (seen == 4 && !o.target.is_empty()).then_some(o)
+    }
+
+    /// Whether the process that wrote this is still running.
+    fn alive(&self) -> bool {
+        if !self.boot.is_empty() && self.boot != boot_id() {
+            return false;
+        }
+        if Path::new("/proc/self/stat").exists() {
+            return match start_time(self.pid) {
+                Some(start) => self.start == 0 || start == self.start,
+                None => false,
+            };
+        }
+        pid_exists(self.pid)
+    }
+}
+
+/// Start time of a process in clock ticks since boot (field 22 of `/proc/PID/stat`).
+fn start_time(pid: u32) -> Option<u64> {
+    let stat = std::fs::read(format!("/proc/{pid}/stat")).ok()?;
+    // The command name (field 2) may hold spaces and parentheses: count from its last ')'.
+    let rest = &stat[stat.iter().rposition(|&b| b == b')')? + 1..];
+    let field = std::str::from_utf8(rest).ok()?.split_whitespace().nth(19)?;
+    field.parse().ok()
+}
+
+fn boot_id() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/random/boot_id").map(|s| s.trim().to_string()).unwrap_or_default()
+}
+
+fn pid_exists(pid: u32) -> bool {
+    let Ok(pid) = libc::pid_t::try_from(pid) else { return false };
+    // SAFETY: signal 0 only asks whether the process exists.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
+}
+
+/// Removes (or restores from) what killed runs left in `parent`: staging
+/// folders of dead owners, and the `.NAME.old` folder that versions before
+/// the owner file left when killed during a `--force` commit.
+fn sweep(parent: &Path, name: &[u8], kind: Kind, check: &Check) {
+    let Ok(entries) = std::fs::read_dir(parent) else { return };
+    for entry in entries.flatten() {
+        let file_name = entry.file_name();
+        let bytes = file_name.as_bytes();
+        let Some(at) = find(bytes, TAG.as_bytes()) else { continue };
+        if !bytes.starts_with(b".") || !entry.file_type().is_ok_and(|t| t.is_dir()) {
+            continue;
+        }
+        let dir = entry.path();
+        match std::fs::read(dir.join(OWNER)).ok().and_then(|b| Owner::parse(&b)) {
+            Some(owner) if !owner.alive() => recover(parent, &dir, &owner),
+            Some(_) => {}
+            None => {
+                // No owner file yet (or one from an older version): only an
+                // empty folder of a process that no longer exists goes.
+                let pid = std::str::from_utf8(&bytes[at + TAG.len()..])
+                    .ok()
+                    .and_then(|s| s.split('-').next())
+                    .and_then(|s| s.parse().ok());
+                if pid.is_some_and(|p| !pid_exists(p)) && std::fs::remove_dir(&dir).is_ok() {
+                    eprintln!("pointao: removed {}, an empty staging folder of a killed run", dir.display());
+                }
+            }
+        }
+    }
+    if kind == Kind::Folder {
+        let mut legacy = b".".to_vec();
+        legacy.extend_from_slice(name);
+        legacy.extend_from_slice(b".old");
+        let old = parent.join(std::ffi::OsStr::from_bytes(&legacy));
+        let out = parent.join(std::ffi::OsStr::from_bytes(name));
+        if std::fs::symlink_metadata(&old).is_ok_and(|m| m.is_dir()) && check(&old).is_ok() {
+            if std::fs::symlink_metadata(&out).is_err() {
+                if rename2(&old, &out, Rename::NoReplace).is_ok() {
+                    eprintln!(
+                        "pointao: restored {} from {}, where a killed --force run had moved it",
+                        out.display(),
+                        old.display()
+                    );
+                }
+            } else if std::fs::remove_dir_all(&old).is_ok() {
+                eprintln!("pointao: removed {}, the dataset a killed --force run had already replaced", old.display());
+            }
+        }
+    }
+}
+
+/// Undoes what a dead owner left in `dir`.
+fn recover(parent: &Path, dir: &Path, owner: &Owner) {
+    let old = dir.join(OLD);
+    if std::fs::symlink_metadata(&old).is_ok() {
+        let target = parent.join(std::ffi::OsStr::from_bytes(&owner.target));
+        if std::fs::symlink_metadata(&target).is_err() && rename2(&old, &target, Rename::NoReplace).is_ok() {
+            eprintln!(
+                "pointao: restored {}, which a run killed during its --force commit (pid {}) had moved aside",
+                target.display(),
+                owner.pid
+            );
+        }
+    }
+    match std::fs::remove_dir_all(dir) {
+        Ok(()) => eprintln!("pointao: removed {}, left by a killed run (pid {})", dir.display(), owner.pid),
+        Err(e) if e.kind() == ErrorKind::NotFound => {}
+        Err(e) => eprintln!("pointao: cannot remove {}, left by a killed run: {e}", dir.display()),
+    }
+}
+
+fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
+    hay.windows(needle.len()).position(|w| w == needle)
+}
+
+/// The name of an entry's kind, for messages.
+pub fn kind_name(t: FileType) -> &'static str {
+    if t.is_dir() {
+        "folder"
+    } else if t.is_symlink() {
+        "symbolic link"
+    } else if t.is_char_device() {
+        "character device"
+    } else if t.is_block_device() {
+        "block device"
+    } else if t.is_fifo() {
+        "named pipe"
+    } else if t.is_socket() {
+        "socket"
+    } else {
+        "file"
+    }
+}
+
+/// Staging folders of this process, for the signal handler.
+static LIVE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn live() -> MutexGuard<'static, Vec<PathBuf>> {
+    LIVE.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Write end of the pipe the signal handler writes the signal number to.
+static SIGNAL_PIPE: AtomicI32 = AtomicI32::new(-1);
+
+extern "C" fn on_signal(sig: libc::c_int) {
+    let fd = SIGNAL_PIPE.load(Ordering::Relaxed);
+    let byte = sig as u8;
+    // SAFETY: write(2) is async-signal-safe; the buffer is one local byte.
+    unsafe {
+        libc::write(fd, std::ptr::addr_of!(byte).cast(), 1);
+    }
+}
+
+/// Removes this process's staging folders when SIGINT, SIGTERM or SIGHUP
+/// arrives, then lets the signal end the process as it would have; makes
+/// SIGXFSZ (file size limit) an ordinary write error. For the binary's
+/// `main`; library users keep their own signal handling.
+///
+/// The handler only writes the signal number to a pipe; a thread reads it,
+/// takes the lock a commit holds while it swaps (so a commit in progress
+/// finishes first), removes the folders and re-raises the signal.
+pub fn clean_up_on_signals() -> std::io::Result<()> {
+    let mut fds = [0 as libc::c_int; 2];
+    // SAFETY: fds has room for the two descriptors pipe(2) writes.
+    if unsafe { libc::pipe(fds.as_mut_ptr()) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    let [read_fd, write_fd] = fds;
+    for fd in fds {
+        // SAFETY: fd was just opened; child processes must not inherit it.
+        unsafe {
+            libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC);
+        }
+    }
+    SIGNAL_PIPE.store(write_fd, Ordering::Relaxed);
+    std::thread::Builder::new().name("signals".into()).spawn(move || loop {
+        let mut byte = 0u8;
+        // SAFETY: reads one byte into a local.
+        let n = unsafe { libc::read(read_fd, std::ptr::addr_of_mut!(byte).cast(), 1) };
+        if n == 1 {
+            let sig = libc::c_int::from(byte);
+            let live = live();
+            for dir in live.iter() {
+                // Workers may still create files in it: try a few times.
+                for _ in 0..5 {
+                    if std::fs::remove_dir_all(dir).is_ok() || !dir.exists() {
+                        break;
+                    }
+                }
+            }
+            // SAFETY: restoring the default action and re-raising ends the
+            // process the way the signal would have; the lock stays held so
+            // no commit starts meanwhile.
+            unsafe {
+                libc::signal(sig, libc::SIG_DFL);
+                libc::raise(sig);
+                libc::_exit(128 + sig);
+            }
+        } else if n == 0 {
+            return;
+        }
+    })?;
+    for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+        // SAFETY: the handler only calls write(2) on a descriptor that stays open.
+        let r = unsafe {
+            let mut action: libc::sigaction = std::mem::zeroed();
+            action.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+            action.sa_flags = libc::SA_RESTART;
+            libc::sigemptyset(&mut action.sa_mask);
+            libc::sigaction(sig, &action, std::ptr::null_mut())
+        };
+        if r != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    // SAFETY: ignoring SIGXFSZ makes write(2) fail with EFBIG instead.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
+    Ok(())
+}
