@@ -62,8 +62,8 @@ pub enum Refusal {
     NotADataset { why: String },
     #[error("holds {} which a dataset never has", names.join(", "))]
     Foreign { names: Vec<String> },
-    #[error("is {}, a file of the dataset being exported", file.display())]
-    Source { file: PathBuf },
+    #[error("is the {file} of dataset {}, which is being exported", dataset.display())]
+    Source { dataset: PathBuf, file: &'static str },
 }
 
 #[derive(Debug, thiserror::Error)]

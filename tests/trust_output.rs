@@ -116,7 +116,8 @@ fn start_big_convert(out: &Path) -> (std::process::Child, PathBuf) {
     let parent = out.parent().unwrap();
     let started = Instant::now();
     loop {
-        if let Some(s) = staging_in(parent).into_iter().find(|s| s.join("owner").exists() && s.join("new/chunks").exists())
+        if let Some(s) =
+            staging_in(parent).into_iter().find(|s| s.join("owner").exists() && s.join("new/chunks").exists())
         {
             return (child, s);
         }
@@ -201,13 +202,15 @@ fn output_that_appears_during_the_run_is_not_replaced() {
 
     // --force replaces only the very folder it checked at the start.
     let marked: fn() -> pointao::staging::Check = || {
-        Box::new(|p: &Path| {
-            if p.join("mark").exists() {
-                Ok(())
-            } else {
-                Err(Refusal::NotADataset { why: "no mark".into() })
-            }
-        })
+        Box::new(
+            |p: &Path| {
+                if p.join("mark").exists() {
+                    Ok(())
+                } else {
+                    Err(Refusal::NotADataset { why: "no mark".into() })
+                }
+            },
+        )
     };
     let ds = d.path().join("ds");
     std::fs::create_dir(&ds).unwrap();
@@ -258,7 +261,12 @@ fn output_that_appears_during_the_run_is_not_replaced() {
         })
         .collect();
     let outs: Vec<Output> = runs.into_iter().map(|c| c.wait_with_output().unwrap()).collect();
-    assert_eq!(outs.iter().filter(|o| o.status.success()).count(), 1, "{:?}", outs.iter().map(stderr).collect::<Vec<_>>());
+    assert_eq!(
+        outs.iter().filter(|o| o.status.success()).count(),
+        1,
+        "{:?}",
+        outs.iter().map(stderr).collect::<Vec<_>>()
+    );
     let lost = outs.iter().find(|o| !o.status.success()).unwrap();
     let err = stderr(lost);
     assert!(err.contains("appeared while this run was writing it") || err.contains("output exists"), "{err}");
@@ -287,8 +295,9 @@ fn killed_force_commit_is_recovered_by_the_next_run() {
     assert!(staging_in(d.path()).is_empty());
 
     // Killed after the exchange: the new dataset is in place, the old one in the staging folder.
+    let older = dataset(d.path(), "older");
     let s = fake_staging(d.path(), "ds", dead_pid(), 1);
-    std::fs::rename(dataset(d.path(), "older"), s.join("new")).unwrap();
+    std::fs::rename(older, s.join("new")).unwrap();
     let o = convert_cli(&data("simple.laz"), &out, true);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains(&format!("removed {}", s.display())), "{}", stderr(&o));
@@ -312,8 +321,9 @@ fn stale_old_folder_does_not_block_force() {
     assert!(stderr(&o).contains(&format!("restored {}", out.display())), "{}", stderr(&o));
     assert_eq!(std::fs::read(out.join("metadata.json")).unwrap(), meta);
     // A stale `old` of a dead run beside a complete dataset: --force still works.
+    let older = dataset(d.path(), "older");
     let s = fake_staging(d.path(), "ds", dead_pid(), 1);
-    std::fs::rename(dataset(d.path(), "older"), s.join("old")).unwrap();
+    std::fs::rename(older, s.join("old")).unwrap();
     let o = convert_cli(&data("simple.las"), &out, true);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(staging_in(d.path()).is_empty());
@@ -335,7 +345,9 @@ fn export_refuses_to_overwrite_its_source_dataset() {
         ["metadata.json", "hierarchy.bin", "octree.bin"].iter().map(|f| std::fs::read(ds.join(f)).unwrap()).collect();
     for target in [ds.join("octree.bin"), ds.join("hierarchy.bin"), link.join("metadata.json")] {
         let o = pointao(&["export", "--force"], &[&ds, Path::new("-o"), &target]);
-        assert_one_line_failure(&o, "a file of the dataset being exported; refusing to replace it");
+        let err = assert_one_line_failure(&o, ", which is being exported; refusing to replace it");
+        let file = target.file_name().unwrap().to_string_lossy();
+        assert!(err.contains(&format!("is the {file} of dataset {}", ds.display())), "{err}");
     }
     let after: Vec<Vec<u8>> =
         ["metadata.json", "hierarchy.bin", "octree.bin"].iter().map(|f| std::fs::read(ds.join(f)).unwrap()).collect();

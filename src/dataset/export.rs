@@ -47,10 +47,10 @@ pub struct ExportSummary {
 /// source dataset's files (compared by device and inode, so no path spelling
 /// or link gets around it).
 fn replaceable_file(ds: &Dataset) -> impl Fn(&Path) -> Result<(), Refusal> + Send + Sync + 'static {
-    let sources: Vec<(PathBuf, (u64, u64))> = [super::METADATA_FILE, super::HIERARCHY_FILE, super::OCTREE_FILE]
-        .iter()
-        .map(|f| ds.path.join(f))
-        .filter_map(|p| std::fs::metadata(&p).ok().map(|m| (p, (m.dev(), m.ino()))))
+    let dataset = ds.path.clone();
+    let sources: Vec<(&'static str, (u64, u64))> = [super::METADATA_FILE, super::HIERARCHY_FILE, super::OCTREE_FILE]
+        .into_iter()
+        .filter_map(|f| std::fs::metadata(dataset.join(f)).ok().map(|m| (f, (m.dev(), m.ino()))))
         .collect();
     move |path: &Path| {
         let meta = std::fs::symlink_metadata(path).map_err(|_| Refusal::NotAFile { kind: "missing file" })?;
@@ -58,7 +58,7 @@ fn replaceable_file(ds: &Dataset) -> impl Fn(&Path) -> Result<(), Refusal> + Sen
             return Err(Refusal::NotAFile { kind: kind_name(meta.file_type()) });
         }
         match sources.iter().find(|(_, id)| *id == (meta.dev(), meta.ino())) {
-            Some((file, _)) => Err(Refusal::Source { file: file.clone() }),
+            Some((file, _)) => Err(Refusal::Source { dataset: dataset.clone(), file }),
             None => Ok(()),
         }
     }
