@@ -214,12 +214,12 @@ impl Staging {
                 std::fs::rename(out, &old).map_err(io(out))?;
                 let moved = std::fs::symlink_metadata(&old).map(|m| (m.dev(), m.ino())).ok();
                 if moved != self.replaces {
-                    self.keep = rename2(&old, out, Rename::NoReplace).is_err();
+                    self.keep = move_back(&old, out).is_err();
                     return Err(StagingError::Changed { path: out.clone() });
                 }
                 let placed = move_into_place(new, out);
                 if placed.is_err() {
-                    self.keep = rename2(&old, out, Rename::NoReplace).is_err();
+                    self.keep = move_back(&old, out).is_err();
                 }
                 placed
             }
@@ -237,6 +237,20 @@ impl Drop for Staging {
             }
             live.retain(|d| *d != self.dir);
         }
+    }
+}
+
+/// Renames a moved-aside output back to `target` unless something is there.
+fn move_back(old: &Path, target: &Path) -> std::io::Result<()> {
+    match rename2(old, target, Rename::NoReplace) {
+        Err(e) if unsupported(&e) => {
+            if std::fs::symlink_metadata(target).is_ok() {
+                Err(ErrorKind::AlreadyExists.into())
+            } else {
+                std::fs::rename(old, target)
+            }
+        }
+        r => r,
     }
 }
 
@@ -424,7 +438,7 @@ fn sweep(parent: &Path, name: &[u8], kind: Kind, check: &Check) {
         let out = parent.join(std::ffi::OsStr::from_bytes(name));
         if std::fs::symlink_metadata(&old).is_ok_and(|m| m.is_dir()) && check(&old).is_ok() {
             if std::fs::symlink_metadata(&out).is_err() {
-                if rename2(&old, &out, Rename::NoReplace).is_ok() {
+                if move_back(&old, &out).is_ok() {
                     eprintln!(
                         "pointao: restored {} from {}, where a killed --force run had moved it",
                         out.display(),
@@ -443,7 +457,12 @@ fn recover(parent: &Path, dir: &Path, owner: &Owner) {
     let old = dir.join(OLD);
     if std::fs::symlink_metadata(&old).is_ok() {
         let target = parent.join(std::ffi::OsStr::from_bytes(&owner.target));
-        if std::fs::symlink_metadata(&target).is_err() && rename2(&old, &target, Rename::NoReplace).is_ok() {
+        if std::fs::symlink_metadata(&target).is_err() {
+            if let Err(e) = move_back(&old, &target) {
+                // Never remove the only copy of the old output.
+                eprintln!("pointao: cannot restore {} from {}: {e}", target.display(), old.display());
+                return;
+            }
             eprintln!(
                 "pointao: restored {}, which a run killed during its --force commit (pid {}) had moved aside",
                 target.display(),
