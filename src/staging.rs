@@ -29,8 +29,11 @@
 //!
 //! Recovery: every run first sweeps the staging folders beside its target.
 //! A folder whose owner is dead is removed; if it holds an `old` whose target
-//! is missing, `old` is first moved back. Each action is one line on stderr.
-//! A folder of a live process is never touched. [`clean_up_on_signals`]
+//! is missing, `old` is first moved back (and the folder kept if that fails).
+//! A folder without a readable owner file is removed only if it is empty and
+//! the PID in its name is gone; a `.NAME.old` dataset (what versions before
+//! the owner file left) is moved back or removed the same way. Each action
+//! is one line on stderr. A folder of a live process is never touched. [`clean_up_on_signals`]
 //! removes the staging folders of this process on SIGINT, SIGTERM and SIGHUP
 //! before the process dies of the signal, and makes SIGXFSZ an ordinary
 //! write error, so only SIGKILL (or a power cut) leaves a folder behind.
@@ -106,7 +109,7 @@ pub struct Staging {
     replaces: Option<(u64, u64)>,
     check: Check,
     committed: bool,
-    /// The folder holds something not ours (a failed swap back): never remove it.
+    /// The folder holds something not ours (a swap back failed): never remove it.
     keep: bool,
 }
 
@@ -232,7 +235,10 @@ impl Drop for Staging {
     fn drop(&mut self) {
         if !self.committed {
             let mut live = live();
-            if !self.keep {
+            if self.keep {
+                // Without its owner file no sweep removes it: it is left for the user.
+                let _ = std::fs::remove_file(self.dir.join(OWNER));
+            } else {
                 let _ = std::fs::remove_dir_all(&self.dir);
             }
             live.retain(|d| *d != self.dir);
@@ -528,7 +534,7 @@ extern "C" fn on_signal(sig: libc::c_int) {
 /// takes the lock a commit holds while it swaps (so a commit in progress
 /// finishes first), removes the folders and re-raises the signal.
 pub fn clean_up_on_signals() -> std::io::Result<()> {
-    let mut fds = [0 as libc::c_int; 2];
+    let mut fds: [libc::c_int; 2] = [0; 2];
     // SAFETY: fds has room for the two descriptors pipe(2) writes.
     if unsafe { libc::pipe(fds.as_mut_ptr()) } != 0 {
         return Err(std::io::Error::last_os_error());

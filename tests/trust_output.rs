@@ -437,7 +437,7 @@ fn sigterm_removes_the_staging_folder() {
 fn file_size_limit_is_an_error_not_a_leftover() {
     let d = tmp();
     let out = d.path().join("out");
-    // 512 KiB: simple.las fits (the input is read, not written), its dataset does not.
+    // 512 blocks: the first chunk files outgrow it (the input is only read).
     let script = format!(
         "ulimit -f 512 && exec '{}' convert -q '{}' -o '{}'",
         bin().display(),
