@@ -14,6 +14,11 @@ fn main() {
         }
         Err(e) => e.exit(),
     };
+    if let Err(e) = pointao::staging::clean_up_on_signals() {
+        eprintln!(
+            "pointao: warning: cannot set up signal handling ({e}); an interrupted run may leave a staging folder"
+        );
+    }
     if let Err(e) = cli::run(cli) {
         eprintln!("pointao: {}", cli::one_line(&e));
         std::process::exit(1);
