@@ -84,7 +84,7 @@ struct ConvertSettings {
     /// Peak memory to plan for, e.g. 2G, 512M, 1500000000.
     #[arg(long, default_value = "2G", value_parser = parse_bytes)]
     memory_limit: u64,
-    /// Worker threads (default: all cores).
+    /// Worker threads, at least 1 (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
     /// Split nodes holding more points than this.
@@ -93,6 +93,13 @@ struct ConvertSettings {
     /// Largest chunk indexed in memory (default: derived from --memory-limit). For tuning.
     #[arg(long, hide = true)]
     max_chunk_points: Option<u64>,
+    /// Store points on scale S (or SX,SY,SZ), moving those not on it to the nearest
+    /// step; needed to merge tiles whose lattices share no common step. Reports how far points moved.
+    #[arg(long, value_delimiter = ',', num_args = 1..=3)]
+    rescale: Option<Vec<f64>>,
+    /// What to do with tiles in different coordinate systems: refuse, or ignore (merge, with a warning).
+    #[arg(long, default_value = "refuse", value_parser = ["refuse", "ignore"])]
+    crs_mismatch: String,
 }
 
 impl ConvertSettings {
@@ -109,16 +116,24 @@ impl ConvertSettings {
         if self.max_leaf_points == 0 {
             bail!("--max-leaf-points must be at least 1");
         }
+        let rescale = match self.rescale.as_deref() {
+            None => None,
+            Some(&[s]) => Some([s; 3]),
+            Some(&[x, y, z]) => Some([x, y, z]),
+            Some(_) => bail!("--rescale takes one scale or three (SX,SY,SZ)"),
+        };
         let defaults = ConvertOptions::default();
         Ok(ConvertOptions {
             attributes,
             sampling: self.sampling,
             memory_limit: self.memory_limit,
-            threads: self.threads.unwrap_or(defaults.threads).max(1),
+            threads: self.threads.unwrap_or(defaults.threads),
             force,
             progress,
             max_leaf_points: self.max_leaf_points,
             max_chunk_points: self.max_chunk_points,
+            rescale,
+            ignore_crs_mismatch: self.crs_mismatch == "ignore",
         })
     }
 }
@@ -469,6 +484,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Convert(a) => {
             let opts = a.settings.options(!a.quiet && !a.json, a.force)?;
             let report = pointao::convert::convert(&a.inputs, &a.output, &opts)?;
+            for w in &report.warnings {
+                eprintln!("warning: {w}");
+            }
             if a.json {
                 let mut v = serde_json::to_value(&report)?;
                 v["peak_rss_bytes"] = serde_json::json!(pointao::bench::memory::peak_rss_bytes());

@@ -80,13 +80,6 @@ fn header_point_count_too_high() {
 }
 
 #[test]
-fn header_point_count_too_low() {
-    let d = tmp();
-    let p = patched(d.path(), "simple.las", "fewer.las", |b| set_count(b, -10));
-    convert_fails(&p, &d.path().join("out"), "the point data holds 1065");
-}
-
-#[test]
 fn laz_point_count_wrong() {
     let d = tmp();
     let p = patched(d.path(), "autzen_trim.laz", "count.laz", |b| set_count(b, 200_000));

@@ -40,6 +40,8 @@ pub struct Counts {
     pub tight: Option<([i64; 3], [i64; 3])>,
     /// Whether some point fell outside the grid's cube (the header bounds lied).
     pub outside: bool,
+    /// The farthest any point moved onto the lattice (world units; 0 unless `--rescale`).
+    pub moved: f64,
 }
 
 struct State {
@@ -47,6 +49,7 @@ struct State {
     lo: [i64; 3],
     hi: [i64; 3],
     outside: bool,
+    moved: f64,
 }
 
 /// Counts `inputs` into `grid`; batches of tiles with a [`Spill`] are also written to it.
@@ -68,14 +71,18 @@ pub fn count(
         threads,
         batch_points,
         progress,
-        || State { cells: vec![0; n_cells], lo: [i64::MAX; 3], hi: [i64::MIN; 3], outside: false },
+        || State { cells: vec![0; n_cells], lo: [i64::MAX; 3], hi: [i64::MIN; 3], outside: false, moved: 0.0 },
         |st, batch| {
             if let Some(spill) = spills.get(batch.file).and_then(Option::as_ref) {
                 spill.write(batch.first, batch.data.raw_bytes())?;
             }
             let adapter = &adapters[batch.file];
+            let moves = adapter.moves_points();
             for rec in batch.data.raw_bytes().chunks_exact(batch.data.record_len()) {
                 let u = adapter.units(rec);
+                if moves {
+                    st.moved = st.moved.max(adapter.moved(rec, u));
+                }
                 for (a, &v) in u.iter().enumerate() {
                     st.lo[a] = st.lo[a].min(v);
                     st.hi[a] = st.hi[a].max(v);
@@ -99,7 +106,9 @@ pub fn count(
     let mut lo = [i64::MAX; 3];
     let mut hi = [i64::MIN; 3];
     let mut outside = false;
+    let mut moved = 0.0f64;
     for st in states {
+        moved = moved.max(st.moved);
         for (c, v) in cells.iter_mut().zip(&st.cells) {
             *c += v;
         }
@@ -110,7 +119,7 @@ pub fn count(
         outside |= st.outside;
     }
     let tight = (lo[0] <= hi[0]).then_some((lo, hi));
-    Ok(Counts { level, cells, tight, outside })
+    Ok(Counts { level, cells, tight, outside, moved })
 }
 
 /// One chunk: an octree node indexed on its own.

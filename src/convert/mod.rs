@@ -2,7 +2,8 @@
 //!
 //! [`convert`] reads as the list of its phases:
 //!
-//! 1. **open**: check every input header; agree on one schema (point format, scale, offset);
+//! 1. **open**: check every input header; agree on one schema (point format, a
+//!    lattice per axis that holds every tile exactly, [`lattice`]) and one CRS ([`crs`]);
 //! 2. **count**: count points into a coarse grid ([`count`]), find tight bounds;
 //! 3. **distribute**: write each point into the file of its chunk ([`distribute`]);
 //! 4. **index**: build and sample each chunk's subtree in memory, in parallel ([`index`]);
@@ -16,8 +17,10 @@
 
 mod batches;
 pub mod count;
+mod crs;
 pub mod distribute;
 pub mod index;
+pub mod lattice;
 mod output;
 pub mod sampler;
 pub mod schema;
@@ -27,8 +30,8 @@ mod writer;
 pub use sampler::Sampling;
 
 use crate::dataset::{
-    type_name, AttributeKind, Bounds, Crs, Grid, Metadata, NodeKey, NodeRecord, Settings, SourceFile, StoredAttribute,
-    StoredVlr, FORMAT_NAME, FORMAT_VERSION, HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE,
+    grid::MAX_CUBE_UNITS, type_name, AttributeKind, Bounds, Grid, Metadata, NodeKey, NodeRecord, Settings, SourceFile,
+    StoredAttribute, StoredVlr, FORMAT_NAME, FORMAT_VERSION, HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE,
 };
 use crate::las::{InputError, InputFile};
 use crate::progress::Progress;
@@ -55,8 +58,34 @@ pub enum ConvertError {
     OutputNotADataset { path: PathBuf },
     #[error("cannot write {}: {source}", path.display())]
     Output { path: PathBuf, source: std::io::Error },
-    #[error("{}: coordinates span {span} lattice steps on the {axis} axis at scale {scale}; at most 2^32 fit", path.display())]
+    #[error(
+        "{}: the points span {span} steps of {scale} on the {axis} axis; at most 2^32 = 4294967296 fit \
+         (--rescale S stores them on a coarser scale S, moving points by up to S/2)",
+        path.display()
+    )]
     Extent { path: PathBuf, axis: char, span: u128, scale: f64 },
+    #[error(
+        "{}: the octree cube, as wide as the widest axis, is {span} steps of {scale} on the {axis} axis; \
+         at most 2^43 fit (--rescale S with a coarser {axis} scale fits it)",
+        path.display()
+    )]
+    CubeExtent { path: PathBuf, axis: char, span: u64, scale: f64 },
+    #[error(
+        "no common {axis} lattice holds every point exactly: {}; \
+         --rescale S stores them on scale S, moving points by up to S/2",
+        lattice::describe(*.axis, .tiles)
+    )]
+    Lattice { axis: char, tiles: Vec<lattice::AxisTile> },
+    #[error(
+        "the tiles are in different coordinate systems: {}; \
+         --crs-mismatch ignore merges them anyway",
+        crs::describe_systems(.systems)
+    )]
+    CrsMismatch { systems: Vec<(String, Vec<PathBuf>)> },
+    #[error("--threads 0: at least one worker thread is needed (leave --threads out to use all {available} cores)")]
+    NoThreads { available: usize },
+    #[error("--rescale {scale}: the scale must be finite and > 0")]
+    Rescale { scale: f64 },
     #[error("--memory-limit {limit} bytes is too small for {threads} threads: at least {needed} bytes are needed")]
     MemoryLimit { limit: u64, needed: u64, threads: usize },
     #[error("internal error: {0}")]
@@ -85,6 +114,11 @@ pub struct ConvertOptions {
     pub max_leaf_points: usize,
     /// Overrides the chunk size derived from the memory limit (tests, tuning).
     pub max_chunk_points: Option<u64>,
+    /// Store every point on this scale per axis (offsets: the first tile's),
+    /// rounding those that are not on it; the report says how far they moved.
+    pub rescale: Option<[f64; 3]>,
+    /// Merge tiles whose coordinate systems differ (with a warning) instead of refusing.
+    pub ignore_crs_mismatch: bool,
 }
 
 impl Default for ConvertOptions {
@@ -98,6 +132,8 @@ impl Default for ConvertOptions {
             progress: false,
             max_leaf_points: 20_000,
             max_chunk_points: None,
+            rescale: None,
+            ignore_crs_mismatch: false,
         }
     }
 }
@@ -116,6 +152,9 @@ pub struct ConvertReport {
     pub phases: Vec<(String, f64)>,
     pub seconds: f64,
     pub notes: Vec<String>,
+    /// What is legal but suspicious (the same file twice, header counts that
+    /// disagree, points moved by `--rescale`, …), one line each.
+    pub warnings: Vec<String>,
 }
 
 /// Chunks never exceed this many points, even when memory would allow more:
@@ -182,13 +221,24 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
 
     // 1. open
     let t = Instant::now();
+    if opts.threads == 0 {
+        let available = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        return Err(ConvertError::NoThreads { available });
+    }
+    if let Some(&scale) = opts.rescale.iter().flatten().find(|s| !(s.is_finite() && **s > 0.0)) {
+        return Err(ConvertError::Rescale { scale });
+    }
     let staging = output::Staging::prepare(out, opts.force)?;
     let paths = crate::las::expand_inputs(inputs)?;
     if paths.is_empty() {
         return Err(ConvertError::NoInput);
     }
+    let mut warnings = repeated_files(&paths);
     let files = paths.iter().map(|p| InputFile::open(p)).collect::<Result<Vec<_>, _>>()?;
-    let schema = Schema::for_inputs(&files, opts.attributes.as_deref())?;
+    warnings.extend(files.iter().flat_map(|f| f.warnings.iter().cloned()));
+    let crs = crs::choose(&files, opts.ignore_crs_mismatch)?;
+    warnings.extend(crs.warnings.iter().cloned());
+    let schema = Schema::for_inputs(&files, opts.attributes.as_deref(), opts.rescale)?;
     let total: u64 = files.iter().map(|f| f.points()).sum();
     let mut grid = header_grid(&files, &schema)?;
     let chunk_guess = (total / (MAX_CHUNK_POINTS as u64 / 2)) as usize + 1;
@@ -219,6 +269,12 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         grid = checked_grid(&files[0].path, &schema, lo, hi)?;
         progress.phase("recounting", total);
         counts = count::count(&decoded, &[], &schema, &grid, opts.threads, budget.batch_points, &progress)?;
+    }
+    if let Some(scale) = opts.rescale {
+        warnings.push(format!(
+            "--rescale: stored on scale {scale:?}; points moved by at most {:.3e} world units",
+            counts.moved
+        ));
     }
     let plan = count::plan_chunks(&counts, budget.max_chunk_points);
     phase("count", t);
@@ -276,8 +332,18 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         return Err(ConvertError::Internal(format!("stored {stored_points} points of {total}")));
     }
     let levels = records.iter().map(|r| u32::from(r.key.level)).max().unwrap_or(0) + 1;
-    let metadata =
-        build_metadata(&files, &schema, &grid, &counts, opts, &budget, records.len() as u64, levels, octree_bytes);
+    let metadata = build_metadata(
+        &files,
+        &schema,
+        &crs,
+        &grid,
+        &counts,
+        opts,
+        &budget,
+        records.len() as u64,
+        levels,
+        octree_bytes,
+    );
     let meta_path = staging.dir().join(METADATA_FILE);
     let json = serde_json::to_string_pretty(&metadata).map_err(|e| ConvertError::Internal(e.to_string()))?;
     std::fs::write(&meta_path, json).map_err(|e| ConvertError::output(&meta_path, e))?;
@@ -298,7 +364,33 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         phases,
         seconds: started.elapsed().as_secs_f64(),
         notes: schema.notes.clone(),
+        warnings,
     })
+}
+
+/// A warning for each input that is an earlier one again (same canonical path,
+/// or the same device and inode through a link): its points would be stored twice.
+fn repeated_files(paths: &[PathBuf]) -> Vec<String> {
+    use std::os::unix::fs::MetadataExt;
+    let mut seen: HashMap<(u64, u64), &PathBuf> = HashMap::new();
+    let mut warnings = Vec::new();
+    for p in paths {
+        let Ok(m) = std::fs::metadata(p) else { continue };
+        match seen.get(&(m.dev(), m.ino())) {
+            Some(first) if *first == p => {
+                warnings.push(format!("{} is given twice: its points are stored twice", p.display()))
+            }
+            Some(first) => warnings.push(format!(
+                "{} is the same file as {}: its points are stored twice",
+                p.display(),
+                first.display()
+            )),
+            None => {
+                seen.insert((m.dev(), m.ino()), p);
+            }
+        }
+    }
+    warnings
 }
 
 /// The grid from the inputs' header bounds (validated later by the count pass).
@@ -328,25 +420,23 @@ fn header_grid(files: &[InputFile], schema: &Schema) -> Result<Grid, ConvertErro
     checked_grid(&files[0].path, schema, lo, hi)
 }
 
+/// The grid of lattice box `lo..=hi`, if its points fit: at most 2^32 steps
+/// per axis (a point is a u32 offset from the cube's corner), and a cube
+/// (as wide in world units as the widest axis) of at most 2^43 steps per axis.
 fn checked_grid(path: &Path, schema: &Schema, lo: [i64; 3], hi: [i64; 3]) -> Result<Grid, ConvertError> {
-    for a in 0..3 {
-        let span = (i128::from(hi[a]) - i128::from(lo[a]) + 1) as u128;
-        if span > u128::from(u32::MAX) {
-            return Err(ConvertError::Extent {
-                path: path.to_path_buf(),
-                axis: ['x', 'y', 'z'][a],
-                span,
-                scale: schema.scale[a],
-            });
+    for (a, axis) in ['x', 'y', 'z'].into_iter().enumerate() {
+        let span = (i128::from(hi[a]) - i128::from(lo[a]) + 1).max(1) as u128;
+        if span > 1 << 32 {
+            return Err(ConvertError::Extent { path: path.to_path_buf(), axis, span, scale: schema.scale[a] });
         }
     }
     let grid = Grid::new(schema.scale, schema.offset, lo, hi);
-    if grid.size_units.iter().any(|&s| s > u64::from(u32::MAX)) {
-        return Err(ConvertError::Extent {
+    if let Some(a) = (0..3).find(|&a| grid.size_units[a] > MAX_CUBE_UNITS) {
+        return Err(ConvertError::CubeExtent {
             path: path.to_path_buf(),
-            axis: 'x',
-            span: u128::from(*grid.size_units.iter().max().unwrap()),
-            scale: schema.scale[0],
+            axis: ['x', 'y', 'z'][a],
+            span: grid.size_units[a],
+            scale: schema.scale[a],
         });
     }
     Ok(grid)
@@ -442,6 +532,7 @@ fn index_upper_levels(
 fn build_metadata(
     files: &[InputFile],
     schema: &Schema,
+    crs: &crs::Choice,
     grid: &Grid,
     counts: &count::Counts,
     opts: &ConvertOptions,
@@ -453,10 +544,11 @@ fn build_metadata(
     let world = |u: [i64; 3]| -> [f64; 3] { std::array::from_fn(|a| u[a] as f64 * grid.scale[a] + grid.offset[a]) };
     let mut vlrs = Vec::new();
     let mut seen = std::collections::HashSet::new();
-    for f in files {
+    for (i, f) in files.iter().enumerate() {
         for (v, extended) in f.descriptive_vlrs() {
             let is_eb = v.user_id == "LASF_Spec" && v.record_id == 4;
-            if is_eb && schema.extra_bytes == 0 {
+            // One CRS: the records of the file the dataset's CRS comes from.
+            if (is_eb && schema.extra_bytes == 0) || (v.is_crs() && crs.source != Some(i)) {
                 continue;
             }
             if seen.insert((v.user_id.clone(), v.record_id, v.data.clone())) {
@@ -504,7 +596,7 @@ fn build_metadata(
                 compressed: f.compressed,
             })
             .collect(),
-        crs: crs_of(files),
+        crs: crs.crs.clone(),
         vlrs,
         settings: Settings {
             sampling: opts.sampling.name().into(),
@@ -514,47 +606,6 @@ fn build_metadata(
             threads: opts.threads,
         },
     }
-}
-
-/// The CRS of the first tile that has one: its WKT, and an EPSG code when GeoKeys give it.
-fn crs_of(files: &[InputFile]) -> Option<Crs> {
-    for f in files {
-        let mut wkt = None;
-        let mut epsg = None;
-        for (v, _) in f.descriptive_vlrs() {
-            if v.user_id != "LASF_Projection" {
-                continue;
-            }
-            match v.record_id {
-                2112 => wkt = Some(String::from_utf8_lossy(&v.data).trim_end_matches('\0').to_string()),
-                34735 => epsg = geokey_epsg(&v.data),
-                _ => {}
-            }
-        }
-        if wkt.is_some() || epsg.is_some() {
-            return Some(Crs { wkt, epsg });
-        }
-    }
-    None
-}
-
-/// ProjectedCSTypeGeoKey (3072) or GeographicTypeGeoKey (2048) from a GeoKeyDirectory.
-fn geokey_epsg(data: &[u8]) -> Option<u32> {
-    let word = |i: usize| data.get(2 * i..2 * i + 2).map(|b| u16::from_le_bytes([b[0], b[1]]));
-    let keys = usize::from(word(3)?);
-    let mut geographic = None;
-    for k in 0..keys {
-        let base = 4 + 4 * k;
-        let (id, location, value) = (word(base)?, word(base + 1)?, word(base + 3)?);
-        if location == 0 && value != 0 && value != 32767 {
-            match id {
-                3072 => return Some(u32::from(value)),
-                2048 => geographic = Some(u32::from(value)),
-                _ => {}
-            }
-        }
-    }
-    geographic
 }
 
 pub fn hex(bytes: &[u8]) -> String {

@@ -4,9 +4,11 @@
 //! Tiles that already share the schema's format are copied byte for byte (the
 //! fast path, and the usual case). Tiles of another format go through the `las`
 //! crate's point model once (`las::Point`), which converts between legacy and
-//! extended fields. Coordinates are re-quantised onto the output lattice; with
-//! equal scale and offset that is the identity, so positions stay lossless.
+//! extended fields. Coordinates go onto the output lattice in integers
+//! (`raw × k + d` per axis, see [`lattice`](super::lattice)); with equal scale
+//! and offset that is the identity. Only `--rescale` rounds, and moves points.
 
+use super::lattice::{self, AxisMap, AxisTile};
 use super::ConvertError;
 use crate::dataset::{record_layout, AttributeKind, FieldLayout};
 use crate::las::InputFile;
@@ -31,43 +33,41 @@ pub struct Schema {
     pub notes: Vec<String>,
 }
 
-fn format_from_flags(extended: bool, gps: bool, color: bool, nir: bool, wave: bool) -> u8 {
-    if extended || nir {
-        match (color || nir, nir, wave) {
-            (false, _, false) => 6,
-            (true, false, false) => 7,
-            (true, true, false) => 8,
-            (false, _, true) => 9,
-            (true, _, true) => 10,
-        }
-    } else {
-        match (gps || wave, color, wave) {
-            (false, false, _) => 0,
-            (true, false, false) => 1,
-            (false, true, _) => 2,
-            (true, true, false) => 3,
-            (true, false, true) => 4,
-            (true, true, true) => 5,
-        }
-    }
+/// The smallest point format holding every field of `formats`: the `las`
+/// crate numbers it, once the flags are made a combination LAS has (NIR comes
+/// only with colour in extended formats, extended formats always have GPS
+/// time, legacy waveform formats too, and extended colour with waveform is 10).
+fn merged_format(formats: &[Format]) -> u8 {
+    let any = |f: fn(&Format) -> bool| formats.iter().any(f);
+    let (wave, nir) = (any(|f| f.has_waveform), any(|f| f.has_nir));
+    let extended = any(|f| f.is_extended) || nir;
+    let color = any(|f| f.has_color) || nir;
+    let merged = Format {
+        is_extended: extended,
+        has_gps_time: extended || wave || any(|f| f.has_gps_time),
+        has_color: color,
+        has_nir: nir || (extended && color && wave),
+        has_waveform: wave,
+        extra_bytes: 0,
+        is_compressed: false,
+    };
+    merged.to_u8().unwrap_or(10)
 }
 
 impl Schema {
-    /// The schema for `inputs`, storing `wanted` attributes (`None`: all the inputs have).
-    pub fn for_inputs(inputs: &[InputFile], wanted: Option<&[AttributeKind]>) -> Result<Schema, ConvertError> {
+    /// The schema for `inputs`, storing `wanted` attributes (`None`: all the
+    /// inputs have), on the common lattice of the inputs or on scale `rescale`.
+    pub fn for_inputs(
+        inputs: &[InputFile],
+        wanted: Option<&[AttributeKind]>,
+        rescale: Option<[f64; 3]>,
+    ) -> Result<Schema, ConvertError> {
         let mut notes = Vec::new();
         let formats: Vec<Format> = inputs.iter().map(|f| f.format()).collect();
-        let any = |f: fn(&Format) -> bool| formats.iter().any(f);
         let format_id = if formats.windows(2).all(|w| w[0].to_u8().ok() == w[1].to_u8().ok()) && !formats.is_empty() {
             inputs[0].format_id
         } else {
-            let id = format_from_flags(
-                any(|f| f.is_extended),
-                any(|f| f.has_gps_time),
-                any(|f| f.has_color),
-                any(|f| f.has_nir),
-                any(|f| f.has_waveform),
-            );
+            let id = merged_format(&formats);
             notes.push(format!("inputs have different point formats; all are converted to point format {id}"));
             id
         };
@@ -99,18 +99,7 @@ impl Schema {
                 }
             }
         }
-        // The finest scale of all tiles keeps every tile's points on the lattice.
-        let t = |f: &InputFile| {
-            let t = f.transforms();
-            [t.x, t.y, t.z]
-        };
-        let first = inputs.first().map(t).unwrap_or([Transform { scale: 0.001, offset: 0.0 }; 3]);
-        let scale: [f64; 3] =
-            std::array::from_fn(|a| inputs.iter().map(|f| t(f)[a].scale).fold(first[a].scale, f64::min));
-        let offset: [f64; 3] = std::array::from_fn(|a| first[a].offset);
-        if inputs.iter().any(|f| t(f).iter().zip(&first).any(|(x, y)| x != y)) {
-            notes.push(format!("inputs have different scales or offsets; the dataset uses scale {scale:?}"));
-        }
+        let (scale, offset) = lattice(inputs, rescale, &mut notes)?;
         let las_version = inputs
             .iter()
             .map(|f| {
@@ -142,37 +131,90 @@ impl Schema {
         Adapter {
             copy: input.format_id == self.format_id && input.record_len == self.record_len,
             identity,
+            axes: std::array::from_fn(|a| AxisMap::new(tr[a].scale, tr[a].offset, self.scale[a], self.offset[a])),
             transforms: *t,
             in_format: input.format(),
             out_format: self.format,
-            scale: self.scale,
-            offset: self.offset,
         }
     }
 }
 
-/// Turns one tile's raw records into the schema's records and lattice.
+/// Per axis, the lattice (scale, offset) of the dataset: `rescale` when given,
+/// else the coarsest one that holds every tile's points exactly (see [`lattice`](super::lattice)).
+fn lattice(
+    inputs: &[InputFile],
+    rescale: Option<[f64; 3]>,
+    notes: &mut Vec<String>,
+) -> Result<([f64; 3], [f64; 3]), ConvertError> {
+    let mut scale = [0.001; 3];
+    let mut offset = [0.0; 3];
+    for (a, axis) in ['x', 'y', 'z'].into_iter().enumerate() {
+        let tiles: Vec<AxisTile> = inputs
+            .iter()
+            .map(|f| {
+                let t = f.transforms();
+                let t = [t.x, t.y, t.z][a];
+                AxisTile { path: f.path.clone(), scale: t.scale, offset: t.offset }
+            })
+            .collect();
+        let Some(first) = tiles.first() else { continue };
+        if let Some(s) = rescale {
+            (scale[a], offset[a]) = (s[a], first.offset);
+            continue;
+        }
+        // The extent must fit the dataset's u32 span at the chosen step.
+        let (lo, hi) =
+            inputs.iter().filter(|f| f.points() > 0).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), f| {
+                let b = f.header.bounds();
+                let (bmin, bmax) = ([b.min.x, b.min.y, b.min.z][a], [b.max.x, b.max.y, b.max.z][a]);
+                (lo.min(bmin), hi.max(bmax))
+            });
+        let min_step = if (hi - lo).is_finite() && hi > lo { (hi - lo) / f64::from(u32::MAX) } else { 0.0 };
+        let (s, o) =
+            lattice::common(&tiles, min_step).ok_or_else(|| ConvertError::Lattice { axis, tiles: tiles.clone() })?;
+        if tiles.iter().any(|t| t.scale != s || t.offset != o) {
+            notes.push(format!(
+                "the tiles' {axis} lattices differ ({}); the dataset uses {axis} scale {s} offset {o}, which holds every point exactly",
+                lattice::describe(axis, &tiles)
+            ));
+        }
+        (scale[a], offset[a]) = (s, o);
+    }
+    Ok((scale, offset))
+}
+
+/// Turns one tile's records into the schema's records and lattice.
 #[derive(Debug, Clone)]
 pub struct Adapter {
     copy: bool,
+    /// The tile's lattice is the dataset's: raw coordinates are the units.
     identity: bool,
+    axes: [AxisMap; 3],
     transforms: las::Vector<Transform>,
     in_format: Format,
     out_format: Format,
-    scale: [f64; 3],
-    offset: [f64; 3],
 }
 
 impl Adapter {
     /// Output lattice coordinates of a raw input record.
     #[inline]
     pub fn units(&self, rec: &[u8]) -> [i64; 3] {
-        let raw: [i32; 3] = std::array::from_fn(|a| i32::from_le_bytes(rec[a * 4..a * 4 + 4].try_into().unwrap()));
+        let raw = raw_xyz(rec);
         if self.identity {
             return raw.map(i64::from);
         }
-        let t = [self.transforms.x, self.transforms.y, self.transforms.z];
-        std::array::from_fn(|a| ((t[a].direct(raw[a]) - self.offset[a]) / self.scale[a]).round() as i64)
+        std::array::from_fn(|a| self.axes[a].units(raw[a]))
+    }
+
+    /// Whether some point may move (`--rescale` onto a lattice that does not hold this tile).
+    pub fn moves_points(&self) -> bool {
+        self.axes.iter().any(|m| matches!(m, AxisMap::Rescale { .. }))
+    }
+
+    /// How far (world units, Euclidean) the point of `rec` moves when stored at `units`.
+    pub fn moved(&self, rec: &[u8], units: [i64; 3]) -> f64 {
+        let raw = raw_xyz(rec);
+        (0..3).map(|a| self.axes[a].moved(raw[a], units[a]).powi(2)).sum::<f64>().sqrt()
     }
 
     /// Writes the schema's record for `rec` into `out` (its XYZ slot is left for the caller).
@@ -207,5 +249,30 @@ impl Adapter {
         let raw = point.into_raw(&self.transforms)?;
         let mut cursor = std::io::Cursor::new(out);
         raw.write_to(&mut cursor, &self.out_format)
+    }
+}
+
+/// The raw X, Y, Z integers of a LAS record.
+#[inline]
+fn raw_xyz(rec: &[u8]) -> [i32; 3] {
+    std::array::from_fn(|a| i32::from_le_bytes([rec[a * 4], rec[a * 4 + 1], rec[a * 4 + 2], rec[a * 4 + 3]]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merged_formats_are_the_smallest_that_hold_every_field() {
+        let f = |ids: &[u8]| merged_format(&ids.iter().map(|&i| Format::new(i).unwrap()).collect::<Vec<_>>());
+        assert_eq!(f(&[0, 1]), 1);
+        assert_eq!(f(&[1, 2]), 3);
+        assert_eq!(f(&[2, 4]), 5);
+        assert_eq!(f(&[0, 6]), 6);
+        assert_eq!(f(&[3, 6]), 7);
+        assert_eq!(f(&[2, 8]), 8);
+        assert_eq!(f(&[4, 6]), 9);
+        assert_eq!(f(&[5, 6]), 10);
+        assert_eq!(f(&[7, 9]), 10);
     }
 }

@@ -14,6 +14,14 @@ use serde::{Deserialize, Serialize};
 /// (which is how duplicate points are kept from splitting forever).
 pub const MAX_LEVEL: u8 = 20;
 
+/// Widest cube, in lattice steps per axis. Points are u32 offsets from the
+/// cube's corner, so the points themselves span at most 2^32 steps; the cube
+/// is as wide in world units as the widest axis, so an axis with a finer scale
+/// (`ripple.las`: z at 1.77e-9 beside x, y at 1e-8) needs more steps than its
+/// points use. Node corners are `index × size_units` with index ≤ 2^MAX_LEVEL,
+/// which this bound keeps inside u64.
+pub const MAX_CUBE_UNITS: u64 = 1 << 43;
+
 /// A node's address: level and integer cell coordinates at that level.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct NodeKey {
@@ -121,9 +129,13 @@ impl Grid {
         std::array::from_fn(|a| self.min_units[a] as f64 * self.scale[a] + self.offset[a])
     }
 
-    /// Whether lattice point `units` lies inside the cube.
+    /// Whether lattice point `units` lies inside the cube, at an offset from
+    /// its corner that a u32 holds (a cube may be wider than 2^32 steps on an
+    /// axis finer than the widest; its points may not).
     pub fn contains_units(&self, units: [i64; 3]) -> bool {
-        (0..3).all(|a| units[a] >= self.min_units[a] && ((units[a] - self.min_units[a]) as u64) < self.size_units[a])
+        (0..3).all(|a| {
+            units[a] >= self.min_units[a] && ((units[a] - self.min_units[a]) as u64) < self.size_units[a].min(1 << 32)
+        })
     }
 
     /// Cell index along axis `a` of cube-relative lattice coordinate `rel` at `level`.
@@ -206,6 +218,17 @@ mod tests {
         assert_eq!(g.size_units, [1; 3]);
         let g = Grid::new([0.001, 0.002, 0.001], [5e6; 3], [7; 3], [7; 3]);
         assert_eq!(g.max_level, 0);
+    }
+
+    #[test]
+    fn a_finer_axis_may_need_a_cube_wider_than_2_32_steps() {
+        // 40 units of x at 1e-8 (4e9 steps) make z, at 1.77e-9, need 2.26e10 steps.
+        let g = Grid::new([1e-8, 1e-8, 1.77e-9], [0.0; 3], [0; 3], [3_999_999_999, 10, 10]);
+        assert!(g.size_units[2] > 1 << 32 && g.size_units[2] <= MAX_CUBE_UNITS);
+        assert!(g.contains_units([3_999_999_999, 0, (1 << 32) - 1]));
+        assert!(!g.contains_units([0, 0, 1 << 32]));
+        let last = g.node_min_rel(2, 1 << g.max_level, g.max_level);
+        assert_eq!(last, g.size_units[2]);
     }
 
     #[test]

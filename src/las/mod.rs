@@ -7,15 +7,23 @@
 //! failing half-way through a conversion. Points are then read in batches into
 //! a reused [`las::PointData`] slab: memory stays flat for any file size, and
 //! LAZ chunks are decompressed in parallel by the `laz` crate.
+//!
+//! What is legal but suspicious (a LAS 1.4 legacy point count that disagrees
+//! with the 64-bit count, bytes after the declared points that nothing
+//! explains) is read the way laspy and PDAL read it and reported in
+//! [`InputFile::warnings`].
 
 use las::{point::Format, PointData, PointDataBuilder, Reader, Transform, Vector, Vlr};
 use std::fs::File;
-use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::io::{self, BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 /// LASzip VLR identity (user id and record id), as in the LASzip spec.
 const LASZIP_USER_ID: &str = "laszip encoded";
 const LASZIP_RECORD_ID: u16 = 22204;
+
+/// Bytes of the legacy (32-bit) point count in every LAS header.
+const LEGACY_COUNT: std::ops::Range<u64> = 107..111;
 
 /// Why an input file cannot be used. Every message names the file.
 #[derive(Debug, thiserror::Error)]
@@ -72,6 +80,11 @@ pub struct InputFile {
     /// Bytes per point record (base format plus extra bytes).
     pub record_len: usize,
     pub compressed: bool,
+    /// Legal but suspicious things about the file, one line each, naming it.
+    pub warnings: Vec<String>,
+    /// Whether the legacy point count is hidden from the `las` crate, which
+    /// would otherwise read only that many points (see [`CountPatch`]).
+    override_legacy_count: bool,
 }
 
 impl InputFile {
@@ -97,12 +110,26 @@ impl InputFile {
         }
         let scales = [raw.x_scale_factor, raw.y_scale_factor, raw.z_scale_factor];
         let offsets = [raw.x_offset, raw.y_offset, raw.z_offset];
+        let mut warnings = Vec::new();
         for (i, axis) in ['x', 'y', 'z'].into_iter().enumerate() {
             if !(scales[i].is_finite() && scales[i] > 0.0) {
                 return Err(InputError::Scale { path: p(), axis, scale: scales[i] });
             }
             if !offsets[i].is_finite() {
                 return Err(InputError::Offset { path: p(), axis, offset: offsets[i] });
+            }
+            // Legal, and lossless here (points stay integers), but every
+            // reader that computes `raw × scale + offset` in f64 sees
+            // neighbouring points at one coordinate.
+            let gap = ulp(offsets[i].abs());
+            if gap > scales[i] {
+                warnings.push(format!(
+                    "{}: {axis} offset {:e} is so large that f64 coordinates near it are {gap:e} apart, \
+                     more than the scale {:e}: neighbouring points collapse to one coordinate",
+                    path.display(),
+                    offsets[i],
+                    scales[i]
+                ));
             }
         }
         let base_len = Format::new(format_id).map(|f| f.len()).unwrap_or(0);
@@ -115,10 +142,7 @@ impl InputFile {
                 ),
             });
         }
-        let points = match raw.large_file {
-            Some(large) if large.number_of_point_records > 0 => large.number_of_point_records,
-            _ => u64::from(raw.number_of_point_records),
-        };
+        let (points, override_legacy_count) = point_count(path, &raw, &mut warnings);
         let record_len = usize::from(raw.point_data_record_length);
         let start = u64::from(raw.offset_to_point_data);
         if start > file_len {
@@ -137,19 +161,40 @@ impl InputFile {
             if have < need {
                 return Err(InputError::Truncated { path: p(), expected: points, need, have });
             }
-            let found = have / record_len as u64;
-            if found > points {
-                return Err(InputError::CountMismatch { path: p(), expected: points, found });
+            // Bytes after the declared points are legal (LAS 1.3 waveform
+            // packets, padding); they are not points. Say so unless the
+            // header explains them.
+            let points_end = start + need;
+            let unexplained_end = match raw.start_of_waveform_data_packet_record {
+                Some(w) if w >= points_end && w <= data_end => w,
+                _ => data_end,
+            };
+            let trailing = unexplained_end - points_end;
+            if trailing > 0 {
+                warnings.push(format!(
+                    "{}: {trailing} bytes follow the {points} points the header declares (room for {} more records); \
+                     they are not read",
+                    path.display(),
+                    trailing / record_len.max(1) as u64
+                ));
             }
         }
 
         file.seek(SeekFrom::Start(0)).map_err(|source| InputError::Open { path: p(), source })?;
-        let header =
-            las::Header::new(BufReader::new(&mut file)).map_err(|source| InputError::Las { path: p(), source })?;
+        let header = las::Header::new(CountPatch::new(BufReader::new(&mut file), override_legacy_count))
+            .map_err(|source| InputError::Las { path: p(), source })?;
         if compressed {
             check_laz(path, &header, file_len, start, points)?;
         }
-        Ok(InputFile { path: path.to_path_buf(), header, format_id, record_len, compressed })
+        Ok(InputFile {
+            path: path.to_path_buf(),
+            header,
+            format_id,
+            record_len,
+            compressed,
+            warnings,
+            override_legacy_count,
+        })
     }
 
     pub fn points(&self) -> u64 {
@@ -177,7 +222,8 @@ impl InputFile {
     /// Opens a batch reader positioned at the first point.
     pub fn reader(&self) -> Result<BatchReader<'_>, InputError> {
         let file = File::open(&self.path).map_err(|source| InputError::Open { path: self.path.clone(), source })?;
-        let reader = Reader::new(BufReader::with_capacity(1 << 20, file)).map_err(|e| InputError::Decode {
+        let read = CountPatch::new(BufReader::with_capacity(1 << 20, file), self.override_legacy_count);
+        let reader = Reader::new(read).map_err(|e| InputError::Decode {
             path: self.path.clone(),
             at: 0,
             reason: decode_reason(e),
@@ -213,6 +259,76 @@ impl InputFile {
         let ts = [t.x, t.y, t.z];
         Ok(Some((std::array::from_fn(|a| ts[a].direct(lo[a])), std::array::from_fn(|a| ts[a].direct(hi[a])))))
     }
+}
+
+/// The number of points to read, and whether the legacy count must be hidden
+/// from the `las` crate to read them.
+///
+/// LAS 1.4 has two counts. The 64-bit one is the count (laspy and PDAL read
+/// it); the legacy field may be 0 (more than 2^32 points, or no backward
+/// compatibility) or should agree. When they disagree the 64-bit count wins,
+/// unless it is 0 and the legacy one is not (a writer that filled only the
+/// old field): a point is never dropped by trusting the smaller number.
+fn point_count(path: &Path, raw: &las::raw::Header, warnings: &mut Vec<String>) -> (u64, bool) {
+    let legacy = u64::from(raw.number_of_point_records);
+    let Some(large) = raw.large_file.map(|l| l.number_of_point_records) else { return (legacy, false) };
+    if legacy == 0 || legacy == large {
+        return (large, false);
+    }
+    let (points, ignored, override_legacy) = if large > 0 { (large, legacy, true) } else { (legacy, large, false) };
+    warnings.push(format!(
+        "{}: the header's legacy point count ({legacy}) disagrees with its 64-bit count ({large}); \
+         reading {points} points, not {ignored}",
+        path.display()
+    ));
+    (points, override_legacy)
+}
+
+/// A LAS file as the `las` crate should see it: with the legacy point count
+/// read as 0 when the 64-bit count is the one to use.
+///
+/// The crate counts points by the legacy field whenever it is non-zero (its
+/// reader would stop after 500 of 1,000 points); a zero legacy count is legal
+/// in LAS 1.4 and makes it use the 64-bit count for the header, the end of the
+/// point data and both readers.
+struct CountPatch<R> {
+    inner: R,
+    pos: u64,
+    hide_legacy: bool,
+}
+
+impl<R: Seek> CountPatch<R> {
+    fn new(mut inner: R, hide_legacy: bool) -> CountPatch<R> {
+        let pos = if hide_legacy { inner.stream_position().unwrap_or(0) } else { 0 };
+        CountPatch { inner, pos, hide_legacy }
+    }
+}
+
+impl<R: Read> Read for CountPatch<R> {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        if self.hide_legacy {
+            let end = self.pos + n as u64;
+            for at in LEGACY_COUNT.start.max(self.pos)..LEGACY_COUNT.end.min(end) {
+                buf[(at - self.pos) as usize] = 0;
+            }
+            self.pos = end;
+        }
+        Ok(n)
+    }
+}
+
+impl<R: Seek> Seek for CountPatch<R> {
+    fn seek(&mut self, to: SeekFrom) -> io::Result<u64> {
+        let pos = self.inner.seek(to)?;
+        self.pos = pos;
+        Ok(pos)
+    }
+}
+
+/// The distance from finite `x ≥ 0` to the next larger f64.
+fn ulp(x: f64) -> f64 {
+    f64::from_bits(x.to_bits() + 1) - x
 }
 
 fn is_laszip_vlr(v: &Vlr) -> bool {
