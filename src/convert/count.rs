@@ -204,7 +204,7 @@ mod tests {
             *c = (i as u64 * 7919) % 13;
         }
         cells[5] = 1000; // one cell over the limit stays a chunk of its own
-        let counts = Counts { level, cells: cells.clone(), tight: None, outside: false };
+        let counts = Counts { level, cells: cells.clone(), tight: None, outside: false, moved: 0.0 };
         let plan = plan_chunks(&counts, 100);
         let total: u64 = plan.chunks.iter().map(|c| c.points).sum();
         assert_eq!(total, cells.iter().sum::<u64>());
