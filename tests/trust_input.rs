@@ -37,6 +37,7 @@ impl Tile {
     fn write(&self, path: &Path) {
         let mut builder = las::Builder::from(self.version);
         builder.point_format = las::point::Format::new(self.format).unwrap();
+        builder.point_format.is_compressed = pointao::las::is_laz_path(path);
         let [x, y, z] = self.transforms();
         builder.transforms = las::Vector { x, y, z };
         builder.vlrs = self.vlrs.clone();
@@ -160,23 +161,25 @@ fn legacy_count_smaller_than_64_bit_count() {
     let mut tile = Tile::new([0.01; 3], [1000.0, 2000.0, 0.0], raw_line(1000, [0, 0, 0], [3, 5, 1]));
     tile.version = (1, 4);
     tile.format = 1;
-    let path = d.path().join("legacy.las");
-    tile.write(&path);
-    let mut bytes = std::fs::read(&path).unwrap();
-    assert_eq!(u64::from_le_bytes(bytes[247..255].try_into().unwrap()), 1000, "the 64-bit count");
-    bytes[107..111].copy_from_slice(&500u32.to_le_bytes());
-    std::fs::write(&path, bytes).unwrap();
-    assert_eq!(las::Reader::from_path(&path).unwrap().header().number_of_points(), 500, "the crate trusts 500");
+    for name in ["legacy.las", "legacy.laz"] {
+        let path = d.path().join(name);
+        tile.write(&path);
+        let mut bytes = std::fs::read(&path).unwrap();
+        assert_eq!(u64::from_le_bytes(bytes[247..255].try_into().unwrap()), 1000, "the 64-bit count");
+        bytes[107..111].copy_from_slice(&500u32.to_le_bytes());
+        std::fs::write(&path, bytes).unwrap();
+        assert_eq!(las::Reader::from_path(&path).unwrap().header().number_of_points(), 500, "the crate trusts 500");
 
-    let info = pointao::info::info(&path).unwrap();
-    assert_eq!(info["points"].as_u64(), Some(1000));
-    let out = d.path().join("ds");
-    let err = convert_ok(&[&path], &out, &[]);
-    let w = warnings(&err);
-    assert_eq!(w.len(), 1, "{err}");
-    assert!(w[0].contains("legacy.las") && w[0].contains("(500)") && w[0].contains("(1000)"), "{err}");
-    assert_eq!(Dataset::open(&out).unwrap().metadata.points, 1000);
-    assert_lossless(&out, &[&tile], [0.0025; 3]);
+        let info = pointao::info::info(&path).unwrap();
+        assert_eq!(info["points"].as_u64(), Some(1000));
+        let out = d.path().join(format!("{name}.octree"));
+        let err = convert_ok(&[&path], &out, &[]);
+        let w = warnings(&err);
+        assert_eq!(w.len(), 1, "{err}");
+        assert!(w[0].contains(name) && w[0].contains("(500)") && w[0].contains("(1000)"), "{err}");
+        assert_eq!(Dataset::open(&out).unwrap().metadata.points, 1000);
+        assert_lossless(&out, &[&tile], [0.0025; 3]);
+    }
 }
 
 // Item 5.

@@ -128,6 +128,9 @@ fn decimal(x: f64) -> f64 {
     format!("{x:.11e}").parse().unwrap_or(x)
 }
 
+/// Lattices named in a message before "and N more".
+const DESCRIBED: usize = 4;
+
 /// One line listing the distinct (scale, offset) of the tiles, each with a file that has it.
 pub fn describe(axis: char, tiles: &[AxisTile]) -> String {
     let mut groups: Vec<(&AxisTile, usize)> = Vec::new();
@@ -137,14 +140,19 @@ pub fn describe(axis: char, tiles: &[AxisTile]) -> String {
             None => groups.push((t, 1)),
         }
     }
-    groups
+    let mut line = groups
         .iter()
+        .take(DESCRIBED)
         .map(|(t, n)| {
             let more = if *n > 1 { format!(" and {} more", n - 1) } else { String::new() };
             format!("{}{more}: {axis} scale {} offset {}", t.path.display(), t.scale, t.offset)
         })
         .collect::<Vec<_>>()
-        .join("; ")
+        .join("; ");
+    if groups.len() > DESCRIBED {
+        line += &format!("; and {} more lattices", groups.len() - DESCRIBED);
+    }
+    line
 }
 
 #[cfg(test)]
