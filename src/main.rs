@@ -95,7 +95,7 @@ struct ConvertSettings {
     max_chunk_points: Option<u64>,
     /// Store points on scale S (or SX,SY,SZ), moving those not on it to the nearest
     /// step; needed to merge tiles whose lattices share no common step. Reports how far points moved.
-    #[arg(long, value_delimiter = ',', num_args = 1..=3)]
+    #[arg(long, value_delimiter = ',', value_name = "S")]
     rescale: Option<Vec<f64>>,
     /// What to do with tiles in different coordinate systems: refuse, or ignore (merge, with a warning).
     #[arg(long, default_value = "refuse", value_parser = ["refuse", "ignore"])]

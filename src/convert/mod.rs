@@ -270,11 +270,14 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         progress.phase("recounting", total);
         counts = count::count(&decoded, &[], &schema, &grid, opts.threads, budget.batch_points, &progress)?;
     }
-    if let Some(scale) = opts.rescale {
-        warnings.push(format!(
+    let mut notes = schema.notes.clone();
+    match opts.rescale {
+        Some(scale) if counts.moved > 0.0 => warnings.push(format!(
             "--rescale: stored on scale {scale:?}; points moved by at most {:.3e} world units",
             counts.moved
-        ));
+        )),
+        Some(scale) => notes.push(format!("--rescale: every point is on scale {scale:?} already; none moved")),
+        None => {}
     }
     let plan = count::plan_chunks(&counts, budget.max_chunk_points);
     phase("count", t);
@@ -363,7 +366,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         dataset_bytes,
         phases,
         seconds: started.elapsed().as_secs_f64(),
-        notes: schema.notes.clone(),
+        notes,
         warnings,
     })
 }
