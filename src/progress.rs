@@ -51,7 +51,31 @@ impl Progress {
     }
 }
 
+/// A measured value as a user would write it: plain for everyday
+/// magnitudes (`0.001`, `637012.25`), scientific beyond them (`1e-300`,
+/// `6.4e307`), never a 300-digit string.
+pub fn number(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 || !v.is_finite() || (1e-6..1e15).contains(&a) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// `1234567` → `1,234,567`.
 pub fn count(n: u64) -> String {
     HumanCount(n).to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn numbers_stay_short() {
+        assert_eq!(super::number(0.001), "0.001");
+        assert_eq!(super::number(637012.25), "637012.25");
+        assert_eq!(super::number(1e-300), "1e-300");
+        assert_eq!(super::number(1e300), "1e300");
+        assert_eq!(super::number(f64::NAN), "NaN");
+    }
 }

@@ -152,3 +152,31 @@ fn a_bad_flag_value_is_one_line() {
     let err = fails(&pointao(&["export", "nowhere"]));
     assert!(err.contains("--output"), "the missing flag is named: {err}");
 }
+
+/// `simple.las` with its header patched.
+fn patched_simple(dir: &Path, name: &str, patch: impl FnOnce(&mut Vec<u8>)) -> String {
+    let mut bytes = std::fs::read(data("simple.las")).unwrap();
+    patch(&mut bytes);
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+#[test]
+fn record_length_mismatch_is_named_not_a_point_count() {
+    let d = tmp();
+    // Record length 36 where the data holds 34-byte records of point format 3.
+    let las = patched_simple(d.path(), "reclen.las", |b| b[105..107].copy_from_slice(&36u16.to_le_bytes()));
+    let err = fails(&pointao(&["convert", &las, "-o", d.path().join("o").to_str().unwrap()]));
+    assert!(err.contains("record length is 36") && err.contains("records of 34 bytes"), "{err}");
+    assert!(!err.contains("point count"), "{err}");
+}
+
+#[test]
+fn extreme_scales_print_short() {
+    let d = tmp();
+    let las = patched_simple(d.path(), "tiny.las", |b| b[131..139].copy_from_slice(&1e-300f64.to_le_bytes()));
+    let err = fails(&pointao(&["convert", &las, "-o", d.path().join("o").to_str().unwrap()]));
+    assert!(err.contains("1e-300") && err.len() < 400, "{err}");
+    assert!(!err.contains("18446744073709551615"), "no saturated counts: {err}");
+}

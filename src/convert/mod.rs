@@ -59,17 +59,17 @@ pub enum ConvertError {
     #[error("cannot write {}: {source}", path.display())]
     Output { path: PathBuf, source: std::io::Error },
     #[error(
-        "{}: the points span {span} steps of {scale} on the {axis} axis; at most 2^32 = 4294967296 fit \
+        "{}: the points span {span} steps of {} on the {axis} axis; at most 2^32 = 4294967296 fit \
          (--rescale S stores them on a coarser scale S, moving points by up to S/2)",
-        path.display()
+        path.display(), crate::progress::number(*scale)
     )]
     Extent { path: PathBuf, axis: char, span: u128, scale: f64 },
     #[error(
-        "{}: the octree cube, as wide as the widest axis, is {span} steps of {scale} on the {axis} axis; \
+        "{}: the octree cube, as wide as the widest axis, is {} steps of {} on the {axis} axis; \
          at most 2^43 fit (--rescale S with a coarser {axis} scale fits it)",
-        path.display()
+        path.display(), crate::progress::number(*span), crate::progress::number(*scale)
     )]
-    CubeExtent { path: PathBuf, axis: char, span: u64, scale: f64 },
+    CubeExtent { path: PathBuf, axis: char, span: f64, scale: f64 },
     #[error(
         "no common {axis} lattice holds every point exactly: {}; \
          --rescale S stores them on scale S, moving points by up to S/2",
@@ -474,10 +474,12 @@ fn checked_grid(path: &Path, schema: &Schema, lo: [i64; 3], hi: [i64; 3]) -> Res
     }
     let grid = Grid::new(schema.scale, schema.offset, lo, hi);
     if let Some(a) = (0..3).find(|&a| grid.size_units[a] > MAX_CUBE_UNITS) {
+        // In f64: the cube's width in steps of a fine axis can pass u64 (a scale of 1e300 on another axis).
+        let width = (0..3).map(|b| (hi[b] - lo[b] + 1) as f64 * schema.scale[b]).fold(0.0, f64::max);
         return Err(ConvertError::CubeExtent {
             path: path.to_path_buf(),
             axis: ['x', 'y', 'z'][a],
-            span: grid.size_units[a],
+            span: width / schema.scale[a],
             scale: schema.scale[a],
         });
     }

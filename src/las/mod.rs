@@ -35,9 +35,9 @@ pub enum InputError {
     NotLas { path: PathBuf, signature: String },
     #[error("{}: invalid LAS header: {reason}", path.display())]
     Header { path: PathBuf, reason: String },
-    #[error("{}: invalid {axis} scale {scale} (must be finite and > 0)", path.display())]
+    #[error("{}: invalid {axis} scale {} (must be finite and > 0)", path.display(), crate::progress::number(*scale))]
     Scale { path: PathBuf, axis: char, scale: f64 },
-    #[error("{}: invalid {axis} offset {offset} (must be finite)", path.display())]
+    #[error("{}: invalid {axis} offset {} (must be finite)", path.display(), crate::progress::number(*offset))]
     Offset { path: PathBuf, axis: char, offset: f64 },
     #[error("{}: unsupported point format {format} (LAS knows 0–10)", path.display())]
     PointFormat { path: PathBuf, format: u8 },
@@ -47,6 +47,13 @@ pub enum InputError {
         path.display()
     )]
     Truncated { path: PathBuf, expected: u64, need: u64, have: u64 },
+    #[error(
+        "{}: the header's point record length is {record_len} bytes (point format {format} and extra bytes), \
+         but the point data holds exactly {points} records of {found} bytes: the record length or the extra-bytes \
+         description is wrong",
+        path.display()
+    )]
+    RecordLength { path: PathBuf, record_len: u16, format: u8, points: u64, found: u64 },
     #[error(
         "{}: wrong point count: the header says {expected} points but the point data holds {found}",
         path.display()
@@ -159,6 +166,16 @@ impl InputFile {
             let need = points * record_len as u64;
             let have = data_end - start;
             if have < need {
+                // Exactly `points` records of another length: the record length is what is wrong.
+                if points > 0 && have % points == 0 && have / points >= base_len as u64 {
+                    return Err(InputError::RecordLength {
+                        path: p(),
+                        record_len: record_len as u16,
+                        format: format_id,
+                        points,
+                        found: have / points,
+                    });
+                }
                 return Err(InputError::Truncated { path: p(), expected: points, need, have });
             }
             // Bytes after the declared points are legal (LAS 1.3 waveform
