@@ -1,4 +1,8 @@
 //! `pointao info`: what a LAS/LAZ file or a dataset holds, as text or JSON.
+//!
+//! A dataset is opened with its cross-checks and then read once in full
+//! ([`Dataset::verify`]: every block against its checksum, every position
+//! inside its node), so `info` is also how to check a dataset for damage.
 
 use crate::dataset::{Dataset, DatasetError, METADATA_FILE};
 use crate::las::{InputError, InputFile};
@@ -6,6 +10,7 @@ use serde_json::{json, Value};
 use std::path::Path;
 
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum InfoError {
     #[error(transparent)]
     Input(#[from] InputError),
@@ -16,7 +21,9 @@ pub enum InfoError {
 /// The report for `path`: a dataset folder or a LAS/LAZ file.
 pub fn info(path: &Path) -> Result<Value, InfoError> {
     if path.is_dir() || path.join(METADATA_FILE).exists() {
-        Ok(dataset_info(&Dataset::open(path)?))
+        let ds = Dataset::open(path)?;
+        ds.verify()?;
+        Ok(dataset_info(&ds))
     } else {
         file_info(path)
     }
@@ -59,7 +66,9 @@ fn file_info(path: &Path) -> Result<Value, InfoError> {
 
 fn dataset_info(ds: &Dataset) -> Value {
     let m = &ds.metadata;
-    let mut per_level = vec![(0u64, 0u64); m.levels as usize];
+    // Opening checked every level against the count; sized from the nodes all the same.
+    let deepest = ds.nodes.iter().map(|n| usize::from(n.key.level)).max().unwrap_or(0);
+    let mut per_level = vec![(0u64, 0u64); (m.levels as usize).max(deepest + 1)];
     for n in &ds.nodes {
         let e = &mut per_level[usize::from(n.key.level)];
         e.0 += 1;
@@ -70,6 +79,8 @@ fn dataset_info(ds: &Dataset) -> Value {
         "path": ds.path.display().to_string(),
         "kind": "dataset",
         "format_version": m.version,
+        "checksums": if m.has_checksums() { "verified" } else { "none (format version 1)" },
+        "header": m.header,
         "points": m.points,
         "bounds": m.bounds,
         "cube": {"min": g.min_world(), "size": g.size},

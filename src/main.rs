@@ -649,7 +649,7 @@ fn bench_ao(
     session.converge(&ctx, &mut renderer, &camera, &params);
     // Each point a sphere of its splat's radius (point size × its adaptive spacing / 2).
     let spheres: Vec<_> = session
-        .selected_points(&camera, w, h)
+        .selected_points(&camera, w, h)?
         .into_iter()
         .map(|(p, spacing)| (p, f64::from(view.point_size) * spacing * 0.5))
         .collect();
@@ -805,7 +805,9 @@ fn render_path(
         let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
         let camera = path.sample(t);
         let params = view.frame_params(&camera);
-        session.converge(ctx, renderer, &camera, &params);
+        if let Some(e) = session.converge(ctx, renderer, &camera, &params).load_error() {
+            bail!("{e}; frame {i} not written");
+        }
         let image = output_image(ctx, renderer, &mut pass, &view.shading.params(params.fov_y), aov);
         save_png(image, &dir.join(format!("frame_{i:04}.png")))?;
         progress.inc(1);
@@ -832,8 +834,11 @@ fn render(a: &RenderArgs) -> Result<()> {
     };
     let params = a.view.frame_params(&camera);
     let stats = session.converge(&ctx, &mut renderer, &camera, &params);
-    let image = output_image(&ctx, &renderer, &mut None, &a.view.shading.params(params.fov_y), a.aov);
-    save_png(image, &a.output)?;
+    let failed = stats.load_error();
+    if failed.is_none() {
+        let image = output_image(&ctx, &renderer, &mut None, &a.view.shading.params(params.fov_y), a.aov);
+        save_png(image, &a.output)?;
+    }
     if a.json {
         let mut v = serde_json::to_value(&stats)?;
         v["adapter"] = serde_json::json!(ctx.describe());
@@ -841,6 +846,11 @@ fn render(a: &RenderArgs) -> Result<()> {
         v["eye"] = serde_json::json!(camera.eye.to_array());
         v["target"] = serde_json::json!(camera.target.to_array());
         println!("{}", serde_json::to_string_pretty(&v)?);
+    }
+    if let Some(e) = failed {
+        bail!("{e}; {} not written", a.output.display());
+    }
+    if a.json {
         return Ok(());
     }
     println!(

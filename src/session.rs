@@ -11,14 +11,18 @@
 //! 5. **evict** least recently used nodes past the GPU byte budget.
 //!
 //! [`Session::converge`] repeats frames with a still camera until nothing is
-//! missing, which is what makes `pointao render` deterministic.
+//! missing, which is what makes `pointao render` deterministic. A node the
+//! loader cannot read (a damaged or truncated `octree.bin`) is remembered as
+//! failed: it is not requested again, and every frame that selects it lists it
+//! in [`FrameStats::failed_nodes`], so a converged frame ends instead of
+//! waiting for it and `render` can refuse to write a partial image.
 
 use crate::camera::Camera;
 use crate::dataset::{Dataset, DatasetError, NodeKey};
 use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, Renderer};
 use crate::shading::{term_to_grey, ShadeParams, Shading, ShadingPass};
-use crate::stream::loader::LoadKey;
-use crate::stream::{select, ColorMode, ColorScale, DecodedNode, Hierarchy, Loader, NodeCache, SelectionParams};
+use crate::stream::loader::{LoadKey, Loaded};
+use crate::stream::{select, ColorMode, ColorScale, Hierarchy, Loader, NodeCache, SelectionParams};
 use glam::DVec3;
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -76,8 +80,30 @@ pub struct FrameStats {
     pub nodes_resident: usize,
     pub gpu_bytes: u64,
     pub loads_in_flight: usize,
+    /// Selected nodes that could not be loaded, with why.
+    pub failed_nodes: Vec<FailedNode>,
     /// Every selected node was drawn and nothing is loading.
     pub complete: bool,
+}
+
+impl FrameStats {
+    /// One line naming the first node that failed to load, its file and the
+    /// problem (and how many more failed); `None` when none did.
+    pub fn load_error(&self) -> Option<String> {
+        let first = self.failed_nodes.first()?;
+        Some(match self.failed_nodes.len() {
+            1 => first.error.clone(),
+            n => format!("{} (and {} more nodes could not be loaded)", first.error, n - 1),
+        })
+    }
+}
+
+/// A node the loader could not read.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FailedNode {
+    pub key: NodeKey,
+    /// One line naming the file and the problem.
+    pub error: String,
 }
 
 struct Resident {
@@ -91,6 +117,8 @@ pub struct Session {
     hierarchy: Hierarchy,
     loader: Loader,
     cache: NodeCache<LoadKey, Resident>,
+    /// Loads that failed, with their message; never requested again.
+    failed: HashMap<LoadKey, String>,
     pub options: SessionOptions,
     frame: u64,
 }
@@ -113,6 +141,7 @@ impl Session {
             dataset,
             loader,
             cache: NodeCache::new(budget),
+            failed: HashMap::new(),
             options,
             frame: 0,
         }
@@ -157,17 +186,13 @@ impl Session {
         let wanted: HashSet<NodeKey> = selected.iter().map(|s| s.key).collect();
 
         // 2. request, most important first
-        for s in &selected {
-            if !self.cache.contains(&(s.key, color)) && !self.loader.request(s.key, color) {
-                break;
-            }
-        }
+        self.request(&selected, color);
 
         // 3. upload
         let mut stats = FrameStats { frame, ..FrameStats::default() };
         let mut uploaded_points = 0u64;
         loop {
-            let ready: Vec<DecodedNode> = if wait {
+            let ready: Vec<Loaded> = if wait {
                 self.loader.wait().into_iter().collect()
             } else if uploaded_points < self.options.upload_points_per_frame {
                 self.loader.poll(1)
@@ -177,7 +202,14 @@ impl Session {
             if ready.is_empty() {
                 break;
             }
-            for node in ready {
+            for loaded in ready {
+                let node = match loaded {
+                    Ok(node) => node,
+                    Err(f) => {
+                        self.failed.insert(f.key, f.to_string());
+                        continue;
+                    }
+                };
                 if !wanted.contains(&node.key) || node.mode != color {
                     continue; // the view moved on; it will be requested again if needed
                 }
@@ -201,11 +233,7 @@ impl Session {
             }
             if wait {
                 // Everything selected has been requested once the loader had room for it.
-                for s in &selected {
-                    if !self.cache.contains(&(s.key, color)) && !self.loader.request(s.key, color) {
-                        break;
-                    }
-                }
+                self.request(&selected, color);
             }
         }
 
@@ -256,12 +284,29 @@ impl Session {
         stats.nodes_resident = self.cache.len();
         stats.gpu_bytes = self.cache.bytes();
         stats.loads_in_flight = self.loader.in_flight();
+        stats.failed_nodes = selected
+            .iter()
+            .filter_map(|s| Some(FailedNode { key: s.key, error: self.failed.get(&(s.key, color))?.clone() }))
+            .collect();
         stats.complete = stats.nodes_drawn == stats.nodes_selected && stats.loads_in_flight == 0;
         stats.frame_ms = started.elapsed().as_secs_f64() * 1e3;
         stats
     }
 
-    /// Frames with a still camera until every selected node is drawn.
+    /// Requests the selected nodes that are neither resident nor failed, in
+    /// order, until the loader is full.
+    fn request(&mut self, selected: &[crate::stream::Selected], color: ColorMode) {
+        for s in selected {
+            let key = (s.key, color);
+            if !self.cache.contains(&key) && !self.failed.contains_key(&key) && !self.loader.request(s.key, color) {
+                break;
+            }
+        }
+    }
+
+    /// Frames with a still camera until every selected node is drawn, or
+    /// until what is missing is only what failed to load (then the returned
+    /// stats list it in `failed_nodes`).
     pub fn converge(
         &mut self,
         ctx: &RenderContext,
@@ -272,7 +317,7 @@ impl Session {
         let mut last = FrameStats::default();
         for _ in 0..64 {
             last = self.frame(ctx, renderer, camera, params, true);
-            if last.complete {
+            if last.complete || !last.failed_nodes.is_empty() {
                 break;
             }
         }
@@ -293,7 +338,7 @@ impl Session {
     /// each with the spacing its splat takes (its node's, or the deepest
     /// selected level's below it, as [`Session::frame`] sizes the quads): the
     /// scene a ground truth traces.
-    pub fn selected_points(&self, camera: &Camera, width: u32, height: u32) -> Vec<(DVec3, f64)> {
+    pub fn selected_points(&self, camera: &Camera, width: u32, height: u32) -> Result<Vec<(DVec3, f64)>, DatasetError> {
         let p = SelectionParams {
             point_budget: self.options.point_budget,
             min_node_px: self.options.min_node_px,
@@ -307,10 +352,10 @@ impl Session {
         for k in &keys {
             if let Some(node) = self.dataset.node(*k) {
                 let spacing = grid.spacing(deepest[k]);
-                points.extend(self.dataset.world_positions(node).into_iter().map(|p| (DVec3::from(p), spacing)));
+                points.extend(self.dataset.world_positions(node)?.into_iter().map(|p| (DVec3::from(p), spacing)));
             }
         }
-        points
+        Ok(points)
     }
 
     /// Nodes evicted since the session opened.

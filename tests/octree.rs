@@ -26,7 +26,7 @@ fn check_invariants(ds: &Dataset, check_spacing: bool) -> u64 {
         // Every point lies inside its node: exactly on the lattice, and in world space.
         let idx = [n.key.x, n.key.y, n.key.z];
         let (bmin, bmax) = g.node_bounds(n.key);
-        for (rel, w) in ds.cube_relative_units(n).iter().zip(ds.world_positions(n)) {
+        for (rel, w) in ds.cube_relative_units(n).unwrap().iter().zip(ds.world_positions(n).unwrap()) {
             for a in 0..3 {
                 assert_eq!(g.cell(a, rel[a] as u32, n.key.level), idx[a], "node {:?}", n.key);
                 assert!(w[a] >= bmin[a] - g.scale[a] && w[a] <= bmax[a] + g.scale[a]);
@@ -35,7 +35,7 @@ fn check_invariants(ds: &Dataset, check_spacing: bool) -> u64 {
         // Inner nodes keep the minimum distance of their level.
         if check_spacing && n.child_mask != 0 {
             let spacing = g.spacing(n.key.level);
-            let mut p = ds.world_positions(n);
+            let mut p = ds.world_positions(n).unwrap();
             p.sort_by(|a, b| a[0].total_cmp(&b[0]));
             for i in 0..p.len() {
                 for j in i + 1..p.len() {
@@ -92,7 +92,11 @@ pub fn assert_same_dataset(a: &Dataset, b: &Dataset) {
     for (na, nb) in a.nodes.iter().zip(&b.nodes) {
         assert_eq!((na.key, na.child_mask, na.points), (nb.key, nb.child_mask, nb.points));
         for i in 0..a.metadata.attributes.len() {
-            assert!(a.block(na, i) == b.block(nb, i), "node {:?} attribute {i} differs", na.key);
+            assert!(
+                a.read_block(na, i).unwrap() == b.read_block(nb, i).unwrap(),
+                "node {:?} attribute {i} differs",
+                na.key
+            );
         }
     }
 }
@@ -171,7 +175,11 @@ fn coordinates_at_1e7_with_millimetre_scale() {
     assert!((b.min[0] - 1e7).abs() < 1e-6 && (b.min[1] + 1e7).abs() < 1e-6);
     // Node-relative positions are small integers: nothing large reaches a reader.
     let root = ds.root().unwrap();
-    assert!(ds.block(root, 0).chunks_exact(4).all(|c| u32::from_le_bytes(c.try_into().unwrap()) < 1_000_000));
+    assert!(ds
+        .read_block(root, 0)
+        .unwrap()
+        .chunks_exact(4)
+        .all(|c| u32::from_le_bytes(c.try_into().unwrap()) < 1_000_000));
 }
 
 #[test]

@@ -47,10 +47,33 @@ fn every_manifest_file_round_trips_exactly() {
             assert_eq!(h_in.transforms(), h_out.transforms());
             assert_eq!(h_in.point_format().to_u8().unwrap(), h_out.point_format().to_u8().unwrap());
             assert_eq!(h_in.has_crs_vlrs(), h_out.has_crs_vlrs(), "{}: CRS VLRs carried", row.file);
+            assert_header_fields_kept(&row.file, &h_in, &h_out);
         }
         formats.insert(row.point_format);
     }
     assert_eq!(formats.len(), 11, "all point formats 0–10 are covered: {formats:?}");
+}
+
+/// The header fields that carry meaning survive convert and export: global
+/// encoding, file source ID, GUID, system identifier, creation date (today's
+/// when the input has none); the generating software is pointao.
+fn assert_header_fields_kept(file: &str, h_in: &las::Header, h_out: &las::Header) {
+    assert_eq!(h_in.gps_time_type(), h_out.gps_time_type(), "{file}: GPS time type");
+    assert_eq!(h_in.has_synthetic_return_numbers(), h_out.has_synthetic_return_numbers(), "{file}: synthetic returns");
+    if h_in.version() >= las::Version::new(1, 4) {
+        assert_eq!(h_in.has_wkt_crs(), h_out.has_wkt_crs(), "{file}: WKT bit");
+    }
+    assert_eq!(h_in.file_source_id(), h_out.file_source_id(), "{file}: file source ID");
+    assert_eq!(h_in.guid(), h_out.guid(), "{file}: GUID");
+    assert_eq!(h_in.system_identifier(), h_out.system_identifier(), "{file}: system identifier");
+    match h_in.date() {
+        Some(d) => assert_eq!(h_out.date(), Some(d), "{file}: creation date"),
+        None => {
+            let today = chrono::Utc::now().date_naive();
+            assert!(h_out.date().is_some_and(|d| (today - d).num_days().abs() <= 1), "{file}: today's date");
+        }
+    }
+    assert!(h_out.generating_software().starts_with("pointao"), "{file}: {}", h_out.generating_software());
 }
 
 #[test]

@@ -21,7 +21,7 @@
 use super::sampler::{Candidate, Sampler};
 use super::writer::EncodedNode;
 use super::ConvertError;
-use crate::dataset::{FieldLayout, Grid, NodeKey};
+use crate::dataset::{block_checksum, FieldLayout, Grid, NodeKey};
 
 /// Points held in memory: records of the output schema whose XYZ slot holds
 /// cube-relative lattice coordinates (u32).
@@ -205,7 +205,8 @@ impl Indexer<'_> {
     }
 }
 
-/// Encodes a node's points into one block per stored attribute.
+/// Encodes a node's points into one block per stored attribute, with each
+/// block's checksum (computed here, on the indexing threads, not on the writer's).
 pub fn encode(
     grid: &Grid,
     stored: &[FieldLayout],
@@ -215,7 +216,7 @@ pub fn encode(
     idx: &[u32],
 ) -> EncodedNode {
     let base = grid.node_min_rel3(key);
-    let blocks = stored
+    let blocks: Vec<Vec<u8>> = stored
         .iter()
         .map(|f| {
             let mut block = Vec::with_capacity(idx.len() * f.size);
@@ -234,7 +235,8 @@ pub fn encode(
             block
         })
         .collect();
-    EncodedNode { key, child_mask, points: idx.len() as u32, blocks }
+    let checksums = blocks.iter().map(|b| block_checksum(b)).collect();
+    EncodedNode { key, child_mask, points: idx.len() as u32, blocks, checksums }
 }
 
 /// The split rule inside a chunk: split while over the leaf size, above the

@@ -27,8 +27,9 @@ mod writer;
 pub use sampler::Sampling;
 
 use crate::dataset::{
-    type_name, AttributeKind, Bounds, Crs, Grid, Metadata, NodeKey, NodeRecord, Settings, SourceFile, StoredAttribute,
-    StoredVlr, FORMAT_NAME, FORMAT_VERSION, HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE,
+    block_checksum, hex, type_name, AttributeKind, Bounds, Crs, Grid, HeaderFields, Metadata, NodeKey, NodeRecord,
+    Settings, SourceFile, StoredAttribute, StoredVlr, FORMAT_NAME, FORMAT_VERSION, HIERARCHY_FILE, METADATA_FILE,
+    OCTREE_FILE,
 };
 use crate::las::{InputError, InputFile};
 use crate::progress::Progress;
@@ -59,6 +60,11 @@ pub enum ConvertError {
     Extent { path: PathBuf, axis: char, span: u128, scale: f64 },
     #[error("--memory-limit {limit} bytes is too small for {threads} threads: at least {needed} bytes are needed")]
     MemoryLimit { limit: u64, needed: u64, threads: usize },
+    #[error(
+        "--max-leaf-points {max_leaf_points}: chunks that hold such a leaf need a --memory-limit of at least \
+         {needed} bytes with {threads} threads (it is {limit})"
+    )]
+    LeafSize { max_leaf_points: usize, needed: u64, limit: u64, threads: usize },
     #[error("internal error: {0}")]
     Internal(String),
 }
@@ -163,7 +169,20 @@ impl Budget {
         // Indexing holds the records twice while sorting, 12 bytes of sort keys,
         // then Morton codes, node lists and candidates (~48 bytes a point).
         let per_point = 2.0 * record_len as f64 + 48.0;
-        let derived = ((0.50 * free) / (t * per_point)).clamp(opts.max_leaf_points as f64, MAX_CHUNK_POINTS) as u64;
+        let fit = (0.50 * free) / (t * per_point);
+        // A chunk holds at least one leaf (the octree is independent of the
+        // chunk size only while no chunk is smaller than a leaf): a leaf size
+        // above the usual cap raises it, where memory holds such chunks.
+        let leaf = opts.max_leaf_points as f64;
+        if leaf > MAX_CHUNK_POINTS && fit < leaf && opts.max_chunk_points.is_none() {
+            return Err(ConvertError::LeafSize {
+                max_leaf_points: opts.max_leaf_points,
+                needed: (fixed as f64 + 2.0 * leaf * t * per_point) as u64,
+                limit: opts.memory_limit,
+                threads: opts.threads,
+            });
+        }
+        let derived = fit.min(MAX_CHUNK_POINTS).max(leaf) as u64;
         Ok(Budget {
             batch_points,
             buffer_bytes,
@@ -262,10 +281,11 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
             child_mask: 0,
             points: 0,
             blocks: vec![(0, 0); schema.stored.len()],
+            checksums: vec![block_checksum(&[]); schema.stored.len()],
         });
     }
     records.sort_by_key(|r| (r.key.level, r.key.morton()));
-    let mut hierarchy = Vec::with_capacity(records.len() * NodeRecord::record_size(schema.stored.len()));
+    let mut hierarchy = Vec::with_capacity(records.len() * NodeRecord::record_size(schema.stored.len(), true));
     for r in &records {
         r.write_to(&mut hierarchy);
     }
@@ -492,7 +512,7 @@ fn build_metadata(
             .collect(),
         nodes,
         levels,
-        hierarchy_record_size: NodeRecord::record_size(schema.stored.len()),
+        hierarchy_record_size: NodeRecord::record_size(schema.stored.len(), true),
         octree_bytes,
         sources: files
             .iter()
@@ -506,9 +526,10 @@ fn build_metadata(
             .collect(),
         crs: crs_of(files),
         vlrs,
+        header: HeaderFields::merge(files.iter().map(|f| &f.header)),
         settings: Settings {
             sampling: opts.sampling.name().into(),
-            max_leaf_points: opts.max_leaf_points as u32,
+            max_leaf_points: u32::try_from(opts.max_leaf_points).unwrap_or(u32::MAX),
             max_chunk_points: budget.max_chunk_points,
             memory_limit: opts.memory_limit,
             threads: opts.threads,
@@ -555,12 +576,4 @@ fn geokey_epsg(data: &[u8]) -> Option<u32> {
         }
     }
     geographic
-}
-
-pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-pub fn unhex(s: &str) -> Option<Vec<u8>> {
-    (0..s.len() / 2).map(|i| u8::from_str_radix(s.get(2 * i..2 * i + 2)?, 16).ok()).collect()
 }

@@ -13,12 +13,14 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 
-/// A finished node: one byte block per stored attribute.
+/// A finished node: one byte block per stored attribute, and its checksum.
 pub struct EncodedNode {
     pub key: NodeKey,
     pub child_mask: u8,
     pub points: u32,
     pub blocks: Vec<Vec<u8>>,
+    /// CRC-32 of each block, as the hierarchy record stores it.
+    pub checksums: Vec<u32>,
 }
 
 /// The records of every written node, and the size of `octree.bin`.
@@ -71,7 +73,13 @@ fn write_loop(
             blocks.push((offset, block.len() as u64));
             offset += block.len() as u64;
         }
-        records.push(NodeRecord { key: node.key, child_mask: node.child_mask, points: node.points, blocks });
+        records.push(NodeRecord {
+            key: node.key,
+            child_mask: node.child_mask,
+            points: node.points,
+            blocks,
+            checksums: node.checksums,
+        });
     }
     out.flush().map_err(|e| ConvertError::output(&path, e))?;
     Ok((records, offset))

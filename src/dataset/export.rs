@@ -3,11 +3,15 @@
 //! Each point's LAS record is reassembled from the stored attribute blocks
 //! (attributes not stored are written as zero) at the dataset's point format,
 //! scale and offset, so with no filter the file holds exactly the points that
-//! went in. The file is written beside the target and renamed at the end.
+//! went in; a full export checks that it wrote every point the metadata
+//! counts. The header carries the sources' global encoding, file source ID,
+//! GUID, system identifier and creation date (or today's, when they have
+//! none). The file is written beside the target and renamed at the end.
 
-use super::{Dataset, NodeKey};
-use crate::convert::unhex;
-use las::{point::Format, Builder, PointDataBuilder, Transform, Vector, Version, Vlr, Writer};
+use super::check::Corruption;
+use super::{Dataset, DatasetError, NodeKey, METADATA_FILE};
+use las::feature::{FileSourceId, GpsStandardTime, SyntheticReturnNumbers};
+use las::{point::Format, Builder, GpsTimeType, PointDataBuilder, Transform, Vector, Version, Vlr, Writer};
 use std::collections::VecDeque;
 use std::fs::File;
 use std::io::BufWriter;
@@ -22,6 +26,13 @@ pub enum ExportError {
     Las { path: PathBuf, source: las::Error },
     #[error("{}: output exists (use --force to replace it)", path.display())]
     Exists { path: PathBuf },
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    #[error(
+        "{}: the export reached {exported} points, but {METADATA_FILE} counts {expected}; {} was not written",
+        dataset.display(), out.display()
+    )]
+    Total { dataset: PathBuf, out: PathBuf, exported: u64, expected: u64 },
 }
 
 /// Which points to export.
@@ -76,24 +87,39 @@ pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> R
         m.las_version.split_once('.').and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?))).unwrap_or((1, 4));
     // LAS before 1.4 counts returns 1–5 only in its header; files that hold
     // higher return numbers (3 bits allow 7) are written as LAS 1.4.
-    if (major, minor) < (1, 4) && max_legacy_return(ds) > 5 {
+    if (major, minor) < (1, 4) && max_legacy_return(ds)? > 5 {
         (major, minor) = (1, 4);
     }
-    let mut builder = Builder::from(Version::new(major, minor));
+    let version = Version::new(major, minor);
+    let mut builder = Builder::from(version);
     let mut format = Format::new(m.point_format).map_err(las_err)?;
     format.extra_bytes = m.extra_bytes as u16;
     format.is_compressed = crate::las::is_laz_path(out);
     builder.point_format = format;
     builder.transforms = transforms;
-    builder.generating_software = "pointao export".into();
+    builder.generating_software = concat!("pointao ", env!("CARGO_PKG_VERSION")).into();
     builder.system_identifier = "pointao".into();
+    if let Some(h) = &m.header {
+        // Only what the written LAS version can say (a 1.0 header has no file source ID).
+        if h.global_encoding & 1 != 0 && version.supports::<GpsStandardTime>() {
+            builder.gps_time_type = GpsTimeType::Standard;
+        }
+        builder.has_synthetic_return_numbers =
+            h.global_encoding & 8 != 0 && version.supports::<SyntheticReturnNumbers>();
+        builder.has_wkt_crs = h.global_encoding & 16 != 0 && (major, minor) >= (1, 4);
+        if version.supports::<FileSourceId>() {
+            builder.file_source_id = h.file_source_id;
+        }
+        builder.guid = h.guid().unwrap_or_default();
+        builder.system_identifier = las_text(&h.system_identifier);
+    }
+    builder.date = m.header.as_ref().and_then(|h| h.date()).or_else(|| Some(chrono::Utc::now().date_naive()));
     for v in &m.vlrs {
-        let vlr = Vlr {
-            user_id: v.user_id.clone(),
-            record_id: v.record_id,
-            description: v.description.clone(),
-            data: unhex(&v.data_hex).unwrap_or_default(),
-        };
+        let data = v.data().ok_or_else(|| DatasetError::Corrupt {
+            path: ds.path.join(METADATA_FILE),
+            problem: Corruption::VlrData { user_id: v.user_id.clone(), record_id: v.record_id },
+        })?;
+        let vlr = Vlr { user_id: v.user_id.clone(), record_id: v.record_id, description: v.description.clone(), data };
         if v.extended && (major, minor) >= (1, 4) {
             builder.evlrs.push(vlr);
         } else {
@@ -107,13 +133,15 @@ pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> R
     let mut tmp = TempFile(parent.join(format!(".{name}.pointao-tmp-{}", std::process::id())), false);
     let file = File::create(&tmp.0).map_err(|source| ExportError::Io { path: out.to_path_buf(), source })?;
     let mut writer = Writer::new(BufWriter::with_capacity(1 << 20, file), header).map_err(las_err)?;
-    let written = write_points(ds, filter, shift, &mut writer).and_then(|s| writer.close().map(|()| s));
+    let written = write_points(ds, filter, shift, out, &mut writer)
+        .and_then(|s| writer.close().map(|()| s).map_err(las_err))
+        .and_then(|s| full_total(ds, filter, out, s));
     let summary = match written {
         Ok(s) => s,
         Err(e) => {
             // las's Writer closes again on drop and panics if that fails too (a full disk): skip its drop.
             std::mem::forget(writer);
-            return Err(las_err(e));
+            return Err(e);
         }
     };
     drop(writer);
@@ -122,19 +150,46 @@ pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> R
     Ok(summary)
 }
 
+/// A LAS header string: at most 32 bytes, cut at a character boundary.
+fn las_text(s: &str) -> String {
+    let mut end = s.len().min(32);
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    s[..end].to_string()
+}
+
+/// `summary`, if the export is filtered or holds every point the metadata counts.
+fn full_total(
+    ds: &Dataset,
+    filter: &ExportFilter,
+    out: &Path,
+    summary: ExportSummary,
+) -> Result<ExportSummary, ExportError> {
+    let expected = ds.metadata.points;
+    if filter.bbox.is_none() && filter.max_level.is_none() && summary.points != expected {
+        let (dataset, out) = (ds.path.clone(), out.to_path_buf());
+        return Err(ExportError::Total { dataset, out, exported: summary.points, expected });
+    }
+    Ok(summary)
+}
+
 /// Reassembles the records of every node that passes `filter` and writes them.
 fn write_points<W: std::io::Write + std::io::Seek + Send + Sync + 'static>(
     ds: &Dataset,
     filter: &ExportFilter,
     shift: [i64; 3],
+    out: &Path,
     writer: &mut Writer<W>,
-) -> Result<ExportSummary, las::Error> {
+) -> Result<ExportSummary, ExportError> {
+    let las_err = |source| ExportError::Las { path: out.to_path_buf(), source };
     let m = &ds.metadata;
     let g = &m.grid;
     let record_len = usize::from(writer.header().point_format().len());
     let mut summary = ExportSummary { points: 0, nodes: 0 };
     let mut queue: VecDeque<NodeKey> = ds.root().map(|r| r.key).into_iter().collect();
     let mut bytes = Vec::new();
+    let mut blocks: Vec<Vec<u8>> = vec![Vec::new(); m.attributes.len()];
     while let Some(key) = queue.pop_front() {
         let Some(node) = ds.node(key) else { continue };
         if filter.max_level.is_some_and(|l| key.level > l) {
@@ -149,8 +204,10 @@ fn write_points<W: std::io::Write + std::io::Seek + Send + Sync + 'static>(
         }
         queue.extend(Dataset::children(node));
         summary.nodes += 1;
-        let units = ds.units(node);
-        let blocks: Vec<&[u8]> = (0..m.attributes.len()).map(|i| ds.block(node, i)).collect();
+        let units = ds.units(node)?;
+        for (i, block) in blocks.iter_mut().enumerate().skip(1) {
+            ds.read_block_into(node, i, block)?;
+        }
         bytes.clear();
         for (i, u) in units.iter().enumerate() {
             if let Some((bmin, bmax)) = filter.bbox {
@@ -172,19 +229,27 @@ fn write_points<W: std::io::Write + std::io::Seek + Send + Sync + 'static>(
             summary.points += 1;
         }
         if !bytes.is_empty() {
-            let data =
-                PointDataBuilder::new().for_header(writer.header()).build_from_bytes(std::mem::take(&mut bytes))?;
-            writer.write_points(&data)?;
+            let data = PointDataBuilder::new()
+                .for_header(writer.header())
+                .build_from_bytes(std::mem::take(&mut bytes))
+                .map_err(las_err)?;
+            writer.write_points(&data).map_err(las_err)?;
         }
     }
     Ok(summary)
 }
 
 /// Highest return number in a legacy-format dataset (0 if returns are not stored).
-fn max_legacy_return(ds: &Dataset) -> u8 {
-    let Some(i) = ds.metadata.attribute_index(super::AttributeKind::Returns) else { return 0 };
+fn max_legacy_return(ds: &Dataset) -> Result<u8, DatasetError> {
+    let Some(i) = ds.metadata.attribute_index(super::AttributeKind::Returns) else { return Ok(0) };
     if ds.metadata.point_format >= 6 {
-        return 0;
+        return Ok(0);
     }
-    ds.nodes.iter().flat_map(|n| ds.block(n, i).iter().map(|b| b & 7)).max().unwrap_or(0)
+    let mut block = Vec::new();
+    let mut max = 0;
+    for n in &ds.nodes {
+        ds.read_block_into(n, i, &mut block)?;
+        max = block.iter().map(|b| b & 7).fold(max, u8::max);
+    }
+    Ok(max)
 }

@@ -23,6 +23,13 @@ pub struct NodeKey {
     pub z: u32,
 }
 
+/// How messages name a node: its level and cell, as in `level-3 node (7, 1, 4)`.
+impl std::fmt::Display for NodeKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "level-{} node ({}, {}, {})", self.level, self.x, self.y, self.z)
+    }
+}
+
 impl NodeKey {
     pub const ROOT: NodeKey = NodeKey { level: 0, x: 0, y: 0, z: 0 };
 

@@ -4,7 +4,11 @@ use super::{AttributeKind, Grid};
 use serde::{Deserialize, Serialize};
 
 pub const FORMAT_NAME: &str = "pointao-octree";
-pub const FORMAT_VERSION: u32 = 1;
+/// The version this build writes: 2 adds a CRC-32 per node block to the
+/// hierarchy records and the LAS header fields ([`HeaderFields`]).
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest version this build opens (version 1: no checksums, no header fields).
+pub const OLDEST_FORMAT_VERSION: u32 = 1;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Bounds {
@@ -41,7 +45,127 @@ pub struct StoredVlr {
     pub record_id: u16,
     pub description: String,
     pub extended: bool,
+    /// The record's payload, as [`hex`] writes it.
     pub data_hex: String,
+}
+
+impl StoredVlr {
+    /// The payload bytes; `None` when `data_hex` is not valid hex.
+    pub fn data(&self) -> Option<Vec<u8>> {
+        unhex(&self.data_hex)
+    }
+}
+
+/// Lowercase hex of `bytes`, two digits a byte (how VLR payloads sit in JSON).
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The bytes of a [`hex`] string; `None` for an odd length or a non-hex digit.
+pub fn unhex(s: &str) -> Option<Vec<u8>> {
+    if s.len() % 2 != 0 {
+        return None;
+    }
+    (0..s.len() / 2).map(|i| u8::from_str_radix(s.get(2 * i..2 * i + 2)?, 16).ok()).collect()
+}
+
+/// A LAS creation date: year and day of the year (1–366), as the header stores it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CreationDate {
+    pub year: u16,
+    pub day_of_year: u16,
+}
+
+/// LAS header fields that carry meaning beyond the points, taken from the
+/// sources at conversion so an export writes them again. From one source they
+/// are its values; from several, a field all agree on is kept and any other
+/// takes what the merge implies (see [`HeaderFields::merge`]).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HeaderFields {
+    /// The global encoding bits an export writes: 0 (standard GPS time rather
+    /// than GPS week time), 3 (synthetic return numbers), 4 (WKT CRS).
+    pub global_encoding: u16,
+    pub file_source_id: u16,
+    /// The project GUID, hyphenated (all zeros when the sources disagree).
+    pub guid: String,
+    /// The sources' creation date; `None` when they have none or disagree
+    /// (an export then writes the day it runs).
+    pub creation: Option<CreationDate>,
+    /// The sources' system identifier; `MERGE` (as LAS 1.4 asks) when they disagree.
+    pub system_identifier: String,
+    /// The software that wrote the sources (an export names pointao instead).
+    pub generating_software: String,
+}
+
+/// Global encoding bits kept: standard GPS time, synthetic return numbers, WKT CRS.
+pub const GLOBAL_ENCODING_KEPT: u16 = 1 | 8 | 16;
+
+impl HeaderFields {
+    /// The fields of one header.
+    pub fn of(h: &las::Header) -> HeaderFields {
+        use chrono::Datelike;
+        let mut encoding = 0;
+        if h.gps_time_type().is_standard() {
+            encoding |= 1;
+        }
+        if h.has_synthetic_return_numbers() {
+            encoding |= 8;
+        }
+        if h.has_wkt_crs() {
+            encoding |= 16;
+        }
+        HeaderFields {
+            global_encoding: encoding,
+            file_source_id: h.file_source_id(),
+            guid: h.guid().hyphenated().to_string(),
+            creation: h.date().and_then(|d| {
+                Some(CreationDate { year: u16::try_from(d.year()).ok()?, day_of_year: d.ordinal() as u16 })
+            }),
+            system_identifier: h.system_identifier().to_string(),
+            generating_software: h.generating_software().to_string(),
+        }
+    }
+
+    /// The fields of several sources merged into one dataset: what all agree
+    /// on is kept; otherwise the GPS time bit is cleared (GPS week time, the
+    /// LAS default: the times are not converted), synthetic return numbers and
+    /// WKT are set when any source has them, the file source ID and GUID are
+    /// zero, the creation date is the day of the export, and the system
+    /// identifier is `MERGE`.
+    pub fn merge<'h>(headers: impl IntoIterator<Item = &'h las::Header>) -> Option<HeaderFields> {
+        let mut all = headers.into_iter().map(HeaderFields::of);
+        let mut m = all.next()?;
+        for h in all {
+            let gps = m.global_encoding & h.global_encoding & 1;
+            m.global_encoding = gps | ((m.global_encoding | h.global_encoding) & (8 | 16));
+            if m.file_source_id != h.file_source_id {
+                m.file_source_id = 0;
+            }
+            if m.guid != h.guid {
+                m.guid = uuid::Uuid::nil().hyphenated().to_string();
+            }
+            if m.creation != h.creation {
+                m.creation = None;
+            }
+            if m.system_identifier != h.system_identifier {
+                m.system_identifier = "MERGE".into();
+            }
+            if m.generating_software != h.generating_software {
+                m.generating_software.clear();
+            }
+        }
+        Some(m)
+    }
+
+    /// The GUID as bytes; `None` when it does not parse.
+    pub fn guid(&self) -> Option<uuid::Uuid> {
+        uuid::Uuid::parse_str(&self.guid).ok()
+    }
+
+    /// The creation date as a calendar date; `None` when it names no real day.
+    pub fn date(&self) -> Option<chrono::NaiveDate> {
+        self.creation.and_then(|c| chrono::NaiveDate::from_yo_opt(i32::from(c.year), u32::from(c.day_of_year)))
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -85,13 +209,55 @@ pub struct Metadata {
     pub sources: Vec<SourceFile>,
     pub crs: Option<Crs>,
     pub vlrs: Vec<StoredVlr>,
+    /// The sources' header fields (version 2; absent in version 1 datasets).
+    #[serde(default)]
+    pub header: Option<HeaderFields>,
     pub settings: Settings,
 }
 
 impl Metadata {
+    /// Whether the hierarchy records carry block checksums (version 2 on).
+    pub fn has_checksums(&self) -> bool {
+        self.version >= 2
+    }
+
     /// Index of an attribute in the node records, if stored.
     pub fn attribute_index(&self, kind: AttributeKind) -> Option<usize> {
         self.attributes.iter().position(|a| a.name == kind)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hex_round_trips_and_refuses_broken_text() {
+        let bytes = [0u8, 1, 0xab, 0xff];
+        assert_eq!(hex(&bytes), "0001abff");
+        assert_eq!(unhex("0001abff").as_deref(), Some(&bytes[..]));
+        assert_eq!(unhex("0001a"), None);
+        assert_eq!(unhex("zz"), None);
+    }
+
+    #[test]
+    fn merged_header_fields_keep_what_all_agree_on() {
+        let mut a = las::Builder::from((1, 4));
+        a.gps_time_type = las::GpsTimeType::Standard;
+        a.file_source_id = 7;
+        a.system_identifier = "ALS80".into();
+        a.date = chrono::NaiveDate::from_yo_opt(2021, 45);
+        let mut b = a.clone();
+        let (ha, hb) = (a.into_header().unwrap(), b.clone().into_header().unwrap());
+        assert_eq!(HeaderFields::merge([&ha, &hb]), Some(HeaderFields::of(&ha)));
+        b.gps_time_type = las::GpsTimeType::Week;
+        b.file_source_id = 8;
+        b.system_identifier = "ALS70".into();
+        b.has_synthetic_return_numbers = true;
+        let hb = b.into_header().unwrap();
+        let m = HeaderFields::merge([&ha, &hb]).unwrap();
+        assert_eq!((m.global_encoding, m.file_source_id, m.system_identifier.as_str()), (8, 0, "MERGE"));
+        assert_eq!(m.date(), chrono::NaiveDate::from_yo_opt(2021, 45));
     }
 }
 

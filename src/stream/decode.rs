@@ -1,5 +1,7 @@
 //! Decoding one node for a view: positions plus the one attribute its colour
-//! mode needs, straight from the memory-mapped blocks.
+//! mode needs, read with positioned reads and checked against their
+//! checksums ([`Dataset::read_block_into`]), so a damaged or truncated
+//! `octree.bin` is an error for that node.
 //!
 //! Positions become f32 offsets from the node's origin (its minimum corner,
 //! kept in f64): at most the node's edge, so f32 is exact to well under a
@@ -7,7 +9,7 @@
 //! here, on the loader threads, so the GPU sees one 16-byte vertex format
 //! whatever the mode, and a view coloured by intensity never reads RGB.
 
-use crate::dataset::{AttributeKind, Dataset, NodeKey};
+use crate::dataset::{AttributeKind, Dataset, DatasetError, NodeKey};
 use glam::DVec3;
 
 /// How points are coloured.
@@ -43,7 +45,8 @@ impl ColorMode {
     }
 }
 
-/// Dataset-wide colour scaling, measured once from the root node.
+/// Dataset-wide colour scaling, measured once from the root node (defaults
+/// where the root cannot be read: loading it then reports the error).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ColorScale {
     pub z_min: f64,
@@ -57,14 +60,12 @@ impl ColorScale {
     pub fn for_dataset(ds: &Dataset) -> ColorScale {
         let (z_min, z_max) = ds.metadata.bounds.map(|b| (b.min[2], b.max[2])).unwrap_or((0.0, 1.0));
         let root = ds.root();
-        let max_u16 = |kind| -> Option<u16> {
-            let block = ds.attribute(root?, kind)?;
-            block.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).max()
-        };
+        let block = |kind| root.and_then(|r| ds.read_attribute(r, kind).ok().flatten());
+        let max_u16 =
+            |kind| -> Option<u16> { block(kind)?.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).max() };
         let rgb_shift = if max_u16(AttributeKind::Rgb).is_some_and(|m| m <= 255) { 0 } else { 8 };
         // The 99th percentile keeps a few specular returns from turning everything dark.
-        let intensity_max = root
-            .and_then(|r| ds.attribute(r, AttributeKind::Intensity))
+        let intensity_max = block(AttributeKind::Intensity)
             .map(|b| {
                 let mut v: Vec<u16> = b.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect();
                 v.sort_unstable();
@@ -127,23 +128,25 @@ pub fn class_color(class: u8) -> u32 {
 }
 
 /// Decodes `key` for `mode` (already resolved for the dataset).
-pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -> Option<DecodedNode> {
-    let node = ds.node(key)?;
+pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -> Result<DecodedNode, DatasetError> {
+    let node = ds.require(key)?;
     let g = &ds.metadata.grid;
     let base = g.node_min_rel3(key);
     let origin =
         DVec3::from_array(std::array::from_fn(|a| (g.min_units[a] + base[a] as i64) as f64 * g.scale[a] + g.offset[a]));
-    let pos_block = ds.block(node, 0);
+    let mut pos_block = Vec::new();
+    ds.read_positions_into(node, &mut pos_block)?;
     let positions: Vec<[f32; 3]> = pos_block
         .chunks_exact(12)
         .map(|p| {
             std::array::from_fn(|a| {
-                (f64::from(u32::from_le_bytes(p[a * 4..a * 4 + 4].try_into().unwrap())) * g.scale[a]) as f32
+                let v = u32::from_le_bytes([p[a * 4], p[a * 4 + 1], p[a * 4 + 2], p[a * 4 + 3]]);
+                (f64::from(v) * g.scale[a]) as f32
             })
         })
         .collect();
     let mut bytes_read = pos_block.len() as u64;
-    let colors: Vec<u32> = match mode.attribute().and_then(|a| ds.attribute(node, a)) {
+    let colors: Vec<u32> = match mode.attribute().map(|a| ds.read_attribute(node, a)).transpose()?.flatten() {
         Some(block) => {
             bytes_read += block.len() as u64;
             match mode {
@@ -175,5 +178,5 @@ pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -
             positions.iter().map(|p| ramp((dz + p[2]) / span)).collect()
         }
     };
-    Some(DecodedNode { key, mode, origin, spacing: g.spacing(key.level), positions, colors, bytes_read })
+    Ok(DecodedNode { key, mode, origin, spacing: g.spacing(key.level), positions, colors, bytes_read })
 }

@@ -1,13 +1,15 @@
 //! Loader threads: decode requested nodes off the render thread.
 //!
-//! Requests go to a pool of workers through a crossbeam channel; decoded
-//! nodes come back through another. The number of requests in flight is
-//! bounded, and the caller issues them in priority order, so the nodes the
-//! view needs most arrive first and a fast flight never queues thousands of
-//! stale loads.
+//! Requests go to a pool of workers through a crossbeam channel; every
+//! request comes back through another as a [`Loaded`] that carries its key,
+//! decoded or failed, so a node that cannot be read leaves the in-flight set
+//! like any other and the caller learns which one and why. The number of
+//! requests in flight is bounded, and the caller issues them in priority
+//! order, so the nodes the view needs most arrive first and a fast flight
+//! never queues thousands of stale loads.
 
 use super::decode::{decode, ColorMode, ColorScale, DecodedNode};
-use crate::dataset::{Dataset, NodeKey};
+use crate::dataset::{Dataset, DatasetError, NodeKey};
 use crossbeam::channel::{unbounded, Receiver, Sender};
 use std::collections::HashSet;
 use std::sync::Arc;
@@ -15,9 +17,20 @@ use std::thread::JoinHandle;
 
 pub type LoadKey = (NodeKey, ColorMode);
 
+/// A node the loader could not decode, and why.
+#[derive(Debug, thiserror::Error)]
+#[error("{error}")]
+pub struct LoadFailure {
+    pub key: LoadKey,
+    pub error: DatasetError,
+}
+
+/// What one request came back as.
+pub type Loaded = Result<DecodedNode, LoadFailure>;
+
 pub struct Loader {
     requests: Option<Sender<LoadKey>>,
-    results: Receiver<Option<DecodedNode>>,
+    results: Receiver<Loaded>,
     in_flight: HashSet<LoadKey>,
     max_in_flight: usize,
     workers: Vec<JoinHandle<()>>,
@@ -34,7 +47,9 @@ impl Loader {
                     .name(format!("loader-{i}"))
                     .spawn(move || {
                         for (key, mode) in rx {
-                            if tx.send(decode(&ds, key, mode, &scale)).is_err() {
+                            let loaded =
+                                decode(&ds, key, mode, &scale).map_err(|error| LoadFailure { key: (key, mode), error });
+                            if tx.send(loaded).is_err() {
                                 break;
                             }
                         }
@@ -60,8 +75,11 @@ impl Loader {
         if self.in_flight.len() >= self.max_in_flight {
             return false;
         }
-        self.in_flight.insert((key, mode));
-        self.requests.as_ref().expect("loader open").send((key, mode)).is_ok()
+        let sent = self.requests.as_ref().is_some_and(|r| r.send((key, mode)).is_ok());
+        if sent {
+            self.in_flight.insert((key, mode));
+        }
+        sent
     }
 
     pub fn is_loading(&self, key: NodeKey, mode: ColorMode) -> bool {
@@ -72,33 +90,34 @@ impl Loader {
         self.in_flight.len()
     }
 
-    fn finish(&mut self, r: Option<DecodedNode>) -> Option<DecodedNode> {
-        let node = r?;
-        self.in_flight.remove(&(node.key, node.mode));
-        Some(node)
+    fn finish(&mut self, r: Loaded) -> Loaded {
+        let key = match &r {
+            Ok(node) => (node.key, node.mode),
+            Err(failure) => failure.key,
+        };
+        self.in_flight.remove(&key);
+        r
     }
 
-    /// Decoded nodes that are ready now, without waiting.
-    pub fn poll(&mut self, max: usize) -> Vec<DecodedNode> {
+    /// Requests that came back by now (decoded or failed), without waiting.
+    pub fn poll(&mut self, max: usize) -> Vec<Loaded> {
         let mut out = Vec::new();
         while out.len() < max {
             match self.results.try_recv() {
-                Ok(r) => out.extend(self.finish(r)),
+                Ok(r) => out.push(self.finish(r)),
                 Err(_) => break,
             }
         }
         out
     }
 
-    /// Waits for the next decoded node; `None` when nothing is in flight.
-    pub fn wait(&mut self) -> Option<DecodedNode> {
-        while !self.in_flight.is_empty() {
-            let r = self.results.recv().ok()?;
-            if let Some(n) = self.finish(r) {
-                return Some(n);
-            }
+    /// Waits for the next request to come back; `None` when nothing is in flight.
+    pub fn wait(&mut self) -> Option<Loaded> {
+        if self.in_flight.is_empty() {
+            return None;
         }
-        None
+        let r = self.results.recv().ok()?;
+        Some(self.finish(r))
     }
 }
 
@@ -108,5 +127,18 @@ impl Drop for Loader {
         for w in self.workers.drain(..) {
             let _ = w.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failure_carries_its_key_and_message() {
+        let key = (NodeKey::ROOT, ColorMode::Rgb);
+        let f = LoadFailure { key, error: DatasetError::UnknownNode { path: "d".into(), key: NodeKey::ROOT } };
+        assert_eq!(f.key, key);
+        assert_eq!(f.to_string(), "d: no level-0 node (0, 0, 0) in the hierarchy");
     }
 }

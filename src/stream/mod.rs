@@ -15,5 +15,5 @@ pub mod selection;
 
 pub use cache::NodeCache;
 pub use decode::{ColorMode, ColorScale, DecodedNode};
-pub use loader::Loader;
+pub use loader::{LoadFailure, Loaded, Loader};
 pub use selection::{select, Hierarchy, Selected, SelectionParams};
