@@ -45,7 +45,7 @@ pub struct NodeRecord {
 impl NodeRecord {
     /// Record size of `attributes` blocks, with or without checksums (version 2 or 1).
     pub fn record_size(attributes: usize, checksums: bool) -> usize {
-        RECORD_HEADER_SIZE + if checksums { 20 } else { 16 } * attributes
+        RECORD_HEADER_SIZE + attributes * if checksums { 20 } else { 16 }
     }
 
     /// Appends the record; with checksums when the record has them (version 2).
