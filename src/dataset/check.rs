@@ -283,3 +283,30 @@ pub fn hierarchy(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The cube check compares exactly, so it must agree with [`Grid::new`]
+    /// for any scales and extents, or it would refuse a sound dataset.
+    #[test]
+    fn cube_steps_match_what_grid_new_derives() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let scales = [1e-8, 1.77e-9, 0.001, 0.003, 0.01, 0.025, 0.1, 1.0 / 3.0];
+        for i in 0..20_000 {
+            let scale: [f64; 3] = std::array::from_fn(|_| scales[next() as usize % scales.len()]);
+            let scale = if i % 4 == 0 { [scale[0]; 3] } else { scale };
+            let lo: [i64; 3] = std::array::from_fn(|_| (next() % 2_000_000) as i64 - 1_000_000);
+            let hi: [i64; 3] = std::array::from_fn(|a| lo[a] + (next() % (1 << (next() % 32))) as i64);
+            let g = Grid::new(scale, [0.0; 3], lo, hi);
+            assert_eq!(cube_steps(&g), g.size_units, "scale {scale:?} extent {lo:?}..{hi:?}");
+        }
+    }
+}
