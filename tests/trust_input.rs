@@ -427,7 +427,7 @@ fn extent_errors_name_the_axis_and_its_scale() {
     a.write(&pa);
     b.write(&pb);
     let err = convert_refused(&[&pa, &pb], &d.path().join("ds"), &[]);
-    assert!(err.contains("z axis") && err.contains("steps of 0.000000001"), "{err}");
+    assert!(err.contains("z axis") && err.contains("steps of 1e-9"), "{err}");
 }
 
 // Item 19.

@@ -234,7 +234,7 @@ fn ao(
     session.converge(&ctx, &mut renderer, &camera, &params);
     // Each point a sphere of its splat's radius (point size × its adaptive spacing / 2).
     let spheres: Vec<_> = session
-        .selected_points(&camera, w, h)
+        .selected_points(&camera, w, h)?
         .into_iter()
         .map(|(p, spacing)| (p, f64::from(view.point_size) * spacing * 0.5))
         .collect();

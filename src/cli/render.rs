@@ -2,7 +2,7 @@
 
 use super::args::{AovArg, CameraArgs, ViewArgs};
 use super::save_png;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
 use pointao::camera::{Camera, CameraPath};
 use pointao::progress::{count, Progress};
@@ -55,8 +55,12 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     };
     let params = a.view.frame_params(&camera);
     let stats = session.converge(&ctx, &mut renderer, &camera, &params);
-    let image = output_image(&ctx, &renderer, &mut None, &a.view.shading.params(params.fov_y), a.aov.into());
-    save_png(image, &a.output)?;
+    // A node that cannot be loaded leaves the frame incomplete: no image, a non-zero exit naming it.
+    let failed = stats.load_error();
+    if failed.is_none() {
+        let image = output_image(&ctx, &renderer, &mut None, &a.view.shading.params(params.fov_y), a.aov.into());
+        save_png(image, &a.output)?;
+    }
     if a.json {
         let mut v = serde_json::to_value(&stats)?;
         v["adapter"] = serde_json::json!(ctx.describe());
@@ -64,6 +68,11 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         v["eye"] = serde_json::json!(camera.eye.to_array());
         v["target"] = serde_json::json!(camera.target.to_array());
         println!("{}", serde_json::to_string_pretty(&v)?);
+    }
+    if let Some(e) = failed {
+        bail!("{e}; {} not written", a.output.display());
+    }
+    if a.json {
         return Ok(());
     }
     println!(
@@ -100,7 +109,9 @@ pub fn render_path(
         let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
         let camera = path.sample(t);
         let params = view.frame_params(&camera);
-        session.converge(ctx, renderer, &camera, &params);
+        if let Some(e) = session.converge(ctx, renderer, &camera, &params).load_error() {
+            bail!("{e}; frame {i} not written");
+        }
         let image = output_image(ctx, renderer, &mut pass, &view.shading.params(params.fov_y), aov);
         save_png(image, &dir.join(format!("frame_{i:04}.png")))?;
         progress.inc(1);
