@@ -17,14 +17,10 @@
 
 // `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
 
-// Mirrors `DrawUniform` in src/render/gpu.rs (32 bytes).
+// Mirrors `DrawUniform` in src/render/gpu.rs (16 bytes).
 struct Draw {
     eye_from_node: vec3<f32>,
     spacing: f32,
-    point_count: u32,
-    groups_x: u32,
-    _pad0: u32,
-    _pad1: u32,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;

@@ -3,7 +3,8 @@
 //! Data flows one way through the stages, one module each:
 //! [`las`] (reading input) → [`convert`] (the preprocessor) → [`dataset`]
 //! (the on-disk octree) → stream → render → shading. [`synth`] makes
-//! deterministic test scenes; [`bench`] measures the stages.
+//! deterministic test scenes; [`bench`] measures the stages. [`rng`] and
+//! [`stats`] are the small helpers they all share.
 
 pub mod bench;
 pub mod camera;
@@ -13,8 +14,10 @@ pub mod info;
 pub mod las;
 pub mod progress;
 pub mod render;
+pub mod rng;
 pub mod session;
 pub mod shading;
+pub mod stats;
 pub mod stream;
 pub mod synth;
 pub mod view;

@@ -538,7 +538,7 @@ fn run(cli: Cli) -> Result<()> {
                 &splats,
                 view.session(),
                 view.point_size,
-            );
+            )?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&b)?);
             } else {
@@ -569,7 +569,7 @@ fn run(cli: Cli) -> Result<()> {
                 view.size,
                 &budgets,
                 repeats,
-            );
+            )?;
             if json {
                 let v = serde_json::json!({
                     "dataset": dataset.display().to_string(),
@@ -646,7 +646,7 @@ fn bench_ao(
     let (w, h) = view.size;
     let mut renderer = Renderer::new(&ctx, w, h);
     let params = view.frame_params(&camera);
-    session.converge(&ctx, &mut renderer, &camera, &params);
+    session.converge(&ctx, &mut renderer, &camera, &params)?;
     // Each point a sphere of its splat's radius (point size × its adaptive spacing / 2).
     let spheres: Vec<_> = session
         .selected_points(&camera, w, h)
@@ -664,7 +664,7 @@ fn bench_ao(
     ));
     let t = truth::ground_truth_ao_spheres(&spheres, &camera, w, h, truth_params);
     let mut pass = ShadingPass::new(&ctx, w, h);
-    let depth = renderer.read_linear_depth(&ctx);
+    let depth = renderer.read_linear_depth(&ctx)?;
     let grid = bench::default_grid(params.fov_y);
     let rows = bench::bench_ao(
         &ctx,
@@ -675,7 +675,7 @@ fn bench_ao(
         &grid,
         repeats,
         params.fov_y,
-    );
+    )?;
     progress.finish();
     let baseline = bench::truth_baseline(&t.ao, &t.depth, &depth, rays);
     if let Some(p) = plot {
@@ -704,7 +704,7 @@ fn bench_ao(
             &depth,
             (&t.ao, &t.depth),
             &defaults,
-        );
+        )?;
         save_png(sheet, &terms)?;
     }
     if json {
@@ -805,8 +805,8 @@ fn render_path(
         let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
         let camera = path.sample(t);
         let params = view.frame_params(&camera);
-        session.converge(ctx, renderer, &camera, &params);
-        let image = output_image(ctx, renderer, &mut pass, &view.shading.params(params.fov_y), aov);
+        session.converge(ctx, renderer, &camera, &params)?;
+        let image = output_image(ctx, renderer, &mut pass, &view.shading.params(params.fov_y), aov)?;
         save_png(image, &dir.join(format!("frame_{i:04}.png")))?;
         progress.inc(1);
     }
@@ -831,8 +831,8 @@ fn render(a: &RenderArgs) -> Result<()> {
         _ => session.framing_camera(a.view.fov, aspect),
     };
     let params = a.view.frame_params(&camera);
-    let stats = session.converge(&ctx, &mut renderer, &camera, &params);
-    let image = output_image(&ctx, &renderer, &mut None, &a.view.shading.params(params.fov_y), a.aov);
+    let stats = session.converge(&ctx, &mut renderer, &camera, &params)?;
+    let image = output_image(&ctx, &renderer, &mut None, &a.view.shading.params(params.fov_y), a.aov)?;
     save_png(image, &a.output)?;
     if a.json {
         let mut v = serde_json::to_value(&stats)?;
@@ -910,14 +910,14 @@ fn demo(a: &DemoArgs) -> Result<()> {
     renderer.resize(&ctx, w, h);
     let camera = Camera::new(path.keyframes[2].eye.into(), path.keyframes[2].target.into(), 60.0);
     let params = FrameParams { point_size: view.point_size, ..FrameParams::new(&camera, w, h).with_splat(view.splat) };
-    session.converge(&ctx, &mut renderer, &camera, &params);
+    session.converge(&ctx, &mut renderer, &camera, &params)?;
     let mut pass = ShadingPass::new(&ctx, w, h);
     let panels = pointao::shading::bench::shade_all(
         &ctx,
         &mut pass,
         pointao::shading::bench::Source::Renderer(&renderer),
         params.fov_y,
-    );
+    )?;
     let sheet = a.out.join("contact_sheet.png");
     save_png(pointao::shading::bench::contact_sheet(&panels), &sheet)?;
     println!("shadings side by side: {}", sheet.display());

@@ -15,7 +15,7 @@
 
 use crate::camera::Camera;
 use crate::dataset::{Dataset, DatasetError, NodeKey};
-use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, Renderer};
+use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, RenderError, Renderer};
 use crate::shading::{term_to_grey, ShadeParams, Shading, ShadingPass};
 use crate::stream::loader::LoadKey;
 use crate::stream::{select, ColorMode, ColorScale, DecodedNode, Hierarchy, Loader, NodeCache, SelectionParams};
@@ -139,7 +139,7 @@ impl Session {
         camera: &Camera,
         params: &FrameParams,
         wait: bool,
-    ) -> FrameStats {
+    ) -> Result<FrameStats, RenderError> {
         let started = Instant::now();
         self.frame += 1;
         let frame = self.frame;
@@ -246,7 +246,7 @@ impl Session {
             .collect();
         stats.nodes_drawn = items.len();
         stats.points_drawn = items.iter().map(|i| u64::from(i.node.points())).sum();
-        let gpu = renderer.render(ctx, params, &items);
+        let gpu = renderer.render(ctx, params, &items)?;
         stats.gpu_ms = gpu.map(|g| g.frame_ms);
         stats.splat_gpu_ms = gpu.map(|g| g.splat_ms);
         drop(items);
@@ -258,7 +258,7 @@ impl Session {
         stats.loads_in_flight = self.loader.in_flight();
         stats.complete = stats.nodes_drawn == stats.nodes_selected && stats.loads_in_flight == 0;
         stats.frame_ms = started.elapsed().as_secs_f64() * 1e3;
-        stats
+        Ok(stats)
     }
 
     /// Frames with a still camera until every selected node is drawn.
@@ -268,15 +268,15 @@ impl Session {
         renderer: &mut Renderer,
         camera: &Camera,
         params: &FrameParams,
-    ) -> FrameStats {
+    ) -> Result<FrameStats, RenderError> {
         let mut last = FrameStats::default();
         for _ in 0..64 {
-            last = self.frame(ctx, renderer, camera, params, true);
+            last = self.frame(ctx, renderer, camera, params, true)?;
             if last.complete {
                 break;
             }
         }
-        last
+        Ok(last)
     }
 
     /// Bytes of resident nodes and the budget.
@@ -359,44 +359,44 @@ pub fn output_image(
     pass: &mut Option<ShadingPass>,
     params: &ShadeParams,
     aov: Aov,
-) -> image::RgbaImage {
+) -> Result<image::RgbaImage, RenderError> {
     let (w, h) = (renderer.width(), renderer.height());
     fn shaded<'p>(
         pass: &'p mut Option<ShadingPass>,
         ctx: &RenderContext,
         renderer: &Renderer,
         params: &ShadeParams,
-    ) -> &'p ShadingPass {
+    ) -> Result<&'p ShadingPass, RenderError> {
         let (w, h) = (renderer.width(), renderer.height());
-        if pass.as_ref().is_none_or(|p| (p.width(), p.height()) != (w, h)) {
-            *pass = Some(ShadingPass::new(ctx, w, h));
+        if pass.as_ref().is_some_and(|p| (p.width(), p.height()) != (w, h)) {
+            *pass = None;
         }
-        let p = pass.as_mut().expect("just created");
-        p.run(ctx, renderer, params);
-        p
+        let p = pass.get_or_insert_with(|| ShadingPass::new(ctx, w, h));
+        p.run(ctx, renderer, params)?;
+        Ok(p)
     }
     match aov {
         Aov::Color if params.shading == Shading::None => renderer.read_color(ctx),
-        Aov::Color => shaded(pass, ctx, renderer, params).read_shaded(ctx),
+        Aov::Color => shaded(pass, ctx, renderer, params)?.read_shaded(ctx),
         Aov::Ao => {
             let params = match params.shading {
                 Shading::PointAo | Shading::Ssao | Shading::Edl => *params,
                 _ => ShadeParams { shading: Shading::PointAo, ..*params },
             };
-            let term = shaded(pass, ctx, renderer, &params).read_ao(ctx);
-            image::DynamicImage::ImageLuma8(term_to_grey(&term, w, h, params.gain())).to_rgba8()
+            let term = shaded(pass, ctx, renderer, &params)?.read_ao(ctx)?;
+            Ok(image::DynamicImage::ImageLuma8(term_to_grey(&term, w, h, params.gain())).to_rgba8())
         }
         Aov::Depth | Aov::Normal => aov_image(ctx, renderer, aov),
     }
 }
 
 /// Reads one layer of the renderer's G-buffer as an image.
-pub fn aov_image(ctx: &RenderContext, renderer: &Renderer, aov: Aov) -> image::RgbaImage {
+pub fn aov_image(ctx: &RenderContext, renderer: &Renderer, aov: Aov) -> Result<image::RgbaImage, RenderError> {
     let (w, h) = (renderer.width(), renderer.height());
-    match aov {
-        Aov::Color | Aov::Ao => renderer.read_color(ctx),
+    Ok(match aov {
+        Aov::Color | Aov::Ao => renderer.read_color(ctx)?,
         Aov::Depth => {
-            let d = renderer.read_linear_depth(ctx);
+            let d = renderer.read_linear_depth(ctx)?;
             let fg = d.iter().copied().filter(|v| *v > 0.0 && v.is_finite());
             let (lo, hi) = fg.fold((f32::INFINITY, 0.0f32), |(lo, hi), v| (lo.min(v), hi.max(v)));
             let span = (hi - lo).max(1e-6);
@@ -407,7 +407,7 @@ pub fn aov_image(ctx: &RenderContext, renderer: &Renderer, aov: Aov) -> image::R
             })
         }
         Aov::Normal => {
-            let n = renderer.read_normals(ctx);
+            let n = renderer.read_normals(ctx)?;
             image::RgbaImage::from_fn(w, h, |x, y| {
                 let v = n[(y * w + x) as usize];
                 if v == [0.0; 3] {
@@ -418,5 +418,5 @@ pub fn aov_image(ctx: &RenderContext, renderer: &Renderer, aov: Aov) -> image::R
                 }
             })
         }
-    }
+    })
 }

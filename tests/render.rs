@@ -75,13 +75,13 @@ fn render(
     let frame = FrameParams::new(camera, size.0, size.1).with_splat(mode);
     let items = [DrawItem::new(&node, origin, camera.eye, spacing)];
     let items: &[DrawItem] = if points.is_empty() { &[] } else { &items };
-    renderer.render(ctx, &frame, items);
+    renderer.render(ctx, &frame, items).unwrap();
     Frame {
         width: size.0,
         height: size.1,
-        color: renderer.read_color(ctx),
-        depth: renderer.read_linear_depth(ctx),
-        normals: renderer.read_normals(ctx),
+        color: renderer.read_color(ctx).unwrap(),
+        depth: renderer.read_linear_depth(ctx).unwrap(),
+        normals: renderer.read_normals(ctx).unwrap(),
     }
 }
 
@@ -122,12 +122,29 @@ fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
         assert!(preludes.contains(&name.as_str()) || compiled_in(name), "shaders/{name} is compiled in nowhere");
     }
     let mirrors = [
-        ("Frame", std::mem::size_of::<FrameUniform>()),
-        ("Draw", std::mem::size_of::<DrawUniform>()),
-        ("PointVertex", std::mem::size_of::<PointVertex>()),
-        ("Task", std::mem::size_of::<SplatTask>()),
-        ("NodeDraw", std::mem::size_of::<NodeDraw>()),
-        ("Dispatch", std::mem::size_of::<DispatchUniform>()),
+        mirror!(
+            "Frame",
+            FrameUniform,
+            [
+                clip_from_eye_relative,
+                viewport,
+                inv_viewport,
+                proj_scale,
+                tan_half_fov,
+                aspect,
+                near,
+                point_size,
+                min_point_px,
+                max_point_px,
+                width,
+                height,
+            ]
+        ),
+        mirror!("Draw", DrawUniform, [eye_from_node, spacing]),
+        mirror!("PointVertex", PointVertex, [position, color]),
+        mirror!("Task", SplatTask, [first, draw, slot]),
+        mirror!("NodeDraw", NodeDraw, [eye_from_node, end]),
+        mirror!("Dispatch", DispatchUniform, [task_base, task_count, groups_x, points]),
     ];
     common::validate_wgsl(pointao::render::SHADERS, &mirrors);
 }
@@ -308,8 +325,8 @@ fn quad_splats_follow_the_adaptive_size_and_its_clamp() {
         let mut renderer = Renderer::new(ctx, size.0, size.1);
         let node = renderer.upload(ctx, &[vertex(UTM, world, [255; 4])]);
         let frame = FrameParams { point_size, ..FrameParams::new(&camera, size.0, size.1) };
-        renderer.render(ctx, &frame, &[DrawItem::new(&node, UTM, camera.eye, spacing)]);
-        let depth = renderer.read_linear_depth(ctx);
+        renderer.render(ctx, &frame, &[DrawItem::new(&node, UTM, camera.eye, spacing)]).unwrap();
+        let depth = renderer.read_linear_depth(ctx).unwrap();
         let covered = depth.iter().filter(|d| **d > 0.0).count() as f64;
         let width = (0..size.0).filter(|x| depth[(size.1 / 2 * size.0 + x) as usize] > 0.0).count() as f64;
         // Tolerances: the round splat's area within 15% of π r², its middle row within 1.5 px of the diameter.
@@ -460,8 +477,8 @@ fn blit_copies_the_colour_to_unorm_and_srgb_surfaces() {
     let mut renderer = Renderer::new(ctx, w, h);
     let node = renderer.upload(ctx, &cube(UTM, lo, side, 40));
     let frame = FrameParams { background: [0.2, 0.4, 0.6, 1.0], ..FrameParams::new(&camera, w, h) };
-    renderer.render(ctx, &frame, &[DrawItem::new(&node, UTM, camera.eye, side / 40.0)]);
-    let color = renderer.read_color(ctx);
+    renderer.render(ctx, &frame, &[DrawItem::new(&node, UTM, camera.eye, side / 40.0)]).unwrap();
+    let color = renderer.read_color(ctx).unwrap();
     for format in
         [wgpu::TextureFormat::Rgba8Unorm, wgpu::TextureFormat::Rgba8UnormSrgb, wgpu::TextureFormat::Bgra8Unorm]
     {
@@ -540,7 +557,7 @@ fn throughput_of_each_splat_path() {
         let (mut wall, mut gpu) = (Vec::new(), Vec::new());
         for _ in 0..6 {
             let start = std::time::Instant::now();
-            let ms = renderer.render(ctx, &frame, &items);
+            let ms = renderer.render(ctx, &frame, &items).unwrap();
             ctx.device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
             wall.push(start.elapsed().as_secs_f64() * 1e3);
             gpu.extend(ms.map(|g| g.frame_ms));
@@ -560,7 +577,7 @@ fn throughput_of_each_splat_path() {
             1.0 / median * 1e3,
             gpu_median.map(|g| (g * 10.0).round() / 10.0)
         );
-        let covered = renderer.read_linear_depth(ctx).iter().filter(|d| **d > 0.0).count();
+        let covered = renderer.read_linear_depth(ctx).unwrap().iter().filter(|d| **d > 0.0).count();
         eprintln!("  covered {covered} of {} px", size.0 * size.1);
     }
 }
@@ -590,4 +607,35 @@ fn compute_splats_keep_the_nearest_point_and_break_ties_by_colour() {
         let frame = render(&camera, size, UTM, &tied, 0.01, SplatMode::Compute);
         assert_eq!(frame.color.get_pixel(x, y).0, brightest, "ties resolve to the largest packed colour");
     }
+}
+
+#[test]
+fn a_lost_device_makes_frames_and_readbacks_return_an_error_naming_what_failed() {
+    // A device of its own: destroying it is what a driver reset or an unplugged GPU does.
+    let ctx = RenderContext::headless().unwrap_or_else(|e| panic!("{e}"));
+    let mut renderer = Renderer::new(&ctx, 32, 24);
+    let camera = Camera::new(DVec3::new(0.0, -10.0, 0.0), DVec3::ZERO, 60.0);
+    let node = renderer.upload(&ctx, &[PointVertex::new([0.0; 3], [255, 0, 0, 255])]);
+    let frame = FrameParams::new(&camera, 32, 24);
+    renderer.render(&ctx, &frame, &[DrawItem::new(&node, DVec3::ZERO, camera.eye, 1.0)]).unwrap();
+    ctx.device.destroy();
+    let error = renderer.read_color(&ctx).expect_err("a readback from a destroyed device");
+    assert!(
+        matches!(error, pointao::render::RenderError::Gpu { what: "reading back the colour target", .. }),
+        "{error:?}"
+    );
+    // What `render` prints: the error and its causes, on one line.
+    let mut line = error.to_string();
+    let mut source = std::error::Error::source(&error);
+    while let Some(e) = source {
+        line += &format!(": {e}");
+        source = e.source();
+    }
+    eprintln!("{line}");
+    assert!(!line.contains('\n') && line.contains("the colour target"), "{line}");
+    assert!(renderer.read_linear_depth(&ctx).is_err() && renderer.read_normals(&ctx).is_err());
+    let mut shading = pointao::shading::ShadingPass::new(&ctx, 32, 24);
+    let params = pointao::shading::ShadeParams::new(pointao::shading::Shading::PointAo, frame.fov_y);
+    assert!(renderer.render(&ctx, &frame, &[]).is_err() && shading.run(&ctx, &renderer, &params).is_err());
+    assert!(shading.read_shaded(&ctx).is_err() && shading.read_ao(&ctx).is_err());
 }

@@ -109,8 +109,8 @@ fn gpu(scene: &Scene, params: &ShadeParams) -> (Vec<f32>, image::RgbaImage) {
     let ctx = ctx();
     let inputs = ShadingInputs::upload(ctx, &scene.color, &scene.depth, &scene.normals);
     let mut pass = pass();
-    pass.run_inputs(ctx, &inputs, params);
-    (pass.read_ao(ctx), pass.read_shaded(ctx))
+    pass.run_inputs(ctx, &inputs, params).unwrap();
+    (pass.read_ao(ctx).unwrap(), pass.read_shaded(ctx).unwrap())
 }
 
 fn assert_matches(scene: &Scene, params: &ShadeParams, what: &str) {
@@ -366,17 +366,17 @@ fn shading_the_renderers_gbuffer_runs_for_points_at_the_near_plane_far_away_alon
     for (what, points) in scenes {
         let node = renderer.upload(ctx, &points);
         let items = [DrawItem::new(&node, DVec3::ZERO, camera.eye, 0.01)];
-        renderer.render(ctx, &frame, if points.is_empty() { &[] } else { &items });
-        let depth = renderer.read_linear_depth(ctx);
-        let normals = renderer.read_normals(ctx);
-        let color = renderer.read_color(ctx);
+        renderer.render(ctx, &frame, if points.is_empty() { &[] } else { &items }).unwrap();
+        let depth = renderer.read_linear_depth(ctx).unwrap();
+        let normals = renderer.read_normals(ctx).unwrap();
+        let color = renderer.read_color(ctx).unwrap();
         for shading in Shading::ALL {
             for blur in [false, true] {
                 let mut params = ShadeParams::new(shading, frame.fov_y);
                 params.ao.blur = blur;
                 params.ssao.blur = blur;
-                pass.run(ctx, &renderer, &params);
-                let term = pass.read_ao(ctx);
+                pass.run(ctx, &renderer, &params).unwrap();
+                let term = pass.read_ao(ctx).unwrap();
                 assert!(
                     term.iter().all(|t| t.is_finite() && (0.0..=1.0).contains(t)),
                     "{what}, {shading:?}: term out of [0, 1] or not finite"
@@ -384,7 +384,7 @@ fn shading_the_renderers_gbuffer_runs_for_points_at_the_near_plane_far_away_alon
                 let (want, _) = cpu::shade(&color, &depth, &normals, &params);
                 let e = term.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
                 assert!(e <= 1e-3, "{what}, {shading:?}, blur {blur}: GPU vs CPU {e}");
-                let _ = pass.read_shaded(ctx);
+                let _ = pass.read_shaded(ctx).unwrap();
             }
         }
     }
@@ -393,10 +393,13 @@ fn shading_the_renderers_gbuffer_runs_for_points_at_the_near_plane_far_away_alon
 #[test]
 fn every_shading_wgsl_file_validates_and_mirrors_the_uniform() {
     // Compiled in is the file on disk after the shade.wgsl (and shade_depth.wgsl) preludes.
-    common::validate_wgsl(
-        pointao::shading::SHADERS,
-        &[("Shade", std::mem::size_of::<pointao::shading::gpu::ShadeUniform>())],
+    use pointao::shading::gpu::ShadeUniform;
+    let shade = mirror!(
+        "Shade",
+        ShadeUniform,
+        [width, height, rings, samples, tan_half_fov, aspect, delta0, k, bias, strength, ambient, diffuse, gain, plane]
     );
+    common::validate_wgsl(pointao::shading::SHADERS, &[shade]);
 }
 
 /// Ground and a back wall of points meeting in a corner (the "crack").
@@ -539,7 +542,7 @@ fn render_points(points: &[DVec3], camera: &Camera, w: u32, h: u32, spacing: f64
         points.iter().map(|p| PointVertex::new(p.as_vec3().to_array(), [200, 190, 170, 255])).collect();
     let node = renderer.upload(ctx, &vertices);
     let frame = FrameParams { point_size: 2.0, ..FrameParams::new(camera, w, h) };
-    renderer.render(ctx, &frame, &[DrawItem::new(&node, DVec3::ZERO, camera.eye, spacing)]);
+    renderer.render(ctx, &frame, &[DrawItem::new(&node, DVec3::ZERO, camera.eye, spacing)]).unwrap();
     (renderer, frame)
 }
 
@@ -550,7 +553,7 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::be
     let camera = Camera::new(DVec3::new(1.0, -11.0, 4.0), DVec3::new(-0.5, 1.0, 0.8), 50.0);
     let points = bench_points();
     let (renderer, frame) = render_points(&points, &camera, w, h, 0.125);
-    let depth = renderer.read_linear_depth(ctx);
+    let depth = renderer.read_linear_depth(ctx).unwrap();
     let truth = ground_truth_ao(
         &points,
         &camera,
@@ -569,7 +572,8 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::be
         &grid,
         3,
         frame.fov_y,
-    );
+    )
+    .unwrap();
     assert_eq!(rows.len(), grid.len());
     for r in &rows {
         assert!(r.ms.is_finite() && r.ms >= 0.0, "{r:?}");
@@ -588,9 +592,10 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::be
     // The truth beside two fitted terms: three panels of the frame's size.
     let two: Vec<&bench::AoSetting> = grid.iter().take(2).collect();
     let terms =
-        bench::fitted_terms_sheet(ctx, &mut pass, Source::Renderer(&renderer), &depth, (&truth.ao, &truth.depth), &two);
+        bench::fitted_terms_sheet(ctx, &mut pass, Source::Renderer(&renderer), &depth, (&truth.ao, &truth.depth), &two)
+            .unwrap();
     assert_eq!(terms.width(), 3 * (w + 6) + 6);
-    let panels = bench::shade_all(ctx, &mut pass, Source::Renderer(&renderer), frame.fov_y);
+    let panels = bench::shade_all(ctx, &mut pass, Source::Renderer(&renderer), frame.fov_y).unwrap();
     let mut panels = panels;
     panels.push((
         "truth".into(),
@@ -611,8 +616,8 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::be
         let mut terms = vec![("truth".to_string(), image::DynamicImage::ImageLuma8(grey).to_rgba8())];
         for shading in [Shading::Ssao, Shading::Edl, Shading::PointAo] {
             let params = ShadeParams::new(shading, frame.fov_y);
-            pass.run(ctx, &renderer, &params);
-            let term = pointao::shading::term_to_grey(&pass.read_ao(ctx), w, h, params.gain());
+            pass.run(ctx, &renderer, &params).unwrap();
+            let term = pointao::shading::term_to_grey(&pass.read_ao(ctx).unwrap(), w, h, params.gain());
             terms.push((shading.name().to_string(), image::DynamicImage::ImageLuma8(term).to_rgba8()));
         }
         bench::contact_sheet(&terms).save(dir.join("aov_ao.png")).unwrap();

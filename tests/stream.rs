@@ -66,9 +66,9 @@ fn a_still_camera_converges_to_the_same_image_whatever_the_thread_timing() {
         let mut session = Session::new(ds.clone(), opts);
         let mut r = Renderer::new(&ctx, 160, 100);
         let cam = session.framing_camera(60.0, 1.6);
-        let stats = session.converge(&ctx, &mut r, &cam, &FrameParams::new(&cam, 160, 100));
+        let stats = session.converge(&ctx, &mut r, &cam, &FrameParams::new(&cam, 160, 100)).unwrap();
         assert!(stats.complete && stats.points_drawn == stats.points_selected);
-        images.push(r.read_color(&ctx));
+        images.push(r.read_color(&ctx).unwrap());
     }
     assert!(images.windows(2).all(|w| w[0] == w[1]), "converged images differ between thread settings");
     let lit = images[0].pixels().filter(|p| p.0[..3] != [0, 0, 0]).count();
@@ -99,7 +99,7 @@ fn streaming_respects_the_gpu_budget_and_evicts_what_left_the_view() {
     let east = Camera::new(DVec3::new(hi.x - 100.0, c.y, hi.z + 60.0), DVec3::new(hi.x - 200.0, c.y, lo.z), 60.0);
     let mut west_nodes = Vec::new();
     for _ in 0..30 {
-        let s = session.frame(&ctx, &mut r, &west, &FrameParams::new(&west, 160, 100), false);
+        let s = session.frame(&ctx, &mut r, &west, &FrameParams::new(&west, 160, 100), false).unwrap();
         assert!(s.points_drawn <= budget_points);
         assert!(s.gpu_bytes <= gpu_budget, "{} > {gpu_budget}", s.gpu_bytes);
     }
@@ -112,7 +112,7 @@ fn streaming_respects_the_gpu_budget_and_evicts_what_left_the_view() {
     }
     assert!(!west_nodes.is_empty(), "the west view loaded detail nodes");
     for _ in 0..60 {
-        let s = session.frame(&ctx, &mut r, &east, &FrameParams::new(&east, 160, 100), false);
+        let s = session.frame(&ctx, &mut r, &east, &FrameParams::new(&east, 160, 100), false).unwrap();
         assert!(s.gpu_bytes <= gpu_budget);
     }
     let still = west_nodes.iter().filter(|k| session.is_resident(**k)).count();
@@ -133,8 +133,8 @@ fn far_offsets_render_like_the_origin() {
             let o = DVec3::from(offset);
             // The same camera relative to the scene: low and close, where f32 world coordinates would jitter.
             let cam = Camera::new(o + DVec3::new(-150.0, -420.0, 90.0), o + DVec3::new(0.0, 0.0, 40.0), 50.0);
-            session.converge(&ctx, &mut r, &cam, &FrameParams::new(&cam, 200, 120).with_splat(splat));
-            images.push((splat, r.read_color(&ctx), r.read_linear_depth(&ctx)));
+            session.converge(&ctx, &mut r, &cam, &FrameParams::new(&cam, 200, 120).with_splat(splat)).unwrap();
+            images.push((splat, r.read_color(&ctx).unwrap(), r.read_linear_depth(&ctx).unwrap()));
         }
     }
     for i in 0..2 {

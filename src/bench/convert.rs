@@ -59,11 +59,16 @@ pub fn bench_convert(
     let _ = std::fs::remove_dir_all(&out);
     let report = last.expect("at least one run");
     let secs: Vec<f64> = results.iter().map(|r| r.seconds).collect();
+    // At least one run, so the medians exist.
+    let median_seconds = median(&secs).unwrap_or_default();
     let median_phases = report
         .phases
         .iter()
         .enumerate()
-        .map(|(i, (name, _))| (name.clone(), median(&results.iter().map(|r| r.phases[i].1).collect::<Vec<_>>())))
+        .map(|(i, (name, _))| {
+            let seconds: Vec<f64> = results.iter().map(|r| r.phases[i].1).collect();
+            (name.clone(), median(&seconds).unwrap_or_default())
+        })
         .collect();
     let input_bytes = crate::las::expand_inputs(inputs)
         .unwrap_or_default()
@@ -79,8 +84,8 @@ pub fn bench_convert(
         sampling: opts.sampling.name().into(),
         threads: opts.threads,
         memory_limit: opts.memory_limit,
-        median_seconds: median(&secs),
-        median_points_per_second: report.points as f64 / median(&secs).max(1e-9),
+        median_seconds,
+        median_points_per_second: report.points as f64 / median_seconds.max(1e-9),
         median_phases,
         max_peak_rss_bytes: results.iter().filter_map(|r| r.peak_rss_bytes).max(),
         dataset_bytes: report.dataset_bytes,

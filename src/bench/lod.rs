@@ -8,7 +8,7 @@
 
 use super::median;
 use crate::camera::Camera;
-use crate::render::{FrameParams, RenderContext, Renderer};
+use crate::render::{FrameParams, RenderContext, RenderError, Renderer};
 use crate::session::{output_image, Aov, Session, SessionOptions};
 use crate::shading::{ShadeParams, ShadingPass};
 use serde::Serialize;
@@ -56,7 +56,7 @@ pub fn bench_lod(
     size: (u32, u32),
     budgets: &[u64],
     repeats: usize,
-) -> Vec<LodRow> {
+) -> Result<Vec<LodRow>, RenderError> {
     let background = params.background.map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8);
     let background = [background[0], background[1], background[2]];
     let mut renderer = Renderer::new(ctx, size.0, size.1);
@@ -64,35 +64,38 @@ pub fn bench_lod(
     let base = session.options;
     let mut image_for = |session: &mut Session, options: SessionOptions| {
         session.options = options;
-        let stats = session.converge(ctx, &mut renderer, camera, params);
+        let stats = session.converge(ctx, &mut renderer, camera, params)?;
         let mut ms = Vec::new();
-        let mut image = None;
+        let mut image = image::RgbaImage::new(0, 0);
         for _ in 0..repeats.max(1) {
             let t = Instant::now();
-            session.frame(ctx, &mut renderer, camera, params, true);
-            let img = output_image(ctx, &renderer, &mut pass, shade, Aov::Color);
+            session.frame(ctx, &mut renderer, camera, params, true)?;
+            image = output_image(ctx, &renderer, &mut pass, shade, Aov::Color)?;
             ms.push(t.elapsed().as_secs_f64() * 1e3);
-            image = Some(img);
         }
-        (stats, median(&ms), image.expect("at least one frame"))
+        // At least one repeat, so the median exists.
+        Ok::<_, RenderError>((stats, median(&ms).unwrap_or_default(), image))
     };
     let full = SessionOptions { point_budget: u64::MAX / 4, min_node_px: 1.0, gpu_budget_bytes: u64::MAX / 4, ..base };
-    let (_, _, reference) = image_for(session, full);
-    let rows = budgets
-        .iter()
-        .map(|&budget| {
-            let (stats, frame_ms, img) = image_for(session, SessionOptions { point_budget: budget, ..base });
-            let (rmse, coverage) = compare(&img, &reference, background);
-            LodRow {
-                point_budget: budget,
-                points_drawn: stats.points_drawn,
-                nodes_drawn: stats.nodes_drawn,
-                frame_ms,
-                rmse,
-                coverage,
-            }
-        })
-        .collect();
+    let mut rows = || {
+        let (_, _, reference) = image_for(session, full)?;
+        budgets
+            .iter()
+            .map(|&budget| {
+                let (stats, frame_ms, img) = image_for(session, SessionOptions { point_budget: budget, ..base })?;
+                let (rmse, coverage) = compare(&img, &reference, background);
+                Ok(LodRow {
+                    point_budget: budget,
+                    points_drawn: stats.points_drawn,
+                    nodes_drawn: stats.nodes_drawn,
+                    frame_ms,
+                    rmse,
+                    coverage,
+                })
+            })
+            .collect()
+    };
+    let rows = rows();
     session.options = base;
     rows
 }

@@ -8,20 +8,7 @@ pub mod lod;
 pub mod memory;
 pub mod render;
 
-/// Median of a non-empty list.
-pub fn median(values: &[f64]) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n == 0 {
-        return f64::NAN;
-    }
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
+pub use crate::stats::median;
 
 /// A one-line description of the machine, for every report.
 pub fn machine() -> String {

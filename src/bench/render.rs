@@ -8,7 +8,7 @@
 use super::median;
 use crate::camera::CameraPath;
 use crate::dataset::Dataset;
-use crate::render::{FrameParams, RenderContext, Renderer, SplatMode};
+use crate::render::{FrameParams, RenderContext, RenderError, Renderer, SplatMode};
 use crate::session::{FrameStats, Session, SessionOptions};
 use serde::Serialize;
 use std::sync::Arc;
@@ -60,7 +60,7 @@ pub fn bench_render(
     splats: &[SplatMode],
     options: SessionOptions,
     point_size: f32,
-) -> RenderBench {
+) -> Result<RenderBench, RenderError> {
     let mut paths = Vec::new();
     for &splat in splats {
         let mut session = Session::new(ds.clone(), options);
@@ -71,7 +71,7 @@ pub fn bench_render(
             let camera = path.sample(t);
             let params = FrameParams { point_size, ..FrameParams::new(&camera, size.0, size.1).with_splat(splat) };
             let started = Instant::now();
-            let mut s = session.frame(ctx, &mut renderer, &camera, &params, false);
+            let mut s = session.frame(ctx, &mut renderer, &camera, &params, false)?;
             let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
             s.frame_ms = started.elapsed().as_secs_f64() * 1e3;
             stats.push(s);
@@ -89,18 +89,19 @@ pub fn bench_render(
         let drawn: Vec<f64> = stats.iter().map(|s| s.points_drawn as f64).collect();
         paths.push(PathSummary {
             splat: format!("{splat:?}").to_lowercase(),
-            median_frame_ms: median(&ms),
+            // At least one frame, so the medians over every frame exist.
+            median_frame_ms: median(&ms).unwrap_or_default(),
             p95_frame_ms: p95(&ms),
-            median_gpu_ms: (!gpu.is_empty()).then(|| median(&gpu)),
-            median_splat_gpu_ms: (!splat_gpu.is_empty()).then(|| median(&splat_gpu)),
-            points_per_second: median(&pps),
-            splat_points_per_second: (!splat_pps.is_empty()).then(|| median(&splat_pps)),
-            median_points_drawn: median(&drawn),
+            median_gpu_ms: median(&gpu),
+            median_splat_gpu_ms: median(&splat_gpu),
+            points_per_second: median(&pps).unwrap_or_default(),
+            splat_points_per_second: median(&splat_pps),
+            median_points_drawn: median(&drawn).unwrap_or_default(),
             total_bytes_uploaded: stats.iter().map(|s| s.bytes_uploaded).sum(),
             frames: stats,
         });
     }
-    RenderBench {
+    Ok(RenderBench {
         dataset: ds.path.display().to_string(),
         adapter: ctx.describe(),
         machine: super::machine(),
@@ -108,7 +109,7 @@ pub fn bench_render(
         height: size.1,
         point_budget: options.point_budget,
         paths,
-    }
+    })
 }
 
 impl RenderBench {

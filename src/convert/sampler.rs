@@ -211,13 +211,8 @@ fn flat(c: [usize; 3]) -> usize {
     ((c[0] + 1) * PADDED + c[1] + 1) * PADDED + c[2] + 1
 }
 
-/// SplitMix64 finaliser: a cheap, well-mixed hash of a u64.
-pub fn hash64(mut x: u64) -> u64 {
-    x = x.wrapping_add(0x9e3779b97f4a7c15);
-    x = (x ^ (x >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94d049bb133111eb);
-    x ^ (x >> 31)
-}
+/// One SplitMix64 step: a cheap, well-mixed hash of a u64.
+pub use crate::rng::hash64;
 
 /// Hash of a point record, 8 bytes at a time.
 pub fn hash_bytes(bytes: &[u8]) -> u64 {

@@ -18,7 +18,7 @@
 //! depth anyway, stores it as R32Float. Every target is complete once
 //! [`super::Renderer::render`] has returned.
 
-use super::RenderContext;
+use super::wgpu_util::texture_2d;
 
 /// The render targets of one frame size.
 pub struct GBuffer {
@@ -46,23 +46,7 @@ impl GBuffer {
     pub(crate) const LINEAR_DEPTH_BITS_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
 
     pub(crate) fn new(device: &wgpu::Device, width: u32, height: u32) -> GBuffer {
-        let target = |label: &str, format, usage| {
-            let texture = device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            });
-            let view = texture.create_view(&wgpu::TextureViewDescriptor {
-                label: Some(&format!("{label} view")),
-                ..Default::default()
-            });
-            (texture, view)
-        };
+        let target = |label: &str, format, usage| texture_2d(device, label, format, (width, height), usage);
         use wgpu::TextureUsages as U;
         let (color, color_view) =
             target("gbuffer colour", Self::COLOR_FORMAT, U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC);
@@ -95,86 +79,31 @@ impl GBuffer {
             linear_depth_bits_view,
         }
     }
-}
 
-/// Copies a whole 2-D texture to the CPU, rows unpadded (`width × bytes_per_texel` each).
-pub(crate) fn read_texture(ctx: &RenderContext, texture: &wgpu::Texture, bytes_per_texel: u32) -> Vec<u8> {
-    let (width, height) = (texture.width(), texture.height());
-    let row = width * bytes_per_texel;
-    let padded_row = row.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-    let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("gbuffer readback"),
-        size: u64::from(padded_row) * u64::from(height),
-        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-        mapped_at_creation: false,
-    });
-    let mut encoder =
-        ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gbuffer readback") });
-    encoder.copy_texture_to_buffer(
-        wgpu::TexelCopyTextureInfo {
-            texture,
-            mip_level: 0,
-            origin: wgpu::Origin3d::ZERO,
-            aspect: wgpu::TextureAspect::All,
-        },
-        wgpu::TexelCopyBufferInfo {
-            buffer: &buffer,
-            layout: wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(padded_row),
-                rows_per_image: Some(height),
-            },
-        },
-        wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-    );
-    ctx.queue.submit([encoder.finish()]);
-    let bytes = map_and_read(ctx, &buffer);
-    let mut out = Vec::with_capacity((row * height) as usize);
-    for y in 0..height as usize {
-        let start = y * padded_row as usize;
-        out.extend_from_slice(&bytes[start..start + row as usize]);
+    /// The colour attachments the splat passes write, in `@location` order:
+    /// colour, linear depth bits.
+    pub(crate) fn color_targets() -> [Option<wgpu::ColorTargetState>; 2] {
+        [Self::COLOR_FORMAT, Self::LINEAR_DEPTH_BITS_FORMAT]
+            .map(|format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL }))
     }
-    out
 }
 
-/// Maps a `MAP_READ` buffer whose copy was submitted, waits, and copies it out.
-pub(crate) fn map_and_read(ctx: &RenderContext, buffer: &wgpu::Buffer) -> Vec<u8> {
-    let (sender, receiver) = std::sync::mpsc::channel();
-    buffer.map_async(wgpu::MapMode::Read, .., move |result| {
-        let _ = sender.send(result);
-    });
-    ctx.device.poll(wgpu::PollType::wait_indefinitely()).expect("GPU device lost while waiting for a readback");
-    receiver.recv().expect("buffer map callback did not run").expect("mapping a readback buffer failed");
-    let bytes = buffer.get_mapped_range(..).expect("readback buffer is mapped").to_vec();
-    buffer.unmap();
+/// The normal target's texels (Rgba16Float, 8 bytes each) as xyz in f32.
+pub(crate) fn decode_normals(bytes: &[u8]) -> Vec<[f32; 3]> {
     bytes
-}
-
-/// IEEE 754 half to f32 (the normal target is Rgba16Float).
-pub(crate) fn f16_to_f32(h: u16) -> f32 {
-    let sign = if h & 0x8000 != 0 { -1.0 } else { 1.0 };
-    let exponent = i32::from((h >> 10) & 0x1f);
-    let mantissa = f32::from(h & 0x3ff);
-    match exponent {
-        0 => sign * mantissa * 2f32.powi(-24),
-        31 if mantissa == 0.0 => sign * f32::INFINITY,
-        31 => f32::NAN,
-        e => sign * (1.0 + mantissa / 1024.0) * 2f32.powi(e - 15),
-    }
+        .chunks_exact(8)
+        .map(|b| std::array::from_fn(|i| half::f16::from_le_bytes([b[2 * i], b[2 * i + 1]]).to_f32()))
+        .collect()
 }
 
 #[cfg(test)]
 mod tests {
-    use super::f16_to_f32;
+    use super::decode_normals;
 
     #[test]
-    fn half_floats_decode() {
-        assert_eq!(f16_to_f32(0x3c00), 1.0);
-        assert_eq!(f16_to_f32(0xbc00), -1.0);
-        assert_eq!(f16_to_f32(0x0000), 0.0);
-        assert_eq!(f16_to_f32(0x3800), 0.5);
-        assert_eq!(f16_to_f32(0x7bff), 65504.0);
-        assert_eq!(f16_to_f32(0x0001), 2f32.powi(-24));
-        assert!(f16_to_f32(0x7c00).is_infinite() && f16_to_f32(0x7e00).is_nan());
+    fn normal_texels_decode_as_half_floats_and_drop_w() {
+        // (1, -1, 0.5, w = 65504) and (0, smallest subnormal, -0.5, w = 0).
+        let bytes = [0x00, 0x3c, 0x00, 0xbc, 0x00, 0x38, 0xff, 0x7b, 0, 0, 0x01, 0x00, 0x00, 0xb8, 0, 0];
+        assert_eq!(decode_normals(&bytes), vec![[1.0, -1.0, 0.5], [0.0, 2f32.powi(-24), -0.5]]);
     }
 }

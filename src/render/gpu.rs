@@ -1,9 +1,11 @@
 //! The structs the CPU and the shaders share, byte for byte.
 //!
 //! Each is `#[repr(C)]` + bytemuck, with a size assertion and a comment naming
-//! the WGSL struct it mirrors. The WGSL side repeats `Frame` and `Draw` in
-//! every shader that binds them (WGSL has no includes); `tests/render.rs`
-//! checks with naga that every copy has the size asserted here.
+//! the WGSL struct it mirrors. `Frame` is written once, in shaders/frame.wgsl,
+//! a prelude prepended to every shader that binds it (WGSL has no includes);
+//! the others live in the one shader that uses them. `tests/render.rs` checks
+//! with naga that every WGSL struct has the size of its mirror and each field
+//! its offset, so the two sides cannot drift apart.
 
 use bytemuck::{Pod, Zeroable};
 
@@ -32,8 +34,8 @@ impl PointVertex {
     }
 }
 
-/// Per-frame constants. Mirrors `Frame` in shaders/splat_quad.wgsl,
-/// splat_compute.wgsl, splat_resolve.wgsl and normals.wgsl.
+/// Per-frame constants. Mirrors `Frame` in shaders/frame.wgsl, the prelude of
+/// splat_quad.wgsl, splat_compute.wgsl, splat_resolve.wgsl and normals.wgsl.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
 pub struct FrameUniform {
@@ -59,8 +61,9 @@ pub struct FrameUniform {
 const _: () = assert!(std::mem::size_of::<FrameUniform>() == 128);
 
 /// Per-draw constants (one node, or one buffer of a node split for the
-/// storage binding limit), bound with a dynamic offset. Mirrors `Draw` in
-/// shaders/splat_quad.wgsl and splat_compute.wgsl.
+/// storage binding limit) of the quad path, bound with a dynamic offset.
+/// Mirrors `Draw` in shaders/splat_quad.wgsl (the compute path reads its
+/// nodes from a table of [`NodeDraw`] instead).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
 pub struct DrawUniform {
@@ -68,12 +71,8 @@ pub struct DrawUniform {
     pub eye_from_node: [f32; 3],
     /// The node's point spacing, world units.
     pub spacing: f32,
-    pub point_count: u32,
-    /// Width of the compute path's 2-D grid of workgroups.
-    pub groups_x: u32,
-    pub _pad: [u32; 2],
 }
-const _: () = assert!(std::mem::size_of::<DrawUniform>() == 32);
+const _: () = assert!(std::mem::size_of::<DrawUniform>() == 16);
 
 /// One drawn node range of the compute path, in the frame's node table.
 /// Mirrors `NodeDraw` in shaders/splat_compute.wgsl.

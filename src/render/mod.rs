@@ -37,15 +37,16 @@ mod normals;
 mod renderer;
 mod splat_compute;
 mod splat_quad;
-mod timer;
+pub(crate) mod timer;
+pub(crate) mod wgpu_util;
 pub use timer::GpuTimes;
 
 pub use blit::BlitPass;
 pub use context::RenderContext;
 pub use gbuffer::GBuffer;
-pub(crate) use gbuffer::{map_and_read, read_texture};
 pub use gpu::PointVertex;
 pub use node::GpuNode;
+pub(crate) use renderer::rgba_image;
 pub use renderer::Renderer;
 
 use crate::camera::Camera;
@@ -60,7 +61,8 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("blit.wgsl", blit::SHADER),
 ];
 
-/// Errors of the renderer's setup.
+/// Errors of the renderer: its setup, and reading results back from a GPU
+/// that was lost or refused a mapping.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum RenderError {
@@ -75,6 +77,31 @@ pub enum RenderError {
         #[source]
         source: wgpu::RequestDeviceError,
     },
+    #[error("the GPU failed while {what} (was the device lost?)")]
+    Gpu {
+        /// What was being done: "reading back the colour target", "drawing a frame", …
+        what: &'static str,
+        #[source]
+        cause: GpuFailure,
+    },
+}
+
+/// Which step of the GPU work failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum GpuFailure {
+    #[error("waiting for the GPU: {0}")]
+    Poll(wgpu::PollError),
+    #[error("mapping the readback buffer: {0}")]
+    Map(wgpu::BufferAsyncError),
+    #[error("the GPU never answered the mapping request")]
+    NoCallback,
+    #[error("{0}")]
+    Range(wgpu::MapRangeError),
+    /// What wgpu reported, on one line (on a lost device, the objects made
+    /// from it are invalid).
+    #[error("{0}")]
+    Wgpu(String),
 }
 
 /// Which splat path draws the frame.

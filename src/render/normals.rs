@@ -14,6 +14,8 @@
 //! Rgba16Float normal as storage textures, which every backend supports.
 
 use super::gbuffer::GBuffer;
+use super::gpu::FrameUniform;
+use super::wgpu_util::{compute_pipeline, storage_texture_entry, texture_entry, uniform_entry, view_entry};
 
 pub(crate) const SHADER: &str =
     concat!(include_str!("../../shaders/frame.wgsl"), include_str!("../../shaders/normals.wgsl"));
@@ -30,59 +32,17 @@ pub(crate) struct NormalPass {
 
 impl NormalPass {
     pub fn new(device: &wgpu::Device, frame_buffer: &wgpu::Buffer, gbuffer: &GBuffer) -> NormalPass {
+        let compute = wgpu::ShaderStages::COMPUTE;
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("normals"),
             entries: &[
-                super::renderer::uniform_entry(0, wgpu::ShaderStages::COMPUTE),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Uint,
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 2,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::StorageTexture {
-                        access: wgpu::StorageTextureAccess::WriteOnly,
-                        format: GBuffer::NORMAL_FORMAT,
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 3,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::StorageTexture {
-                        access: wgpu::StorageTextureAccess::WriteOnly,
-                        format: GBuffer::LINEAR_DEPTH_FORMAT,
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                    },
-                    count: None,
-                },
+                uniform_entry::<FrameUniform>(0, compute),
+                texture_entry(1, compute, wgpu::TextureSampleType::Uint),
+                storage_texture_entry(2, GBuffer::NORMAL_FORMAT),
+                storage_texture_entry(3, GBuffer::LINEAR_DEPTH_FORMAT),
             ],
         });
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("normals.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("normals"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("normals"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        let pipeline = compute_pipeline(device, "normals.wgsl", SHADER, "main", &[&layout]);
         let bind_group = Self::bind_group(device, &layout, frame_buffer, gbuffer);
         NormalPass { pipeline, layout, bind_group, size: (gbuffer.width, gbuffer.height) }
     }
@@ -98,15 +58,9 @@ impl NormalPass {
             layout,
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: frame_buffer.as_entire_binding() },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&gbuffer.linear_depth_bits_view),
-                },
-                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&gbuffer.normal_view) },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: wgpu::BindingResource::TextureView(&gbuffer.linear_depth_view),
-                },
+                view_entry(1, &gbuffer.linear_depth_bits_view),
+                view_entry(2, &gbuffer.normal_view),
+                view_entry(3, &gbuffer.linear_depth_view),
             ],
         })
     }

@@ -1,7 +1,7 @@
 //! The long-lived renderer: layouts, pipelines and targets of one size, and
 //! the frame: splat (quad or compute) → normals.
 //!
-//! Per-draw constants (`DrawUniform`: eye_from_node, spacing, counts) go into
+//! Per-draw constants (`DrawUniform`: eye_from_node, spacing) go into
 //! one uniform buffer per frame, one slot per draw at the device's dynamic
 //! offset alignment, so a frame of thousands of nodes is one buffer write and
 //! one bind group with a dynamic offset, not a bind group per node (quad
@@ -14,11 +14,18 @@ use super::gbuffer::{self, GBuffer};
 use super::gpu::{DrawUniform, FrameUniform, PointVertex};
 use super::node::{self, GpuNode, NodeChunk, PointPool};
 use super::normals::NormalPass;
-use super::splat_compute::{self, ComputeSplatPass};
+use super::splat_compute::ComputeSplatPass;
 use super::splat_quad::QuadSplatPass;
 use super::timer::{GpuTimer, GpuTimes};
-use super::{DrawItem, FrameParams, RenderContext, SplatMode};
+use super::wgpu_util::{dynamic_uniform_entry, read_texture, scoped, storage_entry, uniform_entry};
+use super::{DrawItem, FrameParams, RenderContext, RenderError, SplatMode};
 use std::num::NonZeroU64;
+
+/// The frame's timestamps (see [`super::timer`]): start, end of the splat work, end.
+const TIMESTAMPS: u32 = 3;
+const START: Option<u32> = Some(0);
+const SPLATS_END: Option<u32> = Some(1);
+const FRAME_END: Option<u32> = Some(2);
 
 /// Pipelines, layouts and the G-buffer for one target size.
 pub struct Renderer {
@@ -75,26 +82,6 @@ impl DrawSlots {
     }
 }
 
-/// A uniform buffer binding visible to `visibility`, no dynamic offset.
-pub(crate) fn uniform_entry(binding: u32, visibility: wgpu::ShaderStages) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Uniform,
-            has_dynamic_offset: false,
-            min_binding_size: NonZeroU64::new(std::mem::size_of::<FrameUniform>() as u64),
-        },
-        count: None,
-    }
-}
-
-/// The G-buffer's colour attachments, in `@location` order: colour, linear depth bits.
-pub(crate) fn gbuffer_color_targets() -> [Option<wgpu::ColorTargetState>; 2] {
-    [GBuffer::COLOR_FORMAT, GBuffer::LINEAR_DEPTH_BITS_FORMAT]
-        .map(|format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL }))
-}
-
 /// Finite, non-negative, else 0.
 fn sane(x: f32) -> f32 {
     if x.is_finite() && x > 0.0 {
@@ -138,32 +125,16 @@ impl Renderer {
         let stages = wgpu::ShaderStages::VERTEX_FRAGMENT | wgpu::ShaderStages::COMPUTE;
         let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("frame and draw uniforms"),
-            entries: &[
-                uniform_entry(0, stages),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: stages,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: true,
-                        min_binding_size: NonZeroU64::new(std::mem::size_of::<DrawUniform>() as u64),
-                    },
-                    count: None,
-                },
-            ],
+            entries: &[uniform_entry::<FrameUniform>(0, stages), dynamic_uniform_entry::<DrawUniform>(1, stages)],
         });
         let points_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("node points"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Storage { read_only: true },
-                    has_dynamic_offset: false,
-                    min_binding_size: NonZeroU64::new(std::mem::size_of::<PointVertex>() as u64),
-                },
-                count: None,
-            }],
+            entries: &[storage_entry(
+                0,
+                wgpu::ShaderStages::COMPUTE,
+                true,
+                NonZeroU64::new(size_of::<PointVertex>() as u64),
+            )],
         });
         let gbuffer = GBuffer::new(device, width, height);
         let limits = device.limits();
@@ -173,7 +144,7 @@ impl Renderer {
             compute: ComputeSplatPass::new(device, &points_layout),
             normals: NormalPass::new(device, &frame_buffer, &gbuffer),
             blit: BlitPass::new(device, &gbuffer.color_view),
-            timer: GpuTimer::new(ctx),
+            timer: GpuTimer::new(ctx, "reading back the frame's timestamps", TIMESTAMPS),
             timing: true,
             pool: PointPool::new(node::max_points_per_buffer(&limits)),
             max_points_per_buffer: node::max_points_per_buffer(&limits),
@@ -228,7 +199,8 @@ impl Renderer {
     }
 
     /// Draws the items into the G-buffer and reconstructs normals. Returns the
-    /// GPU times when timestamp queries exist (and timing is on).
+    /// GPU times when timestamp queries exist (and timing is on); an error
+    /// when reading them back fails (a lost device).
     ///
     /// Items with a non-finite `eye_from_node` are skipped; a non-finite or
     /// negative spacing counts as 0 (the splat gets `min_point_px`).
@@ -236,7 +208,21 @@ impl Renderer {
     /// # Panics
     /// In [`SplatMode::Compute`], when `width × height × 4` bytes exceed the
     /// device's storage binding limit (128 MiB on lavapipe: about 33M pixels).
-    pub fn render(&mut self, ctx: &RenderContext, frame: &FrameParams, items: &[DrawItem]) -> Option<GpuTimes> {
+    pub fn render(
+        &mut self,
+        ctx: &RenderContext,
+        frame: &FrameParams,
+        items: &[DrawItem],
+    ) -> Result<Option<GpuTimes>, RenderError> {
+        scoped(ctx, "drawing a frame", || self.draw(ctx, frame, items))
+    }
+
+    fn draw(
+        &mut self,
+        ctx: &RenderContext,
+        frame: &FrameParams,
+        items: &[DrawItem],
+    ) -> Result<Option<GpuTimes>, RenderError> {
         let (width, height) = (self.gbuffer.width, self.gbuffer.height);
         let device = &ctx.device;
         ctx.queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame_uniform(frame, width, height)));
@@ -264,14 +250,8 @@ impl Renderer {
                 let stride = self.draws.stride as usize;
                 if !ranges.is_empty() {
                     let mut bytes = vec![0u8; ranges.len() * stride];
-                    for (i, (chunk, item)) in ranges.iter().enumerate() {
-                        let uniform = DrawUniform {
-                            eye_from_node: item.eye_from_node,
-                            spacing: sane(item.spacing),
-                            point_count: chunk.points,
-                            groups_x: splat_compute::dispatch_grid(chunk.points, self.max_groups_per_dimension).0,
-                            _pad: [0; 2],
-                        };
+                    for (i, (_, item)) in ranges.iter().enumerate() {
+                        let uniform = DrawUniform { eye_from_node: item.eye_from_node, spacing: sane(item.spacing) };
                         let at = i * stride;
                         bytes[at..at + std::mem::size_of::<DrawUniform>()]
                             .copy_from_slice(bytemuck::bytes_of(&uniform));
@@ -291,7 +271,7 @@ impl Renderer {
                     &self.gbuffer,
                     "splat quad",
                     frame.background,
-                    timer.map(GpuTimer::render_splats),
+                    timer.map(|t| t.render_pass(START, SPLATS_END)),
                 );
                 self.quad.draw(&mut pass, &self.draws.bind_group, &draws);
             }
@@ -306,28 +286,29 @@ impl Renderer {
                     &pool,
                     &ranges,
                     self.max_groups_per_dimension,
-                    timer.map(GpuTimer::compute_begin),
+                    timer.map(|t| t.compute_pass(START, None)),
                 );
                 let mut pass = begin_gbuffer_pass(
                     &mut encoder,
                     &self.gbuffer,
                     "splat resolve",
                     frame.background,
-                    timer.map(GpuTimer::render_splats_end),
+                    timer.map(|t| t.render_pass(None, SPLATS_END)),
                 );
                 self.compute.resolve(&mut pass);
             }
         }
         drop(pool);
-        self.normals.encode(&mut encoder, timer.map(GpuTimer::compute_end));
+        self.normals.encode(&mut encoder, timer.map(|t| t.compute_pass(None, FRAME_END)));
         if let Some(timer) = timer {
             timer.resolve(&mut encoder);
         }
         ctx.queue.submit([encoder.finish()]);
-        timer.and_then(|t| t.read(ctx))
+        let Some(timer) = timer else { return Ok(None) };
+        Ok(timer.read_ms(ctx)?.map(|ms| GpuTimes { splat_ms: ms[0], frame_ms: ms[1] }))
     }
 
-    /// GPU bytes of the compute path's per-point hints (8 a drawn point, kept
+    /// GPU bytes of the compute path's per-point hints (12 a drawn point, kept
     /// between frames; 0 until that path draws). Not part of the node budget.
     pub fn hint_bytes(&self) -> u64 {
         self.compute.hint_bytes()
@@ -338,24 +319,21 @@ impl Renderer {
     }
 
     /// The colour target (RGBA8, as stored).
-    pub fn read_color(&self, ctx: &RenderContext) -> image::RgbaImage {
-        let bytes = gbuffer::read_texture(ctx, &self.gbuffer.color, 4);
-        image::RgbaImage::from_raw(self.gbuffer.width, self.gbuffer.height, bytes).expect("4 bytes a pixel")
+    pub fn read_color(&self, ctx: &RenderContext) -> Result<image::RgbaImage, RenderError> {
+        let bytes = read_texture(ctx, &self.gbuffer.color, 4, "reading back the colour target")?;
+        Ok(rgba_image(self.gbuffer.width, self.gbuffer.height, bytes))
     }
 
     /// Linear depth (view distance, metres; 0 = no point), row-major, top row first.
-    pub fn read_linear_depth(&self, ctx: &RenderContext) -> Vec<f32> {
-        let bytes = gbuffer::read_texture(ctx, &self.gbuffer.linear_depth, 4);
-        bytes.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes"))).collect()
+    pub fn read_linear_depth(&self, ctx: &RenderContext) -> Result<Vec<f32>, RenderError> {
+        let bytes = read_texture(ctx, &self.gbuffer.linear_depth, 4, "reading back the linear depth")?;
+        Ok(bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
     }
 
     /// View-space normals (0 where none), row-major, top row first.
-    pub fn read_normals(&self, ctx: &RenderContext) -> Vec<[f32; 3]> {
-        let bytes = gbuffer::read_texture(ctx, &self.gbuffer.normal, 8);
-        bytes
-            .chunks_exact(8)
-            .map(|b| std::array::from_fn(|i| gbuffer::f16_to_f32(u16::from_le_bytes([b[2 * i], b[2 * i + 1]]))))
-            .collect()
+    pub fn read_normals(&self, ctx: &RenderContext) -> Result<Vec<[f32; 3]>, RenderError> {
+        let bytes = read_texture(ctx, &self.gbuffer.normal, 8, "reading back the normals")?;
+        Ok(gbuffer::decode_normals(&bytes))
     }
 
     /// Copies the colour target to a surface texture (scaled if the sizes differ).
@@ -397,4 +375,9 @@ fn begin_gbuffer_pass<'e>(
         occlusion_query_set: None,
         multiview_mask: None,
     })
+}
+
+/// RGBA8 bytes of a `width × height` target read back whole as an image.
+pub(crate) fn rgba_image(width: u32, height: u32, bytes: Vec<u8>) -> image::RgbaImage {
+    image::RgbaImage::from_raw(width, height, bytes).expect("read_texture returns 4 bytes a pixel of an RGBA8 target")
 }

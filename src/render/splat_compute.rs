@@ -37,8 +37,9 @@
 //! 65535 tasks uses a 2-D grid of workgroups.
 
 use super::gbuffer::GBuffer;
-use super::gpu::{DispatchUniform, NodeDraw, SplatTask};
+use super::gpu::{DispatchUniform, FrameUniform, NodeDraw, SplatTask};
 use super::node::{NodeChunk, PoolState};
+use super::wgpu_util::{dynamic_uniform_entry, uniform_entry};
 use std::num::NonZeroU64;
 
 pub(crate) const SHADER: &str =
@@ -53,13 +54,8 @@ pub(crate) const WORKGROUP: u32 = 256;
 /// so that the task's loads and the workgroup's start are shared by 4 points a thread.
 pub(crate) const POINTS_PER_TASK: u32 = 4 * WORKGROUP;
 
-/// The `(groups_x, groups_y)` grid that covers `points` threads.
-pub(crate) fn dispatch_grid(points: u32, max_per_dimension: u32) -> (u32, u32) {
-    dispatch_grid_of_groups(points.div_ceil(WORKGROUP), max_per_dimension)
-}
-
 /// The `(groups_x, groups_y)` grid that covers `groups` workgroups.
-fn dispatch_grid_of_groups(groups: u32, max_per_dimension: u32) -> (u32, u32) {
+fn dispatch_grid(groups: u32, max_per_dimension: u32) -> (u32, u32) {
     let x = groups.min(max_per_dimension.max(1));
     (x, if x == 0 { 0 } else { groups.div_ceil(x) })
 }
@@ -155,7 +151,7 @@ fn plan(ranges: &[(NodeChunk, [f32; 3])], max_groups_per_dimension: u32) -> Fram
             at += 1;
         }
         let task_count = u32::try_from(plan.tasks.len() - task_base).expect("fewer than 4G tasks");
-        let grid = dispatch_grid_of_groups(task_count, max_groups_per_dimension);
+        let grid = dispatch_grid(task_count, max_groups_per_dimension);
         let uniform = DispatchUniform { task_base: task_base as u32, task_count, groups_x: grid.0, points: slots };
         // Slots never outnumber the tasks' points, so this grid is no wider.
         let color_grid = (grid.0, slots.div_ceil(POINTS_PER_TASK).div_ceil(grid.0.max(1)));
@@ -174,17 +170,9 @@ struct RasterTargets {
     resolve_bind_group: wgpu::BindGroup,
 }
 
+/// A storage buffer of any size.
 fn storage_entry(binding: u32, visibility: wgpu::ShaderStages, read_only: bool) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only },
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    }
+    super::wgpu_util::storage_entry(binding, visibility, read_only, None)
 }
 
 impl ComputeSplatPass {
@@ -192,17 +180,8 @@ impl ComputeSplatPass {
         let tables_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("splat compute frame tables"),
             entries: &[
-                super::renderer::uniform_entry(0, wgpu::ShaderStages::COMPUTE),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: true,
-                        min_binding_size: NonZeroU64::new(std::mem::size_of::<DispatchUniform>() as u64),
-                    },
-                    count: None,
-                },
+                uniform_entry::<FrameUniform>(0, wgpu::ShaderStages::COMPUTE),
+                dynamic_uniform_entry::<DispatchUniform>(1, wgpu::ShaderStages::COMPUTE),
                 storage_entry(2, wgpu::ShaderStages::COMPUTE, true),
                 storage_entry(3, wgpu::ShaderStages::COMPUTE, true),
             ],
@@ -233,7 +212,7 @@ impl ComputeSplatPass {
         let resolve_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("splat resolve"),
             entries: &[
-                super::renderer::uniform_entry(0, wgpu::ShaderStages::FRAGMENT),
+                uniform_entry::<FrameUniform>(0, wgpu::ShaderStages::FRAGMENT),
                 storage_entry(1, wgpu::ShaderStages::FRAGMENT, true),
                 storage_entry(2, wgpu::ShaderStages::FRAGMENT, true),
             ],
@@ -294,7 +273,7 @@ impl ComputeSplatPass {
                 module: &resolve_module,
                 entry_point: Some("fs_main"),
                 compilation_options: Default::default(),
-                targets: &super::renderer::gbuffer_color_targets(),
+                targets: &GBuffer::color_targets(),
             }),
             multiview_mask: None,
             cache: None,
@@ -599,12 +578,12 @@ mod tests {
     }
 
     #[test]
-    fn dispatch_grid_covers_every_point_within_the_dimension_limit() {
+    fn dispatch_grid_covers_every_workgroup_within_the_dimension_limit() {
         assert_eq!(dispatch_grid(0, 65535), (0, 0));
         assert_eq!(dispatch_grid(1, 65535), (1, 1));
-        assert_eq!(dispatch_grid(256 * 65535, 65535), (65535, 1));
-        let (x, y) = dispatch_grid(256 * 65535 + 1, 65535);
+        assert_eq!(dispatch_grid(65535, 65535), (65535, 1));
+        let (x, y) = dispatch_grid(65535 + 1, 65535);
         assert_eq!((x, y), (65535, 2));
-        assert!(u64::from(x) * u64::from(y) * 256 > 256 * 65535);
+        assert!(u64::from(x) * u64::from(y) > 65535);
     }
 }

@@ -65,7 +65,7 @@ impl QuadSplatPass {
                 module: &module,
                 entry_point: Some("fs_main"),
                 compilation_options: Default::default(),
-                targets: &super::renderer::gbuffer_color_targets(),
+                targets: &GBuffer::color_targets(),
             }),
             multiview_mask: None,
             cache: None,

@@ -15,7 +15,8 @@
 
 use super::font;
 use super::{AoParams, ShadeParams, Shading, ShadingInputs, ShadingPass, SsaoParams};
-use crate::render::{RenderContext, Renderer};
+use crate::render::{RenderContext, RenderError, Renderer};
+use crate::stats::median;
 
 /// What a bench shades: the renderer's G-buffer, or inputs uploaded from the CPU.
 #[derive(Clone, Copy)]
@@ -25,7 +26,12 @@ pub enum Source<'a> {
 }
 
 impl Source<'_> {
-    fn run(&self, ctx: &RenderContext, pass: &mut ShadingPass, params: &ShadeParams) -> Option<f64> {
+    fn run(
+        &self,
+        ctx: &RenderContext,
+        pass: &mut ShadingPass,
+        params: &ShadeParams,
+    ) -> Result<Option<f64>, RenderError> {
         match self {
             Source::Renderer(r) => pass.run(ctx, r, params),
             Source::Inputs(i) => pass.run_inputs(ctx, i, params),
@@ -115,17 +121,17 @@ pub fn bench_ao(
     grid: &[AoSetting],
     repeats: u32,
     fov_y: f32,
-) -> Vec<AoRow> {
+) -> Result<Vec<AoRow>, RenderError> {
     let mask = foreground(depth, truth.map(|t| t.1));
     let (w, h) = source_size(source);
     let mut converged = ShadeParams::new(Shading::PointAo, fov_y);
     converged.ao.samples = 1024;
-    source.run(ctx, pass, &converged);
-    let reference = pass.read_ao(ctx);
+    source.run(ctx, pass, &converged)?;
+    let reference = pass.read_ao(ctx)?;
     grid.iter()
         .map(|setting| {
-            let (ms, timing) = time(ctx, pass, source, &setting.params, repeats);
-            let term = pass.read_ao(ctx);
+            let (ms, timing) = time(ctx, pass, source, &setting.params, repeats)?;
+            let term = pass.read_ao(ctx)?;
             let (rmse_converged, ssim_converged) = compare(&term, &reference, &mask, w, h);
             let (rmse_truth, ssim_truth) = match truth {
                 Some((t, _)) => {
@@ -134,7 +140,7 @@ pub fn bench_ao(
                 }
                 None => (None, None),
             };
-            AoRow {
+            Ok(AoRow {
                 method: setting.method.clone(),
                 settings: setting.settings.clone(),
                 ms,
@@ -143,7 +149,7 @@ pub fn bench_ao(
                 ssim_truth,
                 rmse_converged,
                 ssim_converged,
-            }
+            })
         })
         .collect()
 }
@@ -196,14 +202,14 @@ pub fn time(
     source: Source<'_>,
     params: &ShadeParams,
     repeats: u32,
-) -> (f64, &'static str) {
-    source.run(ctx, pass, params);
+) -> Result<(f64, &'static str), RenderError> {
+    source.run(ctx, pass, params)?;
     let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
     let mut gpu = Vec::new();
     let mut wall = Vec::new();
     for _ in 0..repeats.max(1) {
         let start = std::time::Instant::now();
-        let ms = source.run(ctx, pass, params);
+        let ms = source.run(ctx, pass, params)?;
         let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
         wall.push(start.elapsed().as_secs_f64() * 1e3);
         if let Some(ms) = ms {
@@ -213,16 +219,11 @@ pub fn time(
     // CPU adapters (lavapipe, llvmpipe) report timestamps that do not follow
     // the work done; their rows use the wall clock of a submitted-and-waited run.
     let cpu_adapter = ctx.info.device_type == wgpu::DeviceType::Cpu;
-    if gpu.len() == wall.len() && !cpu_adapter {
-        (median(&mut gpu), "gpu")
-    } else {
-        (median(&mut wall), "wall")
-    }
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    // At least one repeat, so the wall clock has a median.
+    Ok(match median(&gpu) {
+        Some(ms) if gpu.len() == wall.len() && !cpu_adapter => (ms, "gpu"),
+        _ => (median(&wall).unwrap_or_default(), "wall"),
+    })
 }
 
 /// Least-squares a, b with a·x + b ≈ y over the masked pixels.
@@ -470,12 +471,12 @@ pub fn shade_all(
     pass: &mut ShadingPass,
     source: Source<'_>,
     fov_y: f32,
-) -> Vec<(String, image::RgbaImage)> {
+) -> Result<Vec<(String, image::RgbaImage)>, RenderError> {
     [Shading::None, Shading::Phong, Shading::Ssao, Shading::Edl, Shading::PointAo]
         .into_iter()
         .map(|s| {
-            source.run(ctx, pass, &ShadeParams::new(s, fov_y));
-            (s.name().to_string(), pass.read_shaded(ctx))
+            source.run(ctx, pass, &ShadeParams::new(s, fov_y))?;
+            Ok((s.name().to_string(), pass.read_shaded(ctx)?))
         })
         .collect()
 }
@@ -491,7 +492,7 @@ pub fn fitted_terms_sheet(
     depth: &[f32],
     truth: (&[f32], &[f32]),
     settings: &[&AoSetting],
-) -> image::RgbaImage {
+) -> Result<image::RgbaImage, RenderError> {
     let mask = foreground(depth, Some(truth.1));
     let (w, h) = source_size(source);
     let grey = |term: &[f32]| {
@@ -500,13 +501,13 @@ pub fn fitted_terms_sheet(
     };
     let mut panels = vec![("ray-traced truth".to_string(), grey(truth.0))];
     for setting in settings {
-        source.run(ctx, pass, &setting.params);
-        let term = pass.read_ao(ctx);
+        source.run(ctx, pass, &setting.params)?;
+        let term = pass.read_ao(ctx)?;
         let (a, b) = fit(&term, truth.0, &mask);
         let fitted: Vec<f32> = term.iter().map(|&t| (a * f64::from(t) + b) as f32).collect();
         panels.push((format!("{} {}", setting.method, setting.settings), grey(&fitted)));
     }
-    contact_sheet(&panels)
+    Ok(contact_sheet(&panels))
 }
 
 /// Panels side by side, each under a label, on a dark background.

@@ -1,7 +1,7 @@
 //! Screen-space shading of the G-buffer: PointAO, SSAO, Eye-Dome Lighting, Phong.
 //!
 //! How a frame is shaded ([`ShadingPass::run`]), all in one compute pass:
-//! 1. **Term**: the method's pass (one WGSL file each, `shaders/shade_*.wgsl`)
+//! 1. **Term**: the method's pass ([`term`], one WGSL file each, `shaders/shade_*.wgsl`)
 //!    reads linear depth and normal and writes one float per pixel, the
 //!    *term* (R32Float): occlusion in [0, 1] for PointAO and SSAO, the
 //!    darkening `1 − shade` for EDL and Phong, 0 for none and on background.
@@ -30,16 +30,17 @@ pub mod gpu;
 mod pass;
 pub mod pattern;
 pub mod pointao;
+mod term;
 pub mod truth;
 
 pub use pass::{ShadingInputs, ShadingPass};
 
 /// Every WGSL file of the shading stage, (file name, source), for validation tests.
 pub const SHADERS: &[(&str, &str)] = &[
-    ("shade_pointao.wgsl", pass::POINTAO_SHADER),
-    ("shade_ssao.wgsl", pass::SSAO_SHADER),
-    ("shade_edl.wgsl", pass::EDL_SHADER),
-    ("shade_phong.wgsl", pass::PHONG_SHADER),
+    term::SHADERS[0],
+    term::SHADERS[1],
+    term::SHADERS[2],
+    term::SHADERS[3],
     ("ao_blur.wgsl", pass::BLUR_SHADER),
     ("shade_compose.wgsl", pass::COMPOSE_SHADER),
 ];

@@ -20,6 +20,7 @@
 //! for a seed and the pixels run in parallel (rayon).
 
 use crate::camera::Camera;
+use crate::rng::SplitMix64;
 use glam::DVec3;
 use rayon::prelude::*;
 use std::cell::Cell;
@@ -271,19 +272,6 @@ fn sphere_hit(origin: DVec3, dir: DVec3, centre: DVec3, radius: f64, t_min: f64)
     [-b - s, -b + s].into_iter().find(|&t| t > t_min)
 }
 
-/// SplitMix64: the per-pixel random stream.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// The world-space direction of the ray through the centre of pixel (x, y).
 pub fn pixel_ray(camera: &Camera, x: u32, y: u32, width: u32, height: u32) -> DVec3 {
     let t = (camera.fov_y * 0.5).tan();
@@ -340,10 +328,12 @@ pub fn ground_truth_ao_bvh(
             let tangent = normal.cross(helper).normalize();
             let bitangent = normal.cross(tangent);
             let origin = centre + normal * (1.01 * radius);
-            let mut rng = Rng(params.seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ u64::from(i).wrapping_mul(0x9e37_79b9));
+            let mut rng = SplitMix64::new(
+                params.seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ u64::from(i).wrapping_mul(0x9e37_79b9),
+            );
             let mut occluded = 0u32;
             for _ in 0..rays {
-                let (u, v) = (rng.next(), rng.next());
+                let (u, v) = (rng.next_f64(), rng.next_f64());
                 let r = u.sqrt();
                 let phi = std::f64::consts::TAU * v;
                 let d = tangent * (r * phi.cos()) + bitangent * (r * phi.sin()) + normal * (1.0 - u).max(0.0).sqrt();

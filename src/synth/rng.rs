@@ -4,41 +4,35 @@
 //! stateless [`hash2`]-based noise, so the output depends only on the seed and
 //! never on thread scheduling, the platform or an external crate's version.
 
-/// SplitMix64 finaliser: a good 64-bit bit mixer.
-#[inline]
-pub(crate) fn mix64(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+use crate::rng::{mix64, SplitMix64, GOLDEN_GAMMA};
 
 /// Derives an independent stream seed from a scene seed, a purpose tag and an index.
 #[inline]
 pub(crate) fn derive(seed: u64, tag: u64, index: u64) -> u64 {
-    mix64(mix64(seed ^ 0x5EED_F00D_9A7E_5EED).wrapping_add(mix64(tag.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index)))
+    mix64(mix64(seed ^ 0x5EED_F00D_9A7E_5EED).wrapping_add(mix64(tag.wrapping_mul(GOLDEN_GAMMA) ^ index)))
 }
 
-/// SplitMix64 generator: tiny state, fast, and plenty good for scene synthesis.
+/// A [`SplitMix64`] stream with the draws scene synthesis needs: tiny
+/// state, fast, and plenty good for it.
 #[derive(Clone, Debug)]
-pub(crate) struct Rng(u64);
+pub(crate) struct Rng(SplitMix64);
 
 impl Rng {
     /// A generator for stream `index` of purpose `tag` under `seed`.
     pub(crate) fn new(seed: u64, tag: u64, index: u64) -> Self {
-        Rng(derive(seed, tag, index))
+        Rng(SplitMix64::new(derive(seed, tag, index)))
     }
 
     /// Next raw 64-bit value.
     #[inline]
     pub(crate) fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        mix64(self.0)
+        self.0.next_u64()
     }
 
     /// Uniform in `[0, 1)`.
     #[inline]
     pub(crate) fn f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        self.0.next_f64()
     }
 
     /// Uniform in `[lo, hi)`.

@@ -302,14 +302,25 @@ impl Viewer {
         let renderer = &mut gpu.renderer;
         let mut params = FrameParams::new(&self.camera, renderer.width(), renderer.height());
         self.settings.apply(&mut self.session.options, &mut params);
-        self.stats = if last {
+        let stats = if last {
             self.session.converge(&gpu.ctx, renderer, &self.camera, &params)
         } else {
             self.session.frame(&gpu.ctx, renderer, &self.camera, &params, false)
         };
         let shade = ShadeParams { fov_y: params.fov_y, ..self.settings.shade };
         gpu.shaded = shade.shading != Shading::None;
-        self.shade_ms = if gpu.shaded { gpu.shading.run(&gpu.ctx, &gpu.renderer, &shade) } else { None };
+        let shade_ms = stats.and_then(|stats| {
+            self.stats = stats;
+            if gpu.shaded {
+                gpu.shading.run(&gpu.ctx, &gpu.renderer, &shade)
+            } else {
+                Ok(None)
+            }
+        });
+        self.shade_ms = match shade_ms {
+            Ok(ms) => ms,
+            Err(e) => return self.fail(event_loop, ViewError::Render(e)),
+        };
         self.fps.tick(now);
 
         // 3. overlay
@@ -340,6 +351,10 @@ impl Viewer {
             if let Some(path) = screenshot {
                 let image =
                     if gpu.shaded { gpu.shading.read_shaded(&gpu.ctx) } else { gpu.renderer.read_color(&gpu.ctx) };
+                let image = match image {
+                    Ok(image) => image,
+                    Err(e) => return self.fail(event_loop, ViewError::Render(e)),
+                };
                 if let Err(source) = image.save_with_format(&path, image::ImageFormat::Png) {
                     return self.fail(event_loop, ViewError::Screenshot { path, source });
                 }

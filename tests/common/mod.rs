@@ -115,12 +115,36 @@ pub fn write_las(path: &Path, points: &[[f64; 3]], scale: [f64; 3], offset: [f64
     w.close().unwrap();
 }
 
+/// A Rust struct that mirrors a WGSL struct byte for byte: its WGSL name,
+/// its size and `(field, offset)` of each field but padding. Build it with
+/// [`mirror!`], which takes the offsets from `std::mem::offset_of!`.
+pub struct Mirror {
+    pub wgsl: &'static str,
+    pub size: usize,
+    pub fields: Vec<(&'static str, usize)>,
+}
+
+/// `mirror!("WgslName", RustType, [field, …])`: every field but padding.
+#[macro_export]
+macro_rules! mirror {
+    ($wgsl:literal, $ty:ty, [$($field:ident),* $(,)?]) => {
+        common::Mirror {
+            wgsl: $wgsl,
+            size: std::mem::size_of::<$ty>(),
+            fields: vec![$((stringify!($field), std::mem::offset_of!($ty, $field))),*],
+        }
+    };
+}
+
 /// Every `(file name, compiled source)` is the file in `shaders/` after at
 /// most a prelude, parses and validates with naga, and each struct named in
-/// `mirrors` has the size of its Rust mirror.
-pub fn validate_wgsl(shaders: &[(&str, &str)], mirrors: &[(&str, usize)]) {
+/// `mirrors` has the size of its Rust mirror and each member (but `_pad…`)
+/// the name and offset of a field of it, and the other way round; each
+/// mirror is found in at least one shader.
+pub fn validate_wgsl(shaders: &[(&str, &str)], mirrors: &[Mirror]) {
     use wgpu::naga;
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    let mut seen = vec![false; mirrors.len()];
     for &(name, source) in shaders {
         let file = std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(source.ends_with(&file), "{name}: compiled in is not the file on disk");
@@ -130,11 +154,33 @@ pub fn validate_wgsl(shaders: &[(&str, &str)], mirrors: &[(&str, usize)]) {
             .validate(&module)
             .unwrap_or_else(|e| panic!("{name} does not validate:\n{}", e.emit_to_string(source)));
         for (_, ty) in module.types.iter() {
-            if let (Some(ty_name), naga::TypeInner::Struct { span, .. }) = (&ty.name, &ty.inner) {
-                if let Some((_, size)) = mirrors.iter().find(|(n, _)| n == ty_name) {
-                    assert_eq!(*span as usize, *size, "{name}: {ty_name} is {span} bytes, its Rust mirror {size}");
-                }
+            let (Some(ty_name), naga::TypeInner::Struct { members, span }) = (&ty.name, &ty.inner) else { continue };
+            let Some(i) = mirrors.iter().position(|m| m.wgsl == ty_name) else { continue };
+            let m = &mirrors[i];
+            seen[i] = true;
+            assert_eq!(*span as usize, m.size, "{name}: {ty_name} is {span} bytes, its Rust mirror {}", m.size);
+            let wgsl: Vec<(&str, usize)> = members
+                .iter()
+                .filter_map(|f| Some((f.name.as_deref()?, f.offset as usize)))
+                .filter(|(n, _)| !n.starts_with('_'))
+                .collect();
+            for (field, offset) in &wgsl {
+                let rust = m.fields.iter().find(|(n, _)| n == field).map(|f| f.1);
+                assert_eq!(
+                    rust,
+                    Some(*offset),
+                    "{name}: {ty_name}.{field} is at byte {offset}, its Rust mirror's at {rust:?}"
+                );
+            }
+            for (field, offset) in &m.fields {
+                assert!(
+                    wgsl.iter().any(|(n, _)| n == field),
+                    "{name}: the Rust mirror of {ty_name} has {field} (byte {offset}), the WGSL struct has not"
+                );
             }
         }
+    }
+    for (m, seen) in mirrors.iter().zip(seen) {
+        assert!(seen, "no shader declares struct {}", m.wgsl);
     }
 }
