@@ -24,6 +24,9 @@
 //! [`Renderer`]; per-frame data is the [`FrameParams`] and the list of
 //! [`DrawItem`]s; per-node GPU data is a [`GpuNode`]. One WGSL file per pass
 //! lives in `shaders/`; the structs they share with the CPU are in [`gpu`].
+//! The wgpu descriptor helpers and readbacks every pass uses, here and in
+//! `shading`, are in `wgpu_util`, and GPU time in `timer`: no pass imports
+//! from the renderer that sequences it.
 //!
 //! Coordinates: pixel (0, 0) is the top-left; view space looks down −Z with Y
 //! up (so a surface facing the camera has normal (0, 0, 1)).
