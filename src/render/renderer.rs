@@ -200,7 +200,7 @@ impl Renderer {
 
     /// Draws the items into the G-buffer and reconstructs normals. Returns the
     /// GPU times when timestamp queries exist (and timing is on); an error
-    /// when reading them back fails (a lost device).
+    /// naming the step when the GPU fails meanwhile (a lost device).
     ///
     /// Items with a non-finite `eye_from_node` are skipped; a non-finite or
     /// negative spacing counts as 0 (the splat gets `min_point_px`).
