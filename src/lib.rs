@@ -17,6 +17,7 @@ pub mod render;
 pub mod rng;
 pub mod session;
 pub mod shading;
+pub mod staging;
 pub mod stats;
 pub mod stream;
 pub mod synth;
