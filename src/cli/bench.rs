@@ -161,7 +161,7 @@ fn render(
         &splats,
         view.session(),
         view.point_size,
-    );
+    )?;
     if json {
         println!("{}", serde_json::to_string_pretty(&b)?);
     } else {
@@ -185,7 +185,7 @@ fn lod(dataset: &Path, camera: CameraArgs, budgets: &[u64], repeats: usize, view
     let params = view.frame_params(&camera);
     let shade = view.shading.params(params.fov_y);
     let rows =
-        pointao::bench::lod::bench_lod(&ctx, &mut session, &camera, &params, &shade, view.size, budgets, repeats);
+        pointao::bench::lod::bench_lod(&ctx, &mut session, &camera, &params, &shade, view.size, budgets, repeats)?;
     if json {
         let v = serde_json::json!({
             "dataset": dataset.display().to_string(),
@@ -231,7 +231,7 @@ fn ao(
     let (w, h) = view.size;
     let mut renderer = Renderer::new(&ctx, w, h);
     let params = view.frame_params(&camera);
-    session.converge(&ctx, &mut renderer, &camera, &params);
+    session.converge(&ctx, &mut renderer, &camera, &params)?;
     // Each point a sphere of its splat's radius (point size × its adaptive spacing / 2).
     let spheres: Vec<_> = session
         .selected_points(&camera, w, h)?
@@ -249,7 +249,7 @@ fn ao(
     ));
     let t = truth::ground_truth_ao_spheres(&spheres, &camera, w, h, truth_params);
     let mut pass = ShadingPass::new(&ctx, w, h);
-    let depth = renderer.read_linear_depth(&ctx);
+    let depth = renderer.read_linear_depth(&ctx)?;
     let grid = bench::default_grid(params.fov_y);
     let rows = bench::bench_ao(
         &ctx,
@@ -260,7 +260,7 @@ fn ao(
         &grid,
         repeats,
         params.fov_y,
-    );
+    )?;
     progress.finish();
     let baseline = bench::truth_baseline(&t.ao, &t.depth, &depth, rays);
     if let Some(p) = plot {
@@ -289,7 +289,7 @@ fn ao(
             &depth,
             (&t.ao, &t.depth),
             &defaults,
-        );
+        )?;
         save_png(sheet, &terms)?;
     }
     if json {

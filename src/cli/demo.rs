@@ -79,14 +79,14 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let k = path.keyframes[2];
     let camera = Camera::new(k.eye.into(), k.target.into(), view.fov);
     let params = ViewArgs { size: PANEL_SIZE, ..view.clone() }.frame_params(&camera);
-    session.converge(&ctx, &mut renderer, &camera, &params);
+    session.converge(&ctx, &mut renderer, &camera, &params)?;
     let mut pass = ShadingPass::new(&ctx, w, h);
     let panels = pointao::shading::bench::shade_all(
         &ctx,
         &mut pass,
         pointao::shading::bench::Source::Renderer(&renderer),
         params.fov_y,
-    );
+    )?;
     let sheet = a.out.join("contact_sheet.png");
     save_png(pointao::shading::bench::contact_sheet(&panels), &sheet)?;
     println!("shadings side by side: {}", sheet.display());

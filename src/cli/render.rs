@@ -54,11 +54,11 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         None => session.framing_camera(a.view.fov, aspect),
     };
     let params = a.view.frame_params(&camera);
-    let stats = session.converge(&ctx, &mut renderer, &camera, &params);
+    let stats = session.converge(&ctx, &mut renderer, &camera, &params)?;
     // A node that cannot be loaded leaves the frame incomplete: no image, a non-zero exit naming it.
     let failed = stats.load_error();
     if failed.is_none() {
-        let image = output_image(&ctx, &renderer, &mut None, &a.view.shading.params(params.fov_y), a.aov.into());
+        let image = output_image(&ctx, &renderer, &mut None, &a.view.shading.params(params.fov_y), a.aov.into())?;
         save_png(image, &a.output)?;
     }
     if a.json {
@@ -109,10 +109,10 @@ pub fn render_path(
         let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
         let camera = path.sample(t);
         let params = view.frame_params(&camera);
-        if let Some(e) = session.converge(ctx, renderer, &camera, &params).load_error() {
+        if let Some(e) = session.converge(ctx, renderer, &camera, &params)?.load_error() {
             bail!("{e}; frame {i} not written");
         }
-        let image = output_image(ctx, renderer, &mut pass, &view.shading.params(params.fov_y), aov);
+        let image = output_image(ctx, renderer, &mut pass, &view.shading.params(params.fov_y), aov)?;
         save_png(image, &dir.join(format!("frame_{i:04}.png")))?;
         progress.inc(1);
     }
