@@ -18,7 +18,10 @@ fn dataset(dir: &Path, name: &str) -> PathBuf {
 }
 
 /// Every record of an export, sorted (positions as stored integers).
-fn exported_points(ds: &Dataset, out: &Path) -> Result<Vec<([i64; 3], Vec<u8>)>, ExportError> {
+/// Every point of a LAS file: lattice XYZ and the rest of the record.
+type Points = Vec<([i64; 3], Vec<u8>)>;
+
+fn exported_points(ds: &Dataset, out: &Path) -> Result<Points, ExportError> {
     let _ = std::fs::remove_file(out);
     pointao::dataset::export(ds, out, &Default::default(), false)?;
     let mut p = points_of(out);
@@ -170,7 +173,7 @@ fn random_bytes_in_octree_are_detected() {
         std::fs::write(ds_path.join(OCTREE_FILE), &changed).unwrap();
         // Opening reads no block; reading the damaged one fails, naming it.
         let ds = Dataset::open(&ds_path).unwrap();
-        let e = exported_points(&ds, &dir.path().join("x.las")).err().expect("the export is refused");
+        let e = exported_points(&ds, &dir.path().join("x.las")).expect_err("the export is refused");
         let msg = e.to_string();
         assert!(msg.contains(OCTREE_FILE) && msg.contains("does not match its checksum"), "{msg}");
         assert!(msg.contains("level-"), "names the node: {msg}");
@@ -382,7 +385,7 @@ fn truncated_octree_while_rendering_is_an_error_not_sigbus() {
     }
     // Export from the same open dataset fails the same way, and writes nothing.
     let out = dir.path().join("t.las");
-    let e = pointao::dataset::export(&ds, &out, &Default::default(), false).err().expect("refused");
+    let e = pointao::dataset::export(&ds, &out, &Default::default(), false).expect_err("refused");
     assert!(e.to_string().contains("past the end of the file"), "{e}");
     assert!(!out.exists());
 }

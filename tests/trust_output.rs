@@ -102,9 +102,11 @@ fn big_scene() -> PathBuf {
 
 /// Starts converting the big scene into `out` and returns once its staging
 /// folder holds the output being written.
+// The child is returned to the caller, which waits on it (or kills and waits).
+#[allow(clippy::zombie_processes)]
 fn start_big_convert(out: &Path) -> (std::process::Child, PathBuf) {
     let scene = big_scene();
-    let child = Command::new(bin())
+    let mut child = Command::new(bin())
         .args(["convert", "-q", "--threads", "2"])
         .arg(&scene)
         .arg("-o")
@@ -121,7 +123,11 @@ fn start_big_convert(out: &Path) -> (std::process::Child, PathBuf) {
         {
             return (child, s);
         }
-        assert!(started.elapsed() < Duration::from_secs(60), "no staging folder appeared");
+        if started.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("no staging folder appeared");
+        }
         std::thread::sleep(Duration::from_millis(5));
     }
 }

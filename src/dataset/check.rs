@@ -110,12 +110,12 @@ const AXES: [char; 3] = ['x', 'y', 'z'];
 /// The metadata's own numbers: lattice, cube, bounds, attributes, carried records.
 pub fn metadata(m: &Metadata) -> Result<(), Corruption> {
     let g = &m.grid;
-    for a in 0..3 {
-        if !(g.scale[a].is_finite() && g.scale[a] > 0.0) {
-            return Err(Corruption::Scale { axis: AXES[a], value: g.scale[a] });
+    for ((&axis, &scale), &offset) in AXES.iter().zip(&g.scale).zip(&g.offset) {
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(Corruption::Scale { axis, value: scale });
         }
-        if !g.offset[a].is_finite() {
-            return Err(Corruption::Offset { axis: AXES[a], value: g.offset[a] });
+        if !offset.is_finite() {
+            return Err(Corruption::Offset { axis, value: offset });
         }
     }
     if !(g.size.is_finite() && g.size > 0.0) {

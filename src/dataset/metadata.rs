@@ -227,6 +227,21 @@ impl Metadata {
     }
 }
 
+/// Element type name of an attribute of `size` bytes in `format`.
+pub fn type_name(kind: AttributeKind, size: usize) -> &'static str {
+    match (kind, size) {
+        (AttributeKind::Position, _) => "u32x3",
+        (AttributeKind::Rgb, _) => "u16x3",
+        (AttributeKind::GpsTime, _) => "f64",
+        (AttributeKind::ScanAngle, 1) => "i8",
+        (AttributeKind::ScanAngle, _) => "i16",
+        (AttributeKind::Intensity | AttributeKind::PointSourceId | AttributeKind::Nir, _) => "u16",
+        (AttributeKind::Returns, 2) => "u8x2",
+        (AttributeKind::Returns | AttributeKind::Classification | AttributeKind::UserData, _) => "u8",
+        (AttributeKind::Waveform | AttributeKind::ExtraBytes, _) => "bytes",
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -258,20 +273,5 @@ mod tests {
         let m = HeaderFields::merge([&ha, &hb]).unwrap();
         assert_eq!((m.global_encoding, m.file_source_id, m.system_identifier.as_str()), (8, 0, "MERGE"));
         assert_eq!(m.date(), chrono::NaiveDate::from_yo_opt(2021, 45));
-    }
-}
-
-/// Element type name of an attribute of `size` bytes in `format`.
-pub fn type_name(kind: AttributeKind, size: usize) -> &'static str {
-    match (kind, size) {
-        (AttributeKind::Position, _) => "u32x3",
-        (AttributeKind::Rgb, _) => "u16x3",
-        (AttributeKind::GpsTime, _) => "f64",
-        (AttributeKind::ScanAngle, 1) => "i8",
-        (AttributeKind::ScanAngle, _) => "i16",
-        (AttributeKind::Intensity | AttributeKind::PointSourceId | AttributeKind::Nir, _) => "u16",
-        (AttributeKind::Returns, 2) => "u8x2",
-        (AttributeKind::Returns | AttributeKind::Classification | AttributeKind::UserData, _) => "u8",
-        (AttributeKind::Waveform | AttributeKind::ExtraBytes, _) => "bytes",
     }
 }

@@ -22,7 +22,8 @@ pub type LoadKey = (NodeKey, ColorMode);
 #[error("{error}")]
 pub struct LoadFailure {
     pub key: LoadKey,
-    pub error: DatasetError,
+    /// Boxed: a failure is rare, and a `Loaded` stays as small as its success.
+    pub error: Box<DatasetError>,
 }
 
 /// What one request came back as.
@@ -47,8 +48,8 @@ impl Loader {
                     .name(format!("loader-{i}"))
                     .spawn(move || {
                         for (key, mode) in rx {
-                            let loaded =
-                                decode(&ds, key, mode, &scale).map_err(|error| LoadFailure { key: (key, mode), error });
+                            let loaded = decode(&ds, key, mode, &scale)
+                                .map_err(|error| LoadFailure { key: (key, mode), error: Box::new(error) });
                             if tx.send(loaded).is_err() {
                                 break;
                             }
@@ -137,7 +138,8 @@ mod tests {
     #[test]
     fn a_failure_carries_its_key_and_message() {
         let key = (NodeKey::ROOT, ColorMode::Rgb);
-        let f = LoadFailure { key, error: DatasetError::UnknownNode { path: "d".into(), key: NodeKey::ROOT } };
+        let f =
+            LoadFailure { key, error: Box::new(DatasetError::UnknownNode { path: "d".into(), key: NodeKey::ROOT }) };
         assert_eq!(f.key, key);
         assert_eq!(f.to_string(), "d: no level-0 node (0, 0, 0) in the hierarchy");
     }
