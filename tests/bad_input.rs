@@ -8,10 +8,7 @@ use std::process::Command;
 /// Runs `pointao convert INPUT -o OUT` and checks the failure contract; returns stderr.
 fn convert_fails(input: &Path, out: &Path, needle: &str) -> String {
     let o = Command::new(bin()).args(["convert", "-q"]).arg(input).arg("-o").arg(out).output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(!o.status.success(), "{input:?} was accepted");
-    assert_eq!(err.trim().lines().count(), 1, "one line: {err:?}");
-    assert!(!err.contains("panicked"), "{err}");
+    let err = one_line_failure(&o);
     assert!(err.contains(needle), "{err:?} should mention {needle:?}");
     assert!(!out.exists(), "no partial dataset at {out:?}");
     let parent = out.parent().unwrap();

@@ -5,31 +5,26 @@
 mod common;
 use common::*;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn pointao(args: &[&str]) -> Output {
-    Command::new(bin()).args(args).output().unwrap()
+fn run(args: &[&str]) -> Output {
+    pointao(args, &[])
 }
 
-/// A failure as the contract wants it: non-zero exit, one line, no panic; returns the line.
 fn fails(o: &Output) -> String {
-    let err = String::from_utf8_lossy(&o.stderr).trim().to_string();
-    assert!(!o.status.success(), "accepted; stderr: {err}");
-    assert_eq!(err.lines().count(), 1, "one line: {err:?}");
-    assert!(!err.contains("panicked"), "{err}");
-    err
+    one_line_failure(o)
 }
 
 fn synth(dir: &Path, points: u64) -> String {
     let las = dir.join("scene.las");
-    let o = pointao(&["synth", "-q", "-o", las.to_str().unwrap(), "--points", &points.to_string()]);
+    let o = run(&["synth", "-q", "-o", las.to_str().unwrap(), "--points", &points.to_string()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     las.to_str().unwrap().to_string()
 }
 
 /// Converts with `--json`; returns the report.
 fn convert_json(input: &str, out: &Path, limit: &str) -> serde_json::Value {
-    let o = pointao(&["convert", input, "-o", out.to_str().unwrap(), "--memory-limit", limit, "--json"]);
+    let o = run(&["convert", input, "-o", out.to_str().unwrap(), "--memory-limit", limit, "--json"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).unwrap()
 }
@@ -48,7 +43,7 @@ fn memory_limit_is_held_at_small_limits() {
     // And the dataset is the one a roomy limit gives.
     convert_json(&las, &d.path().join("large"), "2G");
     for name in ["small", "large"] {
-        let o = pointao(&[
+        let o = run(&[
             "export",
             d.path().join(name).to_str().unwrap(),
             "-o",
@@ -63,7 +58,7 @@ fn memory_limit_is_held_at_small_limits() {
 fn memory_limit_below_the_plan_is_refused_with_the_number() {
     let d = tmp();
     let out = d.path().join("out");
-    let err = fails(&pointao(&[
+    let err = fails(&run(&[
         "convert",
         data("simple.las").to_str().unwrap(),
         "-o",
@@ -81,19 +76,11 @@ fn bbox_takes_the_documented_comma_form_with_negatives() {
     let ds = d.path().join("ds");
     convert_to(&[data("simple.las")], &ds, &small_opts());
     let out = d.path().join("all.las");
-    let o =
-        pointao(&["export", ds.to_str().unwrap(), "-o", out.to_str().unwrap(), "--bbox", "-1e9,-1e9,-1e9,1e9,1e9,1e9"]);
+    let o = run(&["export", ds.to_str().unwrap(), "-o", out.to_str().unwrap(), "--bbox", "-1e9,-1e9,-1e9,1e9,1e9,1e9"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(points_of(&out).len(), 1065);
-    let err = fails(&pointao(&[
-        "export",
-        ds.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--bbox",
-        "5,0,0,1,1,1",
-        "--force",
-    ]));
+    let err =
+        fails(&run(&["export", ds.to_str().unwrap(), "-o", out.to_str().unwrap(), "--bbox", "5,0,0,1,1,1", "--force"]));
     assert!(err.contains("MINX 5 is larger than MAXX 1"), "{err}");
 }
 
@@ -101,18 +88,8 @@ fn bbox_takes_the_documented_comma_form_with_negatives() {
 fn negative_eye_parses_without_equals() {
     // --fov 0 stops the command after parsing, before any GPU work: the error
     // must be about the field of view, so the negative eye was accepted.
-    let err = fails(&pointao(&[
-        "render",
-        "nowhere",
-        "-o",
-        "x.png",
-        "--eye",
-        "-10,-20,-3",
-        "--target",
-        "0,0,0",
-        "--fov",
-        "0",
-    ]));
+    let err =
+        fails(&run(&["render", "nowhere", "-o", "x.png", "--eye", "-10,-20,-3", "--target", "0,0,0", "--fov", "0"]));
     assert!(err.contains("field of view"), "{err}");
 }
 
@@ -122,17 +99,17 @@ fn render_refuses_the_views_view_refuses() {
     let png = d.path().join("x.png");
     let png = png.to_str().unwrap();
     for fov in ["0", "NaN", "180", "360", "-5"] {
-        let err = fails(&pointao(&["render", "nowhere", "-o", png, &format!("--fov={fov}")]));
+        let err = fails(&run(&["render", "nowhere", "-o", png, &format!("--fov={fov}")]));
         assert!(err.contains("field of view"), "--fov {fov}: {err}");
     }
-    let o = pointao(&["render", "nowhere", "-o", png, "--point-budget", "0"]);
+    let o = run(&["render", "nowhere", "-o", png, "--point-budget", "0"]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("at least 1"));
-    let err = fails(&pointao(&["render", "nowhere", "-o", png, "--point-size", "0"]));
+    let err = fails(&run(&["render", "nowhere", "-o", png, "--point-size", "0"]));
     assert!(err.contains("point size"), "{err}");
     assert!(!Path::new(png).exists(), "no image from refused settings");
     // 1e12 is a budget, not a parse error (the fov stops it before rendering).
-    let err = fails(&pointao(&["render", "nowhere", "-o", png, "--point-budget", "1e12", "--fov", "0"]));
+    let err = fails(&run(&["render", "nowhere", "-o", png, "--point-budget", "1e12", "--fov", "0"]));
     assert!(err.contains("field of view"), "{err}");
 }
 
@@ -140,16 +117,16 @@ fn render_refuses_the_views_view_refuses() {
 fn each_cause_is_said_once() {
     let d = tmp();
     let missing = d.path().join("nope.las");
-    let err = fails(&pointao(&["convert", missing.to_str().unwrap(), "-o", d.path().join("out").to_str().unwrap()]));
+    let err = fails(&run(&["convert", missing.to_str().unwrap(), "-o", d.path().join("out").to_str().unwrap()]));
     assert!(err.contains("nope.las"), "{err}");
     assert_eq!(err.matches("No such file or directory").count(), 1, "the OS reason once: {err}");
 }
 
 #[test]
 fn a_bad_flag_value_is_one_line() {
-    let err = fails(&pointao(&["render", "nowhere", "-o", "x.png", "--size", "0x10"]));
+    let err = fails(&run(&["render", "nowhere", "-o", "x.png", "--size", "0x10"]));
     assert!(err.contains("--size") && err.contains("1..16384"), "{err}");
-    let err = fails(&pointao(&["export", "nowhere"]));
+    let err = fails(&run(&["export", "nowhere"]));
     assert!(err.contains("--output"), "the missing flag is named: {err}");
 }
 
@@ -167,7 +144,7 @@ fn record_length_mismatch_is_named_not_a_point_count() {
     let d = tmp();
     // Record length 36 where the data holds 34-byte records of point format 3.
     let las = patched_simple(d.path(), "reclen.las", |b| b[105..107].copy_from_slice(&36u16.to_le_bytes()));
-    let err = fails(&pointao(&["convert", &las, "-o", d.path().join("o").to_str().unwrap()]));
+    let err = fails(&run(&["convert", &las, "-o", d.path().join("o").to_str().unwrap()]));
     assert!(err.contains("record length is 36") && err.contains("records of 34 bytes"), "{err}");
     assert!(!err.contains("point count"), "{err}");
 }
@@ -176,7 +153,7 @@ fn record_length_mismatch_is_named_not_a_point_count() {
 fn extreme_scales_print_short() {
     let d = tmp();
     let las = patched_simple(d.path(), "tiny.las", |b| b[131..139].copy_from_slice(&1e-300f64.to_le_bytes()));
-    let err = fails(&pointao(&["convert", &las, "-o", d.path().join("o").to_str().unwrap()]));
+    let err = fails(&run(&["convert", &las, "-o", d.path().join("o").to_str().unwrap()]));
     assert!(err.contains("1e-300") && err.len() < 400, "{err}");
     assert!(!err.contains("18446744073709551615"), "no saturated counts: {err}");
 }

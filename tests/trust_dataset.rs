@@ -42,10 +42,7 @@ fn fails_in_one_line(args: &[&std::ffi::OsStr], needles: &[&str]) -> String {
     // The Vulkan loader complains on stderr where no runtime folder is set.
     let runtime = tmp();
     let o = Command::new(bin()).args(args).env("XDG_RUNTIME_DIR", runtime.path()).output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(!o.status.success(), "{args:?} succeeded");
-    assert_eq!(err.trim().lines().count(), 1, "one line: {err:?}");
-    assert!(!err.contains("panicked"), "{err}");
+    let err = one_line_failure(&o);
     for n in needles {
         assert!(err.contains(n), "{err:?} should mention {n:?}");
     }

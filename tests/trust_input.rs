@@ -7,7 +7,7 @@ use common::*;
 use pointao::convert::ConvertOptions;
 use pointao::dataset::Dataset;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 /// One tile: a LAS file written by the `las` crate from raw lattice integers.
 struct Tile {
@@ -66,15 +66,6 @@ fn raw_line(n: i32, start: [i32; 3], step: [i32; 3]) -> Vec<[i32; 3]> {
     (0..n).map(|i| std::array::from_fn(|a| start[a] + i * step[a])).collect()
 }
 
-fn pointao(args: &[&str], paths: &[&Path]) -> Output {
-    let mut c = Command::new(bin());
-    c.args(args);
-    for p in paths {
-        c.arg(p);
-    }
-    c.output().unwrap()
-}
-
 /// `convert -q INPUTS -o OUT EXTRA`; returns stderr after checking success.
 fn convert_ok(inputs: &[&Path], out: &Path, extra: &[&str]) -> String {
     let mut c = Command::new(bin());
@@ -89,11 +80,7 @@ fn convert_ok(inputs: &[&Path], out: &Path, extra: &[&str]) -> String {
 fn convert_refused(inputs: &[&Path], out: &Path, extra: &[&str]) -> String {
     let mut c = Command::new(bin());
     c.args(["convert", "-q"]).args(inputs).arg("-o").arg(out).args(extra);
-    let o = c.output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(!o.status.success(), "accepted: {err}");
-    assert_eq!(err.trim().lines().count(), 1, "one line: {err:?}");
-    assert!(!err.contains("panicked"), "{err}");
+    let err = one_line_failure(&c.output().unwrap());
     assert!(!out.exists(), "no output at {out:?}");
     err
 }

@@ -10,15 +10,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-fn pointao(args: &[&str], paths: &[&Path]) -> Output {
-    let mut c = Command::new(bin());
-    c.args(args);
-    for p in paths {
-        c.arg(p);
-    }
-    c.output().unwrap()
-}
-
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -75,10 +66,7 @@ fn fake_staging(dir: &Path, target: &str, pid: u32, start: u64) -> PathBuf {
 }
 
 fn assert_one_line_failure(o: &Output, needle: &str) -> String {
-    let err = stderr(o);
-    assert!(!o.status.success(), "accepted: {err}");
-    assert_eq!(err.trim().lines().count(), 1, "one line: {err:?}");
-    assert!(!err.contains("panicked"), "{err}");
+    let err = one_line_failure(o);
     assert!(err.contains(needle), "{err:?} should mention {needle:?}");
     err
 }

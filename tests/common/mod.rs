@@ -184,3 +184,23 @@ pub fn validate_wgsl(shaders: &[(&str, &str)], mirrors: &[Mirror]) {
         assert!(seen, "no shader declares struct {}", m.wgsl);
     }
 }
+
+/// Runs the `pointao` binary with `args`, then `paths`.
+pub fn pointao(args: &[&str], paths: &[&Path]) -> std::process::Output {
+    let mut c = std::process::Command::new(bin());
+    c.args(args);
+    for p in paths {
+        c.arg(p);
+    }
+    c.output().unwrap()
+}
+
+/// The failure contract of every command: a non-zero exit and one line on
+/// stderr, no panic. Returns the line.
+pub fn one_line_failure(o: &std::process::Output) -> String {
+    let err = String::from_utf8_lossy(&o.stderr).trim().to_string();
+    assert!(!o.status.success(), "accepted; stderr: {err}");
+    assert_eq!(err.lines().count(), 1, "one line: {err:?}");
+    assert!(!err.contains("panicked"), "{err}");
+    err
+}
