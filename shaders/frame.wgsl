@@ -14,7 +14,9 @@ struct Frame {
     max_point_px: f32,
     width: u32,
     height: u32,
+    // Compute path: 1 = average every point within blend_epsilon (relative)
+    // of a pixel's nearest depth, 0 = the nearest point's colour.
+    blend: u32,
+    blend_epsilon: f32,
     _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
 };

@@ -1,39 +1,42 @@
-// Splat pass, compute path: a software rasterizer for points of about a pixel
+// Splat pass, compute path: a software rasterizer of round, adaptive splats
 // (Schütz, Kerbl, Wimmer 2021, "Rendering Point Clouds with Compute Shaders
 // and Vertex Order Optimization"), in its portable 32-bit form.
 //
-// One thread per point projects it to one pixel. The depth is reverse-Z, a
-// positive float in (0, 1] where larger is closer, and positive floats order
-// like their bit patterns as u32: so
-//   depth_main:  atomicMax(depth_bits[pixel], bits(depth))   keeps the closest,
-//                and writes each point's verdict to its hint slot: (pixel,
-//                depth bits, colour) if the point was at least as close as
-//                the pixel's depth when it got there, else CULLED. A point
-//                that loses then can never win (depths only grow), so the
-//                final winner and every point tied with it are candidates.
-//   color_main:  a second dispatch over the hint slots alone (no positions,
-//                no node table): a candidate whose depth equals the final
-//                winner writes its colour (atomicMax on ties, so the result
-//                does not depend on thread order). It reads the winners
-//                through a read-only binding. No point is projected twice.
+// Footprint: each point covers the pixels of the splat the quad path draws
+// for it (splat_quad.wgsl): diameter point_size × spacing × proj_scale /
+// view distance, clamped to [min_point_px, max_point_px]; the pixels whose
+// centres lie in the disc of that radius around the projected centre (and in
+// its square, for splats under √2 px, as the quads keep), never fewer than
+// the pixel under the centre. The depth is the centre's over the whole
+// splat, as for the quads. A thread walks its footprint row by row, each row
+// only over its covered span, so no iteration is masked off (on a CPU
+// adapter every storage access with a per-thread address is a loop over the
+// SIMD lanes, taken or not).
+//
+// The depth is reverse-Z, a positive float in (0, 1] where larger is closer,
+// and positive floats order like their bit patterns as u32: so
+//   depth_main:  atomicMax(depth_bits[pixel], bits(depth)) over the
+//                footprint keeps the closest;
+//   color_main:  a second dispatch projects every point again (the same
+//                code, so the same footprint and depth) and, per footprint
+//                pixel whose nearest depth z0 it reaches,
+//                - blend on: adds r, g, b and 1 to the pixel's sums, if its
+//                  view distance is at most (1 + blend_epsilon) × the
+//                  nearest's (z × (1 + ε) ≥ z0, since distance = near / z);
+//                - blend off: atomicMax of its colour, if its depth is the
+//                  nearest (within 4 ulps: two pipelines may round the same
+//                  expression apart), so ties are deterministic.
 // 64-bit atomics (depth and colour in one word) are not portable in wgpu.
 // The resolve pass (splat_resolve.wgsl) then writes the G-buffer.
-//
-// Why this shape: on a CPU adapter (llvmpipe) every storage-buffer access
-// with a per-thread address is a loop over the SIMD lanes, and it runs
-// whether or not a lane takes the branch around it; so each pass makes as
-// few such accesses as it can (one load and one atomic a point in the depth
-// pass, no separate "is it closer" load first; the hint carries the colour
-// so that the colour pass does not read the points at all).
 //
 // Points live in a few large pool buffers (src/render/node.rs); a frame
 // draws each pool buffer with one dispatch per pass, whatever the number of
 // nodes. The CPU splits every drawn node range into tasks of up to 4 × 256
-// points (one workgroup each, 4 points a thread: `Task`, its first point,
-// its first hint slot and its entry in the node table `NodeDraw`, which
-// holds eye_from_node and the range's end), so a thread finds its point and
-// node without a search. Dispatches of more than 65535 workgroups use a 2-D
-// grid (`dispatch.groups_x` wide).
+// points (one workgroup each, 4 points a thread: `Task`, its first point and
+// its entry in the node table `NodeDraw`, which holds eye_from_node, the
+// range's end and the spacing its splats take), so a thread finds its point
+// and node without a search. Dispatches of more than 65535 workgroups use a
+// 2-D grid (`dispatch.groups_x` wide).
 
 // `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
 
@@ -42,21 +45,23 @@ struct Dispatch {
     task_base: u32,
     task_count: u32,
     groups_x: u32,
-    // Points (and hint slots) of the dispatch.
-    points: u32,
+    _pad0: u32,
 };
 
-// Mirrors `SplatTask` in src/render/gpu.rs (12 bytes).
+// Mirrors `SplatTask` in src/render/gpu.rs (8 bytes).
 struct Task {
     first: u32,
     draw: u32,
-    slot: u32,
 };
 
-// Mirrors `NodeDraw` in src/render/gpu.rs (16 bytes).
+// Mirrors `NodeDraw` in src/render/gpu.rs (32 bytes).
 struct NodeDraw {
     eye_from_node: vec3<f32>,
     end: u32,
+    spacing: f32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 };
 
 // Mirrors `PointVertex` in src/render/gpu.rs (16 bytes).
@@ -69,72 +74,105 @@ const WORKGROUP: u32 = 256u;
 // Points per thread and task: a task covers TASK_STEPS × WORKGROUP points
 // (`POINTS_PER_TASK` in src/render/splat_compute.rs).
 const TASK_STEPS: u32 = 4u;
-const CULLED: u32 = 0xffffffffu;
 // Depths below this (points beyond near × 1e30) are dropped, so that the
 // resolve's near / depth stays finite.
 const MIN_DEPTH: f32 = 1e-30;
+// A footprint's radius never exceeds this, whatever max_point_px says: one
+// thread's loop stays bounded (π 64² ≈ 13k pixels).
+const MAX_RADIUS_PX: f32 = 64.0;
+// Splats under √2 px keep their square, as the quads do.
+const MIN_DISC_PX: f32 = 0.7072;
+// Blend off: how many ulps apart two passes' depths of one point may be.
+const TIE_ULPS: u32 = 4u;
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<uniform> dispatch: Dispatch;
 @group(0) @binding(2) var<storage, read> tasks: array<Task>;
 @group(0) @binding(3) var<storage, read> draws: array<NodeDraw>;
 @group(1) @binding(0) var<storage, read> points: array<PointVertex>;
+// Depth pass: the nearest depth bits per pixel.
 @group(2) @binding(0) var<storage, read_write> depth_bits: array<atomic<u32>>;
+// Colour pass, blend off: the nearest point's colour per pixel.
 @group(2) @binding(1) var<storage, read_write> colors: array<atomic<u32>>;
 // The same buffer as depth_bits, bound read-only for the colour pass (which
 // only reads the winners): a plain load, where an atomic one costs more.
 @group(2) @binding(2) var<storage, read> depth_winners: array<u32>;
-// Mirrors `HINT_BYTES` in src/render/splat_compute.rs (12 bytes).
-struct Hint {
-    pixel: u32,
-    depth: u32,
-    color: u32,
-};
+// Colour pass, blend on: per pixel the sums of r, g, b (0–255 each) and the
+// number of points added, 4 words a pixel.
+@group(2) @binding(3) var<storage, read_write> sums: array<atomic<u32>>;
 
-// The dispatch's hint slots, one per point: a candidate's (pixel, depth bits,
-// colour), or pixel = CULLED. Written by the depth pass, read by the colour pass.
-@group(3) @binding(0) var<storage, read_write> hints_out: array<Hint>;
-@group(3) @binding(1) var<storage, read> hints: array<Hint>;
-
-// A workgroup's task: the node range's eye_from_node and the points
-// [first, end) it covers, TASK_STEPS × 256 at most (this thread takes
-// first + local, first + local + 256, ...), whose hints start at `slot`;
-// empty past the dispatch's tasks.
+// A workgroup's task: the node range's eye_from_node and spacing and the
+// points [first, end) it covers, TASK_STEPS × 256 at most (this thread takes
+// first + local, first + local + 256, ...); empty past the dispatch's tasks.
 struct Job {
     first: u32,
     end: u32,
-    slot: u32,
     eye_from_node: vec3<f32>,
+    spacing: f32,
 };
 
 fn job(wg: vec3<u32>) -> Job {
     let t = wg.y * dispatch.groups_x + wg.x;
     if t >= dispatch.task_count {
-        return Job(0u, 0u, 0u, vec3<f32>(0.0));
+        return Job(0u, 0u, vec3<f32>(0.0), 0.0);
     }
     let task = tasks[dispatch.task_base + t];
     let draw = draws[task.draw];
-    return Job(task.first, min(draw.end, task.first + TASK_STEPS * WORKGROUP), task.slot, draw.eye_from_node);
+    return Job(task.first, min(draw.end, task.first + TASK_STEPS * WORKGROUP), draw.eye_from_node, draw.spacing);
 }
 
-// (pixel index, depth bits) of a point at `position` in its node, or (CULLED, 0).
-fn project(position: vec3<f32>, eye_from_node: vec3<f32>) -> vec2<u32> {
+// One point's splat on screen: the projected centre (pixels), its radius
+// (pixels; negative: culled) and depth (reverse-Z).
+struct Splat {
+    centre: vec2<f32>,
+    radius: f32,
+    depth: f32,
+};
+
+fn splat(position: vec3<f32>, eye_from_node: vec3<f32>, spacing: f32) -> Splat {
+    let culled = Splat(vec2<f32>(0.0), -1.0, 0.0);
     let clip = frame.clip_from_eye_relative * vec4<f32>(eye_from_node + position, 1.0);
     if !(clip.w >= frame.near) {
-        return vec2<u32>(CULLED, 0u);
+        return culled;
     }
     let ndc = clip.xyz / clip.w;
-    let px = (ndc.x * 0.5 + 0.5) * frame.viewport.x;
-    let py = (0.5 - ndc.y * 0.5) * frame.viewport.y;
-    if !(px >= 0.0 && px < frame.viewport.x && py >= 0.0 && py < frame.viewport.y) {
-        return vec2<u32>(CULLED, 0u);
-    }
     if !(ndc.z >= MIN_DEPTH && ndc.z <= 1.0) {
-        return vec2<u32>(CULLED, 0u);
+        return culled;
     }
-    let x = min(u32(px), frame.width - 1u);
-    let y = min(u32(py), frame.height - 1u);
-    return vec2<u32>(y * frame.width + x, bitcast<u32>(ndc.z));
+    // The quad path's size (splat_quad.wgsl), as a radius.
+    let size_px = clamp(frame.point_size * spacing * frame.proj_scale / clip.w, frame.min_point_px, frame.max_point_px);
+    let radius = clamp(0.5 * size_px, 0.5, MAX_RADIUS_PX);
+    let centre = vec2<f32>((ndc.x * 0.5 + 0.5) * frame.viewport.x, (0.5 - ndc.y * 0.5) * frame.viewport.y);
+    // Off screen by more than its radius (or not a number): nothing to cover.
+    if !(centre.x + radius >= 0.0 && centre.x - radius < frame.viewport.x
+        && centre.y + radius >= 0.0 && centre.y - radius < frame.viewport.y) {
+        return culled;
+    }
+    return Splat(centre, radius, ndc.z);
+}
+
+// The first and last (inclusive) pixel whose centre lies in the half-open
+// interval (c − h, c + h], clamped to [0, size − 1]; first > last if none.
+// A splat of 1 px (h = 0.5) covers exactly the pixel under its centre.
+fn span(c: f32, h: f32, size: u32) -> vec2<i32> {
+    let first = max(i32(floor(c - h - 0.5)) + 1, 0);
+    let last = min(i32(floor(c + h - 0.5)), i32(size) - 1);
+    return vec2<i32>(first, last);
+}
+
+// The covered rows of a splat.
+fn rows(s: Splat) -> vec2<i32> {
+    return span(s.centre.y, s.radius, frame.height);
+}
+
+// The covered pixels of row `y` of a splat: pixel centres within the disc of
+// its radius (at least √2 / 2, so small splats keep their square) and within
+// its square.
+fn row_span(s: Splat, y: i32) -> vec2<i32> {
+    let dy = f32(y) + 0.5 - s.centre.y;
+    let disc = max(s.radius, MIN_DISC_PX);
+    let half = min(sqrt(max(disc * disc - dy * dy, 0.0)), s.radius);
+    return span(s.centre.x, half, frame.width);
 }
 
 @compute @workgroup_size(256)
@@ -142,26 +180,56 @@ fn depth_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_in
     let j = job(wg);
     for (var i = j.first + local; i < j.end; i += WORKGROUP) {
         let point = points[i];
-        let hit = project(point.position, j.eye_from_node);
-        var hint = Hint(CULLED, 0u, 0u);
-        // atomicMax returns the depth before: at most ours means we were the
-        // closest so far (ties included, so every point tied with the winner
-        // is a candidate).
-        if hit.x != CULLED && atomicMax(&depth_bits[hit.x], hit.y) <= hit.y {
-            hint = Hint(hit.x, hit.y, point.color);
+        let s = splat(point.position, j.eye_from_node, j.spacing);
+        if s.radius < 0.0 {
+            continue;
         }
-        hints_out[j.slot + (i - j.first)] = hint;
+        let bits = bitcast<u32>(s.depth);
+        let ys = rows(s);
+        for (var y = ys.x; y <= ys.y; y++) {
+            let xs = row_span(s, y);
+            let row = u32(y) * frame.width;
+            for (var x = xs.x; x <= xs.y; x++) {
+                atomicMax(&depth_bits[row + u32(x)], bits);
+            }
+        }
     }
 }
 
 @compute @workgroup_size(256)
 fn color_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) local: u32) {
-    let first = (wg.y * dispatch.groups_x + wg.x) * (TASK_STEPS * WORKGROUP);
-    let end = min(dispatch.points, first + TASK_STEPS * WORKGROUP);
-    for (var slot = first + local; slot < end; slot += WORKGROUP) {
-        let hint = hints[slot];
-        if hint.pixel != CULLED && depth_winners[hint.pixel] == hint.depth {
-            atomicMax(&colors[hint.pixel], hint.color);
+    let j = job(wg);
+    let blend = frame.blend != 0u;
+    for (var i = j.first + local; i < j.end; i += WORKGROUP) {
+        let point = points[i];
+        let s = splat(point.position, j.eye_from_node, j.spacing);
+        if s.radius < 0.0 {
+            continue;
+        }
+        // The largest nearest depth this point still counts for.
+        var reach = bitcast<u32>(s.depth) + TIE_ULPS;
+        if blend {
+            reach = max(bitcast<u32>(s.depth * (1.0 + frame.blend_epsilon)), reach);
+        }
+        let rgb = vec3<u32>(point.color & 0xffu, (point.color >> 8u) & 0xffu, (point.color >> 16u) & 0xffu);
+        let ys = rows(s);
+        for (var y = ys.x; y <= ys.y; y++) {
+            let xs = row_span(s, y);
+            let row = u32(y) * frame.width;
+            for (var x = xs.x; x <= xs.y; x++) {
+                let pixel = row + u32(x);
+                if depth_winners[pixel] > reach {
+                    continue;
+                }
+                if blend {
+                    atomicAdd(&sums[4u * pixel], rgb.x);
+                    atomicAdd(&sums[4u * pixel + 1u], rgb.y);
+                    atomicAdd(&sums[4u * pixel + 2u], rgb.z);
+                    atomicAdd(&sums[4u * pixel + 3u], 1u);
+                } else {
+                    atomicMax(&colors[pixel], point.color);
+                }
+            }
         }
     }
 }

@@ -1,5 +1,6 @@
 // Resolve of the compute splat path: a full-screen triangle turns the
-// rasterizer's per-pixel winners (depth bits, colour) into the same G-buffer
+// rasterizer's per-pixel results (depth bits; the blended colour sums, or the
+// nearest point's colour with blend off) into the same G-buffer
 // the quad path writes: colour, linear depth bits (near / depth: the view
 // distance, as u32 bits) and the Depth32Float target (frag_depth), so shading passes do
 // not know which path drew the frame. Pixels no point reached are
@@ -10,6 +11,8 @@
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<storage, read> depth_bits: array<u32>;
 @group(0) @binding(2) var<storage, read> colors: array<u32>;
+// Blend on: r, g, b sums and the count of points added, 4 words a pixel.
+@group(0) @binding(3) var<storage, read> sums: array<u32>;
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
@@ -36,7 +39,14 @@ fn fs_main(@builtin(position) position: vec4<f32>) -> GBufferOut {
     // The rasterizer only stores depths in [1e-30, 1]: the quotient is finite.
     let depth = bitcast<f32>(bits);
     var out: GBufferOut;
-    out.color = unpack4x8unorm(colors[index]);
+    if frame.blend != 0u {
+        // The nearest point always adds itself, so n ≥ 1 where bits ≠ 0.
+        let n = f32(max(sums[4u * index + 3u], 1u));
+        let rgb = vec3<f32>(f32(sums[4u * index]), f32(sums[4u * index + 1u]), f32(sums[4u * index + 2u]));
+        out.color = vec4<f32>(rgb / (255.0 * n), 1.0);
+    } else {
+        out.color = unpack4x8unorm(colors[index]);
+    }
     out.linear_depth_bits = bitcast<u32>(frame.near / depth);
     out.depth = depth;
     return out;

@@ -68,11 +68,22 @@ fn render(
     spacing: f64,
     mode: SplatMode,
 ) -> Frame {
+    render_with(camera, size, origin, points, spacing, FrameParams::new(camera, size.0, size.1).with_splat(mode))
+}
+
+/// [`render`] with every frame setting given.
+fn render_with(
+    camera: &Camera,
+    size: (u32, u32),
+    origin: DVec3,
+    points: &[PointVertex],
+    spacing: f64,
+    frame: FrameParams,
+) -> Frame {
     let ctx = ctx();
     let mut renderer = Renderer::new(ctx, size.0, size.1);
     let node = renderer.upload(ctx, points);
     assert_eq!(node.points() as usize, points.len());
-    let frame = FrameParams::new(camera, size.0, size.1).with_splat(mode);
     let items = [DrawItem::new(&node, origin, camera.eye, spacing)];
     let items: &[DrawItem] = if points.is_empty() { &[] } else { &items };
     renderer.render(ctx, &frame, items);
@@ -268,8 +279,10 @@ fn quad_and_compute_paths_agree_on_one_pixel_points() {
     let camera = Camera::new(centre + DVec3::new(4.0, -24.0, 6.0), centre, 50.0);
     let size = (128, 128);
     // A tiny spacing: the quad path clamps every splat to its 1 px minimum.
+    // Both keep the nearest point (blend off: quads cannot blend).
     let quad = render(&camera, size, UTM, &points, 1e-4, SplatMode::Quad);
-    let compute = render(&camera, size, UTM, &points, 1e-4, SplatMode::Compute);
+    let nearest = FrameParams { blend: false, ..FrameParams::new(&camera, size.0, size.1) };
+    let compute = render_with(&camera, size, UTM, &points, 1e-4, nearest.with_splat(SplatMode::Compute));
     let (mut either, mut both, mut depth_ok, mut color_ok) = (0, 0, 0, 0);
     for y in 0..size.1 {
         for x in 0..size.0 {
@@ -565,14 +578,15 @@ fn throughput_of_each_splat_path() {
     }
 }
 
-/// The compute path's colour pass reads the depth pass's hints: the nearest
-/// point of a pixel gives its colour whatever the drawing order, and points
-/// tied at the same depth give the largest colour (deterministic), not the
-/// one a thread happened to reach first.
+/// With blend off, the nearest point of a pixel gives its colour whatever the
+/// drawing order, and points tied at the same depth give the largest colour
+/// (deterministic), not the one a thread happened to reach first.
 #[test]
 fn compute_splats_keep_the_nearest_point_and_break_ties_by_colour() {
     let camera = Camera::new(UTM + DVec3::new(0.0, -50.0, 0.0), UTM, 40.0);
     let size = (64, 48);
+    let nearest =
+        FrameParams { blend: false, ..FrameParams::new(&camera, size.0, size.1) }.with_splat(SplatMode::Compute);
     let (px, _, _) = camera.project(UTM, size.0, size.1).unwrap();
     let (x, y) = (px[0] as u32, px[1] as u32);
     let near = UTM + DVec3::new(0.0, -10.0, 0.0);
@@ -581,13 +595,13 @@ fn compute_splats_keep_the_nearest_point_and_break_ties_by_colour() {
     // thousands of exact duplicates of a middle point with different colours.
     let mut points: Vec<PointVertex> = (0..3000).map(|i| vertex(UTM, UTM, colour(i))).collect();
     points.insert(1234, vertex(UTM, near, [1, 2, 3, 255]));
-    let frame = render(&camera, size, UTM, &points, 0.01, SplatMode::Compute);
+    let frame = render_with(&camera, size, UTM, &points, 0.01, nearest);
     assert_eq!(frame.color.get_pixel(x, y).0, [1, 2, 3, 255], "the nearest point wins");
 
     let tied: Vec<PointVertex> = (0..3000).map(|i| vertex(UTM, UTM, colour(i))).collect();
     let brightest = (0..3000).map(|i| u32::from_le_bytes(colour(i))).max().unwrap().to_le_bytes();
     for _ in 0..3 {
-        let frame = render(&camera, size, UTM, &tied, 0.01, SplatMode::Compute);
+        let frame = render_with(&camera, size, UTM, &tied, 0.01, nearest);
         assert_eq!(frame.color.get_pixel(x, y).0, brightest, "ties resolve to the largest packed colour");
     }
 }

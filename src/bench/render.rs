@@ -40,6 +40,8 @@ pub struct RenderBench {
     pub width: u32,
     pub height: u32,
     pub point_budget: u64,
+    /// Whether the compute path blended (`--blend`).
+    pub blend: bool,
     pub paths: Vec<PathSummary>,
 }
 
@@ -60,6 +62,7 @@ pub fn bench_render(
     splats: &[SplatMode],
     options: SessionOptions,
     point_size: f32,
+    blend: bool,
 ) -> RenderBench {
     let mut paths = Vec::new();
     for &splat in splats {
@@ -69,7 +72,8 @@ pub fn bench_render(
         for i in 0..frames.max(1) {
             let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
             let camera = path.sample(t);
-            let params = FrameParams { point_size, ..FrameParams::new(&camera, size.0, size.1).with_splat(splat) };
+            let params =
+                FrameParams { point_size, blend, ..FrameParams::new(&camera, size.0, size.1).with_splat(splat) };
             let started = Instant::now();
             let mut s = session.frame(ctx, &mut renderer, &camera, &params, false);
             let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
@@ -107,6 +111,7 @@ pub fn bench_render(
         width: size.0,
         height: size.1,
         point_budget: options.point_budget,
+        blend,
         paths,
     }
 }

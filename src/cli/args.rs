@@ -5,7 +5,7 @@
 use anyhow::Result;
 use clap::Args;
 use pointao::camera::Camera;
-use pointao::render::{FrameParams, DEFAULT_POINT_SIZE};
+use pointao::render::{FrameParams, DEFAULT_BLEND, DEFAULT_POINT_SIZE};
 use pointao::session::SessionOptions;
 use pointao::shading::{AoParams, ShadeParams};
 
@@ -185,6 +185,10 @@ pub struct ViewArgs {
     /// sit 1–1.5 spacings apart, so the default 1.5 closes most gaps.
     #[arg(long, default_value_t = DEFAULT_POINT_SIZE)]
     pub point_size: f32,
+    /// Compute splats: average the colours of every point within 1% of each
+    /// pixel's nearest depth (off: the nearest point's colour).
+    #[arg(long, value_enum, default_value_t = if DEFAULT_BLEND { Toggle::On } else { Toggle::Off })]
+    pub blend: Toggle,
 }
 
 impl ViewArgs {
@@ -216,6 +220,7 @@ impl ViewArgs {
     pub fn frame_params(&self, camera: &Camera) -> FrameParams {
         FrameParams {
             point_size: self.point_size,
+            blend: self.blend.on(),
             ..FrameParams::new(camera, self.size.0, self.size.1).with_splat(self.splat.into())
         }
     }

@@ -161,17 +161,19 @@ fn render(
         &splats,
         view.session(),
         view.point_size,
+        view.blend.on(),
     );
     if json {
         println!("{}", serde_json::to_string_pretty(&b)?);
     } else {
         println!(
-            "adapter: {}\nmachine: {}\n{}x{}, point budget {}",
+            "adapter: {}\nmachine: {}\n{}x{}, point budget {}, blend {}",
             b.adapter,
             b.machine,
             b.width,
             b.height,
-            count(b.point_budget)
+            count(b.point_budget),
+            if b.blend { "on" } else { "off" }
         );
         print!("{}", b.table());
     }

@@ -6,6 +6,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use pointao::camera::{Camera, CameraPath};
 use pointao::progress::{count, Progress};
+use pointao::render::holes::depth_hole_stats;
 use pointao::render::{RenderContext, Renderer};
 use pointao::session::{output_image, Aov, Session};
 use pointao::shading::ShadingPass;
@@ -57,8 +58,11 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     let stats = session.converge(&ctx, &mut renderer, &camera, &params);
     let image = output_image(&ctx, &renderer, &mut None, &a.view.shading.params(params.fov_y), a.aov.into());
     save_png(image, &a.output)?;
+    let holes = depth_hole_stats(&renderer.read_linear_depth(&ctx), w as usize, h as usize);
     if a.json {
         let mut v = serde_json::to_value(&stats)?;
+        v["coverage"] = serde_json::json!(holes.coverage);
+        v["holes"] = serde_json::json!(holes.holes);
         v["adapter"] = serde_json::json!(ctx.describe());
         v["output"] = serde_json::json!(a.output.display().to_string());
         v["eye"] = serde_json::json!(camera.eye.to_array());
@@ -67,13 +71,15 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "rendered {} points in {} nodes to {} ({}x{}, {:?} splats) on {}",
+        "rendered {} points in {} nodes to {} ({}x{}, {:?} splats; coverage {:.1}%, holes {:.1}%) on {}",
         count(stats.points_drawn),
         stats.nodes_drawn,
         a.output.display(),
         w,
         h,
         a.view.splat,
+        holes.coverage * 100.0,
+        holes.holes * 100.0,
         ctx.describe()
     );
     Ok(())

@@ -29,6 +29,7 @@ pub fn run(a: &ViewCmdArgs) -> Result<()> {
         session: a.view.session(),
         splat: a.view.splat.into(),
         point_size: a.view.point_size,
+        blend: a.view.blend.on(),
         fov_y_degrees: a.view.fov,
         size: a.view.size,
         frames: a.frames,

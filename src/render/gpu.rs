@@ -54,7 +54,12 @@ pub struct FrameUniform {
     pub max_point_px: f32,
     pub width: u32,
     pub height: u32,
-    pub _pad: [u32; 3],
+    /// Compute path: 1 = average the colours of every point within
+    /// `blend_epsilon` of a pixel's nearest depth, 0 = the nearest point's colour.
+    pub blend: u32,
+    /// Relative depth window of the blend (0.01: points up to 1% farther than the nearest).
+    pub blend_epsilon: f32,
+    pub _pad: u32,
 }
 const _: () = assert!(std::mem::size_of::<FrameUniform>() == 128);
 
@@ -84,8 +89,11 @@ pub struct NodeDraw {
     pub eye_from_node: [f32; 3],
     /// One past the range's last point, an index into its pool buffer.
     pub end: u32,
+    /// The spacing its splats take (world units), as [`DrawUniform::spacing`] for quads.
+    pub spacing: f32,
+    pub _pad: [u32; 3],
 }
-const _: () = assert!(std::mem::size_of::<NodeDraw>() == 16);
+const _: () = assert!(std::mem::size_of::<NodeDraw>() == 32);
 
 /// One workgroup of the compute path: up to `POINTS_PER_TASK` points of one
 /// node range. Mirrors `Task` in shaders/splat_compute.wgsl.
@@ -96,11 +104,8 @@ pub struct SplatTask {
     pub first: u32,
     /// Index of the range in the node table.
     pub draw: u32,
-    /// The first point's slot in its dispatch's hint buffer (the depth pass's
-    /// verdict on each point, which the colour pass reads instead of projecting again).
-    pub slot: u32,
 }
-const _: () = assert!(std::mem::size_of::<SplatTask>() == 12);
+const _: () = assert!(std::mem::size_of::<SplatTask>() == 8);
 
 /// One compute dispatch (all the tasks of one pool buffer), bound with a
 /// dynamic offset. Mirrors `Dispatch` in shaders/splat_compute.wgsl.
@@ -112,7 +117,6 @@ pub struct DispatchUniform {
     pub task_count: u32,
     /// Width of the 2-D grid of workgroups (both passes).
     pub groups_x: u32,
-    /// Points drawn, and hint slots used, by the dispatch.
-    pub points: u32,
+    pub _pad: u32,
 }
 const _: () = assert!(std::mem::size_of::<DispatchUniform>() == 16);

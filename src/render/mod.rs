@@ -6,10 +6,12 @@
 //!    - [`SplatMode::Quad`]: instanced screen-aligned quads, one per point,
 //!      round, sized like Potree's adaptive points (node spacing × projection
 //!      / distance, clamped in pixels), hardware depth test;
-//!    - [`SplatMode::Compute`]: a compute-shader rasterizer for points of
-//!      about a pixel (Schütz et al. 2021): a 32-bit `atomicMax` of the depth
-//!      per pixel, a second dispatch writing the winner's colour, and a
-//!      full-screen resolve writing the same G-buffer targets as the quads.
+//!    - [`SplatMode::Compute`]: a compute-shader rasterizer (Schütz et al.
+//!      2021) whose points cover the same round footprints as the quads: a
+//!      32-bit `atomicMax` of the depth per footprint pixel, a second dispatch
+//!      that projects again and adds the colour of every point within 1% of
+//!      the pixel's nearest depth (or keeps the nearest's: `blend` off), and
+//!      a full-screen resolve writing the same G-buffer targets as the quads.
 //! 2. **Normals**: a compute pass reconstructs view-space normals from the
 //!    linear depth.
 //!
@@ -32,6 +34,7 @@ mod blit;
 mod context;
 mod gbuffer;
 pub mod gpu;
+pub mod holes;
 mod node;
 mod normals;
 mod renderer;
@@ -83,7 +86,8 @@ pub enum SplatMode {
     /// Instanced round quads, sized by node spacing (Potree's adaptive size).
     #[default]
     Quad,
-    /// Compute-shader rasterizer, one pixel per point.
+    /// Compute-shader rasterizer: the same round, adaptive footprints, depth by
+    /// atomics, colours of the nearest surface blended.
     Compute,
 }
 
@@ -108,6 +112,16 @@ impl<'a> DrawItem<'a> {
 /// otherwise: poisson neighbours sit 1–1.5 spacings apart, so 1.5 closes most gaps.
 pub const DEFAULT_POINT_SIZE: f32 = 1.5;
 
+/// Whether the compute path blends the colours of the nearest surface unless a
+/// user says otherwise: averaging every point near the nearest depth removes
+/// the speckle of one arbitrary winner per pixel (Schütz et al. 2021).
+pub const DEFAULT_BLEND: bool = true;
+
+/// How much farther than a pixel's nearest depth (relative) a point may lie and
+/// still add its colour: 1% is a metre at 100 m, thinner than a roof, thicker
+/// than the noise of one surface.
+pub const DEFAULT_BLEND_EPSILON: f32 = 0.01;
+
 /// The per-frame settings of [`Renderer::render`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrameParams {
@@ -119,18 +133,27 @@ pub struct FrameParams {
     /// compute path turns its depth back into distance with it; points nearer are culled).
     pub near: f32,
     pub splat: SplatMode,
-    /// Splat size as a multiple of the node spacing (quad path).
+    /// Splat diameter as a multiple of the node spacing (both paths).
     pub point_size: f32,
-    /// Clamp of the projected splat size, pixels (quad path).
+    /// Clamp of the projected splat diameter, pixels (both paths): the maximum
+    /// bounds the pixels a close point costs the compute path.
     pub min_point_px: f32,
     pub max_point_px: f32,
+    /// Compute path: average the colours of the points within `blend_epsilon`
+    /// of each pixel's nearest depth; off keeps the nearest point's colour
+    /// (exact ties: the largest packed RGBA, so frames do not flicker).
+    pub blend: bool,
+    /// Relative depth window of `blend`: a point adds its colour where its view
+    /// distance is at most the nearest's × (1 + ε).
+    pub blend_epsilon: f32,
     /// Clear colour of the colour target (linear depth, normal, depth clear to 0).
     pub background: [f32; 4],
 }
 
 impl FrameParams {
     /// The camera's projection for a `width × height` target, with the default
-    /// settings: quad splats, [`DEFAULT_POINT_SIZE`], 1–32 px, black background.
+    /// settings: quad splats, [`DEFAULT_POINT_SIZE`], 1–32 px, [`DEFAULT_BLEND`]
+    /// within [`DEFAULT_BLEND_EPSILON`], black background.
     pub fn new(camera: &Camera, width: u32, height: u32) -> FrameParams {
         let aspect = f64::from(width.max(1)) / f64::from(height.max(1));
         FrameParams {
@@ -141,6 +164,8 @@ impl FrameParams {
             point_size: DEFAULT_POINT_SIZE,
             min_point_px: 1.0,
             max_point_px: 32.0,
+            blend: DEFAULT_BLEND,
+            blend_epsilon: DEFAULT_BLEND_EPSILON,
             background: [0.0, 0.0, 0.0, 1.0],
         }
     }

@@ -121,7 +121,9 @@ fn frame_uniform(frame: &FrameParams, width: u32, height: u32) -> FrameUniform {
         max_point_px: sane(frame.max_point_px).max(min_point_px),
         width,
         height,
-        _pad: [0; 3],
+        blend: u32::from(frame.blend),
+        blend_epsilon: sane(frame.blend_epsilon),
+        _pad: 0,
     }
 }
 
@@ -296,13 +298,15 @@ impl Renderer {
                 self.quad.draw(&mut pass, &self.draws.bind_group, &draws);
             }
             SplatMode::Compute => {
-                let ranges: Vec<(NodeChunk, [f32; 3])> = ranges.iter().map(|(c, i)| (*c, i.eye_from_node)).collect();
+                let ranges: Vec<(NodeChunk, [f32; 3], f32)> =
+                    ranges.iter().map(|(c, i)| (*c, i.eye_from_node, sane(i.spacing))).collect();
                 self.compute.rasterize(
                     device,
                     &ctx.queue,
                     &mut encoder,
                     &self.frame_buffer,
                     (width, height),
+                    frame.blend,
                     &pool,
                     &ranges,
                     self.max_groups_per_dimension,
@@ -327,10 +331,11 @@ impl Renderer {
         timer.and_then(|t| t.read(ctx))
     }
 
-    /// GPU bytes of the compute path's per-point hints (8 a drawn point, kept
-    /// between frames; 0 until that path draws). Not part of the node budget.
-    pub fn hint_bytes(&self) -> u64 {
-        self.compute.hint_bytes()
+    /// GPU bytes of the compute path's per-pixel buffers (depth, nearest
+    /// colour, blend sums: 24 bytes a pixel, kept between frames; 0 until that
+    /// path draws). Not part of the node budget.
+    pub fn compute_bytes(&self) -> u64 {
+        self.compute.target_bytes()
     }
 
     pub fn gbuffer(&self) -> &GBuffer {

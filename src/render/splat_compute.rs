@@ -1,40 +1,42 @@
-//! The compute splat path: a software point rasterizer and its resolve
-//! (shaders/splat_compute.wgsl, shaders/splat_resolve.wgsl).
+//! The compute splat path: a software rasterizer of round, adaptive splats
+//! and its resolve (shaders/splat_compute.wgsl, shaders/splat_resolve.wgsl).
 //!
-//! Why: for points of about a pixel, the hardware pipeline spends most of its
-//! time on two triangles per point; one thread per point with an atomic per
-//! pixel is many times faster (Schütz et al. 2021). wgpu has no portable
-//! 64-bit atomics, so depth and colour cannot be packed in one word; instead
-//! 1. `depth_main`: `atomicMax` of the depth's bits (reverse-Z: positive,
-//!    larger is closer, and ordered like u32) into `depth_bits[w × h]`, and
-//!    a hint per point (12 bytes: pixel, depth bits and colour if the point
-//!    was at least as close as its pixel when it got there, else "culled");
-//! 2. `color_main`: over the hint slots alone, a candidate whose depth
-//!    equals the stored winner writes its colour (`atomicMax`, so ties are
-//!    deterministic) into `colors[w × h]`; it binds `depth_bits` read-only.
-//!    On lavapipe each storage access with a per-thread address is a loop
-//!    over the SIMD lanes, taken or not, so the passes make as few as they
-//!    can: measured in pairs on the 2-core machine (one still 2.0M-point
-//!    view), the hints and the single atomic took the splat time from 69 to
-//!    60 ms (median of 4); dropping the "is it closer" load before the
-//!    atomic was about 8% of it, the colour in the hint about 3%;
-//! 3. resolve: a full-screen triangle writes colour, linear depth (near /
-//!    depth) and `frag_depth` into the G-buffer, exactly the targets the quad
-//!    path writes.
+//! Why: the hardware pipeline spends most of its time on two triangles per
+//! point; one thread per point with an atomic per covered pixel is many
+//! times faster (Schütz et al. 2021). Each point covers the pixels of the
+//! splat the quad path would draw for it (the spacing of the deepest level
+//! drawn at its node × point size, projected with the point's own depth,
+//! clamped to `max_point_px`), so both paths show the same surface. wgpu has
+//! no portable 64-bit atomics, so depth and colour cannot be packed in one
+//! word; instead
+//! 1. `depth_main`: per point, `atomicMax` of the depth's bits (reverse-Z:
+//!    positive, larger is closer, and ordered like u32) over its footprint
+//!    into `depth_bits[w × h]`;
+//! 2. `color_main`: per point again, the same projection and footprint; at
+//!    each pixel whose nearest depth it reaches it adds r, g, b and 1 to
+//!    `sums[4 × w × h]` (blend on: every point within 1% of the nearest
+//!    distance, the high-quality shading of Schütz et al.), or takes the
+//!    `atomicMax` of its colour into `colors[w × h]` (blend off: the nearest,
+//!    ties to the largest colour, so frames do not flicker). It binds
+//!    `depth_bits` read-only. Projecting twice costs a second read of the
+//!    points; it replaced a 12-byte hint per point, which cannot say which
+//!    of a footprint's pixels a point won;
+//! 3. resolve: a full-screen triangle writes colour (sums / count, or the
+//!    nearest colour), linear depth (near / depth) and `frag_depth` into the
+//!    G-buffer, exactly the targets the quad path writes.
 //!
-//! The two per-pixel buffers (4 bytes a pixel each) are allocated the first
-//! time this path draws at a size; the hint buffers (12 bytes a drawn point,
-//! one per pool buffer so that each fits a storage binding) grow with the
-//! points drawn and are dropped with their pool buffer.
+//! The per-pixel buffers (24 bytes a pixel) are allocated the first time this
+//! path draws at a size; a frame clears the depth and the one colour buffer
+//! its blend setting uses.
 //!
 //! The cost of a frame does not depend on the number of nodes: the points
 //! live in the renderer's pool (a few large buffers, see [`super::node`]),
 //! and each pass is one dispatch per pool buffer over all the drawn points
-//! in it. Per frame the CPU uploads a node table (eye_from_node and end of
-//! every drawn range, [`NodeDraw`]) and a task list: every range cut into
-//! workgroups of up to 1024 points, 4 a thread ([`SplatTask`]: first point, table index),
-//! so each workgroup knows its node without a search; a dispatch of more than
-//! 65535 tasks uses a 2-D grid of workgroups.
+//! in it. Per frame the CPU uploads a node table (eye_from_node, end and
+//! spacing of every drawn range, [`NodeDraw`]) and a task list: every range
+//! cut into workgroups of up to 1024 points, 4 a thread ([`SplatTask`]: first
+//! point, table index), so each workgroup knows its node without a search; a
+//! dispatch of more than 65535 tasks uses a 2-D grid of workgroups.
 
 use super::gbuffer::GBuffer;
 use super::gpu::{DispatchUniform, NodeDraw, SplatTask};
@@ -72,25 +74,13 @@ pub(crate) struct ComputeSplatPass {
     raster_layout: wgpu::BindGroupLayout,
     color_layout: wgpu::BindGroupLayout,
     resolve_layout: wgpu::BindGroupLayout,
-    hints_write_layout: wgpu::BindGroupLayout,
-    hints_read_layout: wgpu::BindGroupLayout,
     targets: Option<RasterTargets>,
     tables: Option<FrameTables>,
-    /// Per pool buffer index, the hint slots of its dispatch.
-    hints: Vec<Option<HintBuffer>>,
 }
 
-/// One dispatch's hint slots (12 bytes a point), bound writable for the depth
-/// pass and read-only for the colour pass.
-struct HintBuffer {
-    /// Capacity in points.
-    capacity: u32,
-    write_group: wgpu::BindGroup,
-    read_group: wgpu::BindGroup,
-}
-
-/// Bytes of one hint slot: `Hint` (pixel, depth bits, colour) in splat_compute.wgsl.
-const HINT_BYTES: u64 = 12;
+/// Bytes a pixel of the per-pixel buffers: depth bits, nearest colour, and
+/// the blend's four sums.
+const PIXEL_BYTES: u64 = 4 + 4 + 16;
 
 /// The per-frame task list, node table and per-dispatch uniforms, grown as needed.
 struct FrameTables {
@@ -117,16 +107,13 @@ struct FramePlan {
 struct PlannedDispatch {
     buffer: usize,
     uniform: DispatchUniform,
-    /// The depth pass's grid: one workgroup a task.
+    /// The grid of both passes: one workgroup a task.
     grid: (u32, u32),
-    /// The colour pass's grid, as wide: one workgroup per `POINTS_PER_TASK`
-    /// hint slots (`uniform.points` of them).
-    color_grid: (u32, u32),
 }
 
 /// Cuts the ranges into workgroup tasks, grouped by pool buffer.
-/// `ranges` holds (chunk, eye_from_node).
-fn plan(ranges: &[(NodeChunk, [f32; 3])], max_groups_per_dimension: u32) -> FramePlan {
+/// `ranges` holds (chunk, eye_from_node, spacing).
+fn plan(ranges: &[(NodeChunk, [f32; 3], f32)], max_groups_per_dimension: u32) -> FramePlan {
     let mut order: Vec<usize> = (0..ranges.len()).filter(|&i| ranges[i].0.points > 0).collect();
     // Stable: within a pool buffer, ranges keep the caller's (front-to-back) order.
     order.sort_by_key(|&i| ranges[i].0.buffer);
@@ -139,27 +126,19 @@ fn plan(ranges: &[(NodeChunk, [f32; 3])], max_groups_per_dimension: u32) -> Fram
     while at < order.len() {
         let buffer = ranges[order[at]].0.buffer;
         let task_base = plan.tasks.len();
-        // Slots count the dispatch's points: no range shares a point of the pool buffer.
-        let mut slots = 0u32;
         while at < order.len() && ranges[order[at]].0.buffer == buffer {
-            let (chunk, eye_from_node) = ranges[order[at]];
+            let (chunk, eye_from_node, spacing) = ranges[order[at]];
             let draw = plan.draws.len() as u32;
             let end = chunk.first + chunk.points;
-            plan.draws.push(NodeDraw { eye_from_node, end });
-            plan.tasks.extend((chunk.first..end).step_by(POINTS_PER_TASK as usize).map(|first| SplatTask {
-                first,
-                draw,
-                slot: slots + (first - chunk.first),
-            }));
-            slots += chunk.points;
+            plan.draws.push(NodeDraw { eye_from_node, end, spacing, _pad: [0; 3] });
+            plan.tasks
+                .extend((chunk.first..end).step_by(POINTS_PER_TASK as usize).map(|first| SplatTask { first, draw }));
             at += 1;
         }
         let task_count = u32::try_from(plan.tasks.len() - task_base).expect("fewer than 4G tasks");
         let grid = dispatch_grid_of_groups(task_count, max_groups_per_dimension);
-        let uniform = DispatchUniform { task_base: task_base as u32, task_count, groups_x: grid.0, points: slots };
-        // Slots never outnumber the tasks' points, so this grid is no wider.
-        let color_grid = (grid.0, slots.div_ceil(POINTS_PER_TASK).div_ceil(grid.0.max(1)));
-        plan.dispatches.push(PlannedDispatch { buffer, uniform, grid, color_grid });
+        let uniform = DispatchUniform { task_base: task_base as u32, task_count, groups_x: grid.0, _pad: 0 };
+        plan.dispatches.push(PlannedDispatch { buffer, uniform, grid });
     }
     plan
 }
@@ -169,6 +148,7 @@ struct RasterTargets {
     size: (u32, u32),
     depth_bits: wgpu::Buffer,
     colors: wgpu::Buffer,
+    sums: wgpu::Buffer,
     raster_bind_group: wgpu::BindGroup,
     color_bind_group: wgpu::BindGroup,
     resolve_bind_group: wgpu::BindGroup,
@@ -208,34 +188,25 @@ impl ComputeSplatPass {
             ],
         });
         let raster_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("splat compute winners"),
-            entries: &[
-                storage_entry(0, wgpu::ShaderStages::COMPUTE, false),
-                storage_entry(1, wgpu::ShaderStages::COMPUTE, false),
-            ],
+            label: Some("splat compute depth"),
+            entries: &[storage_entry(0, wgpu::ShaderStages::COMPUTE, false)],
         });
         // The colour pass only reads the depth winners: a plain load, not an atomic one.
         let color_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("splat compute colour winners"),
+            label: Some("splat compute colours"),
             entries: &[
                 storage_entry(1, wgpu::ShaderStages::COMPUTE, false),
                 storage_entry(2, wgpu::ShaderStages::COMPUTE, true),
+                storage_entry(3, wgpu::ShaderStages::COMPUTE, false),
             ],
         });
-        let hints_layout = |label, binding, read_only| {
-            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some(label),
-                entries: &[storage_entry(binding, wgpu::ShaderStages::COMPUTE, read_only)],
-            })
-        };
-        let hints_write_layout = hints_layout("splat compute hints (depth pass)", 0, false);
-        let hints_read_layout = hints_layout("splat compute hints (colour pass)", 1, true);
         let resolve_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("splat resolve"),
             entries: &[
                 super::renderer::uniform_entry(0, wgpu::ShaderStages::FRAGMENT),
                 storage_entry(1, wgpu::ShaderStages::FRAGMENT, true),
                 storage_entry(2, wgpu::ShaderStages::FRAGMENT, true),
+                storage_entry(3, wgpu::ShaderStages::FRAGMENT, true),
             ],
         });
 
@@ -243,10 +214,10 @@ impl ComputeSplatPass {
             label: Some("splat_compute.wgsl"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
         });
-        let layout = |winners: &wgpu::BindGroupLayout, hints: &wgpu::BindGroupLayout| {
+        let layout = |winners: &wgpu::BindGroupLayout| {
             device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
                 label: Some("splat compute"),
-                bind_group_layouts: &[Some(&tables_layout), Some(points_layout), Some(winners), Some(hints)],
+                bind_group_layouts: &[Some(&tables_layout), Some(points_layout), Some(winners)],
                 immediate_size: 0,
             })
         };
@@ -260,8 +231,8 @@ impl ComputeSplatPass {
                 cache: None,
             })
         };
-        let depth_pipeline = compute("splat compute depth", "depth_main", &layout(&raster_layout, &hints_write_layout));
-        let color_pipeline = compute("splat compute colour", "color_main", &layout(&color_layout, &hints_read_layout));
+        let depth_pipeline = compute("splat compute depth", "depth_main", &layout(&raster_layout));
+        let color_pipeline = compute("splat compute colour", "color_main", &layout(&color_layout));
 
         let resolve_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("splat_resolve.wgsl"),
@@ -307,11 +278,8 @@ impl ComputeSplatPass {
             raster_layout,
             color_layout,
             resolve_layout,
-            hints_write_layout,
-            hints_read_layout,
             targets: None,
             tables: None,
-            hints: Vec::new(),
         }
     }
 
@@ -325,37 +293,38 @@ impl ComputeSplatPass {
         if self.targets.as_ref().is_some_and(|t| t.size == (width, height)) {
             return;
         }
-        let bytes = u64::from(width) * u64::from(height) * 4;
+        let pixels = u64::from(width) * u64::from(height);
+        // The blend's sums are the largest binding: 16 bytes a pixel.
+        let bytes = pixels * 16;
         let limit = device.limits().max_storage_buffer_binding_size;
         assert!(
             bytes <= limit,
             "the compute splat path needs {bytes} bytes of storage binding for {width}×{height} and this \
              device binds at most {limit}: use a smaller target or the quad path"
         );
-        let buffer = |label| {
+        let buffer = |label, size| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
-                size: bytes,
+                size,
                 usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             })
         };
-        let depth_bits = buffer("splat compute depth bits");
-        let colors = buffer("splat compute colours");
+        let depth_bits = buffer("splat compute depth bits", pixels * 4);
+        let colors = buffer("splat compute colours", pixels * 4);
+        let sums = buffer("splat compute colour sums", pixels * 16);
         let raster_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("splat compute winners"),
+            label: Some("splat compute depth"),
             layout: &self.raster_layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: depth_bits.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: colors.as_entire_binding() },
-            ],
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: depth_bits.as_entire_binding() }],
         });
         let color_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("splat compute colour winners"),
+            label: Some("splat compute colours"),
             layout: &self.color_layout,
             entries: &[
                 wgpu::BindGroupEntry { binding: 1, resource: colors.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 2, resource: depth_bits.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: sums.as_entire_binding() },
             ],
         });
         let resolve_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -365,61 +334,23 @@ impl ComputeSplatPass {
                 wgpu::BindGroupEntry { binding: 0, resource: frame_buffer.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 1, resource: depth_bits.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 2, resource: colors.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: sums.as_entire_binding() },
             ],
         });
         self.targets = Some(RasterTargets {
             size: (width, height),
             depth_bits,
             colors,
+            sums,
             raster_bind_group,
             color_bind_group,
             resolve_bind_group,
         });
     }
 
-    /// Makes sure every dispatch of `plan` has hint slots for its points, and
-    /// drops those of pool buffers that are gone.
-    fn ensure_hints(&mut self, device: &wgpu::Device, pool: &PoolState, plan: &FramePlan) {
-        self.hints.resize_with(self.hints.len().max(pool.buffers.len()), || None);
-        for (i, hints) in self.hints.iter_mut().enumerate() {
-            if !matches!(pool.buffers.get(i), Some(Some(_))) {
-                *hints = None;
-            }
-        }
-        // A dispatch draws at most its pool buffer's points, and a pool buffer
-        // of 16-byte points fits one binding: 12-byte hints fit too.
-        let max_points = (device.limits().max_storage_buffer_binding_size / HINT_BYTES).min(u64::from(u32::MAX)) as u32;
-        for d in &plan.dispatches {
-            let points = d.uniform.points;
-            if self.hints[d.buffer].as_ref().is_some_and(|h| h.capacity >= points) {
-                continue;
-            }
-            let capacity = points.max(1 << 16).checked_next_power_of_two().unwrap_or(u32::MAX).min(max_points);
-            debug_assert!(capacity >= points, "a pool buffer's points fit one binding of hints");
-            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("splat compute hints"),
-                size: u64::from(capacity) * HINT_BYTES,
-                usage: wgpu::BufferUsages::STORAGE,
-                mapped_at_creation: false,
-            });
-            let group = |layout, binding| {
-                device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("splat compute hints"),
-                    layout,
-                    entries: &[wgpu::BindGroupEntry { binding, resource: buffer.as_entire_binding() }],
-                })
-            };
-            self.hints[d.buffer] = Some(HintBuffer {
-                capacity,
-                write_group: group(&self.hints_write_layout, 0),
-                read_group: group(&self.hints_read_layout, 1),
-            });
-        }
-    }
-
-    /// GPU bytes of the hint buffers.
-    pub fn hint_bytes(&self) -> u64 {
-        self.hints.iter().flatten().map(|h| u64::from(h.capacity) * HINT_BYTES).sum()
+    /// GPU bytes of the per-pixel buffers (0 until this path draws).
+    pub fn target_bytes(&self) -> u64 {
+        self.targets.as_ref().map_or(0, |t| u64::from(t.size.0) * u64::from(t.size.1) * PIXEL_BYTES)
     }
 
     /// Makes sure the frame tables hold `plan`, and writes it into them.
@@ -499,8 +430,9 @@ impl ComputeSplatPass {
     }
 
     /// Clears the winners and rasterizes the ranges: one depth dispatch per
-    /// pool buffer, then one colour dispatch per pool buffer.
-    /// `ranges` holds (chunk, eye_from_node).
+    /// pool buffer, then one colour dispatch per pool buffer (into the sums
+    /// with `blend`, else into the nearest colours).
+    /// `ranges` holds (chunk, eye_from_node, spacing).
     #[allow(clippy::too_many_arguments)]
     pub fn rasterize(
         &mut self,
@@ -509,20 +441,20 @@ impl ComputeSplatPass {
         encoder: &mut wgpu::CommandEncoder,
         frame_buffer: &wgpu::Buffer,
         size: (u32, u32),
+        blend: bool,
         pool: &PoolState,
-        ranges: &[(NodeChunk, [f32; 3])],
+        ranges: &[(NodeChunk, [f32; 3], f32)],
         max_groups_per_dimension: u32,
         timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
         self.ensure_targets(device, frame_buffer, size.0, size.1);
         let plan = plan(ranges, max_groups_per_dimension);
         self.write_tables(device, queue, frame_buffer, &plan);
-        self.ensure_hints(device, pool, &plan);
         let stride = dispatch_stride(device) as u32;
         let targets = self.targets.as_ref().expect("just made");
         let tables = self.tables.as_ref().expect("just made");
         encoder.clear_buffer(&targets.depth_bits, 0, None);
-        encoder.clear_buffer(&targets.colors, 0, None);
+        encoder.clear_buffer(if blend { &targets.sums } else { &targets.colors }, 0, None);
         let mut pass =
             encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("splat compute"), timestamp_writes });
         for depth_pass in [true, false] {
@@ -534,15 +466,12 @@ impl ComputeSplatPass {
             pass.set_pipeline(pipeline);
             pass.set_bind_group(2, winners, &[]);
             for (i, d) in plan.dispatches.iter().enumerate() {
-                let (Some(Some(points)), Some(Some(hints))) = (pool.buffers.get(d.buffer), self.hints.get(d.buffer))
-                else {
+                let Some(Some(points)) = pool.buffers.get(d.buffer) else {
                     continue;
                 };
                 pass.set_bind_group(0, &tables.bind_group, &[i as u32 * stride]);
                 pass.set_bind_group(1, &points.bind_group, &[]);
-                pass.set_bind_group(3, if depth_pass { &hints.write_group } else { &hints.read_group }, &[]);
-                let (x, y) = if depth_pass { d.grid } else { d.color_grid };
-                pass.dispatch_workgroups(x, y, 1);
+                pass.dispatch_workgroups(d.grid.0, d.grid.1, 1);
             }
         }
     }
@@ -570,32 +499,25 @@ mod tests {
     fn the_plan_cuts_ranges_into_workgroups_per_pool_buffer() {
         let chunk = |buffer, first, points| NodeChunk { buffer, first, points };
         let ranges = [
-            (chunk(1, 0, 1300), [1.0, 0.0, 0.0]),
-            (chunk(0, 1000, 1024), [2.0, 0.0, 0.0]),
-            (chunk(1, 500, 0), [3.0, 0.0, 0.0]),
-            (chunk(1, 1400, 10), [4.0, 0.0, 0.0]),
+            (chunk(1, 0, 1300), [1.0, 0.0, 0.0], 0.5),
+            (chunk(0, 1000, 1024), [2.0, 0.0, 0.0], 0.25),
+            (chunk(1, 500, 0), [3.0, 0.0, 0.0], 0.5),
+            (chunk(1, 1400, 10), [4.0, 0.0, 0.0], 2.0),
         ];
         let plan = plan(&ranges, 65535);
         assert_eq!(plan.draws.len(), 3);
         assert_eq!(plan.dispatches.len(), 2);
         let d0 = plan.dispatches[0];
-        assert_eq!(
-            (d0.buffer, d0.uniform.task_base, d0.uniform.task_count, d0.grid, d0.uniform.points),
-            (0, 0, 1, (1, 1), 1024)
-        );
+        assert_eq!((d0.buffer, d0.uniform.task_base, d0.uniform.task_count, d0.grid), (0, 0, 1, (1, 1)));
         let d1 = plan.dispatches[1];
-        assert_eq!(
-            (d1.buffer, d1.uniform.task_base, d1.uniform.task_count, d1.grid, d1.uniform.points),
-            (1, 1, 3, (3, 1), 1310)
-        );
+        assert_eq!((d1.buffer, d1.uniform.task_base, d1.uniform.task_count, d1.grid), (1, 1, 3, (3, 1)));
         let firsts: Vec<u32> = plan.tasks.iter().map(|t| t.first).collect();
         assert_eq!(firsts, vec![1000, 0, 1024, 1400]);
         let ends: Vec<u32> = plan.tasks.iter().map(|t| plan.draws[t.draw as usize].end).collect();
         assert_eq!(ends, vec![2024, 1300, 1300, 1410]);
-        // Hint slots number each dispatch's points from 0, in range order.
-        let slots: Vec<u32> = plan.tasks.iter().map(|t| t.slot).collect();
-        assert_eq!(slots, vec![0, 0, 1024, 1300]);
-        assert_eq!(plan.draws[plan.tasks[3].draw as usize].eye_from_node, [4.0, 0.0, 0.0]);
+        let draw = plan.draws[plan.tasks[3].draw as usize];
+        assert_eq!((draw.eye_from_node, draw.spacing), ([4.0, 0.0, 0.0], 2.0));
+        assert_eq!(plan.draws[plan.tasks[0].draw as usize].spacing, 0.25);
     }
 
     #[test]

@@ -139,8 +139,11 @@ impl Viewer {
         // it needs a much closer one (reverse-Z float depth makes that free).
         camera.near = camera.near.min((scene_size * 1e-5).max(1e-3));
         let controls = FlyControls::new(&camera, scene_size);
-        let settings =
-            Settings { shade: options.shading, ..Settings::new(&session.options, options.splat, options.point_size) };
+        let settings = Settings {
+            shade: options.shading,
+            blend: options.blend,
+            ..Settings::new(&session.options, options.splat, options.point_size)
+        };
         let script = options.frames.map(|frames| Script {
             path: options
                 .path
@@ -318,7 +321,7 @@ impl Viewer {
             stats: &self.stats,
             fps: self.fps.fps(),
             gpu_memory: self.session.gpu_memory(),
-            hint_bytes: gpu.renderer.hint_bytes(),
+            compute_bytes: gpu.renderer.compute_bytes(),
             adapter: &gpu.adapter,
             color_in_effect: self.session.color(),
             scripted: self.script.as_ref().map(|s| (s.done, s.frames)),

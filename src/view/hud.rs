@@ -52,8 +52,8 @@ pub struct HudInfo<'a> {
     pub fps: Option<f64>,
     /// Bytes of resident nodes and the budget ([`crate::session::Session::gpu_memory`]).
     pub gpu_memory: (u64, u64),
-    /// Bytes of the compute splat path's per-point hints ([`crate::render::Renderer::hint_bytes`]).
-    pub hint_bytes: u64,
+    /// Bytes of the compute splat path's per-pixel buffers ([`crate::render::Renderer::compute_bytes`]).
+    pub compute_bytes: u64,
     /// "name (backend, type)" of the adapter.
     pub adapter: &'a str,
     /// The colour mode in effect (a mode whose attribute is missing falls back).
@@ -104,8 +104,8 @@ fn hud(ui: &mut egui::Ui, info: &HudInfo<'_>) {
         let state = if s.complete { "complete" } else { "streaming" };
         row("loads", format!("{} in flight ({state})", s.loads_in_flight));
         row("GPU memory", format!("{:.0} / {:.0} MiB", mib(info.gpu_memory.0), mib(info.gpu_memory.1)));
-        if info.hint_bytes > 0 {
-            row("compute hints", format!("{:.0} MiB", mib(info.hint_bytes)));
+        if info.compute_bytes > 0 {
+            row("compute buffers", format!("{:.0} MiB", mib(info.compute_bytes)));
         }
         row("adapter", info.adapter.to_string());
         if let Some((i, n)) = info.scripted {
@@ -141,6 +141,10 @@ fn panel(ui: &mut egui::Ui, settings: &mut Settings, info: &HudInfo<'_>) {
     for mode in [SplatMode::Quad, SplatMode::Compute] {
         ui.radio_value(&mut settings.splat, mode, splat_name(mode));
     }
+    ui.add_enabled(
+        settings.splat == SplatMode::Compute,
+        egui::Checkbox::new(&mut settings.blend, "blend the nearest surface's colours"),
+    );
     ui.add_space(6.0);
 
     ui.label("Shading");
@@ -160,14 +164,7 @@ fn panel(ui: &mut egui::Ui, settings: &mut Settings, info: &HudInfo<'_>) {
     ui.add_space(6.0);
 
     ui.label("Point size (× node spacing)");
-    let quads = settings.splat == SplatMode::Quad;
-    ui.add_enabled(
-        quads,
-        egui::Slider::new(&mut settings.point_size, POINT_SIZE_RANGE.0..=POINT_SIZE_RANGE.1).logarithmic(true),
-    );
-    if !quads {
-        ui.small("the compute path draws 1 px points");
-    }
+    ui.add(egui::Slider::new(&mut settings.point_size, POINT_SIZE_RANGE.0..=POINT_SIZE_RANGE.1).logarithmic(true));
     ui.add_space(10.0);
 
     egui::CollapsingHeader::new("Keys").default_open(false).show(ui, |ui| {
@@ -177,7 +174,7 @@ fn panel(ui: &mut egui::Ui, settings: &mut Settings, info: &HudInfo<'_>) {
             "mouse button held  look",
             "wheel  speed, Shift  ×4",
             "1–4 / C  colour mode",
-            "P  splat path",
+            "P  splat path, B  blend (compute)",
             "+ / -  point size",
             "[ / ]  point budget",
             "F1  panel, H  HUD",
@@ -233,7 +230,7 @@ mod tests {
             stats: &stats,
             fps: Some(60.0),
             gpu_memory: (1 << 20, 1 << 30),
-            hint_bytes: 0,
+            compute_bytes: 0,
             adapter: "test",
             color_in_effect: ColorMode::Elevation,
             scripted: None,

@@ -60,8 +60,10 @@ use crate::render::Renderer;
 pub struct ViewerOptions {
     pub session: SessionOptions,
     pub splat: SplatMode,
-    /// Splat size as a multiple of the node spacing (quad path).
+    /// Splat size as a multiple of the node spacing (both paths).
     pub point_size: f32,
+    /// Compute path: blend the colours of the nearest surface ([`crate::render::FrameParams::blend`]).
+    pub blend: bool,
     /// Vertical field of view of the first camera and of the default fly-through, degrees.
     pub fov_y_degrees: f64,
     /// Initial window size in physical pixels; in scripted mode also the
@@ -92,6 +94,7 @@ impl Default for ViewerOptions {
             session: SessionOptions::default(),
             splat: SplatMode::Quad,
             point_size: crate::render::DEFAULT_POINT_SIZE,
+            blend: crate::render::DEFAULT_BLEND,
             fov_y_degrees: crate::camera::DEFAULT_FOV_DEGREES,
             size: (1280, 800),
             frames: None,

@@ -4,9 +4,9 @@
 //! One struct is the single source of truth: the egui panel edits it, the
 //! keys edit it, and each frame [`Settings::apply`] copies it into
 //! [`SessionOptions`] (colour mode, point budget: the session allows changing
-//! both between frames) and [`FrameParams`] (splat path, point size).
+//! both between frames) and [`FrameParams`] (splat path, point size, blend).
 
-use crate::render::{FrameParams, SplatMode};
+use crate::render::{FrameParams, SplatMode, DEFAULT_BLEND};
 use crate::session::SessionOptions;
 use crate::stream::ColorMode;
 use winit::keyboard::KeyCode;
@@ -29,6 +29,8 @@ pub struct Settings {
     pub splat: SplatMode,
     pub color: ColorMode,
     pub point_size: f32,
+    /// Compute path: blend the colours of the nearest surface.
+    pub blend: bool,
     /// Shading of the G-buffer, with every method's parameters (its `fov_y`
     /// is set from the frame).
     pub shade: ShadeParams,
@@ -45,6 +47,7 @@ impl Settings {
             splat,
             color: session.color,
             point_size: point_size.clamp(POINT_SIZE_RANGE.0, POINT_SIZE_RANGE.1),
+            blend: DEFAULT_BLEND,
             shade: ShadeParams::new(Shading::PointAo, 1.0),
             show_panel: true,
             show_hud: true,
@@ -55,6 +58,7 @@ impl Settings {
     ///
     /// `1`–`4` colour by RGB / intensity / elevation / classification, `C`
     /// cycles the colour mode, `P` switches the splat path (quad ↔ compute),
+    /// `B` blends colours on/off (compute path),
     /// `+`/`-` scale the point size, `]`/`[` double/halve the point budget,
     /// `F1` shows/hides the panel, `H` the HUD.
     pub fn apply_key(&mut self, code: KeyCode) -> bool {
@@ -77,6 +81,7 @@ impl Settings {
                     SplatMode::Compute => SplatMode::Quad,
                 }
             }
+            KeyCode::KeyB => self.blend = !self.blend,
             KeyCode::Equal | KeyCode::NumpadAdd => self.scale_point_size(1.25),
             KeyCode::Minus | KeyCode::NumpadSubtract => self.scale_point_size(0.8),
             KeyCode::BracketRight => self.scale_point_budget(2.0),
@@ -103,6 +108,7 @@ impl Settings {
         session.color = self.color;
         params.splat = self.splat;
         params.point_size = self.point_size;
+        params.blend = self.blend;
     }
 }
 
@@ -120,7 +126,7 @@ pub fn color_name(mode: ColorMode) -> &'static str {
 pub fn splat_name(mode: SplatMode) -> &'static str {
     match mode {
         SplatMode::Quad => "Quads (adaptive size)",
-        SplatMode::Compute => "Compute (1 px)",
+        SplatMode::Compute => "Compute (adaptive size)",
     }
 }
 
@@ -141,6 +147,8 @@ mod tests {
         assert_eq!(s.color, ColorMode::Rgb);
         assert!(s.apply_key(KeyCode::KeyP));
         assert_eq!(s.splat, SplatMode::Compute);
+        assert!(s.apply_key(KeyCode::KeyB));
+        assert_eq!(s.blend, !DEFAULT_BLEND);
         for _ in 0..100 {
             s.apply_key(KeyCode::BracketRight);
             s.apply_key(KeyCode::Equal);
@@ -157,6 +165,7 @@ mod tests {
         s.apply_key(KeyCode::KeyP);
         s.apply_key(KeyCode::Digit2);
         s.apply_key(KeyCode::BracketLeft);
+        s.apply_key(KeyCode::KeyB);
         let mut opts = SessionOptions::default();
         let cam = Camera::new(DVec3::ZERO, DVec3::Y, 60.0);
         let mut params = FrameParams::new(&cam, 64, 64);
@@ -164,5 +173,6 @@ mod tests {
         assert_eq!(opts.color, ColorMode::Intensity);
         assert_eq!(opts.point_budget, SessionOptions::default().point_budget / 2);
         assert_eq!(params.splat, SplatMode::Compute);
+        assert_eq!(params.blend, !DEFAULT_BLEND);
     }
 }

@@ -1,0 +1,231 @@
+//! Issue 8, the picture: the compute path's adaptive footprints and its
+//! colour blend, on whatever adapter `RenderContext::headless()` finds
+//! (lavapipe on a machine without a GPU). Small targets and few points, so
+//! the file runs in seconds on a CPU adapter.
+
+mod common;
+
+use glam::DVec3;
+use pointao::camera::Camera;
+use pointao::render::holes::depth_hole_stats;
+use pointao::render::{DrawItem, FrameParams, PointVertex, RenderContext, Renderer, SplatMode};
+use std::sync::OnceLock;
+
+const UTM: DVec3 = DVec3::new(550_000.0, 4_180_000.0, 30.0);
+
+fn ctx() -> &'static RenderContext {
+    static CTX: OnceLock<RenderContext> = OnceLock::new();
+    CTX.get_or_init(|| RenderContext::headless().unwrap_or_else(|e| panic!("{e}")))
+}
+
+/// What a frame left in the G-buffer.
+struct Frame {
+    width: u32,
+    color: image::RgbaImage,
+    depth: Vec<f32>,
+}
+
+impl Frame {
+    fn depth_at(&self, x: u32, y: u32) -> f32 {
+        self.depth[(y * self.width + x) as usize]
+    }
+
+    fn covered(&self) -> usize {
+        self.depth.iter().filter(|d| **d > 0.0).count()
+    }
+
+    fn rgb(&self, x: u32, y: u32) -> [u8; 3] {
+        let p = self.color.get_pixel(x, y).0;
+        [p[0], p[1], p[2]]
+    }
+}
+
+/// Renders `points` (world positions and colours) as one node of `spacing`.
+fn render(camera: &Camera, size: (u32, u32), points: &[(DVec3, [u8; 4])], spacing: f64, frame: FrameParams) -> Frame {
+    let ctx = ctx();
+    let mut renderer = Renderer::new(ctx, size.0, size.1);
+    let vertices: Vec<PointVertex> =
+        points.iter().map(|(p, c)| PointVertex::new((*p - UTM).as_vec3().to_array(), *c)).collect();
+    let node = renderer.upload(ctx, &vertices);
+    renderer.render(ctx, &frame, &[DrawItem::new(&node, UTM, camera.eye, spacing)]);
+    Frame { width: size.0, color: renderer.read_color(ctx), depth: renderer.read_linear_depth(ctx) }
+}
+
+fn params(camera: &Camera, size: (u32, u32), splat: SplatMode) -> FrameParams {
+    FrameParams::new(camera, size.0, size.1).with_splat(splat)
+}
+
+/// The pixels whose centres lie within `r` of `centre`, the footprint a round splat should cover.
+fn disc_pixels(centre: [f64; 2], r: f64, size: (u32, u32)) -> usize {
+    (0..size.1)
+        .flat_map(|y| (0..size.0).map(move |x| (x, y)))
+        .filter(|&(x, y)| (f64::from(x) + 0.5 - centre[0]).hypot(f64::from(y) + 0.5 - centre[1]) <= r)
+        .count()
+}
+
+#[test]
+fn a_single_point_covers_a_disc_of_its_adaptive_radius_like_the_quad() {
+    let world = UTM + DVec3::new(0.3, 30.0, 2.0);
+    let distance = 20.0;
+    let camera = Camera::new(world - DVec3::new(0.0, distance, 0.0), world, 60.0);
+    let size = (96, 96);
+    let (centre, _, _) = camera.project(world, size.0, size.1).unwrap();
+    let proj_scale = f64::from(size.1) / (2.0 * (camera.fov_y / 2.0).tan());
+    for (spacing, point_size) in [(2.0, 1.5), (1.0, 2.0), (1.6, 1.0)] {
+        let mut frames = Vec::new();
+        for splat in [SplatMode::Quad, SplatMode::Compute] {
+            let p = FrameParams { point_size, ..params(&camera, size, splat) };
+            frames.push(render(&camera, size, &[(world, [200, 30, 40, 255])], spacing, p));
+        }
+        let (quad, compute) = (&frames[0], &frames[1]);
+        // Potree's size: point_size × spacing × proj_scale / distance, a diameter in pixels.
+        let radius = 0.5 * f64::from(point_size) * spacing * proj_scale / distance;
+        let expected = disc_pixels(centre, radius, size);
+        let inner = disc_pixels(centre, radius - 1.0, size);
+        let outer = disc_pixels(centre, radius + 1.0, size);
+        eprintln!(
+            "spacing {spacing} × {point_size}: r {radius:.2} px, compute {}, quad {}, disc {expected}",
+            compute.covered(),
+            quad.covered()
+        );
+        assert!(expected > 20, "a splat of several pixels: {expected}");
+        // The compute footprint is the disc: every pixel within r − 1 covered, none beyond r + 1.
+        let within = |f: &Frame, r: f64| {
+            (0..size.1).flat_map(|y| (0..size.0).map(move |x| (x, y))).all(|(x, y)| {
+                let d = (f64::from(x) + 0.5 - centre[0]).hypot(f64::from(y) + 0.5 - centre[1]);
+                (d <= r - 1.0) <= (f.depth_at(x, y) > 0.0) && (f.depth_at(x, y) > 0.0) <= (d <= r + 1.0)
+            })
+        };
+        assert!(within(compute, radius), "compute: {} px, disc {inner}..{outer}", compute.covered());
+        assert!(within(quad, radius), "quad: {} px, disc {inner}..{outer}", quad.covered());
+        // The two paths differ only at the rim: at most the pixels between r − 1 and r + 1.
+        let differ = (0..size.1)
+            .flat_map(|y| (0..size.0).map(move |x| (x, y)))
+            .filter(|&(x, y)| (quad.depth_at(x, y) > 0.0) != (compute.depth_at(x, y) > 0.0))
+            .count();
+        assert!(differ <= (outer - inner) / 4, "quad and compute differ at {differ} pixels");
+        // Depth: the centre's view distance over the whole splat.
+        for d in compute.depth.iter().filter(|d| **d > 0.0) {
+            assert!((f64::from(*d) - distance).abs() < 1e-3 * distance, "depth {d}, expected {distance}");
+        }
+        assert_eq!(compute.rgb(centre[0] as u32, centre[1] as u32), [200, 30, 40]);
+    }
+}
+
+#[test]
+fn a_nearer_splat_occludes_a_farther_one_where_they_overlap() {
+    let camera = Camera::new(UTM - DVec3::new(0.0, 40.0, 0.0), UTM, 50.0);
+    let size = (96, 72);
+    // Spacing 4 m: splats of 12 px (far, 40 m) and 15 px (near, 30 m), their
+    // centres 8 px apart: they overlap in the middle.
+    let far = (UTM + DVec3::new(2.0, 0.0, 0.0), [0, 0, 250, 255]);
+    let near = (UTM + DVec3::new(-1.5, -10.0, 0.0), [250, 0, 0, 255]);
+    for (splat, blend) in [(SplatMode::Compute, true), (SplatMode::Compute, false), (SplatMode::Quad, false)] {
+        for order in [[far, near], [near, far]] {
+            let p = FrameParams { blend, ..params(&camera, size, splat) };
+            let frame = render(&camera, size, &order, 4.0, p);
+            let (c_far, _, d_far) = camera.project(far.0, size.0, size.1).unwrap();
+            let (c_near, _, d_near) = camera.project(near.0, size.0, size.1).unwrap();
+            let mid = [((c_far[0] + c_near[0]) / 2.0) as u32, ((c_far[1] + c_near[1]) / 2.0) as u32];
+            let what = format!("{splat:?}, blend {blend}");
+            assert_eq!(frame.rgb(mid[0], mid[1]), [250, 0, 0], "{what}: the near splat where they overlap");
+            let d = f64::from(frame.depth_at(mid[0], mid[1]));
+            assert!((d - d_near).abs() < 1e-3 * d_near, "{what}: depth {d}, near {d_near}");
+            // The far splat's own side stays far and blue.
+            let right = [(c_far[0] + 0.45 * (c_far[0] - c_near[0])) as u32, c_far[1] as u32];
+            assert_eq!(frame.rgb(right[0], right[1]), [0, 0, 250], "{what}: the far splat beside the near one");
+            let d = f64::from(frame.depth_at(right[0], right[1]));
+            assert!((d - d_far).abs() < 1e-3 * d_far, "{what}: depth {d}, far {d_far}");
+        }
+    }
+}
+
+#[test]
+fn blend_averages_coplanar_points_and_leaves_out_a_point_beyond_epsilon() {
+    let camera = Camera::new(UTM - DVec3::new(0.0, 50.0, 0.0), UTM, 40.0);
+    let size = (64, 48);
+    // Off the pixel grid's edges: a third of a pixel right and down of the centre.
+    let at = UTM + DVec3::new(0.25, 0.0, -0.25);
+    let (px, _, _) = camera.project(at, size.0, size.1).unwrap();
+    let (x, y) = (px[0] as u32, px[1] as u32);
+    // One-pixel splats: two layers at the same depth (0.1% apart: within ε =
+    // 1%) and one 5% behind, all on the same ray.
+    let on_ray = |d: f64| camera.eye + (at - camera.eye) * (1.0 + d);
+    let a = (on_ray(0.0), [200, 0, 40, 255]);
+    let b = (on_ray(0.001), [0, 100, 240, 255]);
+    let behind = (on_ray(0.05), [255, 255, 255, 255]);
+    let blended = params(&camera, size, SplatMode::Compute);
+    assert!(blended.blend && blended.blend_epsilon == 0.01, "blend on within 1% by default");
+    for order in [[a, b, behind], [behind, b, a]] {
+        let frame = render(&camera, size, &order, 0.3, blended);
+        assert_eq!(frame.rgb(x, y), [100, 50, 140], "the average of the two near layers, not the one behind");
+    }
+    // Only the layer behind: it is the nearest there and shows.
+    let frame = render(&camera, size, &[behind], 0.3, blended);
+    assert_eq!(frame.rgb(x, y), [255, 255, 255]);
+    // Blend off: the nearest point alone (ties: the largest packed colour).
+    let nearest = FrameParams { blend: false, ..blended };
+    let frame = render(&camera, size, &[a, b, behind], 0.3, nearest);
+    assert_eq!(frame.rgb(x, y), [200, 0, 40], "blend off keeps the nearest point's colour");
+    // A wider ε takes the layer behind in too.
+    let wide = FrameParams { blend_epsilon: 0.1, ..blended };
+    let frame = render(&camera, size, &[a, b, behind], 0.3, wide);
+    assert_eq!(frame.rgb(x, y), [152, 118, 178], "ε = 10% averages all three");
+}
+
+#[test]
+fn the_footprint_clamp_holds_for_a_point_at_the_near_plane() {
+    let camera = Camera::new(UTM - DVec3::new(0.0, 30.0, 0.0), UTM, 60.0);
+    let size = (160, 120);
+    let close = camera.eye + camera.forward() * (camera.near * 1.5);
+    for max_point_px in [32.0, 8.0] {
+        for splat in [SplatMode::Quad, SplatMode::Compute] {
+            let p = FrameParams { max_point_px, ..params(&camera, size, splat) };
+            // A large spacing at a few centimetres: unclamped, millions of pixels across.
+            let frame = render(&camera, size, &[(close, [255; 4])], 2.0, p);
+            let r = f64::from(max_point_px) / 2.0;
+            let most = disc_pixels([80.0, 60.0], r + 1.0, size);
+            let least = disc_pixels([80.0, 60.0], r - 1.0, size);
+            let covered = frame.covered();
+            assert!(
+                (least..=most).contains(&covered),
+                "{splat:?}, max {max_point_px} px: {covered} px covered, disc {least}..{most}"
+            );
+            assert!(frame.depth.iter().all(|d| d.is_finite() && *d >= 0.0), "{splat:?}: finite depth");
+        }
+    }
+}
+
+#[test]
+fn adaptive_footprints_leave_no_nan_or_inf_and_close_the_holes_of_one_pixel_points() {
+    // A grid of points 1.2 m apart seen from 60 m: about 2 px apart, so one-pixel
+    // points leave holes and 1.5 × spacing splats close them.
+    let centre = UTM + DVec3::new(5.0, 60.0, 0.0);
+    let camera = Camera::new(centre - DVec3::new(0.0, 60.0, -5.0), centre, 50.0);
+    let size = (128, 96);
+    let step = 1.2;
+    let mut points = Vec::new();
+    for i in -25..=25 {
+        for j in -18..=18 {
+            let p = centre + DVec3::new(f64::from(i) * step, 0.0, f64::from(j) * step);
+            points.push((p, [(i + 25) as u8 * 5, (j + 18) as u8 * 7, 90, 255]));
+        }
+    }
+    // Points at the eye, behind it and far away change nothing and break nothing.
+    points.push((camera.eye, [255; 4]));
+    points.push((camera.eye - camera.forward() * 5.0, [255; 4]));
+    points.push((camera.eye + camera.forward() * 1e7, [255; 4]));
+    let one_pixel = FrameParams { point_size: 1e-3, ..params(&camera, size, SplatMode::Compute) };
+    let adaptive = params(&camera, size, SplatMode::Compute);
+    let mut holes = Vec::new();
+    for p in [one_pixel, adaptive, FrameParams { blend: false, ..adaptive }] {
+        let frame = render(&camera, size, &points, step, p);
+        for (i, d) in frame.depth.iter().enumerate() {
+            assert!(d.is_finite() && *d >= 0.0, "linear depth {d} at texel {i}");
+        }
+        holes.push(depth_hole_stats(&frame.depth, size.0 as usize, size.1 as usize).holes);
+    }
+    eprintln!("holes: one pixel {:.3}, adaptive {:.3}, adaptive without blend {:.3}", holes[0], holes[1], holes[2]);
+    assert!(holes[0] > 0.2, "one-pixel points leave holes: {}", holes[0]);
+    assert!(holes[1] < 0.01 && holes[2] < 0.01, "adaptive footprints close them: {holes:?}");
+}
