@@ -2,9 +2,14 @@
 // (Schütz, Kerbl, Wimmer 2021, "Rendering Point Clouds with Compute Shaders
 // and Vertex Order Optimization"), in its portable 32-bit form.
 //
-// Footprint: each point covers the pixels of the splat the quad path draws
-// for it (splat_quad.wgsl): diameter point_size × spacing × proj_scale /
-// view distance, clamped to [min_point_px, max_point_px]; the pixels whose
+// Footprint: each point covers the pixels of a splat sized as the quad path
+// sizes them (splat_quad.wgsl): diameter point_size × spacing × proj_scale /
+// view distance, clamped to [min_point_px, max_point_px], where spacing is
+// that of the deepest level drawn at the point's place: the point walks the
+// frame's tree of drawn nodes (`lods`) from its node down through the drawn
+// children whose octant holds it, and takes the last one's spacing (Potree's
+// per-point adaptive size; no seams where nodes of different levels meet).
+// The pixels whose
 // centres lie in the disc of that radius around the projected centre (and in
 // its square, for splats under √2 px, as the quads keep), never fewer than
 // the pixel under the centre. The depth is the centre's over the whole
@@ -34,7 +39,7 @@
 // nodes. The CPU splits every drawn node range into tasks of up to 4 × 256
 // points (one workgroup each, 4 points a thread: `Task`, its first point and
 // its entry in the node table `NodeDraw`, which holds eye_from_node, the
-// range's end and the spacing its splats take), so a thread finds its point
+// range's end and its node's entry in `lods`), so a thread finds its point
 // and node without a search. Dispatches of more than 65535 workgroups use a
 // 2-D grid (`dispatch.groups_x` wide).
 
@@ -58,10 +63,19 @@ struct Task {
 struct NodeDraw {
     eye_from_node: vec3<f32>,
     end: u32,
-    spacing: f32,
+    lod: u32,
     _pad0: u32,
     _pad1: u32,
     _pad2: u32,
+};
+
+// Mirrors `LodNode` in src/render/gpu.rs (48 bytes): a drawn node's box
+// centre (eye-relative), its own level's spacing, and per octant (bit 2 = x,
+// 1 = y, 0 = z) the table index of the drawn child there, or NO_CHILD.
+struct LodNode {
+    eye_from_centre: vec3<f32>,
+    spacing: f32,
+    children: array<u32, 8>,
 };
 
 // Mirrors `PointVertex` in src/render/gpu.rs (16 bytes).
@@ -84,11 +98,17 @@ const MAX_RADIUS_PX: f32 = 64.0;
 const MIN_DISC_PX: f32 = 0.7072;
 // Blend off: how many ulps apart two passes' depths of one point may be.
 const TIE_ULPS: u32 = 4u;
+// `NO_CHILD` in src/render/mod.rs.
+const NO_CHILD: u32 = 0xffffffffu;
+// A walk down the LOD tree takes at most this many steps (an octree of the
+// dataset's 20 levels needs fewer), whatever the table holds.
+const MAX_LOD_STEPS: u32 = 24u;
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<uniform> dispatch: Dispatch;
 @group(0) @binding(2) var<storage, read> tasks: array<Task>;
 @group(0) @binding(3) var<storage, read> draws: array<NodeDraw>;
+@group(0) @binding(4) var<storage, read> lods: array<LodNode>;
 @group(1) @binding(0) var<storage, read> points: array<PointVertex>;
 // Depth pass: the nearest depth bits per pixel.
 @group(2) @binding(0) var<storage, read_write> depth_bits: array<atomic<u32>>;
@@ -101,24 +121,40 @@ const TIE_ULPS: u32 = 4u;
 // number of points added, 4 words a pixel.
 @group(2) @binding(3) var<storage, read_write> sums: array<atomic<u32>>;
 
-// A workgroup's task: the node range's eye_from_node and spacing and the
+// A workgroup's task: the node range's eye_from_node and LOD node and the
 // points [first, end) it covers, TASK_STEPS × 256 at most (this thread takes
 // first + local, first + local + 256, ...); empty past the dispatch's tasks.
 struct Job {
     first: u32,
     end: u32,
     eye_from_node: vec3<f32>,
-    spacing: f32,
+    lod: u32,
 };
 
 fn job(wg: vec3<u32>) -> Job {
     let t = wg.y * dispatch.groups_x + wg.x;
     if t >= dispatch.task_count {
-        return Job(0u, 0u, vec3<f32>(0.0), 0.0);
+        return Job(0u, 0u, vec3<f32>(0.0), 0u);
     }
     let task = tasks[dispatch.task_base + t];
     let draw = draws[task.draw];
-    return Job(task.first, min(draw.end, task.first + TASK_STEPS * WORKGROUP), draw.eye_from_node, draw.spacing);
+    return Job(task.first, min(draw.end, task.first + TASK_STEPS * WORKGROUP), draw.eye_from_node, draw.lod);
+}
+
+// The spacing of the deepest drawn node that holds the point at `p` (eye-
+// relative), walking down from the table entry `lod`.
+fn spacing_at(p: vec3<f32>, lod: u32) -> f32 {
+    var node = lod;
+    for (var step = 0u; step < MAX_LOD_STEPS; step++) {
+        let c = lods[node].eye_from_centre;
+        let octant = select(0u, 4u, p.x > c.x) | select(0u, 2u, p.y > c.y) | select(0u, 1u, p.z > c.z);
+        let child = lods[node].children[octant];
+        if child == NO_CHILD || child >= arrayLength(&lods) {
+            break;
+        }
+        node = child;
+    }
+    return lods[node].spacing;
 }
 
 // One point's splat on screen: the projected centre (pixels), its radius
@@ -129,9 +165,10 @@ struct Splat {
     depth: f32,
 };
 
-fn splat(position: vec3<f32>, eye_from_node: vec3<f32>, spacing: f32) -> Splat {
+fn splat(position: vec3<f32>, eye_from_node: vec3<f32>, lod: u32) -> Splat {
     let culled = Splat(vec2<f32>(0.0), -1.0, 0.0);
-    let clip = frame.clip_from_eye_relative * vec4<f32>(eye_from_node + position, 1.0);
+    let p = eye_from_node + position;
+    let clip = frame.clip_from_eye_relative * vec4<f32>(p, 1.0);
     if !(clip.w >= frame.near) {
         return culled;
     }
@@ -139,6 +176,7 @@ fn splat(position: vec3<f32>, eye_from_node: vec3<f32>, spacing: f32) -> Splat {
     if !(ndc.z >= MIN_DEPTH && ndc.z <= 1.0) {
         return culled;
     }
+    let spacing = spacing_at(p, lod);
     // The quad path's size (splat_quad.wgsl), as a radius.
     let size_px = clamp(frame.point_size * spacing * frame.proj_scale / clip.w, frame.min_point_px, frame.max_point_px);
     let radius = clamp(0.5 * size_px, 0.5, MAX_RADIUS_PX);
@@ -180,7 +218,7 @@ fn depth_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_in
     let j = job(wg);
     for (var i = j.first + local; i < j.end; i += WORKGROUP) {
         let point = points[i];
-        let s = splat(point.position, j.eye_from_node, j.spacing);
+        let s = splat(point.position, j.eye_from_node, j.lod);
         if s.radius < 0.0 {
             continue;
         }
@@ -202,7 +240,7 @@ fn color_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_in
     let blend = frame.blend != 0u;
     for (var i = j.first + local; i < j.end; i += WORKGROUP) {
         let point = points[i];
-        let s = splat(point.position, j.eye_from_node, j.spacing);
+        let s = splat(point.position, j.eye_from_node, j.lod);
         if s.radius < 0.0 {
             continue;
         }

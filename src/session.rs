@@ -15,7 +15,7 @@
 
 use crate::camera::Camera;
 use crate::dataset::{Dataset, DatasetError, NodeKey};
-use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, Renderer};
+use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, Renderer, NO_CHILD};
 use crate::shading::{term_to_grey, ShadeParams, Shading, ShadingPass};
 use crate::stream::loader::LoadKey;
 use crate::stream::{select, ColorMode, ColorScale, DecodedNode, Hierarchy, Loader, NodeCache, SelectionParams};
@@ -263,10 +263,24 @@ impl Session {
         // Once per node, not per comparison; squared distances are finite and
         // non-negative, and such floats order like their bits.
         keys.sort_by_cached_key(|k| distance(k).to_bits());
-        let items: Vec<DrawItem> = keys
+        let resident: Vec<(NodeKey, &Resident)> =
+            keys.iter().filter_map(|k| self.cache.peek(&(*k, color)).map(|r| (*k, r))).collect();
+        // The tree of drawn nodes, for the compute path's per-point size: each
+        // item's drawn children by octant, as indices into the items.
+        let index: HashMap<NodeKey, u32> = resident.iter().enumerate().map(|(i, (k, _))| (*k, i as u32)).collect();
+        let items: Vec<DrawItem> = resident
             .iter()
-            .filter_map(|k| self.cache.peek(&(*k, color)).map(|r| (k, r)))
-            .map(|(k, r)| DrawItem::new(&r.gpu, r.origin, eye, grid.spacing(deepest[k]).min(r.spacing)))
+            .map(|&(k, r)| {
+                let children = std::array::from_fn(|d| index.get(&k.child(d as u8)).copied().unwrap_or(NO_CHILD));
+                let (min, max) = grid.node_bounds(k);
+                let centre = (DVec3::from(min) + DVec3::from(max)) * 0.5;
+                DrawItem::new(&r.gpu, r.origin, eye, grid.spacing(deepest[&k]).min(r.spacing)).with_children(
+                    centre,
+                    eye,
+                    grid.spacing(k.level).min(r.spacing),
+                    children,
+                )
+            })
             .collect();
         stats.nodes_drawn = items.len();
         stats.points_drawn = items.iter().map(|i| u64::from(i.node.points())).sum();

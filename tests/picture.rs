@@ -8,7 +8,7 @@ mod common;
 use glam::DVec3;
 use pointao::camera::Camera;
 use pointao::render::holes::depth_hole_stats;
-use pointao::render::{DrawItem, FrameParams, PointVertex, RenderContext, Renderer, SplatMode};
+use pointao::render::{DrawItem, FrameParams, PointVertex, RenderContext, Renderer, SplatMode, NO_CHILD};
 use std::sync::OnceLock;
 
 const UTM: DVec3 = DVec3::new(550_000.0, 4_180_000.0, 30.0);
@@ -228,4 +228,87 @@ fn adaptive_footprints_leave_no_nan_or_inf_and_close_the_holes_of_one_pixel_poin
     eprintln!("holes: one pixel {:.3}, adaptive {:.3}, adaptive without blend {:.3}", holes[0], holes[1], holes[2]);
     assert!(holes[0] > 0.2, "one-pixel points leave holes: {}", holes[0]);
     assert!(holes[1] < 0.01 && holes[2] < 0.01, "adaptive footprints close them: {holes:?}");
+}
+
+/// Issue 8 item 4: a node P (8 m cube, spacing 0.4 m) with one drawn child C
+/// (its octant 7, spacing 0.2 m, the points P lacks there), as a plane of
+/// points at y = 4.5 seen from 20 m. Per node (P sized by its deepest drawn
+/// level, C's), P's points outside C are too small for their own density and
+/// leave holes; per point (the compute path's walk) they keep P's size
+/// there and take C's inside C.
+#[test]
+fn neighbouring_levels_meet_without_holes_or_a_change_of_size() {
+    let (p_min, c_min) = (UTM, UTM + DVec3::splat(4.0));
+    let (s_p, s_c) = (0.4, 0.2);
+    let camera = Camera::new(UTM + DVec3::new(4.0, 4.5 - 20.0, 4.0), UTM + DVec3::new(4.0, 4.5, 4.0), 50.0);
+    let size = (128, 96);
+    let at = |x: f64, z: f64| DVec3::new(x, 4.5, z);
+    let p_points: Vec<DVec3> =
+        (0..=20).flat_map(|i| (0..=20).map(move |k| at(f64::from(i) * s_p, f64::from(k) * s_p))).collect();
+    let c_points: Vec<DVec3> = (0..=20)
+        .flat_map(|a| (0..=20).map(move |b| (a, b)))
+        .filter(|(a, b)| a % 2 == 1 || b % 2 == 1)
+        .map(|(a, b)| at(4.0 + f64::from(a) * s_c, 4.0 + f64::from(b) * s_c))
+        .collect();
+    let ctx = ctx();
+    let draw = |p: &[DVec3], c: &[DVec3], tree: bool| {
+        let mut renderer = Renderer::new(ctx, size.0, size.1);
+        let upload = |points: &[DVec3], origin: DVec3| {
+            let v: Vec<PointVertex> = points
+                .iter()
+                .map(|q| PointVertex::new((UTM + *q - origin).as_vec3().to_array(), [90, 160, 200, 255]))
+                .collect();
+            renderer.upload(ctx, &v)
+        };
+        let (p_node, c_node) = (upload(p, p_min), upload(c, c_min));
+        let mut children = [NO_CHILD; 8];
+        children[7] = 1;
+        // Per node, P takes the spacing of the deepest level drawn below it.
+        let items = if tree {
+            [
+                DrawItem::new(&p_node, p_min, camera.eye, s_c).with_children(
+                    p_min + DVec3::splat(4.0),
+                    camera.eye,
+                    s_p,
+                    children,
+                ),
+                DrawItem::new(&c_node, c_min, camera.eye, s_c).with_children(
+                    c_min + DVec3::splat(2.0),
+                    camera.eye,
+                    s_c,
+                    [NO_CHILD; 8],
+                ),
+            ]
+        } else {
+            [DrawItem::new(&p_node, p_min, camera.eye, s_c), DrawItem::new(&c_node, c_min, camera.eye, s_c)]
+        };
+        renderer.render(ctx, &params(&camera, size, SplatMode::Compute), &items);
+        renderer.read_linear_depth(ctx)
+    };
+    let holes = |depth: &[f32]| depth_hole_stats(depth, size.0 as usize, size.1 as usize).holes;
+    let per_node = holes(&draw(&p_points, &c_points, false));
+    let per_point = holes(&draw(&p_points, &c_points, true));
+    eprintln!("two levels: holes per node {per_node:.3}, per point {per_point:.3}");
+    assert!(per_node > 0.1, "sized per node, P's coarse points leave holes: {per_node}");
+    assert!(per_point < 0.01, "sized per point, neither level leaves holes: {per_point}");
+
+    // One point of P in C's octant takes C's size; one outside keeps P's.
+    let proj_scale = f64::from(size.1) / (2.0 * (camera.fov_y / 2.0).tan());
+    let far_in_c = at(7.0, 7.0);
+    for (p, spacing) in [(at(5.0, 5.0), s_c), (at(1.0, 1.0), s_p)] {
+        let depth = draw(&[p], &[far_in_c], true);
+        let (centre, _, distance) = camera.project(UTM + p, size.0, size.1).unwrap();
+        let r = 0.5 * 1.5 * spacing * proj_scale / distance;
+        // Only the pixels near this point: the child's own point lies far away on screen.
+        let covered = (0..size.1)
+            .flat_map(|y| (0..size.0).map(move |x| (x, y)))
+            .filter(|&(x, y)| (f64::from(x) + 0.5 - centre[0]).hypot(f64::from(y) + 0.5 - centre[1]) < r + 3.0)
+            .filter(|&(x, y)| depth[(y * size.0 + x) as usize] > 0.0)
+            .count();
+        let expected = disc_pixels(centre, r, size);
+        assert!(
+            covered.abs_diff(expected) <= expected / 5 + 2,
+            "P's point at {p}: {covered} px, a splat of spacing {spacing} covers {expected}"
+        );
+    }
 }

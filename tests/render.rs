@@ -10,7 +10,7 @@ mod common;
 
 use glam::{DVec3, Vec3};
 use pointao::camera::Camera;
-use pointao::render::gpu::{DispatchUniform, DrawUniform, FrameUniform, NodeDraw, PointVertex, SplatTask};
+use pointao::render::gpu::{DispatchUniform, DrawUniform, FrameUniform, LodNode, NodeDraw, PointVertex, SplatTask};
 use pointao::render::{DrawItem, FrameParams, GpuNode, RenderContext, Renderer, SplatMode};
 use std::sync::OnceLock;
 
@@ -139,6 +139,7 @@ fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
         ("Task", std::mem::size_of::<SplatTask>()),
         ("NodeDraw", std::mem::size_of::<NodeDraw>()),
         ("Dispatch", std::mem::size_of::<DispatchUniform>()),
+        ("LodNode", std::mem::size_of::<LodNode>()),
     ];
     common::validate_wgsl(pointao::render::SHADERS, &mirrors);
 }

@@ -89,11 +89,30 @@ pub struct NodeDraw {
     pub eye_from_node: [f32; 3],
     /// One past the range's last point, an index into its pool buffer.
     pub end: u32,
-    /// The spacing its splats take (world units), as [`DrawUniform::spacing`] for quads.
-    pub spacing: f32,
+    /// The range's node in the frame's LOD table ([`LodNode`]), where a
+    /// point's walk to the deepest drawn level at its place starts.
+    pub lod: u32,
     pub _pad: [u32; 3],
 }
 const _: () = assert!(std::mem::size_of::<NodeDraw>() == 32);
+
+/// One drawn node in the compute path's LOD table: a point walks from its
+/// node down through the drawn children that contain it and takes the
+/// spacing of the last (Potree's adaptive size, per point). Mirrors
+/// `LodNode` in shaders/splat_compute.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct LodNode {
+    /// (node box centre − eye), computed in f64 and cast: a point's octant is
+    /// the side of it its eye-relative position lies on, per axis.
+    pub eye_from_centre: [f32; 3],
+    /// The spacing of the node's own level, world units.
+    pub spacing: f32,
+    /// Per octant (bit 2 = x, bit 1 = y, bit 0 = z), the drawn child's
+    /// index in this table, or [`super::NO_CHILD`].
+    pub children: [u32; 8],
+}
+const _: () = assert!(std::mem::size_of::<LodNode>() == 48);
 
 /// One workgroup of the compute path: up to `POINTS_PER_TASK` points of one
 /// node range. Mirrors `Task` in shaders/splat_compute.wgsl.

@@ -91,20 +91,55 @@ pub enum SplatMode {
     Compute,
 }
 
+/// No drawn child in that octant ([`DrawItem::children`]).
+pub const NO_CHILD: u32 = u32::MAX;
+
 /// One node to draw this frame.
 #[derive(Clone, Copy)]
 pub struct DrawItem<'a> {
     pub node: &'a GpuNode,
     /// (node origin − eye), computed in f64 and cast.
     pub eye_from_node: [f32; 3],
-    /// The node's point spacing, world units.
+    /// The spacing the quad path sizes all the node's splats by, world units
+    /// (the deepest level drawn below it: one size a node).
     pub spacing: f32,
+    /// (node box centre − eye), f64 and cast; with `children` and
+    /// `level_spacing` the compute path sizes each point by the deepest
+    /// level drawn at its place, so neighbouring nodes of different levels
+    /// meet without holes or blobs.
+    pub eye_from_centre: [f32; 3],
+    /// The spacing of the node's own level: what its points take where no drawn child contains them.
+    pub level_spacing: f32,
+    /// Per octant (bit 2 = x, bit 1 = y, bit 0 = z), the index in the frame's
+    /// items of the drawn child there, or [`NO_CHILD`].
+    pub children: [u32; 8],
 }
 
 impl<'a> DrawItem<'a> {
-    /// Takes the f64 origin and eye and subtracts them before the cast.
+    /// Takes the f64 origin and eye and subtracts them before the cast. No
+    /// children: every point takes `spacing`.
     pub fn new(node: &'a GpuNode, node_origin: DVec3, eye: DVec3, spacing: f64) -> DrawItem<'a> {
-        DrawItem { node, eye_from_node: (node_origin - eye).as_vec3().to_array(), spacing: spacing as f32 }
+        let eye_from_node = (node_origin - eye).as_vec3().to_array();
+        let spacing = spacing as f32;
+        DrawItem {
+            node,
+            eye_from_node,
+            spacing,
+            eye_from_centre: eye_from_node,
+            level_spacing: spacing,
+            children: [NO_CHILD; 8],
+        }
+    }
+
+    /// The node's place in the frame's tree of drawn nodes: its box centre,
+    /// its own level's spacing and its drawn children (indices into the items).
+    pub fn with_children(self, centre: DVec3, eye: DVec3, level_spacing: f64, children: [u32; 8]) -> DrawItem<'a> {
+        DrawItem {
+            eye_from_centre: (centre - eye).as_vec3().to_array(),
+            level_spacing: level_spacing as f32,
+            children,
+            ..self
+        }
     }
 }
 

@@ -11,13 +11,13 @@
 
 use super::blit::BlitPass;
 use super::gbuffer::{self, GBuffer};
-use super::gpu::{DrawUniform, FrameUniform, PointVertex};
+use super::gpu::{DrawUniform, FrameUniform, LodNode, PointVertex};
 use super::node::{self, GpuNode, NodeChunk, PointPool};
 use super::normals::NormalPass;
 use super::splat_compute::{self, ComputeSplatPass};
 use super::splat_quad::QuadSplatPass;
 use super::timer::{GpuTimer, GpuTimes};
-use super::{DrawItem, FrameParams, RenderContext, SplatMode};
+use super::{DrawItem, FrameParams, RenderContext, SplatMode, NO_CHILD};
 use std::num::NonZeroU64;
 
 /// Pipelines, layouts and the G-buffer for one target size.
@@ -245,11 +245,14 @@ impl Renderer {
 
         // Every range of every visible node of this renderer's pool.
         let pool = self.pool.lock();
-        let mut ranges: Vec<(NodeChunk, &DrawItem)> = Vec::new();
-        for item in items.iter().filter(|i| i.eye_from_node.iter().all(|v| v.is_finite())) {
+        // (chunk, index of its item, item)
+        let mut ranges: Vec<(NodeChunk, u32, &DrawItem)> = Vec::new();
+        let mut drawn = vec![false; items.len()];
+        for (i, item) in items.iter().enumerate().filter(|(_, i)| i.eye_from_node.iter().all(|v| v.is_finite())) {
             debug_assert!(item.node.points() == 0 || item.node.is_in(&self.pool), "a node of another renderer");
             if item.node.is_in(&self.pool) {
-                ranges.extend(item.node.chunks.iter().filter(|c| c.points > 0).map(|c| (*c, item)));
+                drawn[i] = true;
+                ranges.extend(item.node.chunks.iter().filter(|c| c.points > 0).map(|c| (*c, i as u32, item)));
             }
         }
 
@@ -266,7 +269,7 @@ impl Renderer {
                 let stride = self.draws.stride as usize;
                 if !ranges.is_empty() {
                     let mut bytes = vec![0u8; ranges.len() * stride];
-                    for (i, (chunk, item)) in ranges.iter().enumerate() {
+                    for (i, (chunk, _, item)) in ranges.iter().enumerate() {
                         let uniform = DrawUniform {
                             eye_from_node: item.eye_from_node,
                             spacing: sane(item.spacing),
@@ -283,7 +286,7 @@ impl Renderer {
                 let draws: Vec<(u32, &wgpu::Buffer, NodeChunk)> = ranges
                     .iter()
                     .enumerate()
-                    .filter_map(|(i, (chunk, _))| {
+                    .filter_map(|(i, (chunk, _, _))| {
                         let buffer = pool.buffers.get(chunk.buffer)?.as_ref()?;
                         Some(((i * stride) as u32, &buffer.buffer, *chunk))
                     })
@@ -298,8 +301,18 @@ impl Renderer {
                 self.quad.draw(&mut pass, &self.draws.bind_group, &draws);
             }
             SplatMode::Compute => {
-                let ranges: Vec<(NodeChunk, [f32; 3], f32)> =
-                    ranges.iter().map(|(c, i)| (*c, i.eye_from_node, sane(i.spacing))).collect();
+                // The tree of drawn nodes, one entry an item; a child that is
+                // not drawn (or out of range) is no child.
+                let lods: Vec<LodNode> = items
+                    .iter()
+                    .map(|i| LodNode {
+                        eye_from_centre: i.eye_from_centre,
+                        spacing: sane(i.level_spacing),
+                        children: i.children.map(|c| if drawn.get(c as usize) == Some(&true) { c } else { NO_CHILD }),
+                    })
+                    .collect();
+                let ranges: Vec<(NodeChunk, [f32; 3], u32)> =
+                    ranges.iter().map(|(c, i, item)| (*c, item.eye_from_node, *i)).collect();
                 self.compute.rasterize(
                     device,
                     &ctx.queue,
@@ -309,6 +322,7 @@ impl Renderer {
                     frame.blend,
                     &pool,
                     &ranges,
+                    &lods,
                     self.max_groups_per_dimension,
                     timer.map(GpuTimer::compute_begin),
                 );

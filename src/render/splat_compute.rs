@@ -3,10 +3,17 @@
 //!
 //! Why: the hardware pipeline spends most of its time on two triangles per
 //! point; one thread per point with an atomic per covered pixel is many
-//! times faster (Schütz et al. 2021). Each point covers the pixels of the
-//! splat the quad path would draw for it (the spacing of the deepest level
-//! drawn at its node × point size, projected with the point's own depth,
-//! clamped to `max_point_px`), so both paths show the same surface. wgpu has
+//! times faster (Schütz et al. 2021). Each point covers the pixels of a
+//! round splat sized as the quad path sizes them (spacing × point size,
+//! projected with the point's own depth, clamped to `max_point_px`), but
+//! with the spacing of the deepest level drawn *at the point's place*: the
+//! point walks the frame's tree of drawn nodes ([`LodNode`]) from its node
+//! down through the drawn children that contain it (Potree's per-point
+//! adaptive size). So where a node's neighbour or a part of it is drawn at a
+//! finer level, its points there shrink to that level's spacing and
+//! elsewhere keep their own, and neighbouring nodes of different levels
+//! meet without holes or blobs (the quads size a whole node by the deepest
+//! level drawn anywhere below it). wgpu has
 //! no portable 64-bit atomics, so depth and colour cannot be packed in one
 //! word; instead
 //! 1. `depth_main`: per point, `atomicMax` of the depth's bits (reverse-Z:
@@ -32,14 +39,14 @@
 //! The cost of a frame does not depend on the number of nodes: the points
 //! live in the renderer's pool (a few large buffers, see [`super::node`]),
 //! and each pass is one dispatch per pool buffer over all the drawn points
-//! in it. Per frame the CPU uploads a node table (eye_from_node, end and
-//! spacing of every drawn range, [`NodeDraw`]) and a task list: every range
+//! in it. Per frame the CPU uploads a node table (eye_from_node, end and LOD
+//! node of every drawn range, [`NodeDraw`]), the LOD tree and a task list: every range
 //! cut into workgroups of up to 1024 points, 4 a thread ([`SplatTask`]: first
 //! point, table index), so each workgroup knows its node without a search; a
 //! dispatch of more than 65535 tasks uses a 2-D grid of workgroups.
 
 use super::gbuffer::GBuffer;
-use super::gpu::{DispatchUniform, NodeDraw, SplatTask};
+use super::gpu::{DispatchUniform, LodNode, NodeDraw, SplatTask};
 use super::node::{NodeChunk, PoolState};
 use std::num::NonZeroU64;
 
@@ -87,10 +94,12 @@ struct FrameTables {
     tasks: wgpu::Buffer,
     draws: wgpu::Buffer,
     dispatches: wgpu::Buffer,
+    lods: wgpu::Buffer,
     /// Capacities in elements.
     task_capacity: usize,
     draw_capacity: usize,
     dispatch_capacity: usize,
+    lod_capacity: usize,
     bind_group: wgpu::BindGroup,
 }
 
@@ -112,8 +121,8 @@ struct PlannedDispatch {
 }
 
 /// Cuts the ranges into workgroup tasks, grouped by pool buffer.
-/// `ranges` holds (chunk, eye_from_node, spacing).
-fn plan(ranges: &[(NodeChunk, [f32; 3], f32)], max_groups_per_dimension: u32) -> FramePlan {
+/// `ranges` holds (chunk, eye_from_node, index of its node in the LOD table).
+fn plan(ranges: &[(NodeChunk, [f32; 3], u32)], max_groups_per_dimension: u32) -> FramePlan {
     let mut order: Vec<usize> = (0..ranges.len()).filter(|&i| ranges[i].0.points > 0).collect();
     // Stable: within a pool buffer, ranges keep the caller's (front-to-back) order.
     order.sort_by_key(|&i| ranges[i].0.buffer);
@@ -127,10 +136,10 @@ fn plan(ranges: &[(NodeChunk, [f32; 3], f32)], max_groups_per_dimension: u32) ->
         let buffer = ranges[order[at]].0.buffer;
         let task_base = plan.tasks.len();
         while at < order.len() && ranges[order[at]].0.buffer == buffer {
-            let (chunk, eye_from_node, spacing) = ranges[order[at]];
+            let (chunk, eye_from_node, lod) = ranges[order[at]];
             let draw = plan.draws.len() as u32;
             let end = chunk.first + chunk.points;
-            plan.draws.push(NodeDraw { eye_from_node, end, spacing, _pad: [0; 3] });
+            plan.draws.push(NodeDraw { eye_from_node, end, lod, _pad: [0; 3] });
             plan.tasks
                 .extend((chunk.first..end).step_by(POINTS_PER_TASK as usize).map(|first| SplatTask { first, draw }));
             at += 1;
@@ -185,6 +194,7 @@ impl ComputeSplatPass {
                 },
                 storage_entry(2, wgpu::ShaderStages::COMPUTE, true),
                 storage_entry(3, wgpu::ShaderStages::COMPUTE, true),
+                storage_entry(4, wgpu::ShaderStages::COMPUTE, true),
             ],
         });
         let raster_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -360,20 +370,25 @@ impl ComputeSplatPass {
         queue: &wgpu::Queue,
         frame_buffer: &wgpu::Buffer,
         plan: &FramePlan,
+        lods: &[LodNode],
     ) {
         let stride = dispatch_stride(device);
         let fits = self.tables.as_ref().is_some_and(|t| {
             t.task_capacity >= plan.tasks.len()
                 && t.draw_capacity >= plan.draws.len()
                 && t.dispatch_capacity >= plan.dispatches.len()
+                && t.lod_capacity >= lods.len()
         });
         if !fits {
-            let old =
-                self.tables.as_ref().map_or((0, 0, 0), |t| (t.task_capacity, t.draw_capacity, t.dispatch_capacity));
+            let old = self
+                .tables
+                .as_ref()
+                .map_or((0, 0, 0, 0), |t| (t.task_capacity, t.draw_capacity, t.dispatch_capacity, t.lod_capacity));
             let capacity = |old: usize, need: usize, min: usize| old.max(need.next_power_of_two()).max(min);
             let task_capacity = capacity(old.0, plan.tasks.len(), 4096);
             let draw_capacity = capacity(old.1, plan.draws.len(), 256);
             let dispatch_capacity = capacity(old.2, plan.dispatches.len(), 4);
+            let lod_capacity = capacity(old.3, lods.len(), 256);
             let buffer = |label, size: u64, usage| {
                 device.create_buffer(&wgpu::BufferDescriptor {
                     label: Some(label),
@@ -389,6 +404,8 @@ impl ComputeSplatPass {
                 buffer("splat compute nodes", (draw_capacity * std::mem::size_of::<NodeDraw>()) as u64, storage);
             let dispatches =
                 buffer("splat compute dispatches", dispatch_capacity as u64 * stride, wgpu::BufferUsages::UNIFORM);
+            let lod_table =
+                buffer("splat compute LOD tree", (lod_capacity * std::mem::size_of::<LodNode>()) as u64, storage);
             let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("splat compute frame tables"),
                 layout: &self.tables_layout,
@@ -404,15 +421,18 @@ impl ComputeSplatPass {
                     },
                     wgpu::BindGroupEntry { binding: 2, resource: tasks.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 3, resource: draws.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 4, resource: lod_table.as_entire_binding() },
                 ],
             });
             self.tables = Some(FrameTables {
                 tasks,
                 draws,
                 dispatches,
+                lods: lod_table,
                 task_capacity,
                 draw_capacity,
                 dispatch_capacity,
+                lod_capacity,
                 bind_group,
             });
         }
@@ -420,6 +440,7 @@ impl ComputeSplatPass {
         if !plan.tasks.is_empty() {
             queue.write_buffer(&tables.tasks, 0, bytemuck::cast_slice(&plan.tasks));
             queue.write_buffer(&tables.draws, 0, bytemuck::cast_slice(&plan.draws));
+            queue.write_buffer(&tables.lods, 0, bytemuck::cast_slice(lods));
             let mut bytes = vec![0u8; plan.dispatches.len() * stride as usize];
             for (i, d) in plan.dispatches.iter().enumerate() {
                 let at = i * stride as usize;
@@ -432,7 +453,8 @@ impl ComputeSplatPass {
     /// Clears the winners and rasterizes the ranges: one depth dispatch per
     /// pool buffer, then one colour dispatch per pool buffer (into the sums
     /// with `blend`, else into the nearest colours).
-    /// `ranges` holds (chunk, eye_from_node, spacing).
+    /// `ranges` holds (chunk, eye_from_node, index into `lods`); `lods` is
+    /// the frame's tree of drawn nodes.
     #[allow(clippy::too_many_arguments)]
     pub fn rasterize(
         &mut self,
@@ -443,13 +465,14 @@ impl ComputeSplatPass {
         size: (u32, u32),
         blend: bool,
         pool: &PoolState,
-        ranges: &[(NodeChunk, [f32; 3], f32)],
+        ranges: &[(NodeChunk, [f32; 3], u32)],
+        lods: &[LodNode],
         max_groups_per_dimension: u32,
         timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
         self.ensure_targets(device, frame_buffer, size.0, size.1);
         let plan = plan(ranges, max_groups_per_dimension);
-        self.write_tables(device, queue, frame_buffer, &plan);
+        self.write_tables(device, queue, frame_buffer, &plan, lods);
         let stride = dispatch_stride(device) as u32;
         let targets = self.targets.as_ref().expect("just made");
         let tables = self.tables.as_ref().expect("just made");
@@ -499,10 +522,10 @@ mod tests {
     fn the_plan_cuts_ranges_into_workgroups_per_pool_buffer() {
         let chunk = |buffer, first, points| NodeChunk { buffer, first, points };
         let ranges = [
-            (chunk(1, 0, 1300), [1.0, 0.0, 0.0], 0.5),
-            (chunk(0, 1000, 1024), [2.0, 0.0, 0.0], 0.25),
-            (chunk(1, 500, 0), [3.0, 0.0, 0.0], 0.5),
-            (chunk(1, 1400, 10), [4.0, 0.0, 0.0], 2.0),
+            (chunk(1, 0, 1300), [1.0, 0.0, 0.0], 0),
+            (chunk(0, 1000, 1024), [2.0, 0.0, 0.0], 1),
+            (chunk(1, 500, 0), [3.0, 0.0, 0.0], 2),
+            (chunk(1, 1400, 10), [4.0, 0.0, 0.0], 3),
         ];
         let plan = plan(&ranges, 65535);
         assert_eq!(plan.draws.len(), 3);
@@ -516,8 +539,8 @@ mod tests {
         let ends: Vec<u32> = plan.tasks.iter().map(|t| plan.draws[t.draw as usize].end).collect();
         assert_eq!(ends, vec![2024, 1300, 1300, 1410]);
         let draw = plan.draws[plan.tasks[3].draw as usize];
-        assert_eq!((draw.eye_from_node, draw.spacing), ([4.0, 0.0, 0.0], 2.0));
-        assert_eq!(plan.draws[plan.tasks[0].draw as usize].spacing, 0.25);
+        assert_eq!((draw.eye_from_node, draw.lod), ([4.0, 0.0, 0.0], 3));
+        assert_eq!(plan.draws[plan.tasks[0].draw as usize].lod, 1);
     }
 
     #[test]
