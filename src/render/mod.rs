@@ -7,7 +7,8 @@
 //!      round, sized like Potree's adaptive points (node spacing × projection
 //!      / distance, clamped in pixels), hardware depth test;
 //!    - [`SplatMode::Compute`]: a compute-shader rasterizer (Schütz et al.
-//!      2021) whose points cover the same round footprints as the quads: a
+//!      2021) whose points cover round footprints sized as the quads' but by
+//!      the deepest level drawn at each point's place (no LOD seams): a
 //!      32-bit `atomicMax` of the depth per footprint pixel, a second dispatch
 //!      that projects again and adds the colour of every point within 1% of
 //!      the pixel's nearest depth (or keeps the nearest's: `blend` off), and
