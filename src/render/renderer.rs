@@ -236,8 +236,9 @@ impl Renderer {
     /// negative spacing counts as 0 (the splat gets `min_point_px`).
     ///
     /// # Panics
-    /// In [`SplatMode::Compute`], when `width × height × 4` bytes exceed the
-    /// device's storage binding limit (128 MiB on lavapipe: about 33M pixels).
+    /// In [`SplatMode::Compute`], when `width × height × 16` bytes (the blend
+    /// sums) exceed the device's storage binding limit (128 MiB on lavapipe:
+    /// about 8M pixels, more than 4K UHD).
     pub fn render(&mut self, ctx: &RenderContext, frame: &FrameParams, items: &[DrawItem]) -> Option<GpuTimes> {
         let (width, height) = (self.gbuffer.width, self.gbuffer.height);
         let device = &ctx.device;
