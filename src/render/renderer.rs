@@ -11,14 +11,14 @@
 
 use super::blit::BlitPass;
 use super::gbuffer::{self, GBuffer};
-use super::gpu::{DrawUniform, FrameUniform, PointVertex};
+use super::gpu::{DrawUniform, FrameUniform, LodNode, PointVertex};
 use super::node::{self, GpuNode, NodeChunk, PointPool};
 use super::normals::NormalPass;
 use super::splat_compute::ComputeSplatPass;
 use super::splat_quad::QuadSplatPass;
 use super::timer::{GpuTimer, GpuTimes};
 use super::wgpu_util::{dynamic_uniform_entry, read_texture, scoped, storage_entry, uniform_entry};
-use super::{DrawItem, FrameParams, RenderContext, RenderError, SplatMode};
+use super::{DrawItem, FrameParams, RenderContext, RenderError, SplatMode, NO_CHILD};
 use std::num::NonZeroU64;
 
 /// The frame's timestamps (see [`super::timer`]): start, end of the splat work, end.
@@ -108,7 +108,9 @@ fn frame_uniform(frame: &FrameParams, width: u32, height: u32) -> FrameUniform {
         max_point_px: sane(frame.max_point_px).max(min_point_px),
         width,
         height,
-        _pad: [0; 3],
+        blend: u32::from(frame.blend),
+        blend_epsilon: sane(frame.blend_epsilon),
+        _pad: 0,
     }
 }
 
@@ -206,8 +208,9 @@ impl Renderer {
     /// negative spacing counts as 0 (the splat gets `min_point_px`).
     ///
     /// # Panics
-    /// In [`SplatMode::Compute`], when `width × height × 4` bytes exceed the
-    /// device's storage binding limit (128 MiB on lavapipe: about 33M pixels).
+    /// In [`SplatMode::Compute`], when `width × height × 16` bytes (the blend
+    /// sums) exceed the device's storage binding limit (128 MiB on lavapipe:
+    /// about 8M pixels, more than 4K UHD).
     pub fn render(
         &mut self,
         ctx: &RenderContext,
@@ -229,11 +232,14 @@ impl Renderer {
 
         // Every range of every visible node of this renderer's pool.
         let pool = self.pool.lock();
-        let mut ranges: Vec<(NodeChunk, &DrawItem)> = Vec::new();
-        for item in items.iter().filter(|i| i.eye_from_node.iter().all(|v| v.is_finite())) {
+        // (chunk, index of its item, item)
+        let mut ranges: Vec<(NodeChunk, u32, &DrawItem)> = Vec::new();
+        let mut drawn = vec![false; items.len()];
+        for (i, item) in items.iter().enumerate().filter(|(_, i)| i.eye_from_node.iter().all(|v| v.is_finite())) {
             debug_assert!(item.node.points() == 0 || item.node.is_in(&self.pool), "a node of another renderer");
             if item.node.is_in(&self.pool) {
-                ranges.extend(item.node.chunks.iter().filter(|c| c.points > 0).map(|c| (*c, item)));
+                drawn[i] = true;
+                ranges.extend(item.node.chunks.iter().filter(|c| c.points > 0).map(|c| (*c, i as u32, item)));
             }
         }
 
@@ -250,7 +256,7 @@ impl Renderer {
                 let stride = self.draws.stride as usize;
                 if !ranges.is_empty() {
                     let mut bytes = vec![0u8; ranges.len() * stride];
-                    for (i, (_, item)) in ranges.iter().enumerate() {
+                    for (i, (_, _, item)) in ranges.iter().enumerate() {
                         let uniform = DrawUniform { eye_from_node: item.eye_from_node, spacing: sane(item.spacing) };
                         let at = i * stride;
                         bytes[at..at + std::mem::size_of::<DrawUniform>()]
@@ -261,7 +267,7 @@ impl Renderer {
                 let draws: Vec<(u32, &wgpu::Buffer, NodeChunk)> = ranges
                     .iter()
                     .enumerate()
-                    .filter_map(|(i, (chunk, _))| {
+                    .filter_map(|(i, (chunk, _, _))| {
                         let buffer = pool.buffers.get(chunk.buffer)?.as_ref()?;
                         Some(((i * stride) as u32, &buffer.buffer, *chunk))
                     })
@@ -276,15 +282,28 @@ impl Renderer {
                 self.quad.draw(&mut pass, &self.draws.bind_group, &draws);
             }
             SplatMode::Compute => {
-                let ranges: Vec<(NodeChunk, [f32; 3])> = ranges.iter().map(|(c, i)| (*c, i.eye_from_node)).collect();
+                // The tree of drawn nodes, one entry an item; a child that is
+                // not drawn (or out of range) is no child.
+                let lods: Vec<LodNode> = items
+                    .iter()
+                    .map(|i| LodNode {
+                        eye_from_centre: i.eye_from_centre,
+                        spacing: sane(i.level_spacing),
+                        children: i.children.map(|c| if drawn.get(c as usize) == Some(&true) { c } else { NO_CHILD }),
+                    })
+                    .collect();
+                let ranges: Vec<(NodeChunk, [f32; 3], u32)> =
+                    ranges.iter().map(|(c, i, item)| (*c, item.eye_from_node, *i)).collect();
                 self.compute.rasterize(
                     device,
                     &ctx.queue,
                     &mut encoder,
                     &self.frame_buffer,
                     (width, height),
+                    frame.blend,
                     &pool,
                     &ranges,
+                    &lods,
                     self.max_groups_per_dimension,
                     timer.map(|t| t.compute_pass(START, None)),
                 );
@@ -308,10 +327,11 @@ impl Renderer {
         Ok(timer.read_ms(ctx)?.map(|ms| GpuTimes { splat_ms: ms[0], frame_ms: ms[1] }))
     }
 
-    /// GPU bytes of the compute path's per-point hints (12 a drawn point, kept
-    /// between frames; 0 until that path draws). Not part of the node budget.
-    pub fn hint_bytes(&self) -> u64 {
-        self.compute.hint_bytes()
+    /// GPU bytes of the compute path's per-pixel buffers (depth, nearest
+    /// colour, blend sums: 24 bytes a pixel, kept between frames; 0 until that
+    /// path draws). Not part of the node budget.
+    pub fn compute_bytes(&self) -> u64 {
+        self.compute.target_bytes()
     }
 
     pub fn gbuffer(&self) -> &GBuffer {
