@@ -22,6 +22,12 @@ macro_rules! cli_enum {
                 match v { $($name::$variant => <$lib>::$lib_variant),+ }
             }
         }
+
+        impl From<$lib> for $name {
+            fn from(v: $lib) -> $name {
+                match v { $(<$lib>::$lib_variant => $name::$variant),+ }
+            }
+        }
     };
 }
 
@@ -170,8 +176,8 @@ pub struct ViewArgs {
     /// How points are coloured (rgb falls back to elevation where a scan has no colour).
     #[arg(long, value_enum, default_value_t = ColorArg::Rgb)]
     pub color: ColorArg,
-    /// Splat path: instanced round quads, or the compute rasterizer.
-    #[arg(long, value_enum, default_value_t = SplatArg::Quad)]
+    /// Splat path: the compute rasterizer (default: fewer holes, faster), or instanced round quads.
+    #[arg(long, value_enum, default_value_t = pointao::render::SplatMode::default().into())]
     pub splat: SplatArg,
     /// Most points drawn per frame (at least 1; 5000000 or 5e6).
     #[arg(long, default_value_t = SessionOptions::default().point_budget, value_parser = parse_count)]

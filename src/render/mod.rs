@@ -115,10 +115,14 @@ pub enum GpuFailure {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SplatMode {
     /// Instanced round quads, sized by node spacing (Potree's adaptive size).
-    #[default]
     Quad,
     /// Compute-shader rasterizer: the same round, adaptive footprints, depth by
-    /// atomics, colours of the nearest surface blended.
+    /// atomics, colours of the nearest surface blended. The default: on the
+    /// bridge view of the 15M-point scene (1280×720, 1M points, lavapipe) it
+    /// leaves 3.2 % holes against the quads' 5.7 % (no LOD seams: each point
+    /// takes the spacing of the deepest level drawn where it is) and its splat
+    /// work takes 162 ms against 518 ms.
+    #[default]
     Compute,
 }
 
@@ -226,7 +230,7 @@ impl FrameParams {
             clip_from_eye_relative: camera.clip_from_eye_relative(aspect),
             fov_y: camera.fov_y as f32,
             near: camera.near as f32,
-            splat: SplatMode::Quad,
+            splat: SplatMode::default(),
             point_size: DEFAULT_POINT_SIZE,
             min_point_px: 1.0,
             max_point_px: 32.0,

@@ -92,7 +92,7 @@ impl Default for ViewerOptions {
     fn default() -> Self {
         ViewerOptions {
             session: SessionOptions::default(),
-            splat: SplatMode::Quad,
+            splat: SplatMode::default(),
             point_size: crate::render::DEFAULT_POINT_SIZE,
             blend: crate::render::DEFAULT_BLEND,
             fov_y_degrees: crate::camera::DEFAULT_FOV_DEGREES,
