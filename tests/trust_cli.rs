@@ -157,3 +157,12 @@ fn extreme_scales_print_short() {
     assert!(err.contains("1e-300") && err.len() < 400, "{err}");
     assert!(!err.contains("18446744073709551615"), "no saturated counts: {err}");
 }
+
+#[test]
+fn a_file_cut_inside_its_header_says_so() {
+    let d = tmp();
+    let las = patched_simple(d.path(), "cut.las", |b| b.truncate(100));
+    let err = fails(&run(&["convert", &las, "-o", d.path().join("o").to_str().unwrap()]));
+    assert!(err.contains("ends inside its header (100 bytes"), "{err}");
+    assert!(!err.contains("fill whole buffer"), "{err}");
+}

@@ -107,8 +107,15 @@ impl InputFile {
             return Err(InputError::NotLas { path: p(), signature });
         }
         file.seek(SeekFrom::Start(0)).map_err(|source| InputError::Open { path: p(), source })?;
-        let raw = las::raw::Header::read_from(BufReader::new(&mut file))
-            .map_err(|e| InputError::Header { path: p(), reason: e.to_string() })?;
+        let raw = las::raw::Header::read_from(BufReader::new(&mut file)).map_err(|e| {
+            let reason = match &e {
+                las::Error::Io(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
+                    format!("the file ends inside its header ({file_len} bytes; a LAS header takes at least 227)")
+                }
+                _ => e.to_string(),
+            };
+            InputError::Header { path: p(), reason }
+        })?;
         let format_byte = raw.point_data_record_format;
         let compressed = format_byte & 0x80 != 0 || format_byte & 0x40 != 0;
         let format_id = format_byte & 0x3f;
