@@ -8,6 +8,7 @@
 use super::median;
 use crate::camera::CameraPath;
 use crate::dataset::Dataset;
+use crate::render::holes::{depth_hole_stats, HoleStats};
 use crate::render::{FrameParams, RenderContext, RenderError, Renderer, SplatMode};
 use crate::session::{FrameStats, Session, SessionOptions};
 use serde::Serialize;
@@ -30,6 +31,10 @@ pub struct PathSummary {
     pub splat_points_per_second: Option<f64>,
     pub median_points_drawn: f64,
     pub total_bytes_uploaded: u64,
+    /// Median over frames of the hole fraction ([`crate::render::holes`]): how see-through the path's frames are.
+    pub median_holes: f64,
+    /// Median over frames of the covered fraction of the image.
+    pub median_coverage: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -69,6 +74,7 @@ pub fn bench_render(
         let mut session = Session::new(ds.clone(), options);
         let mut renderer = Renderer::new(ctx, size.0, size.1);
         let mut stats = Vec::with_capacity(frames);
+        let mut pictures: Vec<HoleStats> = Vec::with_capacity(frames);
         for i in 0..frames.max(1) {
             let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
             let camera = path.sample(t);
@@ -78,6 +84,9 @@ pub fn bench_render(
             let mut s = session.frame(ctx, &mut renderer, &camera, &params, false)?;
             let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
             s.frame_ms = started.elapsed().as_secs_f64() * 1e3;
+            // Outside the timed span: the picture's quality beside its cost.
+            let depth = renderer.read_linear_depth(ctx)?;
+            pictures.push(depth_hole_stats(&depth, size.0 as usize, size.1 as usize));
             stats.push(s);
         }
         let ms: Vec<f64> = stats.iter().map(|s| s.frame_ms).collect();
@@ -102,6 +111,8 @@ pub fn bench_render(
             splat_points_per_second: median(&splat_pps),
             median_points_drawn: median(&drawn).unwrap_or_default(),
             total_bytes_uploaded: stats.iter().map(|s| s.bytes_uploaded).sum(),
+            median_holes: median(&pictures.iter().map(|p| p.holes).collect::<Vec<_>>()).unwrap_or_default(),
+            median_coverage: median(&pictures.iter().map(|p| p.coverage).collect::<Vec<_>>()).unwrap_or_default(),
             frames: stats,
         });
     }
@@ -120,11 +131,11 @@ pub fn bench_render(
 impl RenderBench {
     pub fn table(&self) -> String {
         let mut out = String::from(
-            "| splat | frames | median ms | p95 ms | p95/median | median GPU ms | median splat GPU ms | median points drawn | M points/s | splat M points/s | MB uploaded |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| splat | frames | median ms | p95 ms | p95/median | median GPU ms | median splat GPU ms | median points drawn | M points/s | splat M points/s | MB uploaded | holes | coverage |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for p in &self.paths {
             out += &format!(
-                "| {} | {} | {:.1} | {:.1} | {:.2} | {} | {} | {:.0} | {:.2} | {} | {:.1} |\n",
+                "| {} | {} | {:.1} | {:.1} | {:.2} | {} | {} | {:.0} | {:.2} | {} | {:.1} | {:.1} % | {:.1} % |\n",
                 p.splat,
                 p.frames.len(),
                 p.median_frame_ms,
@@ -136,6 +147,8 @@ impl RenderBench {
                 p.points_per_second / 1e6,
                 p.splat_points_per_second.map_or_else(|| "-".into(), |v| format!("{:.2}", v / 1e6)),
                 p.total_bytes_uploaded as f64 / 1e6,
+                100.0 * p.median_holes,
+                100.0 * p.median_coverage,
             );
         }
         out
