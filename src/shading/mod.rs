@@ -23,10 +23,12 @@
 //! independent); see [`pointao`] for how the PointAO radii map to pixels and
 //! for every trap of the slides' formulas and what this crate does about it.
 
+pub mod analytic_truth;
 pub mod bench;
 pub mod cpu;
 pub mod font;
 pub mod gpu;
+pub mod metrics;
 mod pass;
 pub mod pattern;
 pub mod pointao;

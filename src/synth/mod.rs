@@ -54,12 +54,13 @@
 //! platform maths for geometry, so the same config always gives a
 //! byte-identical file.
 
+pub mod analytic;
 mod objects;
 mod rng;
 mod scan;
 mod terrain;
 
-use scan::{FlightPlan, Quantizer, Scene, RECORD_LEN};
+use scan::{FlightPlan, Quantizer, Record, Scene, RECORD_LEN};
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -139,6 +140,33 @@ pub fn write_scene(
     progress: &mut dyn FnMut(u64),
 ) -> Result<SynthSummary, SynthError> {
     validate(config)?;
+    write_las(path, config.offset, config.scale, |writer| {
+        if config.points > 0 {
+            let scene = Scene::new(config.seed);
+            let per_pulse = scene.mean_returns().max(0.05);
+            let n = config.points as f64;
+            let main = (n * (1.0 - OVERFLOW_SHARE) / per_pulse) as u64;
+            let overflow = (n * 2.5 * OVERFLOW_SHARE / per_pulse) as u64 + 1024;
+            let plan = FlightPlan::new(main, overflow);
+            let quant = Quantizer { offset: config.offset, scale: config.scale };
+            stream(&scene, &plan, &quant, config.points, writer, progress)?;
+        }
+        Ok(())
+    })
+}
+
+/// The file every scene is written through.
+type SceneWriter = las::Writer<BufWriter<LatchedFile>>;
+
+/// Creates `path` (.las or .laz by extension, case-insensitive) with the
+/// pinned header, lets `body` write the records, closes the file and reports
+/// what the header holds (an empty file gets the offset as its bounds).
+fn write_las(
+    path: &Path,
+    offset: [f64; 3],
+    scale: f64,
+    body: impl FnOnce(&mut SceneWriter) -> las::Result<()>,
+) -> Result<SynthSummary, SynthError> {
     let compressed = match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
         Some("las") => false,
         Some("laz") => true,
@@ -147,22 +175,14 @@ pub fn write_scene(
     let las_err = |error| SynthError::Las { path: path.to_path_buf(), error };
     let io_err = |error| SynthError::Io { path: path.to_path_buf(), error };
 
-    let header = header(config, compressed).map_err(las_err)?;
+    let header = header(offset, scale, compressed).map_err(las_err)?;
     let file = LatchedFile { file: File::create(path).map_err(io_err)?, failed: false };
     let options = las::WriterOptions::default().with_laz_parallelism(las::LazParallelism::Yes);
     let mut writer =
         las::Writer::with_options(BufWriter::with_capacity(1 << 22, file), header, options).map_err(las_err)?;
 
-    if config.points > 0 {
-        let scene = Scene::new(config.seed);
-        let per_pulse = scene.mean_returns().max(0.05);
-        let n = config.points as f64;
-        let main = (n * (1.0 - OVERFLOW_SHARE) / per_pulse) as u64;
-        let overflow = (n * 2.5 * OVERFLOW_SHARE / per_pulse) as u64 + 1024;
-        let plan = FlightPlan::new(main, overflow);
-        let quant = Quantizer { offset: config.offset, scale: config.scale };
-        stream(&scene, &plan, &quant, config.points, &mut writer, progress).map_err(las_err)?;
-    }
+    body(&mut writer).map_err(las_err)?;
+    let points = writer.header().number_of_points();
 
     // Report the bounds exactly as the header stores them (las widens them to
     // whole quanta, so they may be one quantum beyond the extreme points).
@@ -175,15 +195,131 @@ pub fn write_scene(
     }
     drop(file);
 
-    if config.points == 0 {
+    if points == 0 {
         // The LAS writer leaves ±inf bounds in an empty file; use the offset.
-        patch_empty_bounds(path, config.offset).map_err(io_err)?;
-        return Ok(SynthSummary { points: 0, min: config.offset, max: config.offset });
+        patch_empty_bounds(path, offset).map_err(io_err)?;
+        return Ok(SynthSummary { points: 0, min: offset, max: offset });
     }
     Ok(SynthSummary {
-        points: config.points,
+        points,
         min: [bounds.min.x, bounds.min.y, bounds.min.z],
         max: [bounds.max.x, bounds.max.y, bounds.max.z],
+    })
+}
+
+/// Configuration of an analytic scene ([`analytic`]): boxes and planes
+/// sampled on a grid, whose exact AO [`crate::shading::analytic_truth`] computes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AnalyticConfig {
+    pub scene: analytic::SceneKind,
+    /// Metres between samples.
+    pub spacing: f64,
+    /// Standard deviation of the gaussian noise on every coordinate, metres.
+    pub noise: f64,
+    /// Seed of the noise.
+    pub seed: u64,
+    /// LAS header offset (x, y, z); the scene's local origin sits on it.
+    pub offset: [f64; 3],
+    /// LAS scale for x, y and z.
+    pub scale: f64,
+}
+
+impl Default for AnalyticConfig {
+    fn default() -> Self {
+        let airborne = SynthConfig::default();
+        AnalyticConfig {
+            scene: analytic::SceneKind::Box,
+            spacing: 0.05,
+            noise: 0.0,
+            seed: 1,
+            offset: airborne.offset,
+            scale: airborne.scale,
+        }
+    }
+}
+
+impl AnalyticConfig {
+    /// The scene in world coordinates (as written, before quantisation).
+    pub fn world_scene(&self) -> analytic::AnalyticScene {
+        analytic::AnalyticScene::new(self.scene).translated(glam::DVec3::from(self.offset))
+    }
+}
+
+/// Most points an analytic scene may have (before hidden ones are dropped).
+const MAX_ANALYTIC_POINTS: f64 = 2e8;
+/// Records per write batch of an analytic scene.
+const ANALYTIC_BATCH: usize = 1 << 16;
+
+/// Writes an analytic scene to `path` (the same LAS 1.4 / format 7 file as
+/// [`write_scene`]: grey RGB, intensity 0.5, single returns, the boxes'
+/// classes, GPS time 0). `progress` gets the points written so far.
+pub fn write_analytic(
+    path: &Path,
+    config: &AnalyticConfig,
+    progress: &mut dyn FnMut(u64),
+) -> Result<SynthSummary, SynthError> {
+    let bad = |msg: String| Err(SynthError::InvalidConfig(msg));
+    let (spacing, noise) = (config.spacing, config.noise);
+    if !spacing.is_finite() || spacing <= 0.0 {
+        return bad(format!("spacing must be a positive number of metres, got {spacing}"));
+    }
+    if !noise.is_finite() || noise < 0.0 {
+        return bad(format!("noise must be a non-negative number of metres, got {noise}"));
+    }
+    let scene = analytic::AnalyticScene::new(config.scene);
+    let cells = scene.cell_count(spacing);
+    if cells > MAX_ANALYTIC_POINTS {
+        return bad(format!(
+            "spacing {spacing} m gives {cells:.3e} samples on the {} scene, more than {MAX_ANALYTIC_POINTS:.0e}",
+            config.scene.name()
+        ));
+    }
+    let (lo, hi) = scene.bounds();
+    let reach = (lo.abs().max(hi.abs()) + glam::DVec3::splat(10.0 * noise + 1.0)).to_array();
+    validate_quantisation(config.offset, config.scale, reach)?;
+    let quant = Quantizer { offset: config.offset, scale: config.scale };
+    write_las(path, config.offset, config.scale, |writer| {
+        let mut buf = Vec::with_capacity(ANALYTIC_BATCH * RECORD_LEN);
+        let mut written = 0u64;
+        let mut result = Ok(());
+        let mut flush = |buf: &mut Vec<u8>, writer: &mut SceneWriter| -> las::Result<()> {
+            if buf.is_empty() {
+                return Ok(());
+            }
+            let n = (buf.len() / RECORD_LEN) as u64;
+            let data =
+                las::PointDataBuilder::new().for_header(writer.header()).build_from_bytes(std::mem::take(buf))?;
+            writer.write_points(&data)?;
+            written += n;
+            progress(written);
+            Ok(())
+        };
+        // A write error stops the writing (the sampling runs on, cheaply).
+        let mut visit = |p: glam::DVec3, class: u8| {
+            if result.is_err() {
+                return;
+            }
+            Record {
+                x: quant.q(0, p.x),
+                y: quant.q(1, p.y),
+                z: quant.q(2, p.z),
+                intensity: 32768,
+                returns: 1 | (1 << 4),
+                flags: 0,
+                class,
+                scan_angle: 0,
+                psid: 1,
+                gps: 0.0,
+                rgb: [128 * 257; 3],
+            }
+            .push(&mut buf);
+            if buf.len() >= ANALYTIC_BATCH * RECORD_LEN {
+                result = flush(&mut buf, writer);
+            }
+        };
+        scene.sample(spacing, noise, config.seed, &mut visit);
+        result?;
+        flush(&mut buf, writer)
     })
 }
 
@@ -293,12 +429,16 @@ impl Seek for LatchedFile {
 /// Checks scale and offset so every coordinate quantises into i32 without
 /// losing the requested precision.
 fn validate(config: &SynthConfig) -> Result<(), SynthError> {
+    validate_quantisation(config.offset, config.scale, EXTENT)
+}
+
+/// Whether coordinates up to `extent` from `offset` fit LAS integers at `scale`.
+fn validate_quantisation(offset: [f64; 3], s: f64, extent: [f64; 3]) -> Result<(), SynthError> {
     let bad = |msg: String| Err(SynthError::InvalidConfig(msg));
-    let s = config.scale;
     if !s.is_finite() || s <= 0.0 {
         return bad(format!("scale must be finite and > 0, got {s}"));
     }
-    for (axis, (&o, &ext)) in ["x", "y", "z"].iter().zip(config.offset.iter().zip(EXTENT.iter())) {
+    for (axis, (&o, &ext)) in ["x", "y", "z"].iter().zip(offset.iter().zip(extent.iter())) {
         if !o.is_finite() {
             return bad(format!("{axis} offset must be finite, got {o}"));
         }
@@ -318,7 +458,7 @@ fn validate(config: &SynthConfig) -> Result<(), SynthError> {
 }
 
 /// LAS 1.4 / point format 7 header with every variable field pinned.
-fn header(config: &SynthConfig, compressed: bool) -> las::Result<las::Header> {
+fn header(offset: [f64; 3], scale: f64, compressed: bool) -> las::Result<las::Header> {
     let mut builder = las::Builder::from((1, 4));
     let mut format = las::point::Format::new(7)?;
     format.is_compressed = compressed;
@@ -334,8 +474,8 @@ fn header(config: &SynthConfig, compressed: bool) -> las::Result<las::Header> {
         ..Default::default()
     })?
     .date;
-    let t = |offset: f64| las::Transform { scale: config.scale, offset };
-    builder.transforms = las::Vector { x: t(config.offset[0]), y: t(config.offset[1]), z: t(config.offset[2]) };
+    let t = |offset: f64| las::Transform { scale, offset };
+    builder.transforms = las::Vector { x: t(offset[0]), y: t(offset[1]), z: t(offset[2]) };
     builder.into_header()
 }
 

@@ -465,7 +465,7 @@ pub(crate) struct Quantizer {
 
 impl Quantizer {
     #[inline]
-    fn q(&self, axis: usize, local: f64) -> i32 {
+    pub(crate) fn q(&self, axis: usize, local: f64) -> i32 {
         let world = self.offset[axis] + local;
         round_i64((world - self.offset[axis]) / self.scale) as i32
     }
@@ -586,24 +586,24 @@ impl Cursor {
 }
 
 /// One point format 7 record.
-struct Record {
-    x: i32,
-    y: i32,
-    z: i32,
-    intensity: u16,
-    returns: u8,
-    flags: u8,
-    class: u8,
-    scan_angle: i16,
-    psid: u16,
-    gps: f64,
-    rgb: [u16; 3],
+pub(crate) struct Record {
+    pub(crate) x: i32,
+    pub(crate) y: i32,
+    pub(crate) z: i32,
+    pub(crate) intensity: u16,
+    pub(crate) returns: u8,
+    pub(crate) flags: u8,
+    pub(crate) class: u8,
+    pub(crate) scan_angle: i16,
+    pub(crate) psid: u16,
+    pub(crate) gps: f64,
+    pub(crate) rgb: [u16; 3],
 }
 
 impl Record {
     /// Appends the 36-byte little-endian record (user data 0).
     #[inline]
-    fn push(&self, buf: &mut Vec<u8>) {
+    pub(crate) fn push(&self, buf: &mut Vec<u8>) {
         let mut b = [0u8; RECORD_LEN];
         b[0..4].copy_from_slice(&self.x.to_le_bytes());
         b[4..8].copy_from_slice(&self.y.to_le_bytes());

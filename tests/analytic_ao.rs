@@ -1,0 +1,265 @@
+//! Analytic scenes (`synth --scene box|stairs|trench|tower`), their exact AO
+//! truth, the region masks and the metrics that compare a term with it.
+
+mod common;
+use common::*;
+
+use glam::DVec3;
+use pointao::camera::Camera;
+use pointao::rng::SplitMix64;
+use pointao::shading::analytic_truth::{analytic_ao, ao_at, regions, AnalyticTruth, Region, RegionParams};
+use pointao::shading::metrics::{compare_with_truth, fitted_rmse, pearson};
+use pointao::shading::truth::TruthParams;
+use pointao::shading::{FrameConsts, ShadeParams, Shading};
+use pointao::synth::analytic::{AnalyticScene, SceneKind};
+use pointao::synth::{write_analytic, AnalyticConfig};
+
+fn config(scene: SceneKind, spacing: f64, noise: f64, seed: u64) -> AnalyticConfig {
+    AnalyticConfig { scene, spacing, noise, seed, ..Default::default() }
+}
+
+/// A view of the box scene from the south, above: floor near and far, the box, floor behind it.
+fn box_view() -> (AnalyticScene, Camera) {
+    let c = config(SceneKind::Box, 0.05, 0.0, 1);
+    let o = DVec3::from(c.offset);
+    (c.world_scene(), Camera::new(o + DVec3::new(0.0, -7.0, 5.0), o + DVec3::new(0.0, 0.0, 0.5), 60.0))
+}
+
+fn box_truth(rays: u32, seed: u64, max_distance: f64) -> (AnalyticScene, Camera, AnalyticTruth) {
+    let (scene, camera) = box_view();
+    let params = TruthParams { rays, seed, max_distance, ..Default::default() };
+    let truth = analytic_ao(&scene, &camera, 96, 64, &params);
+    (scene, camera, truth)
+}
+
+#[test]
+fn each_scene_writes_a_readable_las_with_its_visible_area_over_spacing_squared() {
+    let dir = tempfile::tempdir().unwrap();
+    // Visible areas (m²): box 144 floor + 16 walls; stairs 144 + 2 risers + 2 back + 2.5 sides;
+    // trench 132 ground + 12 bottom + 24 walls; tower 204 water + 48 bank + 8 bank front + 4 top + 80 walls.
+    for (scene, area, classes) in [
+        (SceneKind::Box, 160.0, vec![2u8, 6]),
+        (SceneKind::Stairs, 150.5, vec![2, 6]),
+        (SceneKind::Trench, 168.0, vec![2]),
+        (SceneKind::Tower, 344.0, vec![2, 6, 9]),
+    ] {
+        for spacing in [0.25, 0.125] {
+            let path = dir.path().join(format!("{}-{spacing}.las", scene.name()));
+            let c = config(scene, spacing, 0.0, 1);
+            let summary = write_analytic(&path, &c, &mut |_| {}).unwrap();
+            let expected = (area / (spacing * spacing)).round() as u64;
+            assert_eq!(summary.points, expected, "{scene:?} at {spacing} m");
+            let mut reader = las::Reader::from_path(&path).unwrap();
+            assert_eq!(reader.header().number_of_points(), expected);
+            let points = reader.read_all().unwrap();
+            assert_eq!(points.len() as u64, expected);
+            let mut seen: Vec<u8> = points.classification().collect();
+            seen.sort_unstable();
+            seen.dedup();
+            assert_eq!(seen, classes, "{scene:?}");
+            assert!(points.rgb().unwrap().all(|c| c.0 == c.1 && c.1 == c.2 && c.0 > 0), "grey");
+            // Every point lies on a visible face: the world scene's surface, within the quantum.
+            let world = c.world_scene();
+            let (lo, hi) = world.bounds();
+            for ((x, y), z) in points.x().zip(points.y()).zip(points.z()) {
+                let p = DVec3::new(x, y, z);
+                assert!(p.cmpge(lo - 1e-3).all() && p.cmple(hi + 1e-3).all(), "{p} outside {lo}..{hi}");
+            }
+        }
+    }
+}
+
+#[test]
+fn noise_is_gaussian_of_the_given_sigma_and_fixed_by_the_seed() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, noise: f64, seed: u64| {
+        let path = dir.path().join(name);
+        write_analytic(&path, &config(SceneKind::Box, 0.1, noise, seed), &mut |_| {}).unwrap();
+        std::fs::read(path).unwrap()
+    };
+    assert_eq!(write("a.las", 0.01, 7), write("b.las", 0.01, 7));
+    assert_ne!(write("c.las", 0.01, 7), write("d.las", 0.01, 8));
+    let exact = write("e.las", 0.0, 7);
+    assert_eq!(exact, write("f.las", 0.0, 8), "without noise the seed changes nothing");
+    // The floor's heights scatter about 0 with σ ≈ 0.01 m.
+    let points = las::Reader::from_path(dir.path().join("a.las")).unwrap().read_all().unwrap();
+    let z: Vec<f64> = points.z().zip(points.classification()).filter(|(_, c)| *c == 2).map(|(z, _)| z).collect();
+    let mean = z.iter().sum::<f64>() / z.len() as f64;
+    let sd = (z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / z.len() as f64).sqrt();
+    assert!(mean.abs() < 1e-3 && (sd - 0.01).abs() < 1e-3, "mean {mean}, sd {sd}");
+}
+
+#[test]
+fn synth_writes_an_analytic_scene_and_refuses_flags_of_the_other_kind() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("stairs.las");
+    let run = |args: &[&str]| std::process::Command::new(bin()).arg("synth").args(args).output().unwrap();
+    let o = run(&["--scene", "stairs", "--spacing", "0.25", "--json", "-o", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["points"], 2408);
+    assert_eq!(v["scene"], "stairs");
+    for (args, name) in [
+        (vec!["--scene", "box", "--points", "10"], "points.las"),
+        (vec!["--spacing", "0.1"], "spacing.las"),
+        (vec!["--scene", "tower", "--spacing", "-1"], "negative.las"),
+        (vec!["--scene", "tower", "--spacing", "0.00001"], "huge.las"),
+        (vec!["--scene", "trench", "--noise", "nan"], "nan.las"),
+    ] {
+        let path = dir.path().join(name);
+        let mut all = args.clone();
+        all.extend(["-q", "-o", path.to_str().unwrap()]);
+        let o = run(&all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(!path.exists(), "{args:?} left {name}");
+    }
+}
+
+#[test]
+fn open_floor_far_from_everything_is_unoccluded() {
+    let scene = AnalyticScene::new(SceneKind::Box);
+    let far = DVec3::new(5.0, 5.0, 0.0);
+    let mut rng = SplitMix64::new(3);
+    assert_eq!(ao_at(&scene, far, DVec3::Z, 4096, 2.0, &mut rng), 0.0);
+    // With no distance limit the 2 m box, 5 m away, still subtends a little.
+    let global = ao_at(&scene, far, DVec3::Z, 4096, f64::INFINITY, &mut rng);
+    assert!(global > 0.0 && global < 0.03, "{global}");
+    // A box top sees nothing above it.
+    assert_eq!(ao_at(&scene, DVec3::new(0.3, 0.2, 2.0), DVec3::Z, 1024, f64::INFINITY, &mut rng), 0.0);
+}
+
+#[test]
+fn the_foot_of_a_wall_approaches_half_occlusion() {
+    // At a 90° concave edge the wall's plane cuts the hemisphere in two; the
+    // cosine-weighted share of either half is 1/2, for the floor at the foot
+    // of the wall and for the wall at its foot alike.
+    let scene = AnalyticScene::new(SceneKind::Tower);
+    let rays = 16384;
+    let se = (0.25 / f64::from(rays)).sqrt();
+    let mut rng = SplitMix64::new(11);
+    let floor = ao_at(&scene, DVec3::new(1.0 + 1e-5, 0.0, 0.0), DVec3::Z, rays, f64::INFINITY, &mut rng);
+    let wall = ao_at(&scene, DVec3::new(1.0, 0.0, 1e-5), DVec3::X, rays, f64::INFINITY, &mut rng);
+    for v in [floor, wall] {
+        assert!((v - 0.5).abs() < 4.0 * se + 1e-3, "{v} vs 0.5 (se {se})");
+    }
+    // Away from the wall it falls.
+    let at = |d: f64, rng: &mut SplitMix64| ao_at(&scene, DVec3::new(1.0 + d, 0.0, 0.0), DVec3::Z, rays, 50.0, rng);
+    let (a, b, c) = (at(0.1, &mut rng), at(1.0, &mut rng), at(4.0, &mut rng));
+    assert!(a < 0.5 && b < a && c < b && c > 0.0, "{a} {b} {c}");
+}
+
+#[test]
+fn the_truth_converges_as_rays_grow() {
+    let scene = AnalyticScene::new(SceneKind::Box);
+    let p = DVec3::new(1.5, 0.3, 0.0);
+    let reference = ao_at(&scene, p, DVec3::Z, 1 << 18, f64::INFINITY, &mut SplitMix64::new(1));
+    let mut errors = Vec::new();
+    for rays in [64u32, 1024, 16384] {
+        // The mean absolute error over 16 independent estimates.
+        let mean: f64 = (0..16)
+            .map(|s| (ao_at(&scene, p, DVec3::Z, rays, f64::INFINITY, &mut SplitMix64::new(100 + s)) - reference).abs())
+            .sum::<f64>()
+            / 16.0;
+        let se = (reference * (1.0 - reference) / f64::from(rays)).sqrt();
+        assert!(mean < 2.0 * se + 1e-3, "{rays} rays: error {mean}, se {se}");
+        errors.push(mean);
+    }
+    assert!(errors[2] < errors[1] && errors[1] < errors[0], "{errors:?}");
+}
+
+#[test]
+fn the_truth_image_is_deterministic_with_a_noise_floor() {
+    let (_, _, a) = box_truth(32, 5, f64::INFINITY);
+    let (_, _, b) = box_truth(32, 5, f64::INFINITY);
+    let (_, _, c) = box_truth(32, 6, f64::INFINITY);
+    assert_eq!(a, b);
+    assert_ne!(a.image.ao, c.image.ao);
+    assert_eq!(a.image.depth, c.image.depth, "the primary hits do not depend on the seed");
+    let covered = a.surface.iter().filter(|s| s.is_some()).count();
+    assert!(covered > 96 * 64 / 2 && covered < 96 * 64, "{covered} of {} pixels", 96 * 64);
+    for (i, s) in a.surface.iter().enumerate() {
+        if s.is_none() {
+            assert_eq!((a.image.ao[i], a.image.depth[i]), (0.0, 0.0));
+        }
+    }
+    // The floor is at most √(1/4 / rays), and positive where anything is occluded.
+    assert!(a.noise_floor > 0.0 && a.noise_floor <= (0.25f64 / 32.0).sqrt(), "{}", a.noise_floor);
+    let (_, _, d) = box_truth(512, 5, f64::INFINITY);
+    assert!(d.noise_floor < a.noise_floor / 2.0, "{} vs {}", d.noise_floor, a.noise_floor);
+}
+
+#[test]
+fn pearson_and_the_fitted_rmse_of_the_truth() {
+    let (scene, _, truth) = box_truth(64, 1, f64::INFINITY);
+    let ao = &truth.image.ao;
+    let all: Vec<bool> = truth.surface.iter().map(Option::is_some).collect();
+    assert!((pearson(ao, ao, &all).unwrap() - 1.0).abs() < 1e-9);
+    assert_eq!(pearson(&vec![0.25; ao.len()], ao, &all), None, "r of a constant is undefined");
+    let affine: Vec<f32> = ao.iter().map(|v| 0.1 + 2.0 * v).collect();
+    assert!(fitted_rmse(&affine, ao, &all).unwrap() < 1e-6);
+    // A constant scores the truth's standard deviation.
+    let constant = fitted_rmse(&vec![0.25; ao.len()], ao, &all).unwrap();
+    assert!(constant > 0.05, "{constant}");
+    let masks = regions(&scene, &truth, &RegionParams::default());
+    let scores = compare_with_truth(&affine, &truth.image.depth, &truth, &masks);
+    assert_eq!(scores.len(), 4);
+    for s in &scores {
+        assert!(s.pixels > 0, "{:?} is empty", s.region);
+        assert!((s.r.unwrap() - 1.0).abs() < 1e-6 && s.rmse_fit.unwrap() < 1e-6, "{s:?}");
+        assert!(s.noise_floor > 0.0 || s.region == Region::Open, "{s:?}");
+    }
+    // Pixels the term does not cover are not compared.
+    let half: Vec<f32> = truth.image.depth.iter().enumerate().map(|(i, &d)| if i % 2 == 0 { d } else { 0.0 }).collect();
+    let scores_half = compare_with_truth(&affine, &half, &truth, &masks);
+    assert!(scores_half[0].pixels < scores[0].pixels && scores_half[0].pixels >= scores[0].pixels / 2 - 1);
+}
+
+#[test]
+fn box_scene_regions_are_non_empty_and_mean_what_they_say() {
+    let (scene, _, truth) = box_truth(128, 1, 2.0);
+    let masks = regions(&scene, &truth, &RegionParams::default());
+    let mean = |region: Region| {
+        let mask = &masks.iter().find(|m| m.0 == region).unwrap().1;
+        let v: Vec<f64> = truth.image.ao.iter().zip(mask).filter(|(_, &m)| m).map(|(&a, _)| f64::from(a)).collect();
+        assert!(!v.is_empty(), "{region:?} is empty");
+        (v.iter().sum::<f64>() / v.len() as f64, v.len())
+    };
+    let (crease, n_crease) = mean(Region::Crease);
+    let (open, n_open) = mean(Region::Open);
+    let (_, n_behind) = mean(Region::Behind);
+    let (_, n_all) = mean(Region::All);
+    // Occluders within 2 m: the open floor (over 3 m from the box) sees none.
+    assert_eq!(open, 0.0);
+    assert!(crease > 0.25, "crease AO {crease}");
+    assert!(n_crease < n_all && n_open < n_all && n_behind < n_all);
+}
+
+/// What the methods' CPU references score on the exact G-buffer of the box
+/// scene (no splatting errors): the numbers are printed, since choosing the
+/// defaults that they judge is the next step; they must be defined.
+#[test]
+fn cpu_terms_on_the_exact_gbuffer_are_scored_per_region() {
+    let (scene, camera, truth) = box_truth(128, 1, 2.0);
+    let normals = truth.view_normals(&camera);
+    let frame = FrameConsts::new(96, 64, camera.fov_y as f32);
+    let masks = regions(&scene, &truth, &RegionParams::default());
+    for shading in [Shading::PointAo, Shading::Ssao] {
+        let term =
+            pointao::shading::cpu::term(&truth.image.depth, &normals, &frame, &ShadeParams::new(shading, frame.fov_y));
+        let scores = compare_with_truth(&term, &truth.image.depth, &truth, &masks);
+        for s in &scores {
+            println!(
+                "{} {}: r {:?}, rmse_fit {:?}, {} px, floor {:.4}",
+                shading.name(),
+                s.region.name(),
+                s.r,
+                s.rmse_fit,
+                s.pixels,
+                s.noise_floor
+            );
+        }
+        assert!(scores[0].r.is_some_and(f64::is_finite) && scores[0].pixels > 1000, "{scores:?}");
+    }
+}
