@@ -203,7 +203,7 @@ fn pearson_and_the_fitted_rmse_of_the_truth() {
     let constant = fitted_rmse(&vec![0.25; ao.len()], ao, &all).unwrap();
     assert!(constant > 0.05, "{constant}");
     let masks = regions(&scene, &truth, &RegionParams::default());
-    let scores = compare_with_truth(&affine, &truth.image.depth, &truth, &masks);
+    let scores = compare_with_truth(&affine, &truth.image.depth, &truth, &masks).regions;
     assert_eq!(scores.len(), 4);
     for s in &scores {
         assert!(s.pixels > 0, "{:?} is empty", s.region);
@@ -212,7 +212,7 @@ fn pearson_and_the_fitted_rmse_of_the_truth() {
     }
     // Pixels the term does not cover are not compared.
     let half: Vec<f32> = truth.image.depth.iter().enumerate().map(|(i, &d)| if i % 2 == 0 { d } else { 0.0 }).collect();
-    let scores_half = compare_with_truth(&affine, &half, &truth, &masks);
+    let scores_half = compare_with_truth(&affine, &half, &truth, &masks).regions;
     assert!(scores_half[0].pixels < scores[0].pixels && scores_half[0].pixels >= scores[0].pixels / 2 - 1);
 }
 
@@ -234,6 +234,14 @@ fn box_scene_regions_are_non_empty_and_mean_what_they_say() {
     assert_eq!(open, 0.0);
     assert!(crease > 0.25, "crease AO {crease}");
     assert!(n_crease < n_all && n_open < n_all && n_behind < n_all);
+    // A term that greys the open floor scores an error there, though the truth is constant on it:
+    // the fit is one for the scene.
+    let open_mask = &masks.iter().find(|m| m.0 == Region::Open).unwrap().1;
+    let greyed: Vec<f32> = truth.image.ao.iter().zip(open_mask).map(|(&a, &o)| if o { 0.2 } else { a }).collect();
+    let c = compare_with_truth(&greyed, &truth.image.depth, &truth, &masks);
+    let open_score = c.regions.iter().find(|s| s.region == Region::Open).unwrap();
+    assert_eq!(open_score.r, None, "the truth is constant on the open floor");
+    assert!(open_score.rmse_fit.unwrap() > 0.05, "{open_score:?}, fit {:?}", c.fit);
 }
 
 /// What the methods' CPU references score on the exact G-buffer of the box
@@ -248,7 +256,9 @@ fn cpu_terms_on_the_exact_gbuffer_are_scored_per_region() {
     for shading in [Shading::PointAo, Shading::Ssao] {
         let term =
             pointao::shading::cpu::term(&truth.image.depth, &normals, &frame, &ShadeParams::new(shading, frame.fov_y));
-        let scores = compare_with_truth(&term, &truth.image.depth, &truth, &masks);
+        let comparison = compare_with_truth(&term, &truth.image.depth, &truth, &masks);
+        println!("{} fit a, b = {:?}", shading.name(), comparison.fit);
+        let scores = comparison.regions;
         for s in &scores {
             println!(
                 "{} {}: r {:?}, rmse_fit {:?}, {} px, floor {:.4}",

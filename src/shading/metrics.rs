@@ -73,9 +73,10 @@ pub fn fitted_rmse(x: &[f32], y: &[f32], mask: &[bool]) -> Option<f64> {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct RegionScore {
     pub region: Region,
-    /// Pearson's r with the truth; `None` where either is constant.
+    /// Pearson's r with the truth within the region; `None` where either is constant there.
     pub r: Option<f64>,
-    /// RMSE after the a·term + b fit; `None` with no pixels.
+    /// RMSE within the region of the scene-wide fit a·term + b against the
+    /// truth; `None` with no pixels.
     pub rmse_fit: Option<f64>,
     /// Pixels compared: in the region, covered by the truth and by the method.
     pub pixels: usize,
@@ -83,37 +84,60 @@ pub struct RegionScore {
     pub noise_floor: f64,
 }
 
+/// A method's term against the analytic truth.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TruthComparison {
+    /// The least-squares (a, b) of a·term + b ≈ truth over every pixel both
+    /// cover; `None` when they share none.
+    pub fit: Option<(f64, f64)>,
+    pub regions: Vec<RegionScore>,
+}
+
 /// Scores a method's AO term (`term`, one f32 a pixel, with its view depth
-/// `term_depth`, 0 where it has no surface) against the analytic truth, per
-/// region (`regions`, from [`super::analytic_truth::regions`]), on the
-/// pixels both images cover.
+/// `term_depth`, 0 where it has no surface) against the analytic truth, on
+/// the pixels both images cover, per region (`regions`, from
+/// [`super::analytic_truth::regions`]).
+///
+/// The fit a·term + b is made once over all those pixels, the term's one
+/// calibration for the scene, and each region's RMSE is that fitted term's
+/// error there: a fit per region would make any term exact where the truth
+/// is constant (open ground), hiding a term that greys it.
 pub fn compare_with_truth(
     term: &[f32],
     term_depth: &[f32],
     truth: &AnalyticTruth,
     regions: &[(Region, Vec<bool>)],
-) -> Vec<RegionScore> {
+) -> TruthComparison {
     let t = &truth.image;
-    regions
+    let covered: Vec<bool> = (0..t.ao.len())
+        .map(|i| {
+            t.depth[i] > 0.0
+                && term_depth.get(i).is_some_and(|&d| d > 0.0)
+                && term.get(i).is_some_and(|v| v.is_finite())
+        })
+        .collect();
+    let fit = fit(term, &t.ao, &covered);
+    let regions = regions
         .iter()
         .map(|(region, mask)| {
-            let both: Vec<bool> = (0..t.ao.len())
-                .map(|i| {
-                    mask.get(i).copied().unwrap_or(false)
-                        && t.depth[i] > 0.0
-                        && term_depth.get(i).is_some_and(|&d| d > 0.0)
-                        && term.get(i).is_some_and(|v| v.is_finite())
+            let both: Vec<bool> =
+                covered.iter().enumerate().map(|(i, &c)| c && mask.get(i).copied().unwrap_or(false)).collect();
+            let (sum, n) = fit.map_or((0.0, 0usize), |(a, b)| {
+                term.iter().zip(&t.ao).zip(&both).filter(|(_, &m)| m).fold((0.0, 0), |(s, n), ((&u, &v), _)| {
+                    let e = a * f64::from(u) + b - f64::from(v);
+                    (s + e * e, n + 1)
                 })
-                .collect();
+            });
             RegionScore {
                 region: *region,
                 r: pearson(term, &t.ao, &both),
-                rmse_fit: fitted_rmse(term, &t.ao, &both),
-                pixels: both.iter().filter(|&&b| b).count(),
+                rmse_fit: (n > 0).then(|| (sum / n as f64).sqrt()),
+                pixels: n,
                 noise_floor: super::analytic_truth::noise_floor(&t.ao, &both, truth.rays),
             }
         })
-        .collect()
+        .collect();
+    TruthComparison { fit, regions }
 }
 
 #[cfg(test)]
