@@ -273,3 +273,28 @@ fn cpu_terms_on_the_exact_gbuffer_are_scored_per_region() {
         assert!(scores[0].r.is_some_and(f64::is_finite) && scores[0].pixels > 1000, "{scores:?}");
     }
 }
+
+#[test]
+fn bench_analytic_scores_every_method_per_region() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("truth.png");
+    let o = std::process::Command::new(bin())
+        .args(["bench", "analytic", "--scene", "box", "--size", "64x40", "--rays", "16", "--truth-distance", "2"])
+        .args(["--json", "--truth-png", png.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let methods: Vec<&str> = v["methods"].as_array().unwrap().iter().map(|m| m["method"].as_str().unwrap()).collect();
+    assert_eq!(methods, ["phong", "ssao", "edl", "pointao"]);
+    for m in v["methods"].as_array().unwrap() {
+        let regions: Vec<&str> =
+            m["regions"].as_array().unwrap().iter().map(|r| r["region"].as_str().unwrap()).collect();
+        assert_eq!(regions, ["all", "crease", "open", "behind"]);
+        assert!(m["regions"][0]["pixels"].as_u64().unwrap() > 500);
+    }
+    assert_eq!(image::open(&png).unwrap().to_luma8().dimensions(), (64, 40));
+    let o = std::process::Command::new(bin()).args(["bench", "analytic", "--scene", "airborne"]).output().unwrap();
+    assert!(!o.status.success());
+    assert_eq!(String::from_utf8_lossy(&o.stderr).trim().lines().count(), 1);
+}

@@ -2,6 +2,7 @@
 
 use super::args::{CameraArgs, SplatArg, ViewArgs};
 use super::convert::ConvertSettings;
+use super::synth::SceneArg;
 use super::{save_png, sibling_png};
 use anyhow::{Context, Result};
 use clap::Subcommand;
@@ -57,6 +58,34 @@ pub enum BenchCommand {
         #[command(flatten)]
         view: ViewArgs,
         /// Print the rows as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The methods on an analytic scene's exact G-buffer (no points, no GPU): each default term's CPU reference
+    /// against the exact AO cast at the scene's boxes, per region (all, crease, open ground, behind nearer objects).
+    Analytic {
+        /// The scene (as `synth --scene` writes it, at the default offset).
+        #[arg(long, value_enum, default_value_t = SceneArg::Box)]
+        scene: SceneArg,
+        /// Camera position and target in world coordinates (default: the scene's own view).
+        #[command(flatten)]
+        camera: CameraArgs,
+        /// Image size, WIDTHxHEIGHT.
+        #[arg(long, default_value = "320x180", value_parser = super::args::parse_size)]
+        size: (u32, u32),
+        /// Vertical field of view, degrees.
+        #[arg(long, default_value_t = 60.0)]
+        fov: f64,
+        /// Occlusion rays per pixel of the truth.
+        #[arg(long, default_value_t = 256)]
+        rays: u32,
+        /// Truth: occluders farther than this from the surface (metres) do not count. Unset: any counts.
+        #[arg(long)]
+        truth_distance: Option<f64>,
+        /// Write the truth as a grey visibility image (PNG; white = open, background black).
+        #[arg(long)]
+        truth_png: Option<PathBuf>,
+        /// Print the scores as JSON.
         #[arg(long)]
         json: bool,
     },
@@ -118,6 +147,25 @@ pub fn run(b: BenchCommand) -> Result<()> {
                 anyhow::bail!("--truth-distance must be a positive number of metres");
             }
             ao(&dataset, camera, &truth, repeats, plot.as_deref(), &view, json)
+        }
+        BenchCommand::Analytic { scene, camera, size, fov, rays, truth_distance, truth_png, json } => {
+            let Some(kind) = scene.analytic() else {
+                anyhow::bail!(
+                    "bench analytic needs an analytic scene (box, stairs, trench, tower), not the airborne scan"
+                );
+            };
+            let distance = truth_distance.unwrap_or(f64::INFINITY);
+            if distance.is_nan() || distance <= 0.0 {
+                anyhow::bail!("--truth-distance must be a positive number of metres");
+            }
+            if !(fov > 0.0 && fov < 180.0) {
+                anyhow::bail!("--fov must be between 0 and 180 degrees, got {fov}");
+            }
+            let config = pointao::synth::AnalyticConfig { scene: kind, ..Default::default() };
+            let (eye, target) = camera.eye_target().map_or_else(|| config.world_view(), |(e, t)| (e.into(), t.into()));
+            let camera = Camera::new(eye, target, fov);
+            let truth = pointao::shading::truth::TruthParams { rays, max_distance: distance, ..Default::default() };
+            analytic(&config, &camera, size, &truth, truth_png.as_deref(), json)
         }
         BenchCommand::Convert { inputs, runs, scratch, settings, json } => {
             let opts = settings.options(false, true)?;
@@ -318,6 +366,72 @@ fn ao(
             baseline.pixels, baseline.constant_rmse, baseline.noise_rmse
         );
         print!("{}", bench::markdown_table(&rows, &ctx.describe()));
+    }
+    Ok(())
+}
+
+fn analytic(
+    config: &pointao::synth::AnalyticConfig,
+    camera: &Camera,
+    (w, h): (u32, u32),
+    params: &pointao::shading::truth::TruthParams,
+    truth_png: Option<&Path>,
+    json: bool,
+) -> Result<()> {
+    use pointao::shading::{analytic_truth, metrics};
+    let scene = config.world_scene();
+    let t = std::time::Instant::now();
+    let truth = analytic_truth::analytic_ao(&scene, camera, w, h, params);
+    let truth_seconds = t.elapsed().as_secs_f64();
+    let regions = analytic_truth::regions(&scene, &truth, &analytic_truth::RegionParams::default());
+    let scores = metrics::score_methods_on_exact_gbuffer(&truth, camera, &regions);
+    if let Some(p) = truth_png {
+        // Background black (an occlusion of 1), so white walls stand out from it.
+        let ao: Vec<f32> =
+            truth.image.ao.iter().zip(&truth.surface).map(|(&a, s)| if s.is_some() { a } else { 1.0 }).collect();
+        let grey = pointao::shading::term_to_grey(&ao, w, h, 1.0);
+        save_png(image::DynamicImage::ImageLuma8(grey).to_rgba8(), p)?;
+    }
+    let max_distance = params.max_distance.is_finite().then_some(params.max_distance);
+    if json {
+        let methods: Vec<_> = scores
+            .iter()
+            .map(|(s, c)| serde_json::json!({"method": s.name(), "fit": c.fit, "regions": c.regions}))
+            .collect();
+        let v = serde_json::json!({
+            "scene": config.scene.name(),
+            "size": [w, h],
+            "eye": camera.eye.to_array(),
+            "target": camera.target.to_array(),
+            "truth": {"rays": truth.rays, "max_distance": max_distance, "noise_floor": truth.noise_floor, "seconds": truth_seconds},
+            "methods": methods,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!(
+        "{} scene, {w}x{h}, truth {} rays a pixel (occluders within {}), noise floor {:.4}, {truth_seconds:.2} s",
+        config.scene.name(),
+        truth.rays,
+        max_distance.map_or_else(|| "any distance".to_string(), |d| format!("{d} m")),
+        truth.noise_floor
+    );
+    println!(
+        "| method | region | pixels | r | RMSE after fit | truth noise |\n| --- | --- | ---: | ---: | ---: | ---: |"
+    );
+    let opt = |v: Option<f64>| v.map_or_else(|| "–".to_string(), |v| format!("{v:.4}"));
+    for (shading, c) in &scores {
+        for r in &c.regions {
+            println!(
+                "| {} | {} | {} | {} | {} | {:.4} |",
+                shading.name(),
+                r.region.name(),
+                r.pixels,
+                opt(r.r),
+                opt(r.rmse_fit),
+                r.noise_floor
+            );
+        }
     }
     Ok(())
 }

@@ -25,7 +25,7 @@ pub enum SceneArg {
 }
 
 impl SceneArg {
-    fn analytic(self) -> Option<SceneKind> {
+    pub fn analytic(self) -> Option<SceneKind> {
         match self {
             SceneArg::Airborne => None,
             SceneArg::Box => Some(SceneKind::Box),

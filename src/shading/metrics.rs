@@ -8,6 +8,7 @@
 //! scores. Everything is computed in f64 with centred two-pass sums.
 
 use super::analytic_truth::{AnalyticTruth, Region};
+use super::{FrameConsts, ShadeParams, Shading};
 
 /// A variance at or below this share of the mean square is a constant image.
 const CONSTANT: f64 = 1e-12;
@@ -138,6 +139,28 @@ pub fn compare_with_truth(
         })
         .collect();
     TruthComparison { fit, regions }
+}
+
+/// Every shading method's default CPU reference ([`super::cpu::term`]) on
+/// the truth's exact G-buffer (its depth and exact normals), scored against
+/// it: the methods' own error, without the splatting's. The field of view
+/// is the camera's. (method, comparison) for every method of [`Shading::ALL`] but `none`, in its order.
+pub fn score_methods_on_exact_gbuffer(
+    truth: &AnalyticTruth,
+    camera: &crate::camera::Camera,
+    regions: &[(Region, Vec<bool>)],
+) -> Vec<(Shading, TruthComparison)> {
+    let t = &truth.image;
+    let normals = truth.view_normals(camera);
+    let frame = FrameConsts::new(t.width, t.height, camera.fov_y as f32);
+    Shading::ALL
+        .iter()
+        .filter(|&&s| s != Shading::None)
+        .map(|&shading| {
+            let term = super::cpu::term(&t.depth, &normals, &frame, &ShadeParams::new(shading, frame.fov_y));
+            (shading, compare_with_truth(&term, &t.depth, truth, regions))
+        })
+        .collect()
 }
 
 #[cfg(test)]

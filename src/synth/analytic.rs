@@ -163,6 +163,18 @@ impl AnalyticScene {
         AnalyticScene { kind, solids }
     }
 
+    /// A view that shows the scene's creases, open ground and a nearer object
+    /// over what lies behind it: (eye, target) in local metres.
+    pub fn default_view(kind: SceneKind) -> (DVec3, DVec3) {
+        let (eye, target) = match kind {
+            SceneKind::Box => ([0.0, -7.0, 5.0], [0.0, 0.0, 0.5]),
+            SceneKind::Stairs => ([2.5, -5.0, 3.5], [0.0, 0.0, 0.4]),
+            SceneKind::Trench => ([-4.0, -4.0, 3.0], [0.0, 0.0, -0.6]),
+            SceneKind::Tower => ([3.0, -16.0, 8.0], [0.0, 1.0, 3.0]),
+        };
+        (DVec3::from(eye), DVec3::from(target))
+    }
+
     /// The same scene moved by `offset` (local → world).
     pub fn translated(&self, offset: DVec3) -> AnalyticScene {
         let solids = self.solids.iter().map(|s| Solid { min: s.min + offset, max: s.max + offset, ..*s }).collect();

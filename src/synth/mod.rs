@@ -243,6 +243,13 @@ impl AnalyticConfig {
     pub fn world_scene(&self) -> analytic::AnalyticScene {
         analytic::AnalyticScene::new(self.scene).translated(glam::DVec3::from(self.offset))
     }
+
+    /// The scene's default view in world coordinates: (eye, target).
+    pub fn world_view(&self) -> (glam::DVec3, glam::DVec3) {
+        let (eye, target) = analytic::AnalyticScene::default_view(self.scene);
+        let o = glam::DVec3::from(self.offset);
+        (eye + o, target + o)
+    }
 }
 
 /// Most points an analytic scene may have (before hidden ones are dropped).
