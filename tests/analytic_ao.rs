@@ -298,3 +298,22 @@ fn bench_analytic_scores_every_method_per_region() {
     assert!(!o.status.success());
     assert_eq!(String::from_utf8_lossy(&o.stderr).trim().lines().count(), 1);
 }
+
+#[test]
+fn an_analytic_scene_that_cannot_be_written_is_an_error_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    // 256,000 points: more than the write buffer holds, so the writes reach the device.
+    let c = config(SceneKind::Box, 0.025, 0.0, 1);
+    #[cfg(unix)]
+    {
+        let link = dir.path().join("full.las");
+        std::os::unix::fs::symlink("/dev/full", &link).unwrap();
+        let err = write_analytic(&link, &c, &mut |_| {}).unwrap_err();
+        assert!(err.to_string().contains("full.las"), "{err}");
+    }
+    let err = write_analytic(&dir.path().join("missing/box.las"), &c, &mut |_| {}).unwrap_err();
+    assert!(err.to_string().contains("box.las"), "{err}");
+    let err = write_analytic(&dir.path().join("box.txt"), &c, &mut |_| {}).unwrap_err();
+    assert!(err.to_string().contains("box.txt"), "{err}");
+    assert!(!dir.path().join("box.txt").exists());
+}

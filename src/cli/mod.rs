@@ -24,7 +24,8 @@ pub struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Write a deterministic synthetic airborne LiDAR scene (terrain, river, buildings, trees, a suspension bridge).
+    /// Write a deterministic synthetic airborne LiDAR scene (terrain, river, buildings, trees, a suspension bridge),
+    /// or with --scene an analytic scene of boxes whose AO is known exactly.
     Synth(synth::SynthArgs),
     /// Convert LAS/LAZ tiles (files or folders) into an octree dataset.
     Convert(convert::ConvertArgs),

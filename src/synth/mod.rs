@@ -1,4 +1,6 @@
-//! Deterministic synthetic airborne-LiDAR scenes, written as LAS 1.4 / LAZ.
+//! Deterministic synthetic airborne-LiDAR scenes, written as LAS 1.4 / LAZ,
+//! and analytic scenes of solid boxes ([`analytic`], [`write_analytic`])
+//! whose ambient occlusion is known exactly, written through the same file.
 //!
 //! The generator exists so the renderer can be developed, tested and
 //! benchmarked on point clouds of any size without shipping survey data. It
