@@ -169,7 +169,7 @@ impl AnalyticScene {
         let (eye, target) = match kind {
             SceneKind::Box => ([0.0, -7.0, 5.0], [0.0, 0.0, 0.5]),
             SceneKind::Stairs => ([2.5, -5.0, 3.5], [0.0, 0.0, 0.4]),
-            SceneKind::Trench => ([-4.0, -4.0, 3.0], [0.0, 0.0, -0.6]),
+            SceneKind::Trench => ([-2.0, -4.5, 5.0], [0.0, 0.0, -0.8]),
             SceneKind::Tower => ([3.0, -16.0, 8.0], [0.0, 1.0, 3.0]),
         };
         (DVec3::from(eye), DVec3::from(target))
