@@ -264,7 +264,7 @@ impl AnalyticScene {
             let cells = |k: usize| ((s.max[k] - s.min[k]) / spacing).round().max(1.0) as u64;
             let (nu, nv) = (cells(u), cells(v));
             let (du, dv) = ((s.max[u] - s.min[u]) / nu as f64, (s.max[v] - s.min[v]) / nv as f64);
-            let mut rng = Rng::new(seed, 0xA7A1_7C, f as u64);
+            let mut rng = Rng::new(seed, 0x00A7_A17C, f as u64);
             let mut p = DVec3::ZERO;
             p[face.axis] = if face.positive { s.max[face.axis] } else { s.min[face.axis] };
             for j in 0..nv {
