@@ -13,6 +13,7 @@
 //! World is Z-up, right-handed; the view looks down −Z with Y up.
 
 use glam::{DMat3, DVec3, Mat4, Vec4};
+use std::path::{Path, PathBuf};
 
 /// A perspective camera in world coordinates (f64).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -203,18 +204,41 @@ fn catmull_rom(p0: DVec3, p1: DVec3, p2: DVec3, p3: DVec3, t: f64) -> DVec3 {
     0.5 * (2.0 * p1 + (p2 - p0) * t + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * t2 + (3.0 * p1 - p0 - 3.0 * p2 + p3) * t3)
 }
 
+/// Why a camera path file cannot be used; each message is one line naming the file.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CameraPathError {
+    #[error("cannot read camera path {}: {source}", path.display())]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("{}: invalid camera path JSON: {source}", path.display())]
+    Json { path: PathBuf, source: serde_json::Error },
+    #[error("{}: a camera path needs at least one keyframe, this one has none", path.display())]
+    NoKeyframes { path: PathBuf },
+    #[error("{}: keyframe {index} has a {what} of {value:?}, which is not a finite point", path.display())]
+    NotFinite { path: PathBuf, index: usize, what: &'static str, value: [f64; 3] },
+    #[error("{}: field of view {fov} must be within (0, 180) degrees", path.display())]
+    Fov { path: PathBuf, fov: f64 },
+}
+
 impl CameraPath {
-    /// Reads a path file; the message names the file and the problem.
-    pub fn load(path: &std::path::Path) -> Result<CameraPath, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    /// Reads a path file; the error names the file and the problem.
+    pub fn load(path: &Path) -> Result<CameraPath, CameraPathError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| CameraPathError::Read { path: path.to_path_buf(), source })?;
         let p: CameraPath =
-            serde_json::from_str(&text).map_err(|e| format!("{}: invalid camera path: {e}", path.display()))?;
+            serde_json::from_str(&text).map_err(|source| CameraPathError::Json { path: path.to_path_buf(), source })?;
         if p.keyframes.is_empty() {
-            return Err(format!("{}: a camera path needs at least one keyframe", path.display()));
+            return Err(CameraPathError::NoKeyframes { path: path.to_path_buf() });
         }
-        let finite = p.keyframes.iter().all(|k| k.eye.iter().chain(&k.target).all(|v| v.is_finite()));
-        if !(finite && p.fov > 0.0 && p.fov < 180.0) {
-            return Err(format!("{}: keyframes must be finite and fov within (0, 180)", path.display()));
+        for (index, k) in p.keyframes.iter().enumerate() {
+            for (what, value) in [("eye", k.eye), ("target", k.target)] {
+                if !value.iter().all(|v| v.is_finite()) {
+                    return Err(CameraPathError::NotFinite { path: path.to_path_buf(), index, what, value });
+                }
+            }
+        }
+        if check_fov(p.fov).is_err() {
+            return Err(CameraPathError::Fov { path: path.to_path_buf(), fov: p.fov });
         }
         Ok(p)
     }
@@ -323,5 +347,35 @@ mod tests {
             let (px, _, _) = c.project(p, 1600, 900).unwrap();
             assert!(px[0] >= 0.0 && px[0] <= 1600.0 && px[1] >= 0.0 && px[1] <= 900.0, "{p:?} at {px:?}");
         }
+    }
+
+    #[test]
+    fn a_bad_path_file_is_named_with_what_is_wrong() {
+        let dir = tempfile::tempdir().unwrap();
+        let write = |name: &str, text: &str| {
+            let p = dir.path().join(name);
+            std::fs::write(&p, text).unwrap();
+            p
+        };
+        let missing = dir.path().join("missing.json");
+        let e = CameraPath::load(&missing).unwrap_err();
+        assert!(matches!(e, CameraPathError::Read { .. }), "{e}");
+        let cases = [
+            (write("broken.json", "{\"keyframes\": ["), "invalid camera path JSON"),
+            (write("empty.json", "{\"keyframes\": []}"), "at least one keyframe"),
+            (
+                write("fov.json", "{\"fov\": 180, \"keyframes\": [{\"eye\": [0,0,0], \"target\": [1,0,0]}]}"),
+                "field of view 180",
+            ),
+        ];
+        for (path, needle) in &cases {
+            let e = CameraPath::load(path).unwrap_err().to_string();
+            assert!(e.contains(&path.display().to_string()) && e.contains(needle), "{e}");
+            assert_eq!(e.lines().count(), 1, "{e}");
+        }
+        assert!(matches!(CameraPath::load(&cases[1].0), Err(CameraPathError::NoKeyframes { .. })));
+        assert!(matches!(CameraPath::load(&cases[2].0), Err(CameraPathError::Fov { fov, .. }) if fov == 180.0));
+        let good = write("good.json", "{\"keyframes\": [{\"eye\": [0,0,1], \"target\": [1,0,0]}]}");
+        assert_eq!(CameraPath::load(&good).unwrap().fov, DEFAULT_FOV_DEGREES);
     }
 }

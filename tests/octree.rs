@@ -137,7 +137,7 @@ fn zero_points() {
     let ds = Dataset::open(&out).unwrap();
     assert_eq!(ds.metadata.points, 0);
     assert!(ds.metadata.bounds.is_none());
-    let info = pointao::info::info(&out).unwrap();
+    let info = serde_json::to_value(pointao::info::info(&out).unwrap()).unwrap();
     assert_eq!(info["points"], 0);
     let back = dir.path().join("back.las");
     assert_eq!(pointao::dataset::export(&ds, &back, &Default::default(), false).unwrap().points, 0);

@@ -17,9 +17,9 @@ fn every_manifest_file_round_trips_exactly() {
         assert_eq!(report.points, row.points, "{}", row.file);
 
         // Counts and tight bounds agree with the independent reader.
-        let info = pointao::info::info(&out).unwrap();
+        let info = serde_json::to_value(pointao::info::info(&out).unwrap()).unwrap();
         assert_eq!(info["points"].as_u64(), Some(row.points));
-        let file_info = pointao::info::info(&input).unwrap();
+        let file_info = serde_json::to_value(pointao::info::info(&input).unwrap()).unwrap();
         assert_eq!(file_info["points"].as_u64(), Some(row.points));
         assert_eq!(file_info["point_format"].as_u64(), Some(u64::from(row.point_format)));
         for (key, want) in [("min", row.min), ("max", row.max)] {

@@ -298,7 +298,7 @@ fn version_1_datasets_still_open() {
     assert_eq!(ds.metadata.version, 1);
     assert!(ds.nodes.iter().all(|n| n.checksums.is_empty()));
     assert_eq!(exported_points(&ds, &dir.path().join("v1.las")).unwrap(), want);
-    assert_eq!(pointao::info::info(&ds_path).unwrap()["format_version"], 1);
+    assert_eq!(serde_json::to_value(pointao::info::info(&ds_path).unwrap()).unwrap()["format_version"], 1);
     // A version this build does not know is refused, saying what to do.
     edit_metadata(&ds_path, |v| v["version"] = 9.into());
     let e = open_err(&ds_path).to_string();

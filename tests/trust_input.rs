@@ -170,7 +170,7 @@ fn legacy_count_smaller_than_64_bit_count() {
         std::fs::write(&path, bytes).unwrap();
         assert_eq!(las::Reader::from_path(&path).unwrap().header().number_of_points(), 500, "the crate trusts 500");
 
-        let info = pointao::info::info(&path).unwrap();
+        let info = serde_json::to_value(pointao::info::info(&path).unwrap()).unwrap();
         assert_eq!(info["points"].as_u64(), Some(1000));
         let out = d.path().join(format!("{name}.octree"));
         let err = convert_ok(&[&path], &out, &[]);

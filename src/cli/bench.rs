@@ -144,7 +144,7 @@ fn render(
 ) -> Result<()> {
     let ds = std::sync::Arc::new(Dataset::open(dataset)?);
     let path = match path {
-        Some(p) => CameraPath::load(p).map_err(anyhow::Error::msg)?,
+        Some(p) => CameraPath::load(p)?,
         None => {
             let b = ds.metadata.bounds.context("the dataset has no points")?;
             CameraPath::flythrough(b.min.into(), b.max.into())

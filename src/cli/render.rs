@@ -44,7 +44,7 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     let mut renderer = Renderer::new(&ctx, w, h);
     let aspect = f64::from(w) / f64::from(h);
     if let Some(path_file) = &a.path {
-        let path = CameraPath::load(path_file).map_err(anyhow::Error::msg)?;
+        let path = CameraPath::load(path_file)?;
         render_path(&mut session, &ctx, &mut renderer, &path, a.frames, &a.output, a.aov.into(), &a.view)?;
         println!("rendered {} frames into {} on {}", a.frames.max(1), a.output.display(), ctx.describe());
         return Ok(());

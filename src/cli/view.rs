@@ -24,7 +24,7 @@ pub struct ViewCmdArgs {
 }
 
 pub fn run(a: &ViewCmdArgs) -> Result<()> {
-    let path = a.path.as_deref().map(CameraPath::load).transpose().map_err(anyhow::Error::msg)?;
+    let path = a.path.as_deref().map(CameraPath::load).transpose()?;
     let options = pointao::view::ViewerOptions {
         session: a.view.session(),
         splat: a.view.splat.into(),

@@ -86,7 +86,7 @@ pub fn for_each_batch<S: Send>(
                     first_err.get_or_insert(e);
                 }
                 Err(_) => {
-                    first_err.get_or_insert(ConvertError::Internal("a worker thread panicked".into()));
+                    first_err.get_or_insert(ConvertError::Panicked { thread: "batch worker" });
                 }
             }
         }

@@ -103,11 +103,7 @@ pub fn distribute(
     for (i, c) in plan.chunks.iter().enumerate() {
         let got = sinks.written[i].load(Ordering::Relaxed);
         if got != c.points * stride as u64 {
-            return Err(ConvertError::Internal(format!(
-                "chunk {i} received {} points, the count pass found {}",
-                got / stride as u64,
-                c.points
-            )));
+            return Err(ConvertError::ChunkCount { chunk: i, received: got / stride as u64, counted: c.points });
         }
     }
     Ok(())

@@ -98,8 +98,25 @@ pub enum ConvertError {
         mib(*needed), mib(*limit)
     )]
     LeafSize { max_leaf_points: usize, needed: u64, limit: u64, threads: usize },
-    #[error("internal error: {0}")]
-    Internal(String),
+    #[error("cannot encode {}: {source}", path.display())]
+    Metadata { path: PathBuf, source: serde_json::Error },
+    #[error("cannot start the {thread} thread: {source}")]
+    ThreadStart { thread: &'static str, source: std::io::Error },
+    #[error("internal error: the {thread} thread panicked")]
+    Panicked { thread: &'static str },
+    #[error("internal error: a thread panicked while holding the {lock}")]
+    Poisoned { lock: &'static str },
+    /// Only seen if the writer thread ended without an error while nodes were still being sent;
+    /// otherwise [`writer::OctreeWriter::finish`] replaces it with the writer's own error.
+    #[error("internal error: the octree writer stopped before the last node was sent")]
+    WriterStopped,
+    #[error(
+        "chunk {chunk} received {received} points where the count pass found {counted}: \
+         an input file changed during the conversion, or this is a bug"
+    )]
+    ChunkCount { chunk: usize, received: u64, counted: u64 },
+    #[error("internal error: the octree stores {stored} points of the {read} read")]
+    PointsLost { stored: u64, read: u64 },
 }
 
 /// A byte count as a user would write it to `--memory-limit`.
@@ -352,28 +369,30 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     }
     phase("distribute", t);
 
-    // 4. index
+    // 4. index, 5. finish: the levels above the chunks, then hierarchy and metadata.
     let t = Instant::now();
     progress.phase("indexing", total);
     let writer = OctreeWriter::start(&staging.path().join(OCTREE_FILE), budget.writer_backlog)?;
-    let store = upper::ResidueStore::create(&staging.path().join("residues.bin"), schema.record_len)?;
-    let residues = index_chunks(&plan, &chunk_dir, &grid, &schema, opts, &writer, &store, &progress)?;
-    std::fs::remove_dir_all(&chunk_dir).map_err(|e| ConvertError::output(&chunk_dir, e))?;
-    phase("index", t);
-
-    // 5. finish: the levels above the chunks, then hierarchy and metadata.
-    let t = Instant::now();
-    upper::index_upper_levels(
-        residues,
-        &store,
-        &grid,
-        &schema.stored,
-        opts,
-        &writer,
-        &budget.upper(schema.record_len),
-    )?;
-    store.remove()?;
-    let (mut records, octree_bytes) = writer.finish()?;
+    let indexed = (|| -> Result<Instant, ConvertError> {
+        let store = upper::ResidueStore::create(&staging.path().join("residues.bin"), schema.record_len)?;
+        let residues = index_chunks(&plan, &chunk_dir, &grid, &schema, opts, &writer, &store, &progress)?;
+        std::fs::remove_dir_all(&chunk_dir).map_err(|e| ConvertError::output(&chunk_dir, e))?;
+        phase("index", t);
+        let t = Instant::now();
+        upper::index_upper_levels(
+            residues,
+            &store,
+            &grid,
+            &schema.stored,
+            opts,
+            &writer,
+            &budget.upper(schema.record_len),
+        )?;
+        store.remove()?;
+        Ok(t)
+    })();
+    // The writer's own error (a full disk under octree.bin) wins over what the senders saw.
+    let (t, (mut records, octree_bytes)) = writer.finish(indexed)?;
     if records.is_empty() {
         records.push(NodeRecord {
             key: NodeKey::ROOT,
@@ -392,7 +411,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     std::fs::write(&hier_path, &hierarchy).map_err(|e| ConvertError::output(&hier_path, e))?;
     let stored_points: u64 = records.iter().map(|r| u64::from(r.points)).sum();
     if stored_points != total {
-        return Err(ConvertError::Internal(format!("stored {stored_points} points of {total}")));
+        return Err(ConvertError::PointsLost { stored: stored_points, read: total });
     }
     let levels = records.iter().map(|r| u32::from(r.key.level)).max().unwrap_or(0) + 1;
     let metadata = build_metadata(
@@ -408,7 +427,8 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         octree_bytes,
     );
     let meta_path = staging.path().join(METADATA_FILE);
-    let json = serde_json::to_string_pretty(&metadata).map_err(|e| ConvertError::Internal(e.to_string()))?;
+    let json = serde_json::to_string_pretty(&metadata)
+        .map_err(|source| ConvertError::Metadata { path: meta_path.clone(), source })?;
     std::fs::write(&meta_path, json).map_err(|e| ConvertError::output(&meta_path, e))?;
     let dataset_bytes =
         octree_bytes + hierarchy.len() as u64 + std::fs::metadata(&meta_path).map(|m| m.len()).unwrap_or(0);
@@ -544,13 +564,12 @@ fn index_chunks(
                         let bytes = std::fs::read(&path).map_err(|e| ConvertError::output(&path, e))?;
                         let _ = std::fs::remove_file(&path);
                         let set = PointSet::from_records(bytes, schema.record_len);
-                        let mut emit =
-                            |node| sender.send(node).map_err(|_| ConvertError::Internal("the writer stopped".into()));
+                        let mut emit = |node| sender.send(node);
                         let mut indexer =
                             Indexer { grid, stored: &schema.stored, sampler: &mut sampler, emit: &mut emit };
                         let residue = indexer.run(set, chunk.key, &rule)?;
                         let pending = store.put(residue)?;
-                        residues.lock().expect("no poisoned lock").push(pending);
+                        residues.lock().map_err(|_| ConvertError::Poisoned { lock: "list of residues" })?.push(pending);
                         progress.inc(chunk.points);
                     }
                     Ok(())
@@ -558,11 +577,11 @@ fn index_chunks(
             })
             .collect();
         for w in workers {
-            w.join().map_err(|_| ConvertError::Internal("an indexing thread panicked".into()))??;
+            w.join().map_err(|_| ConvertError::Panicked { thread: "indexing" })??;
         }
         Ok(())
     })?;
-    Ok(residues.into_inner().expect("no poisoned lock"))
+    residues.into_inner().map_err(|_| ConvertError::Poisoned { lock: "list of residues" })
 }
 
 #[allow(clippy::too_many_arguments)]

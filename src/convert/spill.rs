@@ -38,7 +38,7 @@ impl Spill {
             las::raw::Header::read_from(File::open(&input.path).map_err(|e| {
                 ConvertError::Input(crate::las::InputError::Open { path: input.path.clone(), source: e })
             })?)
-            .map_err(|e| ConvertError::Internal(format!("re-reading the header of {}: {e}", input.path.display())))?;
+            .map_err(|source| crate::las::InputError::Las { path: input.path.clone(), source })?;
         let data_start = u64::from(raw.offset_to_point_data);
         let mut header = vec![0u8; data_start as usize];
         File::open(&input.path)

@@ -57,7 +57,7 @@ impl ResidueStore {
 
     /// Appends a residue's records; its memory is freed when it returns.
     pub fn put(&self, r: Residue) -> Result<Pending, ConvertError> {
-        let mut end = self.end.lock().map_err(|_| ConvertError::Internal("residue store lock poisoned".into()))?;
+        let mut end = self.end.lock().map_err(|_| ConvertError::Poisoned { lock: "residue store" })?;
         (&self.file).write_all(&r.points.records).map_err(|e| ConvertError::output(&self.path, e))?;
         let p = Pending { key: r.key, child_mask: r.child_mask, offset: *end, points: r.points.len() as u64 };
         *end += r.points.records.len() as u64;
@@ -105,7 +105,7 @@ pub fn index_upper_levels(
             store.get_into(&root, &mut set)?;
             let all: Vec<u32> = (0..set.len() as u32).collect();
             let node = encode(grid, stored, root.key, root.child_mask, &set, &all);
-            return writer.sender().send(node).map_err(|_| ConvertError::Internal("the writer stopped".into()));
+            return writer.sender().send(node);
         }
         // Group the deepest residues by parent; none of the others can lie inside those parents.
         let mut groups: BTreeMap<NodeKey, Vec<Pending>> = BTreeMap::new();
@@ -152,23 +152,21 @@ pub fn index_upper_levels(
                                 Some(m) => Rule::Leaf { child_mask: m.child_mask },
                                 None => Rule::Split,
                             };
-                            let mut emit = |node| {
-                                sender.send(node).map_err(|_| ConvertError::Internal("the writer stopped".into()))
-                            };
+                            let mut emit = |node| sender.send(node);
                             let mut indexer = Indexer { grid, stored, sampler: &mut sampler, emit: &mut emit };
                             let residue = indexer.run(set, parent, &rule)?;
                             let p = store.put(residue)?;
-                            results.lock().map_err(|_| ConvertError::Internal("results lock poisoned".into()))?.push(p);
+                            results.lock().map_err(|_| ConvertError::Poisoned { lock: "list of residues" })?.push(p);
                         }
                     })
                 })
                 .collect();
             for h in handles {
-                h.join().map_err(|_| ConvertError::Internal("an indexing thread panicked".into()))??;
+                h.join().map_err(|_| ConvertError::Panicked { thread: "indexing" })??;
             }
             Ok(())
         })?;
-        next.extend(results.into_inner().map_err(|_| ConvertError::Internal("results lock poisoned".into()))?);
+        next.extend(results.into_inner().map_err(|_| ConvertError::Poisoned { lock: "list of residues" })?);
         pending = next;
     }
     Ok(())
