@@ -22,7 +22,7 @@ use crate::dataset::{Dataset, DatasetError, NodeKey};
 use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, RenderError, Renderer};
 use crate::shading::{term_to_grey, ShadeParams, Shading, ShadingPass};
 use crate::stream::loader::{LoadKey, Loaded};
-use crate::stream::{select, ColorMode, ColorScale, Hierarchy, Loader, NodeCache, SelectionParams};
+use crate::stream::{select, ColorMode, ColorScale, DecodedNode, Hierarchy, Loader, NodeCache, SelectionParams};
 use glam::DVec3;
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -39,7 +39,8 @@ pub struct SessionOptions {
     pub color: ColorMode,
     /// GPU memory for resident nodes; 0: twice the point budget's worth.
     pub gpu_budget_bytes: u64,
-    /// Most points uploaded per frame while streaming.
+    /// Most points uploaded per frame while streaming; a node larger than
+    /// this still goes up, alone, so no node waits forever.
     pub upload_points_per_frame: u64,
     pub loader_threads: usize,
     /// Most node loads in flight.
@@ -100,6 +101,9 @@ pub struct FrameStats {
     pub nodes_drawn: usize,
     pub points_drawn: u64,
     pub nodes_uploaded: usize,
+    /// Points of the uploaded nodes: at most `upload_points_per_frame` while
+    /// streaming, unless one node alone is larger.
+    pub points_uploaded: u64,
     pub bytes_uploaded: u64,
     pub nodes_resident: usize,
     pub gpu_bytes: u64,
@@ -143,6 +147,8 @@ pub struct Session {
     cache: NodeCache<LoadKey, Resident>,
     /// Loads that failed, with their message; never requested again.
     failed: HashMap<LoadKey, String>,
+    /// A decoded node past the last frame's upload budget: the next frame uploads it first.
+    held: Option<DecodedNode>,
     pub options: SessionOptions,
     frame: u64,
 }
@@ -166,6 +172,7 @@ impl Session {
             loader,
             cache: NodeCache::new(budget),
             failed: HashMap::new(),
+            held: None,
             options,
             frame: 0,
         }
@@ -214,47 +221,38 @@ impl Session {
 
         // 3. upload
         let mut stats = FrameStats { frame, ..FrameStats::default() };
-        let mut uploaded_points = 0u64;
-        loop {
-            let ready: Vec<Loaded> = if wait {
-                self.loader.wait().into_iter().collect()
-            } else if uploaded_points < self.options.upload_points_per_frame {
-                self.loader.poll(1)
-            } else {
-                Vec::new()
+        while let Some(loaded) = self.next_loaded(wait) {
+            let node = match loaded {
+                Ok(node) => node,
+                Err(f) => {
+                    self.failed.insert(f.key, f.to_string());
+                    continue;
+                }
             };
-            if ready.is_empty() {
+            if !wanted.contains(&node.key) || node.mode != color {
+                continue; // the view moved on; it will be requested again if needed
+            }
+            let points = node.positions.len() as u64;
+            if !wait
+                && stats.nodes_uploaded > 0
+                && stats.points_uploaded + points > self.options.upload_points_per_frame
+            {
+                self.held = Some(node);
                 break;
             }
-            for loaded in ready {
-                let node = match loaded {
-                    Ok(node) => node,
-                    Err(f) => {
-                        self.failed.insert(f.key, f.to_string());
-                        continue;
-                    }
-                };
-                if !wanted.contains(&node.key) || node.mode != color {
-                    continue; // the view moved on; it will be requested again if needed
-                }
-                uploaded_points += node.positions.len() as u64;
-                let vertices: Vec<PointVertex> = node
-                    .positions
-                    .iter()
-                    .zip(&node.colors)
-                    .map(|(p, c)| PointVertex { position: *p, color: *c })
-                    .collect();
-                let gpu = renderer.upload(ctx, &vertices);
-                stats.nodes_uploaded += 1;
-                stats.bytes_uploaded += gpu.bytes();
-                let bytes = gpu.bytes();
-                self.cache.insert(
-                    (node.key, color),
-                    Resident { gpu, origin: node.origin, spacing: node.spacing },
-                    bytes,
-                    frame,
-                );
-            }
+            let vertices: Vec<PointVertex> =
+                node.positions.iter().zip(&node.colors).map(|(p, c)| PointVertex { position: *p, color: *c }).collect();
+            let gpu = renderer.upload(ctx, &vertices);
+            stats.nodes_uploaded += 1;
+            stats.points_uploaded += points;
+            stats.bytes_uploaded += gpu.bytes();
+            let bytes = gpu.bytes();
+            self.cache.insert(
+                (node.key, color),
+                Resident { gpu, origin: node.origin, spacing: node.spacing },
+                bytes,
+                frame,
+            );
             if wait {
                 // Everything selected has been requested once the loader had room for it.
                 self.request(&selected, color);
@@ -317,14 +315,32 @@ impl Session {
         Ok(stats)
     }
 
-    /// Requests the selected nodes that are neither resident nor failed, in
-    /// order, until the loader is full.
+    /// Requests the selected nodes that are neither resident, held nor
+    /// failed, in order, until the loader is full.
     fn request(&mut self, selected: &[crate::stream::Selected], color: ColorMode) {
+        let held = self.held.as_ref().map(|n| (n.key, n.mode));
         for s in selected {
             let key = (s.key, color);
-            if !self.cache.contains(&key) && !self.failed.contains_key(&key) && !self.loader.request(s.key, color) {
+            if !self.cache.contains(&key)
+                && !self.failed.contains_key(&key)
+                && held != Some(key)
+                && !self.loader.request(s.key, color)
+            {
                 break;
             }
+        }
+    }
+
+    /// The node held back by the last frame's upload budget, else the next
+    /// load that came back (with `wait`, waiting for it while any is in flight).
+    fn next_loaded(&mut self, wait: bool) -> Option<Loaded> {
+        if let Some(node) = self.held.take() {
+            return Some(Ok(node));
+        }
+        if wait {
+            self.loader.wait()
+        } else {
+            self.loader.poll(1).pop()
         }
     }
 

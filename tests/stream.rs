@@ -6,10 +6,11 @@ use common::*;
 use glam::DVec3;
 use pointao::camera::{Camera, CameraPath};
 use pointao::convert::ConvertOptions;
-use pointao::dataset::Dataset;
+use pointao::dataset::{Dataset, NodeKey};
 use pointao::render::{FrameParams, RenderContext, Renderer, SplatMode};
 use pointao::session::{Session, SessionOptions};
-use pointao::stream::{select, Hierarchy, SelectionParams};
+use pointao::stream::selection::projected_radius;
+use pointao::stream::{select, Hierarchy, Selected, SelectionParams};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -35,8 +36,11 @@ fn selection_never_exceeds_the_point_budget() {
     let h = Hierarchy::from_dataset(&ds);
     let b = ds.metadata.bounds.unwrap();
     let path = CameraPath::flythrough(DVec3::from(b.min), DVec3::from(b.max));
-    for budget in [1_000u64, 20_000, 60_000, 1_000_000] {
-        let mut seen_any = false;
+    let root_points = u64::from(h.nodes[&NodeKey::ROOT].0);
+    let budgets = [root_points - 1, root_points, 20_000, 60_000, 1_000_000];
+    assert!(budgets.windows(2).all(|w| w[0] < w[1]), "the root ({root_points} points) is below 20,000: {budgets:?}");
+    let mut stopped_by_budget = 0;
+    for budget in budgets {
         for i in 0..20 {
             let cam = path.sample(i as f64 / 19.0);
             let p = SelectionParams { point_budget: budget, min_node_px: 10.0, width: 320, height: 200 };
@@ -49,10 +53,58 @@ fn selection_never_exceeds_the_point_budget() {
                     assert!(sel[..k].iter().any(|o| o.key == parent), "{:?} before its parent", s.key);
                 }
             }
-            seen_any |= !sel.is_empty();
+            // Selection stops only at a node that does not fit: the largest candidate left
+            // (the root, or a visible child of a selected node big enough on screen) is over the budget.
+            // (Ties go to the smaller key, as in `select`.)
+            let next = candidates(&h, &cam, &p, &sel)
+                .into_iter()
+                .max_by(|a, b| a.0.total_cmp(&b.0).then_with(|| b.1.cmp(&a.1)));
+            if let Some((_, key, n)) = next {
+                assert!(
+                    points + n > budget,
+                    "budget {budget}, frame {i}: stopped at {points} points before {key:?} ({n})"
+                );
+                stopped_by_budget += 1;
+            }
+            if budget < root_points {
+                assert!(sel.is_empty(), "budget {budget} is below the root's {root_points} points");
+            } else {
+                assert_eq!(
+                    sel.first().map(|s| s.key),
+                    Some(NodeKey::ROOT),
+                    "budget {budget}, frame {i}: the root first"
+                );
+            }
         }
-        assert!(seen_any || budget < 10_000);
     }
+    assert!(stopped_by_budget > 20, "small budgets cut the selection short ({stopped_by_budget} frames)");
+}
+
+/// Nodes selection could take next: the root while nothing is selected, else
+/// the unselected children of selected nodes that are in view and at least
+/// half `min_node_px` in radius; (projected radius, key, points).
+fn candidates(h: &Hierarchy, cam: &Camera, p: &SelectionParams, sel: &[Selected]) -> Vec<(f64, NodeKey, u64)> {
+    let frustum = cam.frustum(f64::from(p.width) / f64::from(p.height));
+    let visible = |k: NodeKey| {
+        let (lo, hi) = h.grid.node_bounds(k);
+        frustum.intersects_box(DVec3::from(lo), DVec3::from(hi))
+    };
+    let keys: Vec<NodeKey> = if sel.is_empty() {
+        vec![NodeKey::ROOT]
+    } else {
+        sel.iter()
+            .flat_map(|s| {
+                let mask = h.nodes[&s.key].1;
+                (0..8u8).filter(move |d| mask >> d & 1 == 1).map(move |d| s.key.child(d))
+            })
+            .filter(|k| h.nodes.contains_key(k) && !sel.iter().any(|s| s.key == *k))
+            .filter(|k| projected_radius(&h.grid, *k, cam, p.height) >= p.min_node_px * 0.5)
+            .collect()
+    };
+    keys.into_iter()
+        .filter(|k| visible(*k))
+        .map(|k| (projected_radius(&h.grid, k, cam, p.height), k, u64::from(h.nodes[&k].0)))
+        .collect()
 }
 
 #[test]
@@ -148,4 +200,44 @@ fn far_offsets_render_like_the_origin() {
             da.iter().zip(db).filter(|(x, y)| **x > 0.0 && **y > 0.0 && ((**x - **y) / **x).abs() > 1e-3).count();
         assert!(depth_off * 100 <= n, "{splat:?}: {depth_off} depth samples differ");
     }
+}
+
+#[test]
+fn a_streaming_frame_uploads_at_most_its_share_of_points() {
+    let dir = tmp();
+    let ds = Arc::new(Dataset::open(&scene(dir.path(), "s", 150_000, [550_000.0, 4_180_000.0, 0.0])).unwrap());
+    let ctx = ctx();
+    let share = 6_000u64;
+    let opts = SessionOptions { upload_points_per_frame: share, min_node_px: 10.0, ..SessionOptions::default() };
+    let largest = ds.nodes.iter().map(|n| u64::from(n.points)).max().unwrap();
+    let mut session = Session::new(ds, opts);
+    let mut r = Renderer::new(&ctx, 160, 100);
+    let cam = session.framing_camera(60.0, 1.6);
+    let params = FrameParams::new(&cam, 160, 100);
+    let (mut total, mut frames, mut several) = (0u64, 0, 0);
+    let last = loop {
+        let s = session.frame(&ctx, &mut r, &cam, &params, false).unwrap();
+        assert!(
+            s.points_uploaded <= share || s.nodes_uploaded == 1,
+            "frame {}: {} points in {} nodes, the share is {share}",
+            s.frame,
+            s.points_uploaded,
+            s.nodes_uploaded
+        );
+        assert!(s.points_uploaded <= share.max(largest));
+        several += usize::from(s.nodes_uploaded > 1);
+        total += s.points_uploaded;
+        frames += 1;
+        if s.complete || frames == 2_000 {
+            break s;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    };
+    assert!(last.complete, "still loading after {frames} frames");
+    assert_eq!(total, last.points_selected, "every selected point was uploaded once");
+    assert!(
+        total > 4 * share && several > 0,
+        "the share was reached: {total} points, {several} frames of several nodes"
+    );
+    assert!(frames as u64 > total / share, "{total} points in {frames} frames");
 }
