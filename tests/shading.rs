@@ -589,6 +589,8 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::be
         |r| r.rmse_truth,
         &[("CONSTANT", base.constant_rmse), ("NOISE", base.noise_rmse)],
     );
+    let methods: std::collections::HashSet<&str> = grid.iter().map(|s| s.method.as_str()).collect();
+    check_plot(&plot, methods.len());
     // The truth beside two fitted terms: three panels of the frame's size.
     let two: Vec<&bench::AoSetting> = grid.iter().take(2).collect();
     let terms =
@@ -623,6 +625,27 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::be
         bench::contact_sheet(&terms).save(dir.join("aov_ao.png")).unwrap();
         eprintln!("{table}");
     }
+}
+
+/// The plot as a user gets it: a PNG that decodes to the plot's 900 × 560
+/// pixels, with each method's markers in its own colour inside the axes.
+fn check_plot(plot: &image::RgbaImage, methods: usize) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bench_ao.png");
+    plot.save(&path).unwrap();
+    let back = image::open(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).to_rgba8();
+    assert_eq!(back.dimensions(), (900, 560));
+    assert!(back == *plot, "the PNG holds the plot");
+    // The axes span x 80..700, y 40..500; grid lines, labels and references are grey or black.
+    let mut colours: std::collections::HashMap<[u8; 3], usize> = std::collections::HashMap::new();
+    for (x, y, p) in back.enumerate_pixels() {
+        let [r, g, b, _] = p.0;
+        if (80..700).contains(&x) && (40..500).contains(&y) && !(r == g && g == b) {
+            *colours.entry([r, g, b]).or_default() += 1;
+        }
+    }
+    let marked = colours.values().filter(|&&n| n >= 25).count();
+    assert!(marked >= methods, "{marked} colours with markers for {methods} methods: {colours:?}");
 }
 
 #[test]

@@ -254,3 +254,141 @@ pub fn chunk_rule(grid: &Grid, max_leaf: usize) -> impl Fn(NodeKey, &PointSet, s
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::convert::Sampling;
+    use crate::dataset::AttributeKind;
+    use crate::rng::SplitMix64;
+    use std::collections::HashMap;
+
+    /// Records of 14 bytes: cube-relative XYZ (u32) and a 2-byte attribute.
+    const RECORD: usize = 14;
+
+    fn record(rel: [u32; 3], tag: u16) -> Vec<u8> {
+        let mut r: Vec<u8> = rel.iter().flat_map(|v| v.to_le_bytes()).collect();
+        r.extend_from_slice(&tag.to_le_bytes());
+        r
+    }
+
+    fn set_of(records: &[Vec<u8>]) -> PointSet {
+        PointSet::from_records(records.concat(), RECORD)
+    }
+
+    /// A 1024-step cube (10 levels) of 1 cm steps.
+    fn grid() -> Grid {
+        Grid::new([0.01; 3], [0.0; 3], [0; 3], [1023; 3])
+    }
+
+    fn stored() -> Vec<FieldLayout> {
+        vec![
+            FieldLayout { kind: AttributeKind::Position, offset: 0, size: 12 },
+            FieldLayout { kind: AttributeKind::Intensity, offset: 12, size: 2 },
+        ]
+    }
+
+    #[test]
+    fn sort_orders_by_morton_code_and_breaks_ties_by_record_bytes() {
+        let g = grid();
+        // Three points share a cell at the deepest level (and so a Morton code), two coincide.
+        let records = vec![
+            record([900, 5, 5], 1),
+            record([3, 3, 3], 9),
+            record([3, 3, 3], 2),
+            record([0, 0, 0], 7),
+            record([3, 3, 3], 5),
+            record([512, 512, 512], 0),
+        ];
+        let mut a = set_of(&records);
+        let mut reversed = records.clone();
+        reversed.reverse();
+        let mut b = set_of(&reversed);
+        let codes = a.sort(&g);
+        b.sort(&g);
+        assert_eq!(a.records, b.records, "the order does not depend on the input order");
+        assert!(codes.windows(2).all(|w| w[0] <= w[1]), "{codes:?}");
+        assert_eq!(codes, (0..a.len()).map(|i| g.morton(a.rel(i))).collect::<Vec<_>>());
+        let tags: Vec<u16> = (0..a.len()).map(|i| u16::from_le_bytes([a.record(i)[12], a.record(i)[13]])).collect();
+        // (512, 512, 512) sets the top bit on every axis, (900, 5, 5) on x alone: it comes last.
+        assert_eq!(tags, [7, 2, 5, 9, 1, 0], "ties in order of their bytes");
+    }
+
+    #[test]
+    fn chunk_rule_splits_only_big_nodes_above_the_deepest_level_with_two_positions() {
+        let g = grid();
+        let rule = chunk_rule(&g, 3);
+        let spread = set_of(&(0..4).map(|i| record([i, i, i], 0)).collect::<Vec<_>>());
+        let same = set_of(&(0..4).map(|i| record([7, 7, 7], i)).collect::<Vec<_>>());
+        let is_split = |key: NodeKey, set: &PointSet, range| matches!(rule(key, set, range), Rule::Split);
+        assert!(is_split(NodeKey::ROOT, &spread, 0..4), "4 points over a leaf of 3");
+        assert!(!is_split(NodeKey::ROOT, &spread, 0..3), "3 points fit a leaf");
+        assert!(!is_split(NodeKey::ROOT, &same, 0..4), "one repeated position never splits");
+        let deepest = NodeKey { level: g.max_level, x: 0, y: 0, z: 0 };
+        assert!(!is_split(deepest, &spread, 0..4), "the deepest level never splits");
+        let above = NodeKey { level: g.max_level - 1, x: 0, y: 0, z: 0 };
+        assert!(is_split(above, &spread, 0..4));
+    }
+
+    /// Additive LOD: every input point is stored exactly once, in a node whose cell holds it.
+    #[test]
+    fn every_point_lands_in_exactly_one_node_that_holds_it() {
+        let g = grid();
+        let mut rng = SplitMix64::new(7);
+        let mut records: Vec<Vec<u8>> = (0..20_000u32)
+            .map(|i| {
+                // A dense cluster (deep nodes) in a sparse cloud, and some exact duplicates.
+                let v = |rng: &mut SplitMix64| {
+                    if i % 3 == 0 {
+                        100 + (rng.next_u64() % 40) as u32
+                    } else {
+                        (rng.next_u64() % 1024) as u32
+                    }
+                };
+                record([v(&mut rng), v(&mut rng), v(&mut rng)], (i % 500) as u16)
+            })
+            .collect();
+        records.extend(std::iter::repeat_n(record([5, 6, 7], 1), 300));
+        let mut nodes: Vec<EncodedNode> = Vec::new();
+        let mut emit = |n| {
+            nodes.push(n);
+            Ok(())
+        };
+        let mut sampler = Sampler::new(Sampling::Poisson);
+        let stored = stored();
+        let rule = chunk_rule(&g, 200);
+        let mut indexer = Indexer { grid: &g, stored: &stored, sampler: &mut sampler, emit: &mut emit };
+        let residue = indexer.run(set_of(&records), NodeKey::ROOT, &rule).unwrap();
+        let all: Vec<u32> = (0..residue.points.len() as u32).collect();
+        nodes.push(encode(&g, &stored, residue.key, residue.child_mask, &residue.points, &all));
+
+        let mut seen: HashMap<Vec<u8>, i64> = HashMap::new();
+        for r in &records {
+            *seen.entry(r.clone()).or_default() += 1;
+        }
+        let keys: std::collections::HashSet<NodeKey> = nodes.iter().map(|n| n.key).collect();
+        assert_eq!(keys.len(), nodes.len(), "no node twice");
+        assert!(nodes.iter().any(|n| n.key.level >= 4), "the cluster is split deep");
+        for n in &nodes {
+            let base = g.node_min_rel3(n.key);
+            let cell = 1024u64 >> n.key.level;
+            assert_eq!(n.blocks[0].len(), 12 * n.points as usize);
+            assert_eq!(n.blocks[1].len(), 2 * n.points as usize);
+            for p in 0..n.points as usize {
+                let local: [u32; 3] = std::array::from_fn(|a| {
+                    u32::from_le_bytes(n.blocks[0][12 * p + 4 * a..12 * p + 4 * a + 4].try_into().unwrap())
+                });
+                assert!(local.iter().all(|&l| u64::from(l) < cell), "{:?} outside {}", local, n.key);
+                let rel = std::array::from_fn(|a| (base[a] + u64::from(local[a])) as u32);
+                let tag = u16::from_le_bytes([n.blocks[1][2 * p], n.blocks[1][2 * p + 1]]);
+                *seen.entry(record(rel, tag)).or_default() -= 1;
+            }
+            // A child bit names a node that exists.
+            for d in (0..8).filter(|d| n.child_mask >> d & 1 == 1) {
+                assert!(keys.contains(&n.key.child(d)), "{} has no child {d}", n.key);
+            }
+        }
+        let off: Vec<_> = seen.iter().filter(|(_, &c)| c != 0).collect();
+        assert!(off.is_empty(), "{} records stored a wrong number of times", off.len());
+    }
+}
