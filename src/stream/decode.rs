@@ -180,3 +180,63 @@ pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -
     };
     Ok(DecodedNode { key, mode, origin, spacing: g.spacing(key.level), positions, colors, bytes_read })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashMap;
+
+    /// Every point of a converted file comes back from its node at its world
+    /// position (within f32 rounding of the node offset), with its colour.
+    #[test]
+    fn decoded_nodes_hold_every_point_at_its_position_with_its_colour() {
+        let dir = tempfile::tempdir().unwrap();
+        let las_path = dir.path().join("p.las");
+        let mut builder = las::Builder::from((1, 2));
+        builder.point_format = las::point::Format::new(3).unwrap();
+        let t = las::Transform { scale: 0.01, offset: 0.0 };
+        builder.transforms = las::Vector { x: t, y: t, z: t };
+        let mut w = las::Writer::from_path(&las_path, builder.into_header().unwrap()).unwrap();
+        let mut want: HashMap<[i64; 3], (u32, u32)> = HashMap::new();
+        for i in 0..3000i64 {
+            let p = [500_000 + (i * 37) % 2000, 4_000_000 + (i * 91) % 1500, (i * 13) % 300];
+            let (red, class) = ((i as u16) << 8, [2u8, 6, 9][i as usize % 3]);
+            w.write_point(las::Point {
+                x: p[0] as f64 * 0.01,
+                y: p[1] as f64 * 0.01,
+                z: p[2] as f64 * 0.01,
+                color: Some(las::Color { red, green: 0x8000, blue: 0xff00 }),
+                classification: las::point::Classification::new(class).unwrap(),
+                gps_time: Some(0.0),
+                return_number: 1,
+                number_of_returns: 1,
+                ..Default::default()
+            })
+            .unwrap();
+            want.insert(p, (rgba((red >> 8) as u8, 0x80, 0xff), class_color(class)));
+        }
+        w.close().unwrap();
+        let out = dir.path().join("ds");
+        let opts = crate::convert::ConvertOptions { threads: 1, max_leaf_points: 300, ..Default::default() };
+        crate::convert::convert(&[las_path], &out, &opts).unwrap();
+        let ds = Dataset::open(&out).unwrap();
+        let scale = ColorScale::for_dataset(&ds);
+        assert_eq!(scale.rgb_shift, 8, "16-bit colour");
+        let mut seen = 0;
+        for n in &ds.nodes {
+            let rgb = decode(&ds, n.key, ColorMode::Rgb, &scale).unwrap();
+            let class = decode(&ds, n.key, ColorMode::Classification, &scale).unwrap();
+            assert_eq!(rgb.positions, class.positions);
+            assert_eq!(rgb.positions.len(), n.points as usize);
+            assert_eq!(rgb.bytes_read, u64::from(n.points) * (12 + 6), "positions and RGB only");
+            for (k, p) in rgb.positions.iter().enumerate() {
+                let world: [i64; 3] =
+                    std::array::from_fn(|a| ((rgb.origin[a] + f64::from(p[a])) / 0.01).round() as i64);
+                let (c, cl) = want.get(&world).unwrap_or_else(|| panic!("{world:?} in {} is no input point", n.key));
+                assert_eq!((rgb.colors[k], class.colors[k]), (*c, *cl), "{world:?}");
+                seen += 1;
+            }
+        }
+        assert_eq!(seen, want.len());
+    }
+}
