@@ -21,7 +21,7 @@
 //! it) and surfaces behind nearer objects (pixels near a much nearer one on
 //! screen, where halos appear).
 
-use super::truth::{pixel_ray, TruthImage, TruthParams};
+use super::truth::{occluded_fraction, pixel_ray, pixel_stream, TruthImage, TruthParams};
 use crate::camera::Camera;
 use crate::rng::SplitMix64;
 use crate::synth::analytic::{AnalyticScene, GROUND, WATER};
@@ -105,11 +105,6 @@ impl AnalyticTruth {
     }
 }
 
-/// The random stream of pixel `i` (the same seeding as [`super::truth`]).
-fn pixel_stream(seed: u64, i: u32) -> SplitMix64 {
-    SplitMix64::new(seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ u64::from(i).wrapping_mul(0x9e37_79b9))
-}
-
 /// The occluded fraction of `rays` cosine-weighted rays over the hemisphere
 /// of `normal` (unit) at surface point `point`, counting boxes entered within
 /// `max_distance` (not positive or NaN: any distance).
@@ -122,22 +117,8 @@ pub fn ao_at(
     rng: &mut SplitMix64,
 ) -> f64 {
     let max_distance = if max_distance > 0.0 { max_distance } else { f64::INFINITY };
-    let rays = rays.max(1);
-    let helper = if normal.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
-    let tangent = normal.cross(helper).normalize();
-    let bitangent = normal.cross(tangent);
     let origin = point + normal * LIFT;
-    let mut occluded = 0u32;
-    for _ in 0..rays {
-        let (u, v) = (rng.next_f64(), rng.next_f64());
-        let r = u.sqrt();
-        let phi = std::f64::consts::TAU * v;
-        let d = tangent * (r * phi.cos()) + bitangent * (r * phi.sin()) + normal * (1.0 - u).max(0.0).sqrt();
-        if scene.occluded(origin, d, max_distance) {
-            occluded += 1;
-        }
-    }
-    f64::from(occluded) / f64::from(rays)
+    occluded_fraction(normal, rays, rng, |d| scene.occluded(origin, d, max_distance))
 }
 
 /// The mean over masked pixels of √(ao(1 − ao)/rays), the binomial standard

@@ -300,6 +300,38 @@ pub fn ground_truth_ao_spheres(
     ground_truth_ao_bvh(&bvh, camera, width, height, params)
 }
 
+/// The random stream of pixel `i`: the same for every truth, so images are
+/// deterministic and two truths of one view draw the same rays.
+pub fn pixel_stream(seed: u64, i: u32) -> SplitMix64 {
+    SplitMix64::new(seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ u64::from(i).wrapping_mul(0x9e37_79b9))
+}
+
+/// The fraction of `rays` cosine-weighted directions over the hemisphere of
+/// the unit `normal` for which `occluded(direction)` holds (the AO estimate
+/// every truth shares; only what a ray can hit differs).
+pub fn occluded_fraction(
+    normal: DVec3,
+    rays: u32,
+    rng: &mut SplitMix64,
+    mut occluded: impl FnMut(DVec3) -> bool,
+) -> f64 {
+    let rays = rays.max(1);
+    let helper = if normal.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
+    let tangent = normal.cross(helper).normalize();
+    let bitangent = normal.cross(tangent);
+    let mut hits = 0u32;
+    for _ in 0..rays {
+        let (u, v) = (rng.next_f64(), rng.next_f64());
+        let r = u.sqrt();
+        let phi = std::f64::consts::TAU * v;
+        let d = tangent * (r * phi.cos()) + bitangent * (r * phi.sin()) + normal * (1.0 - u).max(0.0).sqrt();
+        if occluded(d) {
+            hits += 1;
+        }
+    }
+    f64::from(hits) / f64::from(rays)
+}
+
 /// [`ground_truth_ao`] with a BVH built once (several views or seeds).
 pub fn ground_truth_ao_bvh(
     bvh: &SphereBvh,
@@ -324,24 +356,10 @@ pub fn ground_truth_ao_bvh(
             let to_eye = (camera.eye - centre).normalize_or(DVec3::Z);
             let normal = bvh.surface_normal(centre, NORMAL_RADII * radius).unwrap_or(to_eye);
             let normal = if normal.dot(to_eye) < 0.0 { -normal } else { normal };
-            let helper = if normal.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
-            let tangent = normal.cross(helper).normalize();
-            let bitangent = normal.cross(tangent);
             let origin = centre + normal * (1.01 * radius);
-            let mut rng = SplitMix64::new(
-                params.seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ u64::from(i).wrapping_mul(0x9e37_79b9),
-            );
-            let mut occluded = 0u32;
-            for _ in 0..rays {
-                let (u, v) = (rng.next_f64(), rng.next_f64());
-                let r = u.sqrt();
-                let phi = std::f64::consts::TAU * v;
-                let d = tangent * (r * phi.cos()) + bitangent * (r * phi.sin()) + normal * (1.0 - u).max(0.0).sqrt();
-                if bvh.any(origin, d, 0.0, max_distance, sphere) {
-                    occluded += 1;
-                }
-            }
-            (occluded as f32 / rays as f32, depth as f32)
+            let mut rng = pixel_stream(params.seed, i);
+            let ao = occluded_fraction(normal, rays, &mut rng, |d| bvh.any(origin, d, 0.0, max_distance, sphere));
+            (ao as f32, depth as f32)
         })
         .collect();
     TruthImage {
