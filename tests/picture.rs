@@ -51,8 +51,9 @@ fn render(camera: &Camera, size: (u32, u32), points: &[(DVec3, [u8; 4])], spacin
     Frame { width: size.0, color: renderer.read_color(ctx).unwrap(), depth: renderer.read_linear_depth(ctx).unwrap() }
 }
 
+/// Fill off: these tests measure what the splats themselves cover (tests/fill.rs tests the fill).
 fn params(camera: &Camera, size: (u32, u32), splat: SplatMode) -> FrameParams {
-    FrameParams::new(camera, size.0, size.1).with_splat(splat)
+    FrameParams { fill: false, ..FrameParams::new(camera, size.0, size.1).with_splat(splat) }
 }
 
 /// The pixels whose centres lie within `r` of `centre`, the footprint a round splat should cover.

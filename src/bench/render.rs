@@ -47,6 +47,8 @@ pub struct RenderBench {
     pub point_budget: u64,
     /// Whether the compute path blended (`--blend`).
     pub blend: bool,
+    /// Whether the hole fill ran (`--fill`).
+    pub fill: bool,
     pub paths: Vec<PathSummary>,
 }
 
@@ -68,6 +70,7 @@ pub fn bench_render(
     options: SessionOptions,
     point_size: f32,
     blend: bool,
+    fill: bool,
 ) -> Result<RenderBench, RenderError> {
     let mut paths = Vec::new();
     for &splat in splats {
@@ -79,7 +82,7 @@ pub fn bench_render(
             let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
             let camera = path.sample(t);
             let params =
-                FrameParams { point_size, blend, ..FrameParams::new(&camera, size.0, size.1).with_splat(splat) };
+                FrameParams { point_size, blend, fill, ..FrameParams::new(&camera, size.0, size.1).with_splat(splat) };
             let started = Instant::now();
             let mut s = session.frame(ctx, &mut renderer, &camera, &params, false)?;
             let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
@@ -124,6 +127,7 @@ pub fn bench_render(
         height: size.1,
         point_budget: options.point_budget,
         blend,
+        fill,
         paths,
     })
 }

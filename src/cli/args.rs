@@ -5,7 +5,7 @@
 use anyhow::Result;
 use clap::Args;
 use pointao::camera::Camera;
-use pointao::render::{FrameParams, DEFAULT_BLEND, DEFAULT_POINT_SIZE};
+use pointao::render::{FrameParams, DEFAULT_BLEND, DEFAULT_FILL, DEFAULT_POINT_SIZE};
 use pointao::session::SessionOptions;
 use pointao::shading::{AoParams, ShadeParams};
 
@@ -195,6 +195,11 @@ pub struct ViewArgs {
     /// pixel's nearest depth (off: the nearest point's colour).
     #[arg(long, value_enum, default_value_t = if DEFAULT_BLEND { Toggle::On } else { Toggle::Off })]
     pub blend: Toggle,
+    /// Fill the background pixels that surface encloses (gaps between
+    /// splats), from the farthest surface around them; real gaps wider than
+    /// 9 px and the sky above a horizon stay open. Both splat paths.
+    #[arg(long, value_enum, default_value_t = if DEFAULT_FILL { Toggle::On } else { Toggle::Off })]
+    pub fill: Toggle,
 }
 
 impl ViewArgs {
@@ -227,6 +232,7 @@ impl ViewArgs {
         FrameParams {
             point_size: self.point_size,
             blend: self.blend.on(),
+            fill: self.fill.on(),
             ..FrameParams::new(camera, self.size.0, self.size.1).with_splat(self.splat.into())
         }
     }

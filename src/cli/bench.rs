@@ -210,18 +210,20 @@ fn render(
         view.session(),
         view.point_size,
         view.blend.on(),
+        view.fill.on(),
     )?;
     if json {
         println!("{}", serde_json::to_string_pretty(&b)?);
     } else {
         println!(
-            "adapter: {}\nmachine: {}\n{}x{}, point budget {}, blend {}",
+            "adapter: {}\nmachine: {}\n{}x{}, point budget {}, blend {}, fill {}",
             b.adapter,
             b.machine,
             b.width,
             b.height,
             count(b.point_budget),
-            if b.blend { "on" } else { "off" }
+            if b.blend { "on" } else { "off" },
+            if b.fill { "on" } else { "off" }
         );
         print!("{}", b.table());
     }

@@ -30,6 +30,7 @@ pub fn run(a: &ViewCmdArgs) -> Result<()> {
         splat: a.view.splat.into(),
         point_size: a.view.point_size,
         blend: a.view.blend.on(),
+        fill: a.view.fill.on(),
         fov_y_degrees: a.view.fov,
         size: a.view.size,
         frames: a.frames,

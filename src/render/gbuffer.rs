@@ -15,7 +15,8 @@
 //! The splat passes do not render the linear depth directly: GL cannot
 //! render to R32Float, so they write its bits to an R32Uint target
 //! (`linear_depth_bits`, internal) and the normals pass, which reads the
-//! depth anyway, stores it as R32Float. Every target is complete once
+//! depth anyway, stores it as R32Float. The fill pass (when on) writes the
+//! colour and depth bits again, by copies. Every target is complete once
 //! [`super::Renderer::render`] has returned.
 
 use super::wgpu_util::texture_2d;
@@ -32,8 +33,9 @@ pub struct GBuffer {
     pub normal_view: wgpu::TextureView,
     pub depth: wgpu::Texture,
     pub depth_view: wgpu::TextureView,
-    /// `bitcast<u32>(view distance)`, rendered by the splat passes (only its view is used).
-    _linear_depth_bits: wgpu::Texture,
+    /// `bitcast<u32>(view distance)`, rendered by the splat passes (and
+    /// copied into by the fill pass).
+    pub(crate) linear_depth_bits: wgpu::Texture,
     pub(crate) linear_depth_bits_view: wgpu::TextureView,
 }
 
@@ -48,17 +50,20 @@ impl GBuffer {
     pub(crate) fn new(device: &wgpu::Device, width: u32, height: u32) -> GBuffer {
         let target = |label: &str, format, usage| texture_2d(device, label, format, (width, height), usage);
         use wgpu::TextureUsages as U;
-        let (color, color_view) =
-            target("gbuffer colour", Self::COLOR_FORMAT, U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC);
+        let (color, color_view) = target(
+            "gbuffer colour",
+            Self::COLOR_FORMAT,
+            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC | U::COPY_DST,
+        );
         let (linear_depth, linear_depth_view) = target(
             "gbuffer linear depth",
             Self::LINEAR_DEPTH_FORMAT,
             U::STORAGE_BINDING | U::TEXTURE_BINDING | U::COPY_SRC,
         );
-        let (_linear_depth_bits, linear_depth_bits_view) = target(
+        let (linear_depth_bits, linear_depth_bits_view) = target(
             "gbuffer linear depth bits",
             Self::LINEAR_DEPTH_BITS_FORMAT,
-            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING,
+            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_DST,
         );
         let (normal, normal_view) =
             target("gbuffer normal", Self::NORMAL_FORMAT, U::STORAGE_BINDING | U::TEXTURE_BINDING | U::COPY_SRC);
@@ -75,7 +80,7 @@ impl GBuffer {
             normal_view,
             depth,
             depth_view,
-            _linear_depth_bits,
+            linear_depth_bits,
             linear_depth_bits_view,
         }
     }

@@ -13,7 +13,10 @@
 //!      that projects again and adds the colour of every point within 1% of
 //!      the pixel's nearest depth (or keeps the nearest's: `blend` off), and
 //!      a full-screen resolve writing the same G-buffer targets as the quads.
-//! 2. **Normals**: a compute pass reconstructs view-space normals from the
+//! 2. **Fill** (`fill` on): a compute pass fills background pixels that
+//!    covered pixels enclose, from the farthest surface around them, so no
+//!    silhouette grows (see `fill`).
+//! 3. **Normals**: a compute pass reconstructs view-space normals from the
 //!    linear depth.
 //!
 //! Precision: positions reach the GPU only as f32 relative to their node's
@@ -36,6 +39,7 @@
 
 mod blit;
 mod context;
+mod fill;
 mod gbuffer;
 pub mod gpu;
 pub mod holes;
@@ -64,6 +68,7 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("splat_quad.wgsl", splat_quad::SHADER),
     ("splat_compute.wgsl", splat_compute::SHADER),
     ("splat_resolve.wgsl", splat_compute::RESOLVE_SHADER),
+    ("fill.wgsl", fill::SHADER),
     ("normals.wgsl", normals::SHADER),
     ("blit.wgsl", blit::SHADER),
 ];
@@ -192,6 +197,10 @@ pub const DEFAULT_BLEND: bool = true;
 /// than the noise of one surface.
 pub const DEFAULT_BLEND_EPSILON: f32 = 0.01;
 
+/// Whether the hole fill runs unless a user says otherwise: it closes the
+/// gaps between splats that surface encloses, and leaves real gaps alone.
+pub const DEFAULT_FILL: bool = true;
+
 /// The per-frame settings of [`Renderer::render`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrameParams {
@@ -216,6 +225,9 @@ pub struct FrameParams {
     /// Relative depth window of `blend`: a point adds its colour where its view
     /// distance is at most the nearest's × (1 + ε).
     pub blend_epsilon: f32,
+    /// Fill background pixels that surface encloses, from the farthest
+    /// surface around them (both paths; before the normals).
+    pub fill: bool,
     /// Clear colour of the colour target (linear depth, normal, depth clear to 0).
     pub background: [f32; 4],
 }
@@ -223,7 +235,7 @@ pub struct FrameParams {
 impl FrameParams {
     /// The camera's projection for a `width × height` target, with the default
     /// settings: quad splats, [`DEFAULT_POINT_SIZE`], 1–32 px, [`DEFAULT_BLEND`]
-    /// within [`DEFAULT_BLEND_EPSILON`], black background.
+    /// within [`DEFAULT_BLEND_EPSILON`], [`DEFAULT_FILL`], black background.
     pub fn new(camera: &Camera, width: u32, height: u32) -> FrameParams {
         let aspect = f64::from(width.max(1)) / f64::from(height.max(1));
         FrameParams {
@@ -236,6 +248,7 @@ impl FrameParams {
             max_point_px: 32.0,
             blend: DEFAULT_BLEND,
             blend_epsilon: DEFAULT_BLEND_EPSILON,
+            fill: DEFAULT_FILL,
             background: [0.0, 0.0, 0.0, 1.0],
         }
     }

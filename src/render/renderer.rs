@@ -1,5 +1,5 @@
 //! The long-lived renderer: layouts, pipelines and targets of one size, and
-//! the frame: splat (quad or compute) → normals.
+//! the frame: splat (quad or compute) → fill (when on) → normals.
 //!
 //! Per-draw constants (`DrawUniform`: eye_from_node, spacing) go into
 //! one uniform buffer per frame, one slot per draw at the device's dynamic
@@ -10,6 +10,7 @@
 //! the number of nodes ([`super::splat_compute`]).
 
 use super::blit::BlitPass;
+use super::fill::FillPass;
 use super::gbuffer::{self, GBuffer};
 use super::gpu::{DrawUniform, FrameUniform, LodNode, PointVertex};
 use super::node::{self, GpuNode, NodeChunk, PointPool};
@@ -37,6 +38,7 @@ pub struct Renderer {
     draws: DrawSlots,
     quad: QuadSplatPass,
     compute: ComputeSplatPass,
+    fill: FillPass,
     normals: NormalPass,
     blit: BlitPass,
     timer: Option<GpuTimer>,
@@ -144,6 +146,7 @@ impl Renderer {
             draws: DrawSlots::new(device, &frame_layout, &frame_buffer, 64),
             quad: QuadSplatPass::new(device, &frame_layout),
             compute: ComputeSplatPass::new(device, &points_layout),
+            fill: FillPass::new(device, &frame_buffer, &gbuffer),
             normals: NormalPass::new(device, &frame_buffer, &gbuffer),
             blit: BlitPass::new(device, &gbuffer.color_view),
             timer: GpuTimer::new(ctx, "reading back the frame's timestamps", TIMESTAMPS),
@@ -166,6 +169,7 @@ impl Renderer {
         }
         self.gbuffer = GBuffer::new(&ctx.device, width, height);
         self.compute.resize();
+        self.fill.resize(&ctx.device, &self.frame_buffer, &self.gbuffer);
         self.normals.resize(&ctx.device, &self.frame_buffer, &self.gbuffer);
         self.blit.set_source(&ctx.device, &self.gbuffer.color_view);
     }
@@ -200,7 +204,8 @@ impl Renderer {
         self.pool.upload(&ctx.device, &ctx.queue, &self.points_layout, points)
     }
 
-    /// Draws the items into the G-buffer and reconstructs normals. Returns the
+    /// Draws the items into the G-buffer, fills its holes (`frame.fill`) and
+    /// reconstructs normals. Returns the
     /// GPU times when timestamp queries exist (and timing is on); an error
     /// naming the step when the GPU fails meanwhile (a lost device).
     ///
@@ -318,6 +323,9 @@ impl Renderer {
             }
         }
         drop(pool);
+        if frame.fill {
+            self.fill.encode(&mut encoder, &self.gbuffer);
+        }
         self.normals.encode(&mut encoder, timer.map(|t| t.compute_pass(None, FRAME_END)));
         if let Some(timer) = timer {
             timer.resolve(&mut encoder);

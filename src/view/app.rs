@@ -142,6 +142,7 @@ impl Viewer {
         let settings = Settings {
             shade: options.shading,
             blend: options.blend,
+            fill: options.fill,
             ..Settings::new(&session.options, options.splat, options.point_size)
         };
         let script = options.frames.map(|frames| Script {

@@ -64,6 +64,8 @@ pub struct ViewerOptions {
     pub point_size: f32,
     /// Compute path: blend the colours of the nearest surface ([`crate::render::FrameParams::blend`]).
     pub blend: bool,
+    /// Fill the holes that surface encloses ([`crate::render::FrameParams::fill`]).
+    pub fill: bool,
     /// Vertical field of view of the first camera and of the default fly-through, degrees.
     pub fov_y_degrees: f64,
     /// Initial window size in physical pixels; in scripted mode also the
@@ -95,6 +97,7 @@ impl Default for ViewerOptions {
             splat: SplatMode::default(),
             point_size: crate::render::DEFAULT_POINT_SIZE,
             blend: crate::render::DEFAULT_BLEND,
+            fill: crate::render::DEFAULT_FILL,
             fov_y_degrees: crate::camera::DEFAULT_FOV_DEGREES,
             size: (1280, 800),
             frames: None,

@@ -6,7 +6,7 @@
 //! [`SessionOptions`] (colour mode, point budget: the session allows changing
 //! both between frames) and [`FrameParams`] (splat path, point size, blend).
 
-use crate::render::{FrameParams, SplatMode, DEFAULT_BLEND};
+use crate::render::{FrameParams, SplatMode, DEFAULT_BLEND, DEFAULT_FILL};
 use crate::session::SessionOptions;
 use crate::stream::ColorMode;
 use winit::keyboard::KeyCode;
@@ -31,6 +31,8 @@ pub struct Settings {
     pub point_size: f32,
     /// Compute path: blend the colours of the nearest surface.
     pub blend: bool,
+    /// Fill the holes that surface encloses (both paths).
+    pub fill: bool,
     /// Shading of the G-buffer, with every method's parameters (its `fov_y`
     /// is set from the frame).
     pub shade: ShadeParams,
@@ -48,6 +50,7 @@ impl Settings {
             color: session.color,
             point_size: point_size.clamp(POINT_SIZE_RANGE.0, POINT_SIZE_RANGE.1),
             blend: DEFAULT_BLEND,
+            fill: DEFAULT_FILL,
             shade: ShadeParams::new(Shading::PointAo, 1.0),
             show_panel: true,
             show_hud: true,
@@ -109,6 +112,7 @@ impl Settings {
         params.splat = self.splat;
         params.point_size = self.point_size;
         params.blend = self.blend;
+        params.fill = self.fill;
     }
 }
 

@@ -1,0 +1,134 @@
+// Screen-space hole filling on the splatted G-buffer (src/render/fill.rs says
+// why this rule). Reads the unfilled colour and linear depth bits, writes the
+// filled ones to separate targets (the renderer copies them back), so every
+// invocation sees the unfilled input.
+//
+// A background pixel (no point) is filled when covered pixels of its
+// (2 RADIUS + 1)² window enclose it: of the 8 sectors of 45° around it, no two
+// neighbouring ones are empty. Beside a straight or convex edge (the sky above
+// a horizon, a scan shadow wider than the window) half the sectors are empty,
+// so real gaps stay open and silhouettes do not grow.
+//
+// It takes its depth and colour from the FARTHEST surface in the window: the
+// covered pixels whose depth lies within BAND (relative) of the window's
+// largest depth, averaged with weights 1 / distance². A hole beside a nearer
+// edge therefore gets the surface behind, never the nearer one's colour.
+
+// `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
+
+// Half the window: 4 px is the 9×9 closing of the hole metric (render/holes.rs).
+const RADIUS: i32 = 4;
+// Depths within this fraction of the window's farthest are one surface: wider
+// than the depth change across the window of ground seen at ~15° (≈ 2 %),
+// narrower than most silhouettes.
+const BAND: f32 = 0.05;
+
+@group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(1) var color_in: texture_2d<f32>;
+@group(0) @binding(2) var depth_bits_in: texture_2d<u32>;
+@group(0) @binding(3) var color_out: texture_storage_2d<rgba8unorm, write>;
+@group(0) @binding(4) var depth_bits_out: texture_storage_2d<r32uint, write>;
+
+// The view distance at p; 0 outside the target, for no point, and for
+// anything not a positive finite float (NaN fails both comparisons).
+fn depth_at(p: vec2<i32>) -> f32 {
+    if p.x < 0 || p.y < 0 || p.x >= i32(frame.width) || p.y >= i32(frame.height) {
+        return 0.0;
+    }
+    let d = bitcast<f32>(textureLoad(depth_bits_in, p, 0).x);
+    return select(0.0, d, d > 0.0 && d <= 3.0e38);
+}
+
+// Which of the 8 sectors of 45° the offset d (not 0) points into: the
+// half-open octants counted around from +x (integer compares, no atan2).
+fn sector(d: vec2<i32>) -> u32 {
+    if d.x > 0 && d.y >= 0 {
+        return select(1u, 0u, d.x > d.y);
+    }
+    if d.x <= 0 && d.y > 0 {
+        return select(3u, 2u, d.y > -d.x);
+    }
+    if d.x < 0 && d.y <= 0 {
+        return select(5u, 4u, -d.x > -d.y);
+    }
+    return select(7u, 6u, -d.y > d.x);
+}
+
+// The workgroup's 8×8 pixels and their RADIUS margin: each invocation loads
+// 4 depths once instead of 81.
+const SIDE: i32 = 16;
+var<workgroup> tile: array<f32, 256>;
+// How many of the tile's pixels are covered: none (open sky) ends the group early.
+var<workgroup> covered: atomic<u32>;
+
+@compute @workgroup_size(8, 8)
+fn main(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocation_index) li: u32,
+        @builtin(workgroup_id) group: vec3<u32>) {
+    let origin = vec2<i32>(group.xy) * 8 - vec2<i32>(RADIUS);
+    for (var k = li; k < 256u; k += 64u) {
+        let d = depth_at(origin + vec2<i32>(i32(k % 16u), i32(k / 16u)));
+        tile[k] = d;
+        if d > 0.0 {
+            atomicAdd(&covered, 1u);
+        }
+    }
+    workgroupBarrier();
+    let any_covered = workgroupUniformLoad(&covered) > 0u;
+    if id.x >= frame.width || id.y >= frame.height {
+        return;
+    }
+    if !any_covered {
+        textureStore(color_out, vec2<i32>(id.xy), textureLoad(color_in, vec2<i32>(id.xy), 0));
+        textureStore(depth_bits_out, vec2<i32>(id.xy), vec4<u32>(0u));
+        return;
+    }
+    let c = vec2<i32>(id.xy);
+    let local = c - origin;
+    let dc = tile[local.y * SIDE + local.x];
+    let colour = textureLoad(color_in, c, 0);
+    if dc > 0.0 {
+        textureStore(color_out, c, colour);
+        textureStore(depth_bits_out, c, vec4<u32>(bitcast<u32>(dc), 0u, 0u, 0u));
+        return;
+    }
+    // Which sectors hold a covered pixel, and the farthest depth among them.
+    var sectors = 0u;
+    var farthest = 0.0;
+    for (var dy = -RADIUS; dy <= RADIUS; dy++) {
+        for (var dx = -RADIUS; dx <= RADIUS; dx++) {
+            let d = tile[(local.y + dy) * SIDE + local.x + dx];
+            if d > 0.0 {
+                sectors |= 1u << sector(vec2<i32>(dx, dy));
+                farthest = max(farthest, d);
+            }
+        }
+    }
+    let empty = ~sectors & 0xffu;
+    let enclosed = (empty & ((empty >> 1u) | (empty << 7u)) & 0xffu) == 0u;
+    if !enclosed {
+        textureStore(color_out, c, colour);
+        textureStore(depth_bits_out, c, vec4<u32>(0u));
+        return;
+    }
+    // The farthest surface, weighted by 1 / distance².
+    let floor_depth = farthest * (1.0 - BAND);
+    var weight = 0.0;
+    var depth_sum = 0.0;
+    var colour_sum = vec4<f32>(0.0);
+    for (var dy = -RADIUS; dy <= RADIUS; dy++) {
+        for (var dx = -RADIUS; dx <= RADIUS; dx++) {
+            let d = tile[(local.y + dy) * SIDE + local.x + dx];
+            if d > 0.0 && d >= floor_depth {
+                let w = 1.0 / f32(dx * dx + dy * dy);
+                weight += w;
+                // In units of the farthest depth, so no sum overflows near f32's maximum.
+                depth_sum += w * (d / farthest);
+                colour_sum += w * textureLoad(color_in, c + vec2<i32>(dx, dy), 0);
+            }
+        }
+    }
+    // weight > 0: the farthest pixel itself is in the band.
+    let depth = min(depth_sum / weight, 1.0) * farthest;
+    textureStore(color_out, c, colour_sum / weight);
+    textureStore(depth_bits_out, c, vec4<u32>(bitcast<u32>(depth), 0u, 0u, 0u));
+}
