@@ -28,7 +28,10 @@ impl Frame {
 }
 
 /// Renders nodes of (points, spacing), one draw item each.
-fn render(camera: &Camera, size: (u32, u32), nodes: &[(Vec<(DVec3, [u8; 4])>, f64)], frame: FrameParams) -> Frame {
+/// A node to draw: its points (world position, colour) and its spacing.
+type TestNode = (Vec<(DVec3, [u8; 4])>, f64);
+
+fn render(camera: &Camera, size: (u32, u32), nodes: &[TestNode], frame: FrameParams) -> Frame {
     let ctx = ctx();
     let mut renderer = Renderer::new(ctx, size.0, size.1);
     let gpu: Vec<_> = nodes
