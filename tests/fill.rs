@@ -3,17 +3,14 @@
 //! fills a gap beside a nearer edge with the nearer surface. Small targets on
 //! whatever adapter `RenderContext::headless()` finds (lavapipe without a GPU).
 
+mod common;
+
+use common::gpu_context;
 use glam::DVec3;
 use pointao::camera::Camera;
-use pointao::render::{DrawItem, FrameParams, PointVertex, RenderContext, Renderer, SplatMode};
-use std::sync::OnceLock;
+use pointao::render::{DrawItem, FrameParams, PointVertex, Renderer, SplatMode};
 
 const UTM: DVec3 = DVec3::new(550_000.0, 4_180_000.0, 30.0);
-
-fn ctx() -> &'static RenderContext {
-    static CTX: OnceLock<RenderContext> = OnceLock::new();
-    CTX.get_or_init(|| RenderContext::headless().unwrap_or_else(|e| panic!("{e}")))
-}
 
 struct Frame {
     width: u32,
@@ -27,12 +24,12 @@ impl Frame {
     }
 }
 
-/// Renders nodes of (points, spacing), one draw item each.
 /// A node to draw: its points (world position, colour) and its spacing.
 type TestNode = (Vec<(DVec3, [u8; 4])>, f64);
 
+/// Renders nodes of (points, spacing), one draw item each.
 fn render(camera: &Camera, size: (u32, u32), nodes: &[TestNode], frame: FrameParams) -> Frame {
-    let ctx = ctx();
+    let ctx = gpu_context();
     let mut renderer = Renderer::new(ctx, size.0, size.1);
     let gpu: Vec<_> = nodes
         .iter()

@@ -4,19 +4,14 @@
 //! the file runs in seconds on a CPU adapter.
 
 mod common;
+use common::gpu_context;
 
 use glam::DVec3;
 use pointao::camera::Camera;
 use pointao::render::holes::depth_hole_stats;
-use pointao::render::{DrawItem, FrameParams, PointVertex, RenderContext, Renderer, SplatMode, NO_CHILD};
-use std::sync::OnceLock;
+use pointao::render::{DrawItem, FrameParams, PointVertex, Renderer, SplatMode, NO_CHILD};
 
 const UTM: DVec3 = DVec3::new(550_000.0, 4_180_000.0, 30.0);
-
-fn ctx() -> &'static RenderContext {
-    static CTX: OnceLock<RenderContext> = OnceLock::new();
-    CTX.get_or_init(|| RenderContext::headless().unwrap_or_else(|e| panic!("{e}")))
-}
 
 /// What a frame left in the G-buffer.
 struct Frame {
@@ -42,7 +37,7 @@ impl Frame {
 
 /// Renders `points` (world positions and colours) as one node of `spacing`.
 fn render(camera: &Camera, size: (u32, u32), points: &[(DVec3, [u8; 4])], spacing: f64, frame: FrameParams) -> Frame {
-    let ctx = ctx();
+    let ctx = gpu_context();
     let mut renderer = Renderer::new(ctx, size.0, size.1);
     let vertices: Vec<PointVertex> =
         points.iter().map(|(p, c)| PointVertex::new((*p - UTM).as_vec3().to_array(), *c)).collect();
@@ -251,7 +246,7 @@ fn neighbouring_levels_meet_without_holes_or_a_change_of_size() {
         .filter(|(a, b)| a % 2 == 1 || b % 2 == 1)
         .map(|(a, b)| at(4.0 + f64::from(a) * s_c, 4.0 + f64::from(b) * s_c))
         .collect();
-    let ctx = ctx();
+    let ctx = gpu_context();
     let draw = |p: &[DVec3], c: &[DVec3], tree: bool| {
         let mut renderer = Renderer::new(ctx, size.0, size.1);
         let upload = |points: &[DVec3], origin: DVec3| {

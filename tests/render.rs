@@ -7,25 +7,15 @@
 //! slightly, so every comparison has a tolerance, stated beside it.
 
 mod common;
+use common::gpu_context;
 
 use glam::{DVec3, Vec3};
 use pointao::camera::Camera;
 use pointao::render::gpu::{DispatchUniform, DrawUniform, FrameUniform, LodNode, NodeDraw, PointVertex, SplatTask};
 use pointao::render::{DrawItem, FrameParams, GpuNode, RenderContext, Renderer, SplatMode};
-use std::sync::OnceLock;
 
 const MODES: [SplatMode; 2] = [SplatMode::Quad, SplatMode::Compute];
 const UTM: DVec3 = DVec3::new(550_000.0, 4_180_000.0, 30.0);
-
-/// One device for the whole file (tests run on several threads).
-fn ctx() -> &'static RenderContext {
-    static CTX: OnceLock<RenderContext> = OnceLock::new();
-    CTX.get_or_init(|| {
-        let ctx = RenderContext::headless().unwrap_or_else(|e| panic!("{e}"));
-        eprintln!("render tests on {}", ctx.describe());
-        ctx
-    })
-}
 
 /// What a frame left in the G-buffer.
 struct Frame {
@@ -80,7 +70,7 @@ fn render_with(
     spacing: f64,
     frame: FrameParams,
 ) -> Frame {
-    let ctx = ctx();
+    let ctx = gpu_context();
     let mut renderer = Renderer::new(ctx, size.0, size.1);
     let node = renderer.upload(ctx, points);
     assert_eq!(node.points() as usize, points.len());
@@ -337,7 +327,7 @@ fn quad_splats_follow_the_adaptive_size_and_its_clamp() {
     for (spacing, point_size, expected) in
         [(1.5, 1.0, 1.5 * proj_scale / 20.0), (1.0, 2.0, 2.0 * proj_scale / 20.0), (100.0, 1.0, 32.0)]
     {
-        let ctx = ctx();
+        let ctx = gpu_context();
         let mut renderer = Renderer::new(ctx, size.0, size.1);
         let node = renderer.upload(ctx, &[vertex(UTM, world, [255; 4])]);
         let frame = FrameParams { point_size, ..FrameParams::new(&camera, size.0, size.1) };
@@ -475,7 +465,7 @@ fn a_tilted_plane_has_the_rotated_normal_on_average() {
 
 #[test]
 fn nodes_split_over_buffers_draw_like_one() {
-    let ctx = ctx();
+    let ctx = gpu_context();
     let renderer = Renderer::new(ctx, 8, 8);
     assert!(renderer.max_points_per_buffer() >= 1 << 20, "{}", renderer.max_points_per_buffer());
     let empty: GpuNode = renderer.upload(ctx, &[]);
@@ -486,7 +476,7 @@ fn nodes_split_over_buffers_draw_like_one() {
 
 #[test]
 fn blit_copies_the_colour_to_unorm_and_srgb_surfaces() {
-    let ctx = ctx();
+    let ctx = gpu_context();
     let (w, h) = (64, 48);
     let (lo, side) = (UTM + DVec3::new(10.0, 20.0, 0.0), 4.0);
     let camera = Camera::new(lo + DVec3::new(-5.0, -7.0, 8.0), lo + DVec3::splat(side / 2.0), 50.0);
@@ -553,7 +543,7 @@ fn read_rgba8(ctx: &RenderContext, texture: &wgpu::Texture) -> Vec<u8> {
 #[test]
 #[ignore]
 fn throughput_of_each_splat_path() {
-    let ctx = ctx();
+    let ctx = gpu_context();
     let size = (512, 512);
     let mut seed = 1;
     // A terrain-like sheet of 1M points, 200 m across, seen from above at an angle.

@@ -8,11 +8,12 @@
 //! small (≤ 160 × 120).
 
 mod common;
+use common::gpu_context;
 
 use glam::DVec3;
 use pointao::camera::Camera;
 use pointao::render::gpu::PointVertex;
-use pointao::render::{DrawItem, FrameParams, RenderContext, Renderer};
+use pointao::render::{DrawItem, FrameParams, Renderer};
 use pointao::shading::{
     cpu, AoParams, EdlParams, FrameConsts, ShadeParams, Shading, ShadingInputs, ShadingPass, SsaoParams,
 };
@@ -20,19 +21,10 @@ use std::sync::{Mutex, OnceLock};
 
 const FOV: f32 = 1.0;
 
-fn ctx() -> &'static RenderContext {
-    static CTX: OnceLock<RenderContext> = OnceLock::new();
-    CTX.get_or_init(|| {
-        let ctx = RenderContext::headless().unwrap_or_else(|e| panic!("{e}"));
-        eprintln!("shading tests on {}", ctx.describe());
-        ctx
-    })
-}
-
 /// One pass for the file (a pass resizes itself to its inputs).
 fn pass() -> std::sync::MutexGuard<'static, ShadingPass> {
     static PASS: OnceLock<Mutex<ShadingPass>> = OnceLock::new();
-    PASS.get_or_init(|| Mutex::new(ShadingPass::new(ctx(), 64, 64))).lock().unwrap_or_else(|p| p.into_inner())
+    PASS.get_or_init(|| Mutex::new(ShadingPass::new(gpu_context(), 64, 64))).lock().unwrap_or_else(|p| p.into_inner())
 }
 
 /// A synthetic G-buffer.
@@ -106,7 +98,7 @@ fn crack_scene_with(w: u32, h: u32, bumps: f64) -> Scene {
 }
 
 fn gpu(scene: &Scene, params: &ShadeParams) -> (Vec<f32>, image::RgbaImage) {
-    let ctx = ctx();
+    let ctx = gpu_context();
     let inputs = ShadingInputs::upload(ctx, &scene.color, &scene.depth, &scene.normals);
     let mut pass = pass();
     pass.run_inputs(ctx, &inputs, params).unwrap();
@@ -340,7 +332,7 @@ fn a_crack_between_two_walls_is_darker_than_the_open_wall() {
 
 #[test]
 fn shading_the_renderers_gbuffer_runs_for_points_at_the_near_plane_far_away_alone_and_for_nothing() {
-    let ctx = ctx();
+    let ctx = gpu_context();
     let (w, h) = (64u32, 48u32);
     let mut renderer = Renderer::new(ctx, w, h);
     let camera = Camera::new(DVec3::ZERO, DVec3::new(0.0, 10.0, 0.0), 60.0);
@@ -536,7 +528,7 @@ fn bench_points() -> Vec<DVec3> {
 
 /// Renders `points` (one node at the origin) as splats of diameter 2 × spacing.
 fn render_points(points: &[DVec3], camera: &Camera, w: u32, h: u32, spacing: f64) -> (Renderer, FrameParams) {
-    let ctx = ctx();
+    let ctx = gpu_context();
     let mut renderer = Renderer::new(ctx, w, h);
     let vertices: Vec<PointVertex> =
         points.iter().map(|p| PointVertex::new(p.as_vec3().to_array(), [200, 190, 170, 255])).collect();
@@ -549,7 +541,7 @@ fn render_points(points: &[DVec3], camera: &Camera, w: u32, h: u32, spacing: f64
 fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::bench::AoSetting>>, out: Option<&str>) {
     use pointao::shading::bench::{self, Source};
     use pointao::shading::truth::{ground_truth_ao, TruthParams};
-    let ctx = ctx();
+    let ctx = gpu_context();
     let camera = Camera::new(DVec3::new(1.0, -11.0, 4.0), DVec3::new(-0.5, 1.0, 0.8), 50.0);
     let points = bench_points();
     let (renderer, frame) = render_points(&points, &camera, w, h, 0.125);

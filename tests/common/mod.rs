@@ -204,3 +204,14 @@ pub fn one_line_failure(o: &std::process::Output) -> String {
     assert!(!err.contains("panicked"), "{err}");
     err
 }
+
+/// One headless device per test binary (tests run on several threads), on
+/// whatever adapter `RenderContext::headless()` finds (lavapipe without a GPU).
+pub fn gpu_context() -> &'static pointao::render::RenderContext {
+    static CTX: std::sync::OnceLock<pointao::render::RenderContext> = std::sync::OnceLock::new();
+    CTX.get_or_init(|| {
+        let ctx = pointao::render::RenderContext::headless().unwrap_or_else(|e| panic!("{e}"));
+        eprintln!("GPU tests on {}", ctx.describe());
+        ctx
+    })
+}
