@@ -29,6 +29,20 @@ fn ray(p: vec2<i32>) -> vec3<f32> {
     return vec3<f32>(ndc_x * t * shade.aspect, ndc_y * t, -1.0);
 }
 
+// g_light of a direction with |<w, n>| = c: 0 slides (1 - c), 1 uniform, 2 cosine (c);
+// see `LightTerm` in src/shading/mod.rs.
+fn light_weight(c: f32, has_normal: bool) -> f32 {
+    if !has_normal {
+        return 1.0;
+    }
+    let cc = clamp(c, 0.0, 1.0);
+    switch shade.light {
+        case 1u: { return 1.0; }
+        case 2u: { return cc; }
+        default: { return 1.0 - cc; }
+    }
+}
+
 fn dot_n(n: vec3<f32>, v: vec3<f32>) -> f32 {
     return n.x * v.x + n.y * v.y + n.z * v.z;
 }
@@ -46,6 +60,7 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let n = textureLoad(normals, p, 0).xyz;
     let plane = shade.plane != 0u;
+    let has_normal = dot(n, n) > 0.0;
     let n_p = dot_n(n, ray(p)) * zp;
     let rotation = (id.x & 3u) + 4u * (id.y & 3u);
     let s_r = shade.rings;
@@ -83,8 +98,7 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
             if dd <= 0.0 {
                 continue;
             }
-            let light = clamp(1.0 - abs(dotn), 0.0, 1.0);
-            sum += depth_weight(dd, delta0, delta_l) * light;
+            sum += depth_weight(dd, delta0, delta_l) * light_weight(abs(dotn), has_normal);
         }
         total += sum / f32(max(count, 1u));
     }

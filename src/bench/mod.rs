@@ -7,6 +7,7 @@ pub mod convert;
 pub mod lod;
 pub mod memory;
 pub mod render;
+pub mod tune;
 
 pub use crate::stats::median;
 

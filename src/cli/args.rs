@@ -7,7 +7,7 @@ use clap::Args;
 use pointao::camera::Camera;
 use pointao::render::{FrameParams, DEFAULT_BLEND, DEFAULT_FILL, DEFAULT_POINT_SIZE};
 use pointao::session::SessionOptions;
-use pointao::shading::{AoParams, ShadeParams};
+use pointao::shading::{AoParams, ShadeParams, SsaoParams};
 
 /// A CLI mirror of a library enum: the library stays free of clap, and the
 /// variants' help texts live beside the flag that offers them.
@@ -73,6 +73,18 @@ cli_enum! {
 }
 
 cli_enum! {
+    /// PointAO's weight of an occluding sample by its direction's angle to the normal.
+    LightArg => pointao::shading::LightTerm {
+        /// The slides' 1 − ⟨ω, n⟩: grazing directions weigh most.
+        Slides => Slides,
+        /// Every direction the same (the measured best on the analytic scenes).
+        Uniform => Uniform,
+        /// ⟨ω, n⟩, the rendering equation's cosine.
+        Cosine => Cosine,
+    }
+}
+
+cli_enum! {
     /// Which G-buffer layer an image shows.
     AovArg => pointao::session::Aov {
         /// The shaded colour.
@@ -123,12 +135,36 @@ pub struct ShadingArgs {
     /// PointAO: r0 of the radius factor j² + j·r0.
     #[arg(long, default_value_t = AoParams::default().r0)]
     pub ao_r0: f32,
+    /// PointAO: radius unit, fraction of the image height (hemisphere j reaches radius × height × (j² + j·r0) pixels, j from 1).
+    #[arg(long, default_value_t = AoParams::default().radius)]
+    pub ao_radius: f32,
+    /// PointAO: δ0, the relative depth difference up to which an occluder weighs fully.
+    #[arg(long, default_value_t = AoParams::default().delta0)]
+    pub ao_delta0: f32,
+    /// PointAO: compare a sample's depth with the pixel's tangent plane (on: slopes do not occlude themselves) or with the pixel's own depth (off: the slides' form).
+    #[arg(long, value_enum, default_value_t = if AoParams::default().plane_reference { Toggle::On } else { Toggle::Off })]
+    pub ao_plane_reference: Toggle,
+    /// PointAO: weight of a sample by its direction's angle to the normal.
+    #[arg(long, value_enum, default_value_t = AoParams::default().light.into())]
+    pub ao_light: LightArg,
     /// PointAO: darkening, colour × (1 − strength × AO).
     #[arg(long, default_value_t = AoParams::default().strength)]
     pub ao_strength: f32,
     /// PointAO: edge-aware blur of the AO term.
     #[arg(long, value_enum, default_value_t = if AoParams::default().blur { Toggle::On } else { Toggle::Off })]
     pub ao_blur: Toggle,
+    /// SSAO: samples in the hemisphere.
+    #[arg(long, default_value_t = SsaoParams::default().samples)]
+    pub ssao_samples: u32,
+    /// SSAO: hemisphere radius, fraction of the image height.
+    #[arg(long, default_value_t = SsaoParams::default().radius)]
+    pub ssao_radius: f32,
+    /// SSAO: depth bias, relative to the view distance.
+    #[arg(long, default_value_t = SsaoParams::default().bias)]
+    pub ssao_bias: f32,
+    /// SSAO: darkening, colour × (1 − strength × AO).
+    #[arg(long, default_value_t = SsaoParams::default().strength)]
+    pub ssao_strength: f32,
 }
 
 impl ShadingArgs {
@@ -140,7 +176,17 @@ impl ShadingArgs {
             r0: self.ao_r0,
             strength: self.ao_strength,
             blur: self.ao_blur.on(),
-            ..p.ao
+            radius: self.ao_radius,
+            delta0: self.ao_delta0,
+            plane_reference: self.ao_plane_reference.on(),
+            light: self.ao_light.into(),
+        };
+        p.ssao = SsaoParams {
+            samples: self.ssao_samples,
+            radius: self.ssao_radius,
+            bias: self.ssao_bias,
+            strength: self.ssao_strength,
+            ..p.ssao
         };
         p
     }

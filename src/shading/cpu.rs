@@ -66,6 +66,7 @@ pub fn pointao(depth: &[f32], normals: &[[f32; 3]], frame: &FrameConsts, ao: &Ao
         s_h,
         delta0: pointao::clamp_delta0(ao.delta0),
         plane: ao.plane_reference,
+        light: ao.light,
         tan_half_fov: frame.tan_half_fov(),
         aspect: frame.aspect(),
     };

@@ -28,7 +28,9 @@ pub struct ShadeUniform {
     pub gain: f32,
     /// PointAO: 1 when depths are compared with the pixel's tangent plane.
     pub plane: u32,
-    pub _pad: [u32; 2],
+    /// PointAO: the light term's id ([`super::LightTerm::id`]).
+    pub light: u32,
+    pub _pad: u32,
 }
 
 const _: () = assert!(std::mem::size_of::<ShadeUniform>() == 64);

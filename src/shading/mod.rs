@@ -102,19 +102,74 @@ pub struct AoParams {
     /// the weight rises smoothly from 0 at Δd = 0 to 1 at δ0, so slopes do
     /// not occlude themselves (see [`pointao`]).
     pub plane_reference: bool,
+    /// How a sample's direction ω weighs its occlusion (see [`LightTerm`]).
+    pub light: LightTerm,
+}
+
+/// PointAO's weight of an occluding sample by the angle of its direction ω
+/// to the pixel's normal n.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LightTerm {
+    /// The slides' g_light = 1 − ⟨ω, n⟩: grazing directions weigh most.
+    Slides,
+    /// No weight: every direction of the hemisphere counts the same.
+    #[default]
+    Uniform,
+    /// ⟨ω, n⟩, the cosine of the rendering equation: directions near the normal weigh most.
+    Cosine,
+}
+
+impl LightTerm {
+    pub const ALL: [LightTerm; 3] = [LightTerm::Slides, LightTerm::Uniform, LightTerm::Cosine];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            LightTerm::Slides => "slides",
+            LightTerm::Uniform => "uniform",
+            LightTerm::Cosine => "cosine",
+        }
+    }
+
+    /// The weight of a direction whose |⟨ω, n⟩| is `cos` (in [0, 1]); a pixel
+    /// without a normal passes cos = 0.
+    pub fn weight(self, cos: f32) -> f32 {
+        let c = cos.clamp(0.0, 1.0);
+        match self {
+            LightTerm::Slides => 1.0 - c,
+            LightTerm::Uniform => 1.0,
+            LightTerm::Cosine => c,
+        }
+    }
+
+    /// The id the shader's uniform holds (`shade.light`).
+    pub fn id(self) -> u32 {
+        match self {
+            LightTerm::Slides => 0,
+            LightTerm::Uniform => 1,
+            LightTerm::Cosine => 2,
+        }
+    }
 }
 
 impl Default for AoParams {
     fn default() -> AoParams {
+        // Chosen by `pointao bench tune` (src/bench/tune.rs): the best mean r
+        // against the exact truth over 15 views of the stairs, trench and
+        // tower, the box held out; the strength is the mean slope of the
+        // fit truth ≈ a·term + b there, so 1 − strength × term reads as the
+        // truth's visibility. The slides' form stays one flag away
+        // (`plane_reference: false, light: LightTerm::Slides`).
         AoParams {
             hemispheres: 3,
             samples: 32,
             r0: 1.0,
-            radius: 0.03,
+            radius: 0.02,
             delta0: 0.001,
-            strength: 1.0,
+            strength: 1.4,
             blur: false,
-            plane_reference: false,
+            plane_reference: true,
+            light: LightTerm::Uniform,
         }
     }
 }
@@ -135,7 +190,8 @@ pub struct SsaoParams {
 
 impl Default for SsaoParams {
     fn default() -> SsaoParams {
-        SsaoParams { samples: 32, radius: 0.03, bias: 0.002, strength: 1.0, blur: false }
+        // Chosen by the same measurement as PointAO's (`pointao bench tune`).
+        SsaoParams { samples: 32, radius: 0.45, bias: 0.03, strength: 1.3, blur: false }
     }
 }
 

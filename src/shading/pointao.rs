@@ -133,6 +133,7 @@ pub struct Consts {
     pub s_h: u32,
     pub delta0: f32,
     pub plane: bool,
+    pub light: super::LightTerm,
     pub tan_half_fov: f32,
     pub aspect: f32,
 }
@@ -150,12 +151,13 @@ fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
 }
 
 pub fn occlusion_at(depth: &[f32], normals: &[[f32; 3]], x: u32, y: u32, c: &Consts, table: &[Sample]) -> f32 {
-    let Consts { width, height, s_r, s_h, delta0, plane, .. } = *c;
+    let Consts { width, height, s_r, s_h, delta0, plane, light, .. } = *c;
     let Some(zp) = depth_at(depth, width, height, i64::from(x), i64::from(y)) else { return 0.0 };
     if zp <= 0.0 {
         return 0.0;
     }
     let n = normals[(y * width + x) as usize];
+    let has_normal = dot(n, n) > 0.0;
     let n_p = dot(n, ray(i64::from(x), i64::from(y), c)) * zp;
     let rotation = super::pattern::rotation_of(x, y);
     let mut total = 0.0f32;
@@ -185,8 +187,8 @@ pub fn occlusion_at(depth: &[f32], normals: &[[f32; 3]], x: u32, y: u32, c: &Con
             if dd <= 0.0 {
                 continue;
             }
-            let light = (1.0 - dotn.abs()).clamp(0.0, 1.0);
-            sum += depth_weight(dd, delta0, delta_l, plane) * light;
+            let g_light = if has_normal { light.weight(dotn.abs()) } else { 1.0 };
+            sum += depth_weight(dd, delta0, delta_l, plane) * g_light;
         }
         total += sum / count.max(1) as f32;
     }

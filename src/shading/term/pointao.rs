@@ -35,6 +35,7 @@ impl TermPass for PointAoPass {
         (uniform.rings, uniform.samples) = counts;
         uniform.delta0 = pointao::clamp_delta0(ao.delta0);
         uniform.plane = u32::from(ao.plane_reference);
+        uniform.light = ao.light.id();
         let key =
             TableKey { counts, r0: ao.r0.to_bits(), radius: ao.radius.to_bits(), size: (frame.width, frame.height) };
         self.table.ensure(ctx, key, || cpu::pointao_table(ao, frame));

@@ -1,0 +1,179 @@
+//! Choosing the shading defaults by measurement: every analytic scene seen
+//! from several views, each method's CPU reference on the exact G-buffer
+//! scored against the exact truth ([`crate::shading::metrics`]), over a grid
+//! of settings.
+//!
+//! The box is held out, as issue 9 asks: settings are ranked on the stairs,
+//! the trench and the tower only, and the box's scores are reported beside
+//! them, so a default that wins on the box was not fitted to it.
+
+use crate::camera::Camera;
+use crate::shading::analytic_truth::{self, AnalyticTruth, Region};
+use crate::shading::metrics::{self, TruthComparison};
+use crate::shading::truth::TruthParams;
+use crate::shading::{cpu, FrameConsts, ShadeParams};
+use crate::synth::analytic::{AnalyticScene, SceneKind};
+use glam::DVec3;
+
+/// One scene from one view, with its truth computed once.
+pub struct TuneView {
+    pub scene: SceneKind,
+    /// "default", "left 40°", … (how the view was made from the scene's own).
+    pub label: String,
+    pub camera: Camera,
+    pub truth: AnalyticTruth,
+    pub regions: Vec<(Region, Vec<bool>)>,
+    pub normals: Vec<[f32; 3]>,
+    pub frame: FrameConsts,
+}
+
+/// The scene's default view turned about the vertical through its target by
+/// `azimuth` degrees and raised by `elevation` degrees (same distance).
+pub fn orbit(eye: DVec3, target: DVec3, azimuth: f64, elevation: f64) -> DVec3 {
+    let v = eye - target;
+    let dist = v.length();
+    let horizontal = v.truncate().length();
+    let (az, el) = (v.y.atan2(v.x) + azimuth.to_radians(), v.z.atan2(horizontal) + elevation.to_radians());
+    let el = el.clamp(5f64.to_radians(), 85f64.to_radians());
+    target + dist * DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin())
+}
+
+/// The views every scene is scored from: its own, turned 40° either way, lower and higher by 15°.
+pub const VIEWS: [(&str, f64, f64); 5] =
+    [("default", 0.0, 0.0), ("left 40°", 40.0, 0.0), ("right 40°", -40.0, 0.0), ("lower 15°", 0.0, -15.0), ("higher 15°", 0.0, 15.0)];
+
+/// The truth of `scene` from each of [`VIEWS`] (local metres).
+pub fn views(scene: SceneKind, (width, height): (u32, u32), fov_degrees: f64, truth: &TruthParams) -> Vec<TuneView> {
+    let world = AnalyticScene::new(scene);
+    let (eye, target) = AnalyticScene::default_view(scene);
+    VIEWS
+        .iter()
+        .map(|&(label, azimuth, elevation)| {
+            let camera = Camera::new(orbit(eye, target, azimuth, elevation), target, fov_degrees);
+            let t = analytic_truth::analytic_ao(&world, &camera, width, height, truth);
+            let regions = analytic_truth::regions(&world, &t, &analytic_truth::RegionParams::default());
+            let normals = t.view_normals(&camera);
+            let frame = FrameConsts::new(width, height, camera.fov_y as f32);
+            TuneView { scene, label: label.to_string(), camera, truth: t, regions, normals, frame }
+        })
+        .collect()
+}
+
+impl TuneView {
+    /// The method's CPU term on this view's exact G-buffer, scored against the truth.
+    pub fn score(&self, params: &ShadeParams) -> TruthComparison {
+        let params = ShadeParams { fov_y: self.frame.fov_y, ..*params };
+        let term = cpu::term(&self.truth.image.depth, &self.normals, &self.frame, &params);
+        metrics::compare_with_truth(&term, &self.truth.image.depth, &self.truth, &self.regions)
+    }
+}
+
+/// r on `region` of a comparison (None: undefined there).
+pub fn r_of(c: &TruthComparison, region: Region) -> Option<f64> {
+    c.regions.iter().find(|s| s.region == region).and_then(|s| s.r)
+}
+
+/// The views settings are ranked on, and the held-out box's.
+pub struct TuneSet {
+    pub tuning: Vec<TuneView>,
+    pub held_out: Vec<TuneView>,
+}
+
+impl TuneSet {
+    /// Every analytic scene from every view of [`VIEWS`]; the box held out.
+    pub fn new(size: (u32, u32), fov_degrees: f64, truth: &TruthParams) -> TuneSet {
+        let (mut tuning, mut held_out) = (Vec::new(), Vec::new());
+        for kind in SceneKind::ALL {
+            let v = views(kind, size, fov_degrees, truth);
+            if kind == SceneKind::Box {
+                held_out.extend(v);
+            } else {
+                tuning.extend(v);
+            }
+        }
+        TuneSet { tuning, held_out }
+    }
+}
+
+/// One setting's scores: means over the views of r per region (undefined r counts as 0).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Candidate {
+    pub label: String,
+    #[serde(skip)]
+    pub params: ShadeParams,
+    /// Mean r (all pixels) over the tuning views: the rank.
+    pub tuning_r: f64,
+    pub tuning_crease_r: f64,
+    pub tuning_behind_r: f64,
+    /// Mean and lowest r (all pixels) over the held-out box's views.
+    pub box_r: f64,
+    pub box_min_r: f64,
+    pub box_crease_r: f64,
+    pub box_behind_r: f64,
+    /// Mean slope a and offset b of the fit a·term + b ≈ truth over the
+    /// tuning views: the strength that makes 1 − strength × term read as the
+    /// truth's visibility.
+    pub fit_slope: f64,
+    pub fit_offset: f64,
+}
+
+fn mean_r(views: &[TuneView], scores: &[TruthComparison], region: Region) -> f64 {
+    scores.iter().map(|c| r_of(c, region).unwrap_or(0.0)).sum::<f64>() / views.len().max(1) as f64
+}
+
+/// Scores one setting on every view of `set`.
+pub fn evaluate(set: &TuneSet, label: String, params: ShadeParams) -> Candidate {
+    let tuning: Vec<_> = set.tuning.iter().map(|v| v.score(&params)).collect();
+    let held: Vec<_> = set.held_out.iter().map(|v| v.score(&params)).collect();
+    Candidate {
+        label,
+        params,
+        tuning_r: mean_r(&set.tuning, &tuning, Region::All),
+        tuning_crease_r: mean_r(&set.tuning, &tuning, Region::Crease),
+        tuning_behind_r: mean_r(&set.tuning, &tuning, Region::Behind),
+        box_r: mean_r(&set.held_out, &held, Region::All),
+        box_min_r: held.iter().map(|c| r_of(c, Region::All).unwrap_or(0.0)).fold(f64::INFINITY, f64::min),
+        box_crease_r: mean_r(&set.held_out, &held, Region::Crease),
+        box_behind_r: mean_r(&set.held_out, &held, Region::Behind),
+        fit_slope: tuning.iter().filter_map(|c| c.fit).map(|f| f.0).sum::<f64>() / tuning.len().max(1) as f64,
+        fit_offset: tuning.iter().filter_map(|c| c.fit).map(|f| f.1).sum::<f64>() / tuning.len().max(1) as f64,
+    }
+}
+
+/// The PointAO settings swept (S_r = 3, S_h = 32, the cost the issue fixes):
+/// depth reference × light term × radius × r0 × δ0.
+pub fn pointao_grid() -> Vec<(String, ShadeParams)> {
+    let mut grid = Vec::new();
+    for plane in [false, true] {
+        for light in crate::shading::LightTerm::ALL {
+            for radius in [0.01f32, 0.015, 0.02, 0.03, 0.045] {
+                for r0 in [0.0f32, 1.0, 2.0] {
+                    for delta0 in [0.001f32, 0.01] {
+                        let mut p = ShadeParams::new(crate::shading::Shading::PointAo, 1.0);
+                        p.ao = crate::shading::AoParams { plane_reference: plane, light, radius, r0, delta0, ..p.ao };
+                        let reference = if plane { "plane" } else { "pixel" };
+                        let label = format!(
+                            "pointao {reference} light={} radius={radius} r0={r0} δ0={delta0}",
+                            light.name()
+                        );
+                        grid.push((label, p));
+                    }
+                }
+            }
+        }
+    }
+    grid
+}
+
+/// The SSAO settings swept (32 samples): radius × bias.
+pub fn ssao_grid() -> Vec<(String, ShadeParams)> {
+    let mut grid = Vec::new();
+    for radius in [0.06f32, 0.1, 0.15, 0.2, 0.3, 0.45, 0.6] {
+        for bias in [0.002f32, 0.01, 0.03] {
+            let mut p = ShadeParams::new(crate::shading::Shading::Ssao, 1.0);
+            p.ssao = crate::shading::SsaoParams { radius, bias, ..p.ssao };
+            grid.push((format!("ssao radius={radius} bias={bias}"), p));
+        }
+    }
+    grid
+}
