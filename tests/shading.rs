@@ -459,7 +459,7 @@ fn ground_truth_ao_converges_two_seeds_agree() {
 /// baseline matches the seed-to-seed difference it predicts.
 #[test]
 fn ground_truth_takes_a_radius_per_point_and_knows_its_noise() {
-    use pointao::shading::bench::truth_baseline;
+    use pointao::bench::ao::truth_baseline;
     use pointao::shading::truth::{ground_truth_ao, ground_truth_ao_spheres, TruthParams};
     let camera = Camera::new(DVec3::new(0.0, -9.0, 3.0), DVec3::new(0.0, 2.0, 0.5), 50.0);
     let points = corner_points();
@@ -538,8 +538,9 @@ fn render_points(points: &[DVec3], camera: &Camera, w: u32, h: u32, spacing: f64
     (renderer, frame)
 }
 
-fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::bench::AoSetting>>, out: Option<&str>) {
-    use pointao::shading::bench::{self, Source};
+fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::bench::ao::AoSetting>>, out: Option<&str>) {
+    use pointao::bench::ao::{self as bench, Source};
+    use pointao::bench::sheet::contact_sheet;
     use pointao::shading::truth::{ground_truth_ao, TruthParams};
     let ctx = gpu_context();
     let camera = Camera::new(DVec3::new(1.0, -11.0, 4.0), DVec3::new(-0.5, 1.0, 0.8), 50.0);
@@ -595,7 +596,7 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::be
         "truth".into(),
         image::DynamicImage::ImageLuma8(pointao::shading::term_to_grey(&truth.ao, w, h, 1.0)).to_rgba8(),
     ));
-    let sheet = bench::contact_sheet(&panels);
+    let sheet = contact_sheet(&panels);
     assert_eq!(sheet.height(), h + 5 * 2 + 12 + 6);
     if let Some(dir) = out {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(dir);
@@ -614,7 +615,7 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::shading::be
             let term = pointao::shading::term_to_grey(&pass.read_ao(ctx).unwrap(), w, h, params.gain());
             terms.push((shading.name().to_string(), image::DynamicImage::ImageLuma8(term).to_rgba8()));
         }
-        bench::contact_sheet(&terms).save(dir.join("aov_ao.png")).unwrap();
+        contact_sheet(&terms).save(dir.join("aov_ao.png")).unwrap();
         eprintln!("{table}");
     }
 }
@@ -642,7 +643,7 @@ fn check_plot(plot: &image::RgbaImage, methods: usize) {
 
 #[test]
 fn bench_ao_rows_plot_and_contact_sheet_on_a_small_scene() {
-    use pointao::shading::bench::AoSetting;
+    use pointao::bench::ao::AoSetting;
     let fov = 50f32.to_radians();
     let mut pointao = ShadeParams::new(Shading::PointAo, fov);
     pointao.ao.samples = 8;

@@ -3,10 +3,13 @@
 //! Figures are wall-clock on a shared machine, so every report names the
 //! machine's core count and quotes the median of its runs.
 
+pub mod analytic;
+pub mod ao;
 pub mod convert;
 pub mod lod;
 pub mod memory;
 pub mod render;
+pub mod sheet;
 
 pub use crate::stats::median;
 

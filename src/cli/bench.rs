@@ -276,7 +276,8 @@ fn ao(
     view: &ViewArgs,
     json: bool,
 ) -> Result<()> {
-    use pointao::shading::{bench, truth};
+    use pointao::bench::ao as bench;
+    use pointao::shading::truth;
     let mut session = Session::open(dataset, view.session())?;
     let camera = bench_camera(&session, camera, view.fov)?;
     let ctx = RenderContext::headless()?;
@@ -377,65 +378,19 @@ fn ao(
 fn analytic(
     config: &pointao::synth::AnalyticConfig,
     camera: &Camera,
-    (w, h): (u32, u32),
+    size: (u32, u32),
     params: &pointao::shading::truth::TruthParams,
     truth_png: Option<&Path>,
     json: bool,
 ) -> Result<()> {
-    use pointao::shading::{analytic_truth, metrics};
-    let scene = config.world_scene();
-    let t = std::time::Instant::now();
-    let truth = analytic_truth::analytic_ao(&scene, camera, w, h, params);
-    let truth_seconds = t.elapsed().as_secs_f64();
-    let regions = analytic_truth::regions(&scene, &truth, &analytic_truth::RegionParams::default());
-    let scores = metrics::score_methods_on_exact_gbuffer(&truth, camera, &regions);
+    let b = pointao::bench::analytic::bench_analytic(config, camera, size, params);
     if let Some(p) = truth_png {
-        // Background black (an occlusion of 1), so white walls stand out from it.
-        let ao: Vec<f32> =
-            truth.image.ao.iter().zip(&truth.surface).map(|(&a, s)| if s.is_some() { a } else { 1.0 }).collect();
-        let grey = pointao::shading::term_to_grey(&ao, w, h, 1.0);
-        save_png(image::DynamicImage::ImageLuma8(grey).to_rgba8(), p)?;
+        save_png(b.truth_image(), p)?;
     }
-    let max_distance = params.max_distance.is_finite().then_some(params.max_distance);
     if json {
-        let methods: Vec<_> = scores
-            .iter()
-            .map(|(s, c)| serde_json::json!({"method": s.name(), "fit": c.fit, "regions": c.regions}))
-            .collect();
-        let v = serde_json::json!({
-            "scene": config.scene.name(),
-            "size": [w, h],
-            "eye": camera.eye.to_array(),
-            "target": camera.target.to_array(),
-            "truth": {"rays": truth.rays, "max_distance": max_distance, "noise_floor": truth.noise_floor, "seconds": truth_seconds},
-            "methods": methods,
-        });
-        println!("{}", serde_json::to_string_pretty(&v)?);
-        return Ok(());
-    }
-    println!(
-        "{} scene, {w}x{h}, truth {} rays a pixel (occluders within {}), noise floor {:.4}, {truth_seconds:.2} s",
-        config.scene.name(),
-        truth.rays,
-        max_distance.map_or_else(|| "any distance".to_string(), |d| format!("{d} m")),
-        truth.noise_floor
-    );
-    println!(
-        "| method | region | pixels | r | RMSE after fit | truth noise |\n| --- | --- | ---: | ---: | ---: | ---: |"
-    );
-    let opt = |v: Option<f64>| v.map_or_else(|| "–".to_string(), |v| format!("{v:.4}"));
-    for (shading, c) in &scores {
-        for r in &c.regions {
-            println!(
-                "| {} | {} | {} | {} | {} | {:.4} |",
-                shading.name(),
-                r.region.name(),
-                r.pixels,
-                opt(r.r),
-                opt(r.rmse_fit),
-                r.noise_floor
-            );
-        }
+        println!("{}", serde_json::to_string_pretty(&b.json())?);
+    } else {
+        print!("{}", b.table());
     }
     Ok(())
 }

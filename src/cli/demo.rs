@@ -81,14 +81,10 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let params = ViewArgs { size: PANEL_SIZE, ..view.clone() }.frame_params(&camera);
     session.converge(&ctx, &mut renderer, &camera, &params)?;
     let mut pass = ShadingPass::new(&ctx, w, h);
-    let panels = pointao::shading::bench::shade_all(
-        &ctx,
-        &mut pass,
-        pointao::shading::bench::Source::Renderer(&renderer),
-        params.fov_y,
-    )?;
+    let panels =
+        pointao::bench::ao::shade_all(&ctx, &mut pass, pointao::bench::ao::Source::Renderer(&renderer), params.fov_y)?;
     let sheet = a.out.join("contact_sheet.png");
-    save_png(pointao::shading::bench::contact_sheet(&panels), &sheet)?;
+    save_png(pointao::bench::sheet::contact_sheet(&panels), &sheet)?;
     println!("shadings side by side: {}", sheet.display());
     drop((session, renderer, pass, ctx));
 

@@ -24,7 +24,6 @@
 //! for every trap of the slides' formulas and what this crate does about it.
 
 pub mod analytic_truth;
-pub mod bench;
 pub mod cpu;
 pub mod font;
 pub mod gpu;

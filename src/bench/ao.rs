@@ -6,16 +6,17 @@
 //! has them, else (and always on CPU adapters such as lavapipe, whose
 //! timestamps do not follow the work) the wall-clock ms of a
 //! submitted-and-waited run ("adapter ms"; the row says which). The term is then compared, on foreground pixels
-//! only, with the ground truth ([`super::truth`]) and with a converged
+//! only, with the ground truth ([`crate::shading::truth`]) and with a converged
 //! PointAO (the default S_r, S_h = 1024, no blur), each after a least-squares
 //! fit a·term + b (none of these is calibrated to physical AO): RMSE and a
 //! mean SSIM over 7×7 windows of foreground pixels. [`plot`] draws error
 //! against ms, one curve per method through its Pareto front (the cheapest
 //! settings that no cheaper one beats), every setting as a marker.
 
-use super::font;
-use super::{AoParams, ShadeParams, Shading, ShadingInputs, ShadingPass, SsaoParams};
+use super::sheet::contact_sheet;
 use crate::render::{RenderContext, RenderError, Renderer};
+use crate::shading::font;
+use crate::shading::{AoParams, ShadeParams, Shading, ShadingInputs, ShadingPass, SsaoParams};
 use crate::stats::median;
 
 /// What a bench shades: the renderer's G-buffer, or inputs uploaded from the CPU.
@@ -497,7 +498,7 @@ pub fn fitted_terms_sheet(
     let (w, h) = source_size(source);
     let grey = |term: &[f32]| {
         let masked: Vec<f32> = term.iter().zip(&mask).map(|(&t, &m)| if m { t } else { 1.0 }).collect();
-        image::DynamicImage::ImageLuma8(super::term_to_grey(&masked, w, h, 1.0)).to_rgba8()
+        image::DynamicImage::ImageLuma8(crate::shading::term_to_grey(&masked, w, h, 1.0)).to_rgba8()
     };
     let mut panels = vec![("ray-traced truth".to_string(), grey(truth.0))];
     for setting in settings {
@@ -508,24 +509,6 @@ pub fn fitted_terms_sheet(
         panels.push((format!("{} {}", setting.method, setting.settings), grey(&fitted)));
     }
     Ok(contact_sheet(&panels))
-}
-
-/// Panels side by side, each under a label, on a dark background.
-pub fn contact_sheet(panels: &[(String, image::RgbaImage)]) -> image::RgbaImage {
-    let gap = 6u32;
-    let scale = (panels.iter().map(|p| p.1.height()).max().unwrap_or(0) / 120).clamp(2, 6);
-    let band = 5 * scale + 2 * gap;
-    let width = panels.iter().map(|p| p.1.width() + gap).sum::<u32>() + gap;
-    let height = panels.iter().map(|p| p.1.height()).max().unwrap_or(0) + band + gap;
-    let mut sheet = image::RgbaImage::from_pixel(width.max(1), height.max(1), image::Rgba([32, 32, 32, 255]));
-    let mut x = gap;
-    for (label, img) in panels {
-        let tx = i64::from(x) + (i64::from(img.width()) - i64::from(font::text_width(label, scale))) / 2;
-        font::draw_text(&mut sheet, tx, i64::from(gap), label, scale, image::Rgba([240, 240, 240, 255]));
-        image::imageops::overlay(&mut sheet, img, i64::from(x), i64::from(band));
-        x += img.width() + gap;
-    }
-    sheet
 }
 
 #[cfg(test)]
