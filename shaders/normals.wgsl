@@ -4,24 +4,41 @@
 // writes them as the R32Float linear depth, with anything that is not a
 // positive finite number (no point) as 0.
 //
-// Each pixel is unprojected to a view-space position. Per axis, the tangent
-// is taken towards the neighbour whose depth is closer to this pixel's (a
-// one-sided difference that does not straddle silhouettes); a neighbour that
-// is background, or whose depth differs by more than DISCONTINUITY × depth,
-// is not used. The normal is cross(tangent_y, tangent_x), normalized and
-// turned towards the eye. Background, pixels with no usable neighbour on an
-// axis, and degenerate (zero-length) crosses get normal 0.
+// Splats are flat: every pixel of a footprint holds its point's one depth, so
+// the depth buffer of a tilted surface is a staircase of terraces one splat
+// wide. Differences to the next pixel see a terrace's flat top (a normal
+// facing the eye) or its riser (a normal far too steep). The normal is
+// therefore fitted to a window wider than a footprint: for a plane
+// n·p = c the inverse depth 1/z is affine in screen position, so the
+// least-squares affine fit w = A + B·dx + C·dy of w = z(centre)/z(q) over
+// the window's usable taps gives the plane's normal exactly on a plane and
+// the mean slope of a staircase. A tap is usable when it has a point and its
+// depth is within DISCONTINUITY × depth of the centre's (silhouettes do not
+// mix surfaces); after the first fit, taps whose w misses it by more than
+// OUTLIER are dropped and the plane fitted again, so at a crease the normal
+// follows the side the centre lies on. Fewer than MIN_TAPS usable taps, a
+// degenerate fit, background: normal 0.
 //
-// Positions are computed in units of the centre pixel's depth, so the
-// arithmetic is scale-free: the same numbers at 5 cm and at 10,000 km.
+// The linear depth this pass publishes is the fitted plane's at the pixel
+// (dc / A) where there is a fit, so the shading passes see the sampled
+// surface rather than its terraces; elsewhere the splat's own depth.
+//
+// The arithmetic is in units of the centre's depth (w = 1 there), so it is
+// scale-free: the same numbers at 5 cm and at 10,000 km.
 
 // `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
 
-// A depth step larger than this fraction of the depth is an edge, not a slope
-// (at 60° fov and 256 px that still accepts surfaces up to ~87° from facing).
+// A depth step larger than this fraction of the depth is an edge, not a slope.
 const DISCONTINUITY: f32 = 0.1;
-// Crosses shorter than this (relative to the tangents) are degenerate.
-const MIN_SIN2: f32 = 1e-12;
+// Taps every STRIDE pixels, RADIUS taps each way: a 7×7-pixel window. Every
+// pixel, not every other: a stride of 2 aliases with terraces two pixels tall
+// (even rows would fit the terraces' tops, odd rows their feet).
+const STRIDE: i32 = 1;
+const RADIUS: i32 = 3;
+// A tap further than this from the first fit (in w, relative inverse depth) is another surface.
+const OUTLIER: f32 = 0.05;
+// A fit needs at least this many taps (the centre counts).
+const MIN_TAPS: f32 = 8.0;
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var linear_depth_bits: texture_2d<u32>;
@@ -47,23 +64,55 @@ fn view_position(p: vec2<i32>, scale: f32) -> vec3<f32> {
     return vec3<f32>(ndc.x * frame.tan_half_fov * frame.aspect, ndc.y * frame.tan_half_fov, -1.0) * scale;
 }
 
-// Tangent along `step` (xyz, w = 1) or w = 0 when neither neighbour is usable.
-fn tangent(c: vec2<i32>, dc: f32, step: vec2<i32>) -> vec4<f32> {
-    let dm = depth_at(c - step);
-    let dp = depth_at(c + step);
-    let em = abs(dm - dc);
-    let ep = abs(dp - dc);
-    let limit = DISCONTINUITY * dc;
-    let use_m = dm > 0.0 && em <= limit;
-    let use_p = dp > 0.0 && ep <= limit;
-    let centre = view_position(c, 1.0);
-    if use_p && (!use_m || ep <= em) {
-        return vec4<f32>(view_position(c + step, dp / dc) - centre, 1.0);
+// The least-squares fit w = A + B·dx + C·dy over the usable taps around c
+// (dx, dy in taps); with `first.w` > 0 only taps within OUTLIER of that fit
+// count. Returns (A, B, C, taps), taps = 0 when the fit is degenerate.
+fn fit(c: vec2<i32>, dc: f32, first: vec4<f32>) -> vec4<f32> {
+    // Sums of 1, dx, dy, dx², dx·dy, dy², w, w·dx, w·dy.
+    var n = 0.0;
+    var sx = 0.0;
+    var sy = 0.0;
+    var sxx = 0.0;
+    var sxy = 0.0;
+    var syy = 0.0;
+    var sw = 0.0;
+    var swx = 0.0;
+    var swy = 0.0;
+    for (var j = -RADIUS; j <= RADIUS; j++) {
+        for (var i = -RADIUS; i <= RADIUS; i++) {
+            let d = depth_at(c + vec2<i32>(i, j) * STRIDE);
+            if d <= 0.0 || abs(d - dc) > DISCONTINUITY * dc {
+                continue;
+            }
+            let x = f32(i);
+            let y = f32(j);
+            let w = dc / d;
+            if first.w > 0.0 && abs(w - (first.x + first.y * x + first.z * y)) > OUTLIER {
+                continue;
+            }
+            n += 1.0;
+            sx += x;
+            sy += y;
+            sxx += x * x;
+            sxy += x * y;
+            syy += y * y;
+            sw += w;
+            swx += w * x;
+            swy += w * y;
+        }
     }
-    if use_m {
-        return vec4<f32>(centre - view_position(c - step, dm / dc), 1.0);
+    if n < MIN_TAPS {
+        return vec4<f32>(0.0);
     }
-    return vec4<f32>(0.0);
+    // Cramer's rule on the 3×3 normal equations.
+    let det = n * (sxx * syy - sxy * sxy) - sx * (sx * syy - sxy * sy) + sy * (sx * sxy - sxx * sy);
+    if abs(det) < 1e-3 * n * n * n {
+        return vec4<f32>(0.0);
+    }
+    let a = sw * (sxx * syy - sxy * sxy) - sx * (swx * syy - sxy * swy) + sy * (swx * sxy - sxx * swy);
+    let b = n * (swx * syy - swy * sxy) - sw * (sx * syy - sxy * sy) + sy * (sx * swy - swx * sy);
+    let cc = n * (sxx * swy - sxy * swx) - sx * (sx * swy - swx * sy) + sw * (sx * sxy - sxx * sy);
+    return vec4<f32>(a / det, b / det, cc / det, n);
 }
 
 @compute @workgroup_size(8, 8)
@@ -74,22 +123,38 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = vec2<i32>(id.xy);
     let dc = depth_at(c);
     var n = vec3<f32>(0.0);
+    // The published depth: the fitted plane's at the pixel where there is a
+    // fit (the surface the splats sample, without their terraces), else the splat's.
+    var depth = dc;
     if dc > 0.0 {
-        let tx = tangent(c, dc, vec2<i32>(1, 0));
-        let ty = tangent(c, dc, vec2<i32>(0, 1));
-        if tx.w > 0.0 && ty.w > 0.0 {
-            // Pixel +y is view -y, so cross(ty, tx) faces the eye on a facing surface.
-            let cr = cross(ty.xyz, tx.xyz);
-            let len2 = dot(cr, cr);
-            if len2 > MIN_SIN2 * dot(tx.xyz, tx.xyz) * dot(ty.xyz, ty.xyz) && len2 > 0.0 {
-                n = cr * inverseSqrt(len2);
-                // Towards the eye: the eye is at the origin, the point at view_position(c, 1).
-                if dot(n, view_position(c, 1.0)) > 0.0 {
+        var f = fit(c, dc, vec4<f32>(0.0));
+        if f.w > 0.0 {
+            f = fit(c, dc, f);
+        }
+        if f.w > 0.0 {
+            // w = A + B·dx + C·dy with dx = STRIDE px; in ndc, x_ndc grows by
+            // 2/width a pixel and y_ndc falls by 2/height: w = α + β·x_ndc + γ·y_ndc.
+            let beta = f.y * f32(frame.width) / (2.0 * f32(STRIDE));
+            let gamma = -f.z * f32(frame.height) / (2.0 * f32(STRIDE));
+            let centre = view_position(c, 1.0);
+            let ndc = vec2<f32>(centre.x / (frame.tan_half_fov * frame.aspect), centre.y / frame.tan_half_fov);
+            let alpha = f.x - beta * ndc.x - gamma * ndc.y;
+            // n·p = k with p = (x_ndc·t·a, y_ndc·t, −1)·z gives k/z = n·ray:
+            // n ∝ (β / (t·a), γ / t, −α).
+            let m = vec3<f32>(beta / (frame.tan_half_fov * frame.aspect), gamma / frame.tan_half_fov, -alpha);
+            let len2 = dot(m, m);
+            if f.x > 1.0 - DISCONTINUITY && f.x < 1.0 + DISCONTINUITY {
+                depth = dc / f.x;
+            }
+            if len2 > 0.0 {
+                n = m * inverseSqrt(len2);
+                // Towards the eye: the eye is at the origin, the point at `centre`.
+                if dot(n, centre) > 0.0 {
                     n = -n;
                 }
             }
         }
     }
     textureStore(normals, c, vec4<f32>(n, 0.0));
-    textureStore(linear_depth, c, vec4<f32>(dc, 0.0, 0.0, 0.0));
+    textureStore(linear_depth, c, vec4<f32>(depth, 0.0, 0.0, 0.0));
 }

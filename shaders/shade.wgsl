@@ -17,5 +17,5 @@ struct Shade {
     gain: f32,
     plane: u32,
     light: u32,
-    _pad: u32,
+    slope_bias: f32,
 };

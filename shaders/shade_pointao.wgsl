@@ -61,6 +61,8 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = textureLoad(normals, p, 0).xyz;
     let plane = shade.plane != 0u;
     let has_normal = dot(n, n) > 0.0;
+    // Relative lateral distance (world distance / z) of one pixel on screen.
+    let pixel = 2.0 * shade.tan_half_fov / f32(shade.height);
     let n_p = dot_n(n, ray(p)) * zp;
     let rotation = (id.x & 3u) + 4u * (id.y & 3u);
     let s_r = shade.rings;
@@ -88,13 +90,15 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
                 continue;
             }
             var zr = zp;
+            var bias = 0.0;
             if plane {
                 let n_q = dot_n(n, ray(q));
                 if n_q < -1e-3 {
                     zr = n_p / n_q;
                 }
+                bias = shade.slope_bias * pixel * sqrt(a.x * a.x + a.y * a.y);
             }
-            let dd = clamp((zr - zq) / zp, -1.0, 1.0);
+            let dd = clamp((zr - zq) / zp - bias, -1.0, 1.0);
             if dd <= 0.0 {
                 continue;
             }

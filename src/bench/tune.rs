@@ -6,16 +6,22 @@
 //! The box is held out, as issue 9 asks: settings are ranked on the stairs,
 //! the trench and the tower only, and the box's scores are reported beside
 //! them, so a default that wins on the box was not fitted to it.
+//!
+//! Two G-buffers ([`Pipeline`]): the exact one (the truth's own depth and
+//! normals: the methods' error alone) and the real one, each scene written
+//! as points, converted, streamed and splatted by the renderer with its
+//! default settings (the error a user sees). The shading terms are the CPU
+//! references, which the tests hold to the GPU passes within 1e-3.
 
 use crate::camera::Camera;
 use crate::shading::analytic_truth::{self, AnalyticTruth, Region};
 use crate::shading::metrics::{self, TruthComparison};
 use crate::shading::truth::TruthParams;
 use crate::shading::{cpu, FrameConsts, ShadeParams};
-use crate::synth::analytic::{AnalyticScene, SceneKind};
+use crate::synth::analytic::SceneKind;
 use glam::DVec3;
 
-/// One scene from one view, with its truth computed once.
+/// One scene from one view, with its truth and G-buffer computed once.
 pub struct TuneView {
     pub scene: SceneKind,
     /// "default", "left 40°", … (how the view was made from the scene's own).
@@ -23,8 +29,50 @@ pub struct TuneView {
     pub camera: Camera,
     pub truth: AnalyticTruth,
     pub regions: Vec<(Region, Vec<bool>)>,
+    /// The G-buffer the terms read: linear depth (0 on background) and view normals.
+    pub depth: Vec<f32>,
     pub normals: Vec<[f32; 3]>,
     pub frame: FrameConsts,
+}
+
+/// Which G-buffer the methods are scored on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pipeline {
+    /// The truth's own depth and normals.
+    Exact,
+    /// The renderer's, from the scene written as points and splatted.
+    #[default]
+    Splatted,
+}
+
+impl Pipeline {
+    pub fn name(self) -> &'static str {
+        match self {
+            Pipeline::Exact => "exact",
+            Pipeline::Splatted => "splatted",
+        }
+    }
+}
+
+/// Why a tuning set could not be made.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TuneError {
+    #[error(transparent)]
+    Synth(#[from] crate::synth::SynthError),
+    #[error(transparent)]
+    Convert(#[from] crate::convert::ConvertError),
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::DatasetError),
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
+}
+
+/// What the splatted pipeline needs: a GPU and a folder for the scenes' files.
+pub struct Splatting<'a> {
+    pub ctx: &'a crate::render::RenderContext,
+    pub scratch: &'a std::path::Path,
 }
 
 /// The scene's default view turned about the vertical through its target by
@@ -42,29 +90,66 @@ pub fn orbit(eye: DVec3, target: DVec3, azimuth: f64, elevation: f64) -> DVec3 {
 pub const VIEWS: [(&str, f64, f64); 5] =
     [("default", 0.0, 0.0), ("left 40°", 40.0, 0.0), ("right 40°", -40.0, 0.0), ("lower 15°", 0.0, -15.0), ("higher 15°", 0.0, 15.0)];
 
-/// The truth of `scene` from each of [`VIEWS`] (local metres).
-pub fn views(scene: SceneKind, (width, height): (u32, u32), fov_degrees: f64, truth: &TruthParams) -> Vec<TuneView> {
-    let world = AnalyticScene::new(scene);
-    let (eye, target) = AnalyticScene::default_view(scene);
+/// The truth of `scene` from each of [`VIEWS`], with the exact G-buffer, or
+/// with the renderer's when `splatting` is given (the scene is written to
+/// `scratch` as LAS and converted there).
+pub fn views(
+    scene: SceneKind,
+    (width, height): (u32, u32),
+    fov_degrees: f64,
+    truth: &TruthParams,
+    splatting: Option<&Splatting<'_>>,
+) -> Result<Vec<TuneView>, TuneError> {
+    let config = crate::synth::AnalyticConfig { scene, ..Default::default() };
+    let world = config.world_scene();
+    let (eye, target) = config.world_view();
+    let mut session = match splatting {
+        Some(s) => Some(splatted_session(&config, s.scratch)?),
+        None => None,
+    };
+    let mut renderer = splatting.map(|s| crate::render::Renderer::new(s.ctx, width, height));
     VIEWS
         .iter()
         .map(|&(label, azimuth, elevation)| {
             let camera = Camera::new(orbit(eye, target, azimuth, elevation), target, fov_degrees);
             let t = analytic_truth::analytic_ao(&world, &camera, width, height, truth);
             let regions = analytic_truth::regions(&world, &t, &analytic_truth::RegionParams::default());
-            let normals = t.view_normals(&camera);
+            let (depth, normals) = match (splatting, session.as_mut(), renderer.as_mut()) {
+                (Some(s), Some(session), Some(renderer)) => {
+                    let params = crate::render::FrameParams::new(&camera, width, height);
+                    session.converge(s.ctx, renderer, &camera, &params)?;
+                    (renderer.read_linear_depth(s.ctx)?, renderer.read_normals(s.ctx)?)
+                }
+                _ => (t.image.depth.clone(), t.view_normals(&camera)),
+            };
             let frame = FrameConsts::new(width, height, camera.fov_y as f32);
-            TuneView { scene, label: label.to_string(), camera, truth: t, regions, normals, frame }
+            Ok(TuneView { scene, label: label.to_string(), camera, truth: t, regions, depth, normals, frame })
         })
         .collect()
+}
+
+/// The scene written as LAS into `scratch`, converted there and opened with
+/// a budget that draws every point.
+fn splatted_session(
+    config: &crate::synth::AnalyticConfig,
+    scratch: &std::path::Path,
+) -> Result<crate::session::Session, TuneError> {
+    let name = config.scene.name();
+    let las = scratch.join(format!("{name}.las"));
+    let dataset = scratch.join(format!("{name}.octree"));
+    crate::synth::write_analytic(&las, config, &mut |_| {})?;
+    let opts = crate::convert::ConvertOptions { force: true, ..Default::default() };
+    crate::convert::convert(std::slice::from_ref(&las), &dataset, &opts)?;
+    let options = crate::session::SessionOptions { point_budget: 50_000_000, ..Default::default() };
+    Ok(crate::session::Session::open(&dataset, options)?)
 }
 
 impl TuneView {
     /// The method's CPU term on this view's exact G-buffer, scored against the truth.
     pub fn score(&self, params: &ShadeParams) -> TruthComparison {
         let params = ShadeParams { fov_y: self.frame.fov_y, ..*params };
-        let term = cpu::term(&self.truth.image.depth, &self.normals, &self.frame, &params);
-        metrics::compare_with_truth(&term, &self.truth.image.depth, &self.truth, &self.regions)
+        let term = cpu::term(&self.depth, &self.normals, &self.frame, &params);
+        metrics::compare_with_truth(&term, &self.depth, &self.truth, &self.regions)
     }
 }
 
@@ -81,17 +166,22 @@ pub struct TuneSet {
 
 impl TuneSet {
     /// Every analytic scene from every view of [`VIEWS`]; the box held out.
-    pub fn new(size: (u32, u32), fov_degrees: f64, truth: &TruthParams) -> TuneSet {
+    pub fn new(
+        size: (u32, u32),
+        fov_degrees: f64,
+        truth: &TruthParams,
+        splatting: Option<&Splatting<'_>>,
+    ) -> Result<TuneSet, TuneError> {
         let (mut tuning, mut held_out) = (Vec::new(), Vec::new());
         for kind in SceneKind::ALL {
-            let v = views(kind, size, fov_degrees, truth);
+            let v = views(kind, size, fov_degrees, truth, splatting)?;
             if kind == SceneKind::Box {
                 held_out.extend(v);
             } else {
                 tuning.extend(v);
             }
         }
-        TuneSet { tuning, held_out }
+        Ok(TuneSet { tuning, held_out })
     }
 }
 
@@ -148,15 +238,28 @@ pub fn pointao_grid() -> Vec<(String, ShadeParams)> {
         for light in crate::shading::LightTerm::ALL {
             for radius in [0.01f32, 0.015, 0.02, 0.03, 0.045] {
                 for r0 in [0.0f32, 1.0, 2.0] {
-                    for delta0 in [0.001f32, 0.01] {
-                        let mut p = ShadeParams::new(crate::shading::Shading::PointAo, 1.0);
-                        p.ao = crate::shading::AoParams { plane_reference: plane, light, radius, r0, delta0, ..p.ao };
-                        let reference = if plane { "plane" } else { "pixel" };
-                        let label = format!(
-                            "pointao {reference} light={} radius={radius} r0={r0} δ0={delta0}",
-                            light.name()
-                        );
-                        grid.push((label, p));
+                    for delta0 in [0.001f32, 0.003, 0.01, 0.03] {
+                        for angle_bias in [0.0f32, 10.0, 20.0, 30.0] {
+                            if !plane && angle_bias > 0.0 {
+                                continue;
+                            }
+                            let mut p = ShadeParams::new(crate::shading::Shading::PointAo, 1.0);
+                            p.ao = crate::shading::AoParams {
+                                plane_reference: plane,
+                                light,
+                                radius,
+                                r0,
+                                delta0,
+                                angle_bias,
+                                ..p.ao
+                            };
+                            let reference = if plane { "plane" } else { "pixel" };
+                            let label = format!(
+                                "pointao {reference} light={} radius={radius} r0={r0} δ0={delta0} bias={angle_bias}°",
+                                light.name()
+                            );
+                            grid.push((label, p));
+                        }
                     }
                 }
             }

@@ -147,6 +147,9 @@ pub struct ShadingArgs {
     /// PointAO: weight of a sample by its direction's angle to the normal.
     #[arg(long, value_enum, default_value_t = AoParams::default().light.into())]
     pub ao_light: LightArg,
+    /// PointAO with the plane reference: degrees an occluder must rise above the tangent plane before it counts.
+    #[arg(long, default_value_t = AoParams::default().angle_bias)]
+    pub ao_angle_bias: f32,
     /// PointAO: darkening, colour × (1 − strength × AO).
     #[arg(long, default_value_t = AoParams::default().strength)]
     pub ao_strength: f32,
@@ -180,6 +183,7 @@ impl ShadingArgs {
             delta0: self.ao_delta0,
             plane_reference: self.ao_plane_reference.on(),
             light: self.ao_light.into(),
+            angle_bias: self.ao_angle_bias,
         };
         p.ssao = SsaoParams {
             samples: self.ssao_samples,

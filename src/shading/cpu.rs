@@ -67,6 +67,7 @@ pub fn pointao(depth: &[f32], normals: &[[f32; 3]], frame: &FrameConsts, ao: &Ao
         delta0: pointao::clamp_delta0(ao.delta0),
         plane: ao.plane_reference,
         light: ao.light,
+        slope_bias: pointao::slope_bias(ao.angle_bias),
         tan_half_fov: frame.tan_half_fov(),
         aspect: frame.aspect(),
     };

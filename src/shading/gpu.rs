@@ -30,7 +30,8 @@ pub struct ShadeUniform {
     pub plane: u32,
     /// PointAO: the light term's id ([`super::LightTerm::id`]).
     pub light: u32,
-    pub _pad: u32,
+    /// PointAO: tan of the angle bias (plane reference only).
+    pub slope_bias: f32,
 }
 
 const _: () = assert!(std::mem::size_of::<ShadeUniform>() == 64);

@@ -103,6 +103,10 @@ pub struct AoParams {
     pub plane_reference: bool,
     /// How a sample's direction ω weighs its occlusion (see [`LightTerm`]).
     pub light: LightTerm,
+    /// With `plane_reference`: degrees above the tangent plane an occluder
+    /// must rise before it counts (its elevation seen from the pixel), so the
+    /// small errors of normals fitted to splats do not grey open ground.
+    pub angle_bias: f32,
 }
 
 /// PointAO's weight of an occluding sample by the angle of its direction ω
@@ -155,20 +159,21 @@ impl Default for AoParams {
     fn default() -> AoParams {
         // Chosen by `pointao bench tune` (src/bench/tune.rs): the best mean r
         // against the exact truth over 15 views of the stairs, trench and
-        // tower, the box held out; the strength is the mean slope of the
-        // fit truth ≈ a·term + b there, so 1 − strength × term reads as the
-        // truth's visibility. The slides' form stays one flag away
-        // (`plane_reference: false, light: LightTerm::Slides`).
+        // tower as the renderer splats them, the box held out; the strength
+        // is the mean slope of the fit truth ≈ a·term + b there, so
+        // 1 − strength × term reads as the truth's visibility. The slides'
+        // form stays one flag away (`plane_reference: false, light: LightTerm::Slides`).
         AoParams {
             hemispheres: 3,
             samples: 32,
             r0: 1.0,
-            radius: 0.02,
-            delta0: 0.001,
-            strength: 1.4,
+            radius: 0.045,
+            delta0: 0.01,
+            strength: 1.5,
             blur: false,
             plane_reference: true,
             light: LightTerm::Uniform,
+            angle_bias: 30.0,
         }
     }
 }
@@ -190,7 +195,7 @@ pub struct SsaoParams {
 impl Default for SsaoParams {
     fn default() -> SsaoParams {
         // Chosen by the same measurement as PointAO's (`pointao bench tune`).
-        SsaoParams { samples: 32, radius: 0.45, bias: 0.03, strength: 1.3, blur: false }
+        SsaoParams { samples: 32, radius: 0.6, bias: 0.01, strength: 1.0, blur: false }
     }
 }
 

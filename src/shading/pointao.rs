@@ -112,6 +112,15 @@ pub fn depth_weight(dd: f32, delta0: f32, delta_l: f32, plane: bool) -> f32 {
     }
 }
 
+/// tan of an angle bias in degrees, kept finite in [0, tan 80°].
+pub fn slope_bias(degrees: f32) -> f32 {
+    if degrees.is_finite() {
+        degrees.clamp(0.0, 80.0).to_radians().tan()
+    } else {
+        0.0
+    }
+}
+
 /// The linear depth at (x, y), 0 for background and for anything not a
 /// positive finite float; `None` off the target.
 pub fn depth_at(depth: &[f32], width: u32, height: u32, x: i64, y: i64) -> Option<f32> {
@@ -134,6 +143,8 @@ pub struct Consts {
     pub delta0: f32,
     pub plane: bool,
     pub light: super::LightTerm,
+    /// tan of [`super::AoParams::angle_bias`] (plane reference only).
+    pub slope_bias: f32,
     pub tan_half_fov: f32,
     pub aspect: f32,
 }
@@ -151,7 +162,9 @@ fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
 }
 
 pub fn occlusion_at(depth: &[f32], normals: &[[f32; 3]], x: u32, y: u32, c: &Consts, table: &[Sample]) -> f32 {
-    let Consts { width, height, s_r, s_h, delta0, plane, light, .. } = *c;
+    let Consts { width, height, s_r, s_h, delta0, plane, light, slope_bias, .. } = *c;
+    // Relative lateral distance (world distance / z) of one pixel on screen.
+    let pixel = 2.0 * c.tan_half_fov / height as f32;
     let Some(zp) = depth_at(depth, width, height, i64::from(x), i64::from(y)) else { return 0.0 };
     if zp <= 0.0 {
         return 0.0;
@@ -177,13 +190,15 @@ pub fn occlusion_at(depth: &[f32], normals: &[[f32; 3]], x: u32, y: u32, c: &Con
                 continue;
             }
             let mut zr = zp;
+            let mut bias = 0.0;
             if plane {
                 let n_q = dot(n, ray(qx, qy, c));
                 if n_q < -1e-3 {
                     zr = n_p / n_q;
                 }
+                bias = slope_bias * pixel * (s.offset[0] * s.offset[0] + s.offset[1] * s.offset[1]).sqrt();
             }
-            let dd = ((zr - zq) / zp).clamp(-1.0, 1.0);
+            let dd = ((zr - zq) / zp - bias).clamp(-1.0, 1.0);
             if dd <= 0.0 {
                 continue;
             }

@@ -36,6 +36,7 @@ impl TermPass for PointAoPass {
         uniform.delta0 = pointao::clamp_delta0(ao.delta0);
         uniform.plane = u32::from(ao.plane_reference);
         uniform.light = ao.light.id();
+        uniform.slope_bias = pointao::slope_bias(ao.angle_bias);
         let key =
             TableKey { counts, r0: ao.r0.to_bits(), radius: ao.radius.to_bits(), size: (frame.width, frame.height) };
         self.table.ensure(ctx, key, || cpu::pointao_table(ao, frame));
