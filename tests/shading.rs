@@ -576,19 +576,22 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::bench::ao::
     let table = bench::markdown_table(&rows, &ctx.describe());
     let base = bench::truth_baseline(&truth.ao, &truth.depth, &depth, rays);
     assert!(base.noise_rmse > 0.0 && base.noise_rmse < base.constant_rmse, "{base:?}");
-    let plot = bench::plot(
-        &rows,
-        "BENCH AO: RMSE VS TRUTH",
-        |r| r.rmse_truth,
-        &[("CONSTANT", base.constant_rmse), ("NOISE", base.noise_rmse)],
-    );
+    let references = [("constant", base.constant_rmse), ("noise", base.noise_rmse)];
+    let spec = bench::ErrorPlot {
+        title: "bench ao: RMSE against the truth",
+        error_label: "RMSE",
+        references: &references,
+        size: bench::PLOT_SIZE,
+    };
+    let plot = bench::plot(&rows, &spec, |r| r.rmse_truth).unwrap();
     let methods: std::collections::HashSet<&str> = grid.iter().map(|s| s.method.as_str()).collect();
     check_plot(&plot, methods.len());
     // The truth beside two fitted terms: three panels of the frame's size.
     let two: Vec<&bench::AoSetting> = grid.iter().take(2).collect();
     let terms =
-        bench::fitted_terms_sheet(ctx, &mut pass, Source::Renderer(&renderer), &depth, (&truth.ao, &truth.depth), &two)
+        bench::fitted_terms(ctx, &mut pass, Source::Renderer(&renderer), &depth, (&truth.ao, &truth.depth), &two)
             .unwrap();
+    let terms = contact_sheet(&terms).unwrap();
     assert_eq!(terms.width(), 3 * (w + 6) + 6);
     let panels = bench::shade_all(ctx, &mut pass, Source::Renderer(&renderer), frame.fov_y).unwrap();
     let mut panels = panels;
@@ -596,7 +599,7 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::bench::ao::
         "truth".into(),
         image::DynamicImage::ImageLuma8(pointao::shading::term_to_grey(&truth.ao, w, h, 1.0)).to_rgba8(),
     ));
-    let sheet = contact_sheet(&panels);
+    let sheet = contact_sheet(&panels).unwrap();
     assert_eq!(sheet.height(), h + 5 * 2 + 12 + 6);
     if let Some(dir) = out {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(dir);
@@ -615,7 +618,7 @@ fn bench_report(w: u32, h: u32, rays: u32, grid: Option<Vec<pointao::bench::ao::
             let term = pointao::shading::term_to_grey(&pass.read_ao(ctx).unwrap(), w, h, params.gain());
             terms.push((shading.name().to_string(), image::DynamicImage::ImageLuma8(term).to_rgba8()));
         }
-        contact_sheet(&terms).save(dir.join("aov_ao.png")).unwrap();
+        contact_sheet(&terms).unwrap().save(dir.join("aov_ao.png")).unwrap();
         eprintln!("{table}");
     }
 }

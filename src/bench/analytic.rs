@@ -2,12 +2,18 @@
 //! G-buffer (no points, no GPU), scored against the exact AO cast at the
 //! scene's boxes, per region (all, crease, open ground, behind nearer objects).
 
+use super::plot::{
+    draw_axes, draw_text, linear_ticks, method_colours, text_width, tick, y_label_area, Axes, Canvas, PlotError, INK,
+};
 use crate::camera::Camera;
-use crate::shading::analytic_truth::{self, AnalyticTruth};
-use crate::shading::metrics::{self, TruthComparison};
+use crate::shading::analytic_truth::{self, AnalyticTruth, Region};
+use crate::shading::metrics::{self, RegionScore, TruthComparison};
 use crate::shading::truth::TruthParams;
 use crate::shading::Shading;
 use crate::synth::AnalyticConfig;
+use plotters::element::DashedPathElement;
+use plotters::prelude::{ChartBuilder, Color, PathElement, RGBColor, Rectangle};
+use plotters::style::text_anchor::HPos;
 
 /// One run of `bench analytic`: the truth and every method's scores.
 pub struct AnalyticBench {
@@ -105,4 +111,169 @@ impl AnalyticBench {
         }
         s
     }
+}
+
+/// The size of [`plot`]'s figure unless one is asked for, and the smallest it lays out.
+pub const PLOT_SIZE: (u32, u32) = (900, 520);
+pub const MIN_PLOT_SIZE: (u32, u32) = (420, 280);
+
+/// The target: PointAO's term correlates with the exact AO at r ≥ 0.8.
+pub const TARGET_R: f64 = 0.8;
+
+/// The regions the bars show (open ground's r is undefined where the truth is
+/// constant there; its RMSE is in the table).
+const PLOTTED: [Region; 3] = [Region::All, Region::Crease, Region::Behind];
+
+/// The score of `bench`'s `m`-th method on `region`.
+fn score(bench: &AnalyticBench, m: usize, region: Region) -> Option<&RegionScore> {
+    bench.scores.get(m).and_then(|(_, c)| c.regions.iter().find(|s| s.region == region))
+}
+
+/// Grouped bars of every method's Pearson r with the exact AO, one group per
+/// region (all, crease, behind), one panel per scene run, the r = 0.8
+/// target dashed. An undefined r (a constant term) is marked "n/a".
+pub fn plot(benches: &[AnalyticBench], (w, h): (u32, u32)) -> Result<image::RgbaImage, PlotError> {
+    Canvas::check_size((w, h), MIN_PLOT_SIZE)?;
+    let title = "Pearson r of each method's AO term with the exact AO";
+    let k = (f64::from(w) / 900.0).min(f64::from(h) / 520.0).clamp(0.6, 3.0);
+    let methods: Vec<&str> =
+        benches.first().map(|b| b.scores.iter().map(|(s, _)| s.name()).collect()).unwrap_or_default();
+    let colours = method_colours(&methods);
+    let lowest = benches
+        .iter()
+        .flat_map(|b| (0..methods.len()).flat_map(move |m| PLOTTED.iter().map(move |&g| (b, m, g))))
+        .filter_map(|(b, m, g)| score(b, m, g).and_then(|s| s.r))
+        .fold(0.0_f64, f64::min);
+    let bottom = if lowest < 0.0 { ((lowest - 0.05) * 10.0).floor() / 10.0 } else { 0.0 };
+    let (title_size, label_size, axis_size) = (20.0 * k, 13.0 * k, 14.0 * k);
+    let grey = RGBColor(100, 100, 100);
+    let target = RGBColor(200, 30, 30);
+    let groups = PLOTTED.len() as f64;
+    let y_ticks = linear_ticks(bottom, 1.0, 8);
+    let axes = Axes {
+        x: (0.0, groups),
+        y: (bottom, 1.08),
+        x_ticks: &[],
+        y_ticks: &y_ticks,
+        x_title: "",
+        y_title: "Pearson r with the exact AO",
+        label_size,
+        title_size: axis_size,
+    };
+    let mut canvas = Canvas::new(w, h, RGBColor(255, 255, 255))?;
+    canvas.draw(title, |root| {
+        let fail = PlotError::of(title);
+        let pad = (12.0 * k) as i32;
+        draw_text(root, title, ((w / 2) as i32, pad), title_size, &INK, HPos::Center)?;
+        // The legend: a row under the title, centred.
+        let swatch = (14.0 * k) as i32;
+        let space = (22.0 * k) as i32;
+        let gap = (6.0 * k) as i32;
+        let dash_w = (28.0 * k) as i32;
+        let target_label = format!("target r = {TARGET_R}");
+        let mut entries = Vec::new();
+        for m in &methods {
+            entries.push(swatch + gap + text_width(m, label_size)?.ceil() as i32);
+        }
+        let target_w = dash_w + gap + text_width(&target_label, label_size)?.ceil() as i32;
+        let total = entries.iter().sum::<i32>() + target_w + space * entries.len() as i32;
+        let legend_top = pad + (title_size * 1.5) as i32;
+        let mut x = (w as i32 - total) / 2;
+        let mid = legend_top + (label_size / 2.0) as i32;
+        for ((m, colour), width) in methods.iter().zip(&colours).zip(&entries) {
+            let half = swatch / 2;
+            root.draw(&Rectangle::new([(x, mid - half), (x + swatch, mid + half)], colour.filled())).map_err(&fail)?;
+            draw_text(root, m, (x + swatch + gap, legend_top), label_size, &INK, HPos::Left)?;
+            x += width + space;
+        }
+        let dash = target.stroke_width((2.0 * k).max(2.0) as u32);
+        let sample = vec![(x, mid), (x + dash_w, mid)];
+        root.draw(&DashedPathElement::new(sample, (6.0 * k) as i32, (4.0 * k) as i32, dash)).map_err(&fail)?;
+        draw_text(root, &target_label, (x + dash_w + gap, legend_top), label_size, &INK, HPos::Left)?;
+        let body = root.split_vertically(legend_top + (label_size * 2.0) as i32).1;
+        let panels = body.split_evenly((1, benches.len().max(1)));
+        for (p, (bench, panel)) in benches.iter().zip(&panels).enumerate() {
+            // The y title once, on the first panel.
+            let axes = Axes { y_title: if p == 0 { axes.y_title } else { "" }, ..axes };
+            let t = &bench.truth;
+            let caption = format!(
+                "{} scene, {}×{}, {} rays, {}",
+                bench.scene,
+                t.image.width,
+                t.image.height,
+                t.rays,
+                bench.max_distance.map_or_else(
+                    || "occluders at any distance".to_string(),
+                    |d| format!("occluders within {} m", tick(d))
+                )
+            );
+            let (pw, _) = panel.dim_in_pixel();
+            let wide = text_width(&caption, axis_size)?.max(1.0);
+            let size = axis_size.min(axis_size * f64::from(pw.saturating_sub(8)) / wide);
+            draw_text(panel, &caption, ((pw / 2) as i32, 0), size, &INK, HPos::Center)?;
+            let chart = ChartBuilder::on(panel)
+                .margin_top((axis_size * 1.6) as i32)
+                .margin_left(pad)
+                .margin_right(pad)
+                .margin_bottom(pad / 2)
+                .x_label_area_size((axis_size * 1.4 + label_size * 1.4 + 10.0 * k) as u32)
+                .y_label_area_size(y_label_area(&axes)?)
+                .build_cartesian_2d(0.0..groups, bottom..1.08)
+                .map_err(&fail)?;
+            let at = |x: f64, y: f64| chart.backend_coord(&(x, y));
+            draw_axes(root, &axes, &at)?;
+            let mut chart = chart;
+            let n = methods.len().max(1) as f64;
+            let bar = 0.8 / n;
+            let bars = |g: usize, m: usize| {
+                let g0 = g as f64 + 0.1;
+                (g0 + m as f64 * bar + bar * 0.08, g0 + (m + 1) as f64 * bar - bar * 0.08)
+            };
+            for (g, &region) in PLOTTED.iter().enumerate() {
+                for (m, colour) in colours.iter().enumerate() {
+                    let (x0, x1) = bars(g, m);
+                    if let Some(r) = score(bench, m, region).and_then(|s| s.r) {
+                        chart
+                            .draw_series(std::iter::once(Rectangle::new([(x0, 0.0), (x1, r)], colour.filled())))
+                            .map_err(&fail)?;
+                    }
+                }
+            }
+            if bottom < 0.0 {
+                let zero = vec![(0.0, 0.0), (groups, 0.0)];
+                chart.draw_series(std::iter::once(PathElement::new(zero, RGBColor(90, 90, 90)))).map_err(&fail)?;
+            }
+            let line = vec![(0.0, TARGET_R), (groups, TARGET_R)];
+            chart
+                .draw_series(std::iter::once(DashedPathElement::new(line, (8.0 * k) as i32, (5.0 * k) as i32, dash)))
+                .map_err(&fail)?;
+            // Values over the bars (over the target line too), and each group's name and pixel count.
+            for (g, &region) in PLOTTED.iter().enumerate() {
+                for m in 0..methods.len() {
+                    let (x0, x1) = bars(g, m);
+                    let value = score(bench, m, region).and_then(|s| s.r);
+                    let label = value
+                        .map_or_else(|| "n/a".to_string(), |r| format!("{:.2}", if r.abs() < 0.005 { 0.0 } else { r }));
+                    let (cx, cy) = chart.backend_coord(&((x0 + x1) / 2.0, value.unwrap_or(0.0).max(0.0)));
+                    // As large as fits over the bar: "-0.53" is about 2.8 sizes wide.
+                    let bar_px = chart.backend_coord(&(x1, 0.0)).0 - chart.backend_coord(&(x0, 0.0)).0;
+                    let size = (label_size * 0.9).min(f64::from(bar_px) / 2.8).max(8.0);
+                    let top = cy - (size * 1.2) as i32;
+                    let half = (text_width(&label, size)? / 2.0).ceil() as i32 + 1;
+                    let white = RGBColor(255, 255, 255).filled();
+                    root.draw(&Rectangle::new([(cx - half, top), (cx + half, top + size as i32)], white))
+                        .map_err(&fail)?;
+                    draw_text(root, &label, (cx, top), size, &INK, HPos::Center)?;
+                }
+                let (cx, cy) = chart.backend_coord(&(g as f64 + 0.5, bottom));
+                draw_text(root, region.name(), (cx, cy + (6.0 * k) as i32), axis_size, &INK, HPos::Center)?;
+                let pixels = score(bench, 0, region).map_or(0, |s| s.pixels);
+                let note = format!("{pixels} pixels");
+                let y = cy + (8.0 * k + axis_size * 1.2) as i32;
+                draw_text(root, &note, (cx, y), label_size * 0.9, &grey, HPos::Center)?;
+            }
+        }
+        Ok(())
+    })?;
+    canvas.into_image()
 }

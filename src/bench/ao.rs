@@ -13,11 +13,16 @@
 //! against ms, one curve per method through its Pareto front (the cheapest
 //! settings that no cheaper one beats), every setting as a marker.
 
-use super::sheet::contact_sheet;
+use super::plot::{
+    draw_axes, draw_text, linear_ticks, log_ticks, method_colours, text_width, x_label_area, y_label_area, Axes,
+    Canvas, PlotError, INK,
+};
 use crate::render::{RenderContext, RenderError, Renderer};
-use crate::shading::font;
 use crate::shading::{AoParams, ShadeParams, Shading, ShadingInputs, ShadingPass, SsaoParams};
 use crate::stats::median;
+use plotters::element::DashedPathElement;
+use plotters::prelude::{ChartBuilder, Circle, Color, IntoLogRange, PathElement, RGBColor};
+use plotters::style::text_anchor::HPos;
 
 /// What a bench shades: the renderer's G-buffer, or inputs uploaded from the CPU.
 #[derive(Clone, Copy)]
@@ -329,141 +334,154 @@ pub fn markdown_table(rows: &[AoRow], adapter: &str) -> String {
     s
 }
 
-const PALETTE: [[u8; 3]; 8] = [
-    [220, 50, 47],
-    [230, 140, 30],
-    [38, 139, 210],
-    [42, 161, 152],
-    [133, 153, 0],
-    [108, 113, 196],
-    [211, 54, 130],
-    [90, 90, 90],
-];
+/// The size of [`plot`]'s figure unless one is asked for, and the smallest it lays out.
+pub const PLOT_SIZE: (u32, u32) = (900, 560);
+pub const MIN_PLOT_SIZE: (u32, u32) = (480, 300);
 
-fn line(img: &mut image::RgbaImage, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: image::Rgba<u8>, thick: i64) {
-    let steps = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as i64).max(1);
-    for k in 0..=steps {
-        let t = k as f64 / steps as f64;
-        let (x, y) = ((x0 + (x1 - x0) * t).round() as i64, (y0 + (y1 - y0) * t).round() as i64);
-        for dy in -(thick / 2)..=(thick - 1) / 2 {
-            for dx in -(thick / 2)..=(thick - 1) / 2 {
-                put(img, x + dx, y + dy, c);
-            }
-        }
-    }
+/// What a plot of error against ms shows besides the rows.
+pub struct ErrorPlot<'a> {
+    pub title: &'a str,
+    /// The y axis: which error, against what.
+    pub error_label: &'a str,
+    /// Dashed horizontal lines, (label, error): what a constant image scores, the truth's noise floor.
+    pub references: &'a [(&'a str, f64)],
+    /// Width and height, pixels (at least [`MIN_PLOT_SIZE`]).
+    pub size: (u32, u32),
 }
 
-fn put(img: &mut image::RgbaImage, x: i64, y: i64, c: image::Rgba<u8>) {
-    if x >= 0 && y >= 0 && x < i64::from(img.width()) && y < i64::from(img.height()) {
-        img.put_pixel(x as u32, y as u32, c);
-    }
-}
-
-/// Error (`error(row)`, e.g. RMSE vs truth) against ms, one curve per method,
-/// with dashed horizontal `references` (label, error), e.g. what a constant
-/// image scores and the truth's noise floor.
+/// Error (`error(row)`, e.g. RMSE against the truth) against ms on a log
+/// axis, one curve per method through its Pareto front (the settings that no
+/// cheaper one of the method beats: filled markers), every other setting a
+/// hollow marker, the references dashed, and a legend beside the axes.
 pub fn plot(
     rows: &[AoRow],
-    title: &str,
+    spec: &ErrorPlot<'_>,
     error: impl Fn(&AoRow) -> Option<f64>,
-    references: &[(&str, f64)],
-) -> image::RgbaImage {
-    let (w, h) = (900u32, 560u32);
-    let (left, right, top, bottom) = (80.0, 200.0, 40.0, 60.0);
-    let mut img = image::RgbaImage::from_pixel(w, h, image::Rgba([255, 255, 255, 255]));
-    let black = image::Rgba([0, 0, 0, 255]);
-    let grey = image::Rgba([220, 220, 220, 255]);
-    let points: Vec<(&AoRow, f64)> = rows.iter().filter_map(|r| error(r).map(|e| (r, e))).collect();
-    let max_ms = points.iter().map(|(r, _)| r.ms).fold(0.0, f64::max).max(1e-6) * 1.05;
-    let max_err = points.iter().map(|p| p.1).chain(references.iter().map(|r| r.1)).fold(0.0, f64::max).max(1e-6) * 1.05;
-    let (pw, ph) = (f64::from(w) - left - right, f64::from(h) - top - bottom);
-    let to_px = |ms: f64, e: f64| (left + ms / max_ms * pw, top + ph - e / max_err * ph);
-    for k in 0..=5 {
-        let t = f64::from(k) / 5.0;
-        let (x, _) = to_px(t * max_ms, 0.0);
-        let (_, y) = to_px(0.0, t * max_err);
-        line(&mut img, (x, top), (x, top + ph), grey, 1);
-        line(&mut img, (left, y), (left + pw, y), grey, 1);
-        let label = format!("{:.2}", t * max_ms);
-        font::draw_text(
-            &mut img,
-            x as i64 - i64::from(font::text_width(&label, 2)) / 2,
-            (top + ph + 8.0) as i64,
-            &label,
-            2,
-            black,
-        );
-        let label = format!("{:.3}", t * max_err);
-        font::draw_text(
-            &mut img,
-            (left - 8.0) as i64 - i64::from(font::text_width(&label, 2)),
-            y as i64 - 5,
-            &label,
-            2,
-            black,
-        );
-    }
-    line(&mut img, (left, top), (left, top + ph), black, 2);
-    line(&mut img, (left, top + ph), (left + pw, top + ph), black, 2);
-    font::draw_text(&mut img, left as i64, 10, title, 3, black);
-    let xlabel = "MS A FRAME";
-    font::draw_text(
-        &mut img,
-        (left + pw / 2.0) as i64 - i64::from(font::text_width(xlabel, 2)) / 2,
-        i64::from(h) - 24,
-        xlabel,
-        2,
-        black,
-    );
-    for &(label, e) in references.iter().filter(|r| r.1.is_finite()) {
-        let (x0, y) = to_px(0.0, e);
-        let mut x = x0;
-        while x < left + pw {
-            line(&mut img, (x, y), ((x + 8.0).min(left + pw), y), image::Rgba([120, 120, 120, 255]), 1);
-            x += 14.0;
-        }
-        let tx = (left + pw) as i64 - 8 - i64::from(font::text_width(label, 2));
-        font::draw_text(&mut img, tx, y as i64 - 14, label, 2, image::Rgba([90, 90, 90, 255]));
-    }
+) -> Result<image::RgbaImage, PlotError> {
+    Canvas::check_size(spec.size, MIN_PLOT_SIZE)?;
+    let (w, h) = spec.size;
+    let title = spec.title;
+    let k = (f64::from(w) / 900.0).min(f64::from(h) / 560.0).clamp(0.6, 3.0);
+    let points: Vec<(&AoRow, f64)> =
+        rows.iter().filter_map(|r| error(r).filter(|e| e.is_finite()).map(|e| (r, e))).collect();
     let mut methods: Vec<&str> = Vec::new();
     for (r, _) in &points {
         if !methods.contains(&r.method.as_str()) {
             methods.push(&r.method);
         }
     }
-    for (m, method) in methods.iter().enumerate() {
-        let [r, g, b] = PALETTE[m % PALETTE.len()];
-        let c = image::Rgba([r, g, b, 255]);
-        let mut series: Vec<(f64, f64)> =
-            points.iter().filter(|(r, _)| r.method == *method).map(|(r, e)| (r.ms, *e)).collect();
-        series.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut front: Vec<(f64, f64)> = Vec::new();
-        for &(ms, e) in &series {
-            if front.last().is_none_or(|&(_, best)| e < best) {
-                front.push((ms, e));
-            }
+    let colours = method_colours(&methods);
+    // ms on a log axis, a quarter of a decade either side of the points.
+    let ms = |r: &AoRow| r.ms.max(1e-3);
+    let (lo, hi) = points.iter().fold((f64::INFINITY, 0.0_f64), |(lo, hi), (r, _)| (lo.min(ms(r)), hi.max(ms(r))));
+    let (lo, hi) = if lo.is_finite() { (lo / 1.5, hi * 1.5) } else { (0.1, 10.0) };
+    let references: Vec<(&str, f64)> = spec.references.iter().copied().filter(|r| r.1.is_finite()).collect();
+    let top = points.iter().map(|p| p.1).chain(references.iter().map(|r| r.1)).fold(0.0, f64::max);
+    let top = if top > 0.0 { top * 1.12 } else { 1.0 };
+    let timing = match (rows.iter().all(|r| r.timing == "gpu"), rows.iter().all(|r| r.timing == "wall")) {
+        (true, _) => "GPU timestamps",
+        (_, true) => "wall clock of a waited submit",
+        _ => "GPU timestamps or wall clock",
+    };
+    let x_title = format!("shading time per frame, ms ({timing}; log scale)");
+    let (title_size, label_size, axis_size) = (20.0 * k, 13.0 * k, 14.0 * k);
+    let x_ticks = log_ticks(lo, hi);
+    let y_ticks = linear_ticks(0.0, top, 6);
+    let axes = Axes {
+        x: (lo, hi),
+        y: (0.0, top),
+        x_ticks: &x_ticks,
+        y_ticks: &y_ticks,
+        x_title: &x_title,
+        y_title: spec.error_label,
+        label_size,
+        title_size: axis_size,
+    };
+    let mut canvas = Canvas::new(w, h, RGBColor(255, 255, 255))?;
+    canvas.draw(title, |root| {
+        let pad = (12.0 * k) as i32;
+        draw_text(root, title, ((w / 2) as i32, pad), title_size, &INK, HPos::Center)?;
+        let legend_text = methods
+            .iter()
+            .map(|m| text_width(m, label_size))
+            .chain(std::iter::once(text_width("dominated setting", label_size)))
+            .try_fold(0.0_f64, |a, b| b.map(|b| a.max(b)))?;
+        let legend_w = ((legend_text + 56.0 * k) as u32).min(w / 3);
+        let head = (pad * 2 + title_size as i32) as u32;
+        let (body, legend) = root.split_vertically(head).1.split_horizontally(w - legend_w);
+        let chart = ChartBuilder::on(&body)
+            .margin_left(pad)
+            .margin_right(pad)
+            .margin_top(pad / 2)
+            .margin_bottom(pad / 2)
+            .x_label_area_size(x_label_area(&axes))
+            .y_label_area_size(y_label_area(&axes)?)
+            .build_cartesian_2d((lo..hi).log_scale(), 0.0..top)
+            .map_err(PlotError::of(title))?;
+        let at = |x: f64, y: f64| chart.backend_coord(&(x, y));
+        draw_axes(root, &axes, &at)?;
+        let mut chart = chart;
+        let grey = RGBColor(110, 110, 110);
+        for &(label, e) in &references {
+            chart
+                .draw_series(std::iter::once(DashedPathElement::new(
+                    vec![(lo, e), (hi, e)],
+                    (7.0 * k) as u32,
+                    (5.0 * k) as u32,
+                    grey.stroke_width((1.5 * k).max(1.0) as u32),
+                )))
+                .map_err(PlotError::of(title))?;
+            let (x, y) = chart.backend_coord(&(hi, e));
+            let size = label_size * 0.95;
+            draw_text(root, label, (x - (6.0 * k) as i32, y - (size + 3.0 * k) as i32), size, &grey, HPos::Right)?;
         }
-        for pair in front.windows(2) {
-            line(&mut img, to_px(pair[0].0, pair[0].1), to_px(pair[1].0, pair[1].1), c, 2);
-        }
-        for &(ms, e) in &series {
-            let (x, y) = to_px(ms, e);
-            for dy in -3..=3 {
-                for dx in -3..=3 {
-                    put(&mut img, x as i64 + dx, y as i64 + dy, c);
+        let marker = (4.0 * k).max(2.0) as u32;
+        for (method, colour) in methods.iter().zip(&colours) {
+            let mut series: Vec<(f64, f64)> =
+                points.iter().filter(|(r, _)| r.method == *method).map(|(r, e)| (ms(r), *e)).collect();
+            series.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+            let mut front: Vec<(f64, f64)> = Vec::new();
+            for &(x, e) in &series {
+                if front.last().is_none_or(|&(_, best)| e < best) {
+                    front.push((x, e));
                 }
             }
+            let line = colour.stroke_width((2.0 * k).max(1.0) as u32);
+            chart.draw_series(std::iter::once(PathElement::new(front.clone(), line))).map_err(PlotError::of(title))?;
+            let hollow = colour.stroke_width((1.5 * k).max(1.0) as u32);
+            let dominated = series.iter().filter(|p| !front.contains(p));
+            chart.draw_series(dominated.map(|&p| Circle::new(p, marker, hollow))).map_err(PlotError::of(title))?;
+            chart
+                .draw_series(front.iter().map(|&p| Circle::new(p, marker, colour.filled())))
+                .map_err(PlotError::of(title))?;
         }
-        let ly = top as i64 + 10 + m as i64 * 22;
-        let lx = (left + pw + 16.0) as i64;
-        for dy in -3..=3 {
-            for dx in 0..16 {
-                put(&mut img, lx + dx, ly + 5 + dy, c);
-            }
+        // The legend, top-aligned with the axes.
+        let line_h = (label_size * 1.7) as i32;
+        let (x0, mut y) = ((4.0 * k) as i32, pad / 2);
+        let swatch = (26.0 * k) as i32;
+        let text_x = x0 + swatch + (8.0 * k) as i32;
+        let mid = |y: i32| y + (label_size / 2.0) as i32;
+        let fail = PlotError::of(title);
+        for (method, colour) in methods.iter().zip(&colours) {
+            let line = colour.stroke_width((2.0 * k).max(1.0) as u32);
+            legend.draw(&PathElement::new(vec![(x0, mid(y)), (x0 + swatch, mid(y))], line)).map_err(&fail)?;
+            legend.draw(&Circle::new((x0 + swatch / 2, mid(y)), marker, colour.filled())).map_err(&fail)?;
+            draw_text(&legend, method, (text_x, y), label_size, &INK, HPos::Left)?;
+            y += line_h;
         }
-        font::draw_text(&mut img, lx + 22, ly, method, 2, black);
-    }
-    img
+        if !methods.is_empty() {
+            y += line_h / 2;
+            let note = RGBColor(90, 90, 90);
+            legend.draw(&Circle::new((x0 + swatch / 2, mid(y)), marker, note.filled())).map_err(&fail)?;
+            draw_text(&legend, "Pareto front", (text_x, y), label_size, &note, HPos::Left)?;
+            y += line_h;
+            let ring = note.stroke_width((1.5 * k).max(1.0) as u32);
+            legend.draw(&Circle::new((x0 + swatch / 2, mid(y)), marker, ring)).map_err(&fail)?;
+            draw_text(&legend, "dominated setting", (text_x, y), label_size, &note, HPos::Left)?;
+        }
+        Ok(())
+    })?;
+    canvas.into_image()
 }
 
 /// The same view with every shading, in the demo's order (none, phong, ssao, edl, pointao).
@@ -484,16 +502,16 @@ pub fn shade_all(
 
 /// The truth beside each setting's term after its a·AO + b fit to the truth,
 /// all as grey visibility (white = open) on the same scale, so that what the
-/// RMSE column measures can be seen. Pixels outside the compared foreground
-/// are black.
-pub fn fitted_terms_sheet(
+/// RMSE column measures can be seen (panels for [`super::sheet::contact_sheet`]).
+/// Pixels outside the compared foreground are black.
+pub fn fitted_terms(
     ctx: &RenderContext,
     pass: &mut ShadingPass,
     source: Source<'_>,
     depth: &[f32],
     truth: (&[f32], &[f32]),
     settings: &[&AoSetting],
-) -> Result<image::RgbaImage, RenderError> {
+) -> Result<Vec<(String, image::RgbaImage)>, RenderError> {
     let mask = foreground(depth, Some(truth.1));
     let (w, h) = source_size(source);
     let grey = |term: &[f32]| {
@@ -508,7 +526,7 @@ pub fn fitted_terms_sheet(
         let fitted: Vec<f32> = term.iter().map(|&t| (a * f64::from(t) + b) as f32).collect();
         panels.push((format!("{} {}", setting.method, setting.settings), grey(&fitted)));
     }
-    Ok(contact_sheet(&panels))
+    Ok(panels)
 }
 
 #[cfg(test)]
@@ -544,9 +562,10 @@ mod tests {
         let rows = [row("pointao", 1.0, 0.2), row("pointao", 2.0, 0.1), row("ssao", 1.5, 0.15)];
         let table = markdown_table(&rows, "test adapter");
         assert_eq!(table.lines().filter(|l| l.starts_with("| pointao") || l.starts_with("| ssao")).count(), 3);
-        let img = plot(&rows, "TEST", |r| r.rmse_truth, &[("CONSTANT", 0.3)]);
-        assert_eq!(img.dimensions(), (900, 560));
-        let red = img.pixels().filter(|p| p.0 == [220, 50, 47, 255]).count();
-        assert!(red > 50, "the first curve is drawn ({red} px)");
+        let spec = ErrorPlot { title: "test", error_label: "RMSE", references: &[("constant", 0.3)], size: PLOT_SIZE };
+        let img = plot(&rows, &spec, |r| r.rmse_truth).unwrap();
+        assert_eq!(img.dimensions(), PLOT_SIZE);
+        let blue = img.pixels().filter(|p| p.0 == [31, 119, 180, 255]).count();
+        assert!(blue > 50, "pointao's curve is drawn ({blue} px)");
     }
 }

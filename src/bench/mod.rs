@@ -8,6 +8,7 @@ pub mod ao;
 pub mod convert;
 pub mod lod;
 pub mod memory;
+pub mod plot;
 pub mod render;
 pub mod sheet;
 

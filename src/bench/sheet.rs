@@ -1,22 +1,45 @@
 //! Contact sheets: images side by side, each under its label, for the demo
 //! and the benches.
 
-use crate::shading::font;
+use super::plot::{draw_text, text_width, Canvas, PlotError};
+use plotters::style::text_anchor::HPos;
+use plotters::style::RGBColor;
 
-/// Panels side by side, each under a label, on a dark background.
-pub fn contact_sheet(panels: &[(String, image::RgbaImage)]) -> image::RgbaImage {
-    let gap = 6u32;
-    let scale = (panels.iter().map(|p| p.1.height()).max().unwrap_or(0) / 120).clamp(2, 6);
-    let band = 5 * scale + 2 * gap;
-    let width = panels.iter().map(|p| p.1.width() + gap).sum::<u32>() + gap;
-    let height = panels.iter().map(|p| p.1.height()).max().unwrap_or(0) + band + gap;
-    let mut sheet = image::RgbaImage::from_pixel(width.max(1), height.max(1), image::Rgba([32, 32, 32, 255]));
-    let mut x = gap;
-    for (label, img) in panels {
-        let tx = i64::from(x) + (i64::from(img.width()) - i64::from(font::text_width(label, scale))) / 2;
-        font::draw_text(&mut sheet, tx, i64::from(gap), label, scale, image::Rgba([240, 240, 240, 255]));
+/// Space between panels and around the sheet, pixels.
+const GAP: u32 = 6;
+/// The sheet's background and the labels' colour.
+const BACKGROUND: RGBColor = RGBColor(32, 32, 32);
+const LABEL: RGBColor = RGBColor(240, 240, 240);
+
+/// Panels side by side, each under its label, on a dark background. Labels
+/// are a twelfth of the tallest panel high (10 to 40 pixels), smaller where a
+/// label would be wider than its panel.
+pub fn contact_sheet(panels: &[(String, image::RgbaImage)]) -> Result<image::RgbaImage, PlotError> {
+    let tallest = panels.iter().map(|p| p.1.height()).max().unwrap_or(0);
+    let size = (tallest / 12).clamp(10, 40);
+    let band = size + 2 * GAP;
+    let width = panels.iter().map(|p| p.1.width() + GAP).sum::<u32>() + GAP;
+    let height = tallest + band + GAP;
+    let mut canvas = Canvas::new(width, height, BACKGROUND)?;
+    canvas.draw("the contact sheet", |root| {
+        let mut x = GAP;
+        for (label, img) in panels {
+            let size = f64::from(size);
+            let fits = f64::from(img.width().saturating_sub(4).max(1));
+            let wide = text_width(label, size)?.max(1.0);
+            let size = if wide > fits { (size * fits / wide).max(6.0) } else { size };
+            let centre = (x + img.width() / 2) as i32;
+            let top = (GAP as f64 + (f64::from(band - 2 * GAP) - size) / 2.0).round() as i32;
+            draw_text(root, label, (centre, top), size, &LABEL, HPos::Center)?;
+            x += img.width() + GAP;
+        }
+        Ok(())
+    })?;
+    let mut sheet = canvas.into_image()?;
+    let mut x = GAP;
+    for (_, img) in panels {
         image::imageops::overlay(&mut sheet, img, i64::from(x), i64::from(band));
-        x += img.width() + gap;
+        x += img.width() + GAP;
     }
-    sheet
+    Ok(sheet)
 }

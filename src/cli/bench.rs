@@ -55,6 +55,9 @@ pub enum BenchCommand {
         /// and NAME_terms.png: the truth beside the default PointAO, SSAO and EDL terms after their fit.
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Size of the plots, WIDTHxHEIGHT (at least 480x300).
+        #[arg(long, default_value = "900x560", value_parser = super::args::parse_size)]
+        plot_size: (u32, u32),
         #[command(flatten)]
         view: ViewArgs,
         /// Print the rows as JSON.
@@ -64,10 +67,10 @@ pub enum BenchCommand {
     /// The methods on an analytic scene's exact G-buffer (no points, no GPU): each default term's CPU reference
     /// against the exact AO cast at the scene's boxes, per region (all, crease, open ground, behind nearer objects).
     Analytic {
-        /// The scene (as `synth --scene` writes it, at the default offset).
-        #[arg(long, value_enum, default_value_t = SceneArg::Box)]
-        scene: SceneArg,
-        /// Camera position and target in world coordinates (default: the scene's own view).
+        /// The scenes (as `synth --scene` writes them, at the default offset), comma-separated.
+        #[arg(long, value_enum, value_delimiter = ',', default_values_t = [SceneArg::Box])]
+        scene: Vec<SceneArg>,
+        /// Camera position and target in world coordinates, for every scene (default: each scene's own view).
         #[command(flatten)]
         camera: CameraArgs,
         /// Image size, WIDTHxHEIGHT.
@@ -82,10 +85,17 @@ pub enum BenchCommand {
         /// Truth: occluders farther than this from the surface (metres) do not count. Unset: any counts.
         #[arg(long)]
         truth_distance: Option<f64>,
-        /// Write the truth as a grey visibility image (PNG; white = open, background black).
+        /// Write the truth as a grey visibility image (PNG; white = open, background black);
+        /// with several scenes, one NAME_SCENE.png each.
         #[arg(long)]
         truth_png: Option<PathBuf>,
-        /// Print the scores as JSON.
+        /// Write a bar plot of each method's Pearson r per region (all, crease, behind), a panel per scene (PNG).
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Size of the plot, WIDTHxHEIGHT (at least 420x280).
+        #[arg(long, default_value = "900x520", value_parser = super::args::parse_size)]
+        plot_size: (u32, u32),
+        /// Print the scores as JSON (with several scenes, an array of one report each).
         #[arg(long)]
         json: bool,
     },
@@ -136,8 +146,9 @@ pub fn run(b: BenchCommand) -> Result<()> {
             view.validate()?;
             lod(&dataset, camera, &budgets, repeats, &view, json)
         }
-        BenchCommand::Ao { dataset, camera, rays, truth_distance, repeats, plot, view, json } => {
+        BenchCommand::Ao { dataset, camera, rays, truth_distance, repeats, plot, plot_size, view, json } => {
             view.validate()?;
+            check_plot_size(plot_size, pointao::bench::ao::MIN_PLOT_SIZE)?;
             let truth = pointao::shading::truth::TruthParams {
                 rays,
                 max_distance: truth_distance.unwrap_or(f64::INFINITY),
@@ -146,12 +157,12 @@ pub fn run(b: BenchCommand) -> Result<()> {
             if truth.max_distance.is_nan() || truth.max_distance <= 0.0 {
                 anyhow::bail!("--truth-distance must be a positive number of metres");
             }
-            ao(&dataset, camera, &truth, repeats, plot.as_deref(), &view, json)
+            ao(&dataset, camera, &truth, repeats, plot.as_deref().map(|p| (p, plot_size)), &view, json)
         }
-        BenchCommand::Analytic { scene, camera, size, fov, rays, truth_distance, truth_png, json } => {
-            let Some(kind) = scene.analytic() else {
+        BenchCommand::Analytic { scene, camera, size, fov, rays, truth_distance, truth_png, plot, plot_size, json } => {
+            let Some(kinds) = scene.iter().map(|s| s.analytic()).collect::<Option<Vec<_>>>() else {
                 anyhow::bail!(
-                    "bench analytic needs an analytic scene (box, stairs, trench, tower), not the airborne scan"
+                    "bench analytic needs analytic scenes (box, stairs, trench, tower), not the airborne scan"
                 );
             };
             let distance = truth_distance.unwrap_or(f64::INFINITY);
@@ -161,11 +172,18 @@ pub fn run(b: BenchCommand) -> Result<()> {
             if !(fov > 0.0 && fov < 180.0) {
                 anyhow::bail!("--fov must be between 0 and 180 degrees, got {fov}");
             }
-            let config = pointao::synth::AnalyticConfig { scene: kind, ..Default::default() };
-            let (eye, target) = camera.eye_target().map_or_else(|| config.world_view(), |(e, t)| (e.into(), t.into()));
-            let camera = Camera::new(eye, target, fov);
+            check_plot_size(plot_size, pointao::bench::analytic::MIN_PLOT_SIZE)?;
             let truth = pointao::shading::truth::TruthParams { rays, max_distance: distance, ..Default::default() };
-            analytic(&config, &camera, size, &truth, truth_png.as_deref(), json)
+            let views = kinds
+                .into_iter()
+                .map(|kind| {
+                    let config = pointao::synth::AnalyticConfig { scene: kind, ..Default::default() };
+                    let (eye, target) =
+                        camera.eye_target().map_or_else(|| config.world_view(), |(e, t)| (e.into(), t.into()));
+                    (config, Camera::new(eye, target, fov))
+                })
+                .collect::<Vec<_>>();
+            analytic(&views, size, &truth, truth_png.as_deref(), plot.as_deref().map(|p| (p, plot_size)), json)
         }
         BenchCommand::Convert { inputs, runs, scratch, settings, json } => {
             let opts = settings.options(false, true)?;
@@ -272,7 +290,7 @@ fn ao(
     camera: CameraArgs,
     truth_params: &pointao::shading::truth::TruthParams,
     repeats: u32,
-    plot: Option<&Path>,
+    plot: Option<(&Path, (u32, u32))>,
     view: &ViewArgs,
     json: bool,
 ) -> Result<()> {
@@ -316,14 +334,23 @@ fn ao(
     )?;
     progress.finish();
     let baseline = bench::truth_baseline(&t.ao, &t.depth, &depth, rays);
-    if let Some(p) = plot {
-        let references = [("A CONSTANT (NO AO)", baseline.constant_rmse), ("TRUTH NOISE", baseline.noise_rmse)];
-        save_png(bench::plot(&rows, "RMSE against ray-traced AO vs ms per frame", |r| r.rmse_truth, &references), p)?;
-        let converged = sibling_png(p, "converged");
-        save_png(
-            bench::plot(&rows, "RMSE against converged PointAO vs ms per frame", |r| Some(r.rmse_converged), &[]),
-            &converged,
-        )?;
+    if let Some((p, plot_size)) = plot {
+        let references = [("a constant (no AO)", baseline.constant_rmse), ("truth's noise floor", baseline.noise_rmse)];
+        let truth_plot = bench::ErrorPlot {
+            title: "Error against the ray-traced AO, by shading time",
+            error_label: "RMSE after the a·AO + b fit",
+            references: &references,
+            size: plot_size,
+        };
+        let converged_plot = bench::ErrorPlot {
+            title: "Error against a converged PointAO (S_h = 1024), by shading time",
+            error_label: "RMSE after the a·AO + b fit",
+            references: &[],
+            size: plot_size,
+        };
+        let draw = |e: pointao::bench::plot::PlotError| anyhow::anyhow!("cannot draw {}: {e}", p.display());
+        let figure = bench::plot(&rows, &truth_plot, |r| r.rmse_truth).map_err(draw)?;
+        let converged_figure = bench::plot(&rows, &converged_plot, |r| Some(r.rmse_converged)).map_err(draw)?;
         // What the numbers mean, to look at: the truth and the fitted terms of the defaults.
         let defaults: Vec<&bench::AoSetting> = grid
             .iter()
@@ -334,8 +361,7 @@ fn ao(
                 )
             })
             .collect();
-        let terms = sibling_png(p, "terms");
-        let sheet = bench::fitted_terms_sheet(
+        let panels = bench::fitted_terms(
             &ctx,
             &mut pass,
             bench::Source::Renderer(&renderer),
@@ -343,7 +369,10 @@ fn ao(
             (&t.ao, &t.depth),
             &defaults,
         )?;
-        save_png(sheet, &terms)?;
+        let terms = pointao::bench::sheet::contact_sheet(&panels).map_err(draw)?;
+        save_png(figure, p)?;
+        save_png(converged_figure, &sibling_png(p, "converged"))?;
+        save_png(terms, &sibling_png(p, "terms"))?;
     }
     if json {
         let v = serde_json::json!({
@@ -375,22 +404,50 @@ fn ao(
     Ok(())
 }
 
+/// The plot sizes are checked before any work, so a bad one costs nothing.
+fn check_plot_size((w, h): (u32, u32), (min_w, min_h): (u32, u32)) -> Result<()> {
+    if w < min_w || h < min_h {
+        anyhow::bail!("--plot-size {w}x{h} is too small for the plot's labels: it must be at least {min_w}x{min_h}");
+    }
+    Ok(())
+}
+
 fn analytic(
-    config: &pointao::synth::AnalyticConfig,
-    camera: &Camera,
+    views: &[(pointao::synth::AnalyticConfig, Camera)],
     size: (u32, u32),
     params: &pointao::shading::truth::TruthParams,
     truth_png: Option<&Path>,
+    plot: Option<(&Path, (u32, u32))>,
     json: bool,
 ) -> Result<()> {
-    let b = pointao::bench::analytic::bench_analytic(config, camera, size, params);
+    use pointao::bench::analytic;
+    let benches: Vec<_> =
+        views.iter().map(|(config, camera)| analytic::bench_analytic(config, camera, size, params)).collect();
+    let figure = plot
+        .map(|(p, plot_size)| {
+            analytic::plot(&benches, plot_size).with_context(|| format!("cannot draw {}", p.display())).map(|f| (p, f))
+        })
+        .transpose()?;
     if let Some(p) = truth_png {
-        save_png(b.truth_image(), p)?;
+        for b in &benches {
+            let path = if benches.len() == 1 { p.to_path_buf() } else { sibling_png(p, b.scene) };
+            save_png(b.truth_image(), &path)?;
+        }
+    }
+    if let Some((p, figure)) = figure {
+        save_png(figure, p)?;
     }
     if json {
-        println!("{}", serde_json::to_string_pretty(&b.json())?);
+        let reports: Vec<_> = benches.iter().map(analytic::AnalyticBench::json).collect();
+        let v = match <[_; 1]>::try_from(reports) {
+            Ok([one]) => one,
+            Err(all) => serde_json::Value::Array(all),
+        };
+        println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        print!("{}", b.table());
+        for b in &benches {
+            print!("{}", b.table());
+        }
     }
     Ok(())
 }

@@ -84,7 +84,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let panels =
         pointao::bench::ao::shade_all(&ctx, &mut pass, pointao::bench::ao::Source::Renderer(&renderer), params.fov_y)?;
     let sheet = a.out.join("contact_sheet.png");
-    save_png(pointao::bench::sheet::contact_sheet(&panels), &sheet)?;
+    save_png(pointao::bench::sheet::contact_sheet(&panels)?, &sheet)?;
     println!("shadings side by side: {}", sheet.display());
     drop((session, renderer, pass, ctx));
 

@@ -25,7 +25,6 @@
 
 pub mod analytic_truth;
 pub mod cpu;
-pub mod font;
 pub mod gpu;
 pub mod metrics;
 mod pass;
