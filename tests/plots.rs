@@ -142,7 +142,7 @@ fn bench_analytic_draws_its_plot_and_keeps_its_json() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let scenes: Vec<&str> = v.as_array().unwrap().iter().map(|r| r["scene"].as_str().unwrap()).collect();
     assert_eq!(scenes, ["box", "trench"]);
-    assert_eq!(reopen(&png).dimensions(), (900, 520));
+    assert_eq!(reopen(&png).dimensions(), (900, 520), "the default size for two scenes");
     for scene in ["box", "trench"] {
         assert_eq!(reopen(&dir.path().join(format!("truth_{scene}.png"))).dimensions(), (32, 24));
     }

@@ -113,7 +113,7 @@ impl AnalyticBench {
     }
 }
 
-/// The size of [`plot`]'s figure unless one is asked for, and the smallest it lays out.
+/// The size of [`plot`]'s figure of one or two scenes unless one is asked for, and the smallest it lays out.
 pub const PLOT_SIZE: (u32, u32) = (900, 520);
 pub const MIN_PLOT_SIZE: (u32, u32) = (420, 280);
 
@@ -211,7 +211,7 @@ pub fn plot(benches: &[AnalyticBench], (w, h): (u32, u32)) -> Result<image::Rgba
             let wide = text_width(&caption, axis_size)?.max(1.0);
             let size = axis_size.min(axis_size * f64::from(pw.saturating_sub(8)) / wide);
             draw_text(panel, &caption, ((pw / 2) as i32, 0), size, &INK, HPos::Center)?;
-            let chart = ChartBuilder::on(panel)
+            let mut chart = ChartBuilder::on(panel)
                 .margin_top((axis_size * 1.6) as i32)
                 .margin_left(pad)
                 .margin_right(pad)
@@ -222,7 +222,6 @@ pub fn plot(benches: &[AnalyticBench], (w, h): (u32, u32)) -> Result<image::Rgba
                 .map_err(&fail)?;
             let at = |x: f64, y: f64| chart.backend_coord(&(x, y));
             draw_axes(root, &axes, &at)?;
-            let mut chart = chart;
             let n = methods.len().max(1) as f64;
             let bar = 0.8 / n;
             let bars = |g: usize, m: usize| {

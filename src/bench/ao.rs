@@ -409,7 +409,7 @@ pub fn plot(
         let legend_w = ((legend_text + 56.0 * k) as u32).min(w / 3);
         let head = (pad * 2 + title_size as i32) as u32;
         let (body, legend) = root.split_vertically(head).1.split_horizontally(w - legend_w);
-        let chart = ChartBuilder::on(&body)
+        let mut chart = ChartBuilder::on(&body)
             .margin_left(pad)
             .margin_right(pad)
             .margin_top(pad / 2)
@@ -420,7 +420,6 @@ pub fn plot(
             .map_err(PlotError::of(title))?;
         let at = |x: f64, y: f64| chart.backend_coord(&(x, y));
         draw_axes(root, &axes, &at)?;
-        let mut chart = chart;
         let grey = RGBColor(110, 110, 110);
         for &(label, e) in &references {
             chart

@@ -187,7 +187,7 @@ pub fn draw_text_up(
 /// Ticks at 1, 2 or 5 × 10^k steps between `lo` and `hi`, about `count` of them.
 pub fn linear_ticks(lo: f64, hi: f64, count: usize) -> Vec<f64> {
     let span = hi - lo;
-    if !(span > 0.0) || !span.is_finite() {
+    if !span.is_finite() || span <= 0.0 {
         return vec![lo];
     }
     let raw = span / count.max(1) as f64;

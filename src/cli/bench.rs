@@ -92,9 +92,9 @@ pub enum BenchCommand {
         /// Write a bar plot of each method's Pearson r per region (all, crease, behind), a panel per scene (PNG).
         #[arg(long)]
         plot: Option<PathBuf>,
-        /// Size of the plot, WIDTHxHEIGHT (at least 420x280).
-        #[arg(long, default_value = "900x520", value_parser = super::args::parse_size)]
-        plot_size: (u32, u32),
+        /// Size of the plot, WIDTHxHEIGHT (at least 420x280; default 900x520, 450 wider a scene past two).
+        #[arg(long, value_parser = super::args::parse_size)]
+        plot_size: Option<(u32, u32)>,
         /// Print the scores as JSON (with several scenes, an array of one report each).
         #[arg(long)]
         json: bool,
@@ -172,6 +172,8 @@ pub fn run(b: BenchCommand) -> Result<()> {
             if !(fov > 0.0 && fov < 180.0) {
                 anyhow::bail!("--fov must be between 0 and 180 degrees, got {fov}");
             }
+            let (w, h) = pointao::bench::analytic::PLOT_SIZE;
+            let plot_size = plot_size.unwrap_or((w.max(450 * kinds.len() as u32), h));
             check_plot_size(plot_size, pointao::bench::analytic::MIN_PLOT_SIZE)?;
             let truth = pointao::shading::truth::TruthParams { rays, max_distance: distance, ..Default::default() };
             let views = kinds
