@@ -20,8 +20,9 @@ use plotters::style::text_anchor::HPos;
 use plotters::style::{Color, FontStyle, RGBColor};
 use std::sync::OnceLock;
 
-/// DejaVu Sans, Bitstream Vera licence (`assets/fonts/LICENSE-DejaVu.txt`).
-const FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+/// DejaVu Sans, Bitstream Vera licence (`assets/fonts/LICENSE-DejaVu.txt`):
+/// the figures' font, for anything else that needs one without a system font.
+pub const FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
 /// The family every text style names; registered by [`Canvas::new`].
 pub const FONT: &str = "sans-serif";
