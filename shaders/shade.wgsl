@@ -16,6 +16,6 @@ struct Shade {
     diffuse: f32,
     gain: f32,
     plane: u32,
-    _pad1: u32,
-    _pad2: u32,
+    skip_rings: u32,
+    skip_far: u32,
 };

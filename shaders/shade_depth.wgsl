@@ -17,3 +17,12 @@ fn on_target(p: vec2<i32>) -> bool {
 fn smooth_h(x: f32) -> f32 {
     return x * x * (3.0 - 2.0 * x);
 }
+
+// Whether no sample of a ring of this reach (the smallest max(|offset.x|,
+// |offset.y|) of its samples) can land on the target from p, whichever way
+// each is flipped (CPU twin: src/shading/pattern.rs `ring_off_target`).
+fn ring_off_target(p: vec2<i32>, reach: f32) -> bool {
+    let ex = max(p.x, i32(shade.width) - 1 - p.x);
+    let ey = max(p.y, i32(shade.height) - 1 - p.y);
+    return reach > f32(max(ex, ey));
+}

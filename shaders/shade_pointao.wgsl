@@ -6,7 +6,7 @@
 // `smooth_h` come from shade.wgsl and shade_depth.wgsl, prepended at compile time.
 
 @group(0) @binding(2) var normals: texture_2d<f32>;
-// Two vec4 a sample: (offset.xy, length, 0), (direction.xyz, 0); see src/shading/pattern.rs.
+// Two vec4 a sample: (offset.xy, length, ring reach), (direction.xyz, 0); see src/shading/pattern.rs.
 @group(0) @binding(4) var<storage, read> table: array<vec4<f32>>;
 @group(0) @binding(5) var term_out: texture_storage_2d<r32float, write>;
 
@@ -53,11 +53,15 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     let delta0 = shade.delta0;
     var total = 0.0;
     for (var j = 0u; j < s_r; j++) {
+        let base = (rotation * s_r + j) * s_h;
+        // Skipped hemispheres (under a pixel, or no sample on the target) add 0.
+        if (shade.skip_rings & (1u << j)) != 0u || (shade.skip_far != 0u && ring_off_target(p, table[2u * base].w)) {
+            continue;
+        }
         let t = 1.0 - f32(j) / f32(s_r);
         let delta_l = max(t * t, delta0 + 1e-4);
         var sum = 0.0;
         var count = 0u;
-        let base = (rotation * s_r + j) * s_h;
         for (var i = 0u; i < s_h; i++) {
             let a = table[2u * (base + i)];
             let dir = table[2u * (base + i) + 1u].xyz;

@@ -4,7 +4,9 @@
 // the world radius is proportional to z). Occluded when the scene there is
 // nearer than S by more than the bias (a soft step of width SOFTNESS in
 // relative depth), weighted by the range check smoothstep(0, 1, k / |dz/z|).
-// Off-screen samples are not counted; background never occludes.
+// Off-screen samples are not counted; background never occludes. With the
+// skip on, the term is 0 where the radius is under a pixel or no sample can
+// land on the target.
 
 // `Shade`, the `shade` and `linear_depth` bindings, `depth_at`, `on_target` and
 // `smooth_h` come from shade.wgsl and shade_depth.wgsl, prepended at compile time.
@@ -23,13 +25,15 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let p = vec2<i32>(id.xy);
     let zp = depth_at(p);
-    if zp <= 0.0 {
+    let rotation = (id.x & 3u) + 4u * (id.y & 3u);
+    let samples = shade.samples;
+    // Skipped (radius under a pixel, or no sample on the target): 0.
+    let skipped = shade.skip_rings != 0u || (shade.skip_far != 0u && ring_off_target(p, table[2u * rotation * samples].w));
+    if zp <= 0.0 || skipped {
         textureStore(term_out, p, vec4<f32>(0.0));
         return;
     }
     let n = textureLoad(normals, p, 0).xyz;
-    let rotation = (id.x & 3u) + 4u * (id.y & 3u);
-    let samples = shade.samples;
     var sum = 0.0;
     var count = 0u;
     for (var i = 0u; i < samples; i++) {

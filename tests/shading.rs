@@ -389,7 +389,24 @@ fn every_shading_wgsl_file_validates_and_mirrors_the_uniform() {
     let shade = mirror!(
         "Shade",
         ShadeUniform,
-        [width, height, rings, samples, tan_half_fov, aspect, delta0, k, bias, strength, ambient, diffuse, gain, plane]
+        [
+            width,
+            height,
+            rings,
+            samples,
+            tan_half_fov,
+            aspect,
+            delta0,
+            k,
+            bias,
+            strength,
+            ambient,
+            diffuse,
+            gain,
+            plane,
+            skip_rings,
+            skip_far
+        ]
     );
     common::validate_wgsl(pointao::shading::SHADERS, &[shade]);
 }

@@ -8,6 +8,9 @@ pub mod lod;
 pub mod memory;
 pub mod render;
 
+/// The cost rows of `bench ao` (resolution, interleaving, skipping).
+pub mod ao_cost;
+
 pub use crate::stats::median;
 
 /// A one-line description of the machine, for every report.

@@ -7,7 +7,7 @@ use clap::Args;
 use pointao::camera::Camera;
 use pointao::render::{FrameParams, DEFAULT_BLEND, DEFAULT_FILL, DEFAULT_POINT_SIZE};
 use pointao::session::SessionOptions;
-use pointao::shading::{AoParams, ShadeParams};
+use pointao::shading::{AoCost, AoParams, ShadeParams};
 
 /// A CLI mirror of a library enum: the library stays free of clap, and the
 /// variants' help texts live beside the flag that offers them.
@@ -73,6 +73,16 @@ cli_enum! {
 }
 
 cli_enum! {
+    /// The resolution the AO term is computed at.
+    AoResolutionArg => pointao::shading::AoResolution {
+        /// Every pixel.
+        Full => Full,
+        /// Half the width and height, upsampled by depth.
+        Half => Half,
+    }
+}
+
+cli_enum! {
     /// Which G-buffer layer an image shows.
     AovArg => pointao::session::Aov {
         /// The shaded colour.
@@ -129,6 +139,24 @@ pub struct ShadingArgs {
     /// PointAO: edge-aware blur of the AO term.
     #[arg(long, value_enum, default_value_t = if AoParams::default().blur { Toggle::On } else { Toggle::Off })]
     pub ao_blur: Toggle,
+    /// AO (PointAO and SSAO): resolution of the term. `half` computes it on a
+    /// G-buffer of half the width and height, each 2×2 block represented by
+    /// its nearest surface, and brings it back with a depth-aware upsample
+    /// that never blends across a depth edge: about a quarter of the cost.
+    #[arg(long, value_enum, default_value_t = AoCost::default().resolution.into())]
+    pub ao_resolution: AoResolutionArg,
+    /// AO (PointAO and SSAO): interleaved sampling, N = 1, 2 or 4. Each pixel
+    /// of an N×N tile takes 1/N² of the sample directions (the tile all of
+    /// them) and the edge-aware blur, on whenever N > 1, gathers them: the
+    /// sampling costs about 1/N² at the price of a softer term.
+    #[arg(long, default_value_t = AoCost::default().interleave, value_parser = parse_interleave)]
+    pub ao_interleave: u32,
+    /// AO (PointAO and SSAO): skip hemispheres whose radius is under one
+    /// pixel (they add no occlusion instead of sampling at the 1 px minimum)
+    /// and hemispheres none of whose samples can land on the image. Where no
+    /// hemisphere is under a pixel the image is the same as with `off`.
+    #[arg(long, value_enum, default_value_t = if AoCost::default().skip { Toggle::On } else { Toggle::Off })]
+    pub ao_skip: Toggle,
 }
 
 impl ShadingArgs {
@@ -142,7 +170,17 @@ impl ShadingArgs {
             blur: self.ao_blur.on(),
             ..p.ao
         };
+        p.cost =
+            AoCost { resolution: self.ao_resolution.into(), interleave: self.ao_interleave, skip: self.ao_skip.on() };
         p
+    }
+}
+
+/// `--ao-interleave`: 1, 2 or 4 (the tile must divide the 4×4 block of rotations).
+pub fn parse_interleave(s: &str) -> Result<u32, String> {
+    match s.trim().parse::<u32>() {
+        Ok(n @ (1 | 2 | 4)) => Ok(n),
+        _ => Err(format!("interleave must be 1, 2 or 4 (an N×N tile shares the directions), got {s:?}")),
     }
 }
 

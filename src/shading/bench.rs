@@ -91,6 +91,8 @@ pub fn default_grid(fov_y: f32) -> Vec<AoSetting> {
         settings: "8 neighbours".into(),
         params: ShadeParams::new(Shading::Edl, fov_y),
     });
+    let cost = crate::bench::ao_cost::cost_grid(fov_y);
+    grid.extend(cost.into_iter().map(|(method, settings, params)| AoSetting { method, settings, params }));
     grid
 }
 

@@ -28,7 +28,10 @@ pub struct ShadeUniform {
     pub gain: f32,
     /// PointAO: 1 when depths are compared with the pixel's tangent plane.
     pub plane: u32,
-    pub _pad: [u32; 2],
+    /// PointAO, SSAO: hemispheres left out for being under a pixel (bit j).
+    pub skip_rings: u32,
+    /// PointAO, SSAO: 1 when hemispheres with no sample on the target are left out.
+    pub skip_far: u32,
 }
 
 const _: () = assert!(std::mem::size_of::<ShadeUniform>() == 64);

@@ -12,6 +12,13 @@
 //!    for PointAO and SSAO and 1 otherwise. Colours are multiplied as stored
 //!    (sRGB-encoded bytes), as Potree does.
 //!
+//! At `AoCost::resolution` half (PointAO and SSAO), a **downsample**
+//! (`shaders/ao_downsample.wgsl`) first makes a half-size G-buffer, the term
+//! and the blur run on it, and an **upsample** (`shaders/ao_upsample.wgsl`)
+//! brings the term back by depth before the compose ([`cpu::downsample`],
+//! [`cpu::upsample`]). Interleaving and skipping ([`AoCost`]) change what
+//! the term samples, not the steps.
+//!
 //! Sample directions come from a fixed table (see [`pattern`]) made on the CPU
 //! and uploaded: a golden-ratio (spherical Fibonacci) set of unit vectors,
 //! rotated about the view axis by one of 16 angles chosen by the pixel's place
@@ -44,6 +51,8 @@ pub const SHADERS: &[(&str, &str)] = &[
     term::SHADERS[2],
     term::SHADERS[3],
     ("ao_blur.wgsl", pass::BLUR_SHADER),
+    ("ao_downsample.wgsl", pass::DOWNSAMPLE_SHADER),
+    ("ao_upsample.wgsl", pass::UPSAMPLE_SHADER),
     ("shade_compose.wgsl", pass::COMPOSE_SHADER),
 ];
 
@@ -166,6 +175,66 @@ impl Default for PhongParams {
     }
 }
 
+/// The resolution the AO term (PointAO, SSAO) is computed at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AoResolution {
+    /// Every pixel of the target.
+    #[default]
+    Full,
+    /// A G-buffer of half the width and height (each 2×2 block represented by
+    /// its nearest surface, see [`cpu::downsample`]), brought back with a
+    /// depth-aware upsample that never blends across a depth edge
+    /// ([`cpu::upsample`]): about a quarter of the sampling.
+    Half,
+}
+
+/// What the AO term (PointAO and SSAO; EDL and Phong ignore it) costs, and
+/// the work it leaves out. Each knob is a GPU step with its CPU twin in [`cpu`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct AoCost {
+    pub resolution: AoResolution,
+    /// N of interleaved sampling (1, 2 or 4; see [`AoCost::interleave`]): the
+    /// N×N tile of pixels shares one set of N² × ⌈S/N²⌉ directions, each
+    /// pixel takes every N²-th of them ([`pattern::table`]), and the
+    /// edge-aware blur (on whenever N > 1) gathers the tile: the sampling
+    /// costs about 1/N².
+    pub interleave: u32,
+    /// Skip hemispheres (PointAO's, SSAO's one) whose radius is under one
+    /// pixel, and hemispheres of which no sample can land on the target.
+    ///
+    /// On by default because it changes nothing where nothing is skipped:
+    /// a hemisphere none of whose samples land on the target contributes 0
+    /// with or without the skip (the test is conservative, see
+    /// [`pattern::ring_off_target`]), and every radius is constant in
+    /// pixels, so at the default radii (≥ 10 px at 180 rows) no hemisphere is
+    /// under a pixel and the image is bit for bit the same. Where one is
+    /// (a small radius, a thumbnail), it would sample at the 1 px minimum
+    /// ([`pattern::clamp_radius_px`]), a scale nobody asked for that reads
+    /// only the pixel's neighbours; skipped, it contributes no occlusion
+    /// (the term stays the mean over all S_r, as for a hemisphere with no
+    /// sample on the target).
+    pub skip: bool,
+}
+
+impl Default for AoCost {
+    fn default() -> AoCost {
+        AoCost { resolution: AoResolution::Full, interleave: 1, skip: true }
+    }
+}
+
+impl AoCost {
+    /// The interleave used: 0 and 1 → 1, 2 and 3 → 2, 4 and more → 4 (the
+    /// tile must divide the 4×4 block of rotations, see [`pattern`]).
+    pub fn interleave(&self) -> u32 {
+        match self.interleave {
+            0 | 1 => 1,
+            2 | 3 => 2,
+            _ => 4,
+        }
+    }
+}
+
 /// Everything [`ShadingPass::run`] needs besides the G-buffer.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct ShadeParams {
@@ -176,6 +245,9 @@ pub struct ShadeParams {
     pub ssao: SsaoParams,
     pub edl: EdlParams,
     pub phong: PhongParams,
+    /// Resolution, interleaving and skipping of the AO term.
+    #[serde(default)]
+    pub cost: AoCost,
 }
 
 impl ShadeParams {
@@ -184,13 +256,38 @@ impl ShadeParams {
         ShadeParams { shading, fov_y, ..Default::default() }
     }
 
-    /// Whether this method's term is blurred.
+    /// Whether this method's term is blurred (always with interleaving,
+    /// whose blur gathers the tile's directions).
     pub fn blur(&self) -> bool {
         match self.shading {
-            Shading::PointAo => self.ao.blur,
-            Shading::Ssao => self.ssao.blur,
+            Shading::PointAo => self.ao.blur || self.interleave() > 1,
+            Shading::Ssao => self.ssao.blur || self.interleave() > 1,
             _ => false,
         }
+    }
+
+    /// Whether the method is an AO term, the one [`AoCost`] applies to.
+    pub fn is_ao(&self) -> bool {
+        matches!(self.shading, Shading::PointAo | Shading::Ssao)
+    }
+
+    /// Whether the term is computed at half resolution.
+    pub fn half_resolution(&self) -> bool {
+        self.is_ao() && self.cost.resolution == AoResolution::Half
+    }
+
+    /// The interleave N of the term (1 for methods that are not AO).
+    pub fn interleave(&self) -> u32 {
+        if self.is_ao() {
+            self.cost.interleave()
+        } else {
+            1
+        }
+    }
+
+    /// Whether hemispheres under a pixel or off the target are skipped.
+    pub fn skip(&self) -> bool {
+        self.is_ao() && self.cost.skip
     }
 
     /// The compose pass's gain on the term.

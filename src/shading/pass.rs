@@ -2,9 +2,12 @@
 //! shaded targets of one size, one term pass per method ([`super::term`]),
 //! the blur and compose passes, and a GPU timer ([`crate::render::timer`]).
 //!
-//! One frame ([`ShadingPass::run`]) is one compute pass of two or three
-//! dispatches (the method's term → blur → compose), timed from its start to
-//! its end with timestamp queries when the device has them.
+//! One frame ([`ShadingPass::run`]) is one compute pass of two to five
+//! dispatches (at half resolution: downsample →) the method's term (→ blur)
+//! (→ upsample) → compose, timed from its start to its end with timestamp
+//! queries when the device has them. At half resolution the term and the
+//! blur run on [`HalfTargets`] with a uniform of their own (the half frame's
+//! size); the other steps use the full frame's.
 //!
 //! Adding a method is adding a term pass (see [`super::term`]). Adding a step
 //! that is not a method (a hole filling of the G-buffer before the term, say)
@@ -14,7 +17,7 @@
 
 use super::gpu::ShadeUniform;
 use super::term::{self, depth_pass_shader, Terms, TERM_FORMAT};
-use super::{FrameConsts, ShadeParams};
+use super::{cpu, FrameConsts, ShadeParams};
 use crate::render::timer::GpuTimer;
 use crate::render::wgpu_util::{
     compute_pipeline, read_texture, scoped, storage_texture_entry, texture_2d, texture_entry, uniform_entry, view_entry,
@@ -22,10 +25,14 @@ use crate::render::wgpu_util::{
 use crate::render::{BlitPass, GBuffer, RenderContext, RenderError, Renderer};
 
 pub(crate) const BLUR_SHADER: &str = depth_pass_shader!("ao_blur.wgsl");
+pub(crate) const DOWNSAMPLE_SHADER: &str = depth_pass_shader!("ao_downsample.wgsl");
+pub(crate) const UPSAMPLE_SHADER: &str = depth_pass_shader!("ao_upsample.wgsl");
 pub(crate) const COMPOSE_SHADER: &str =
     concat!(include_str!("../../shaders/shade.wgsl"), include_str!("../../shaders/shade_compose.wgsl"));
 
 const SHADED_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+/// The half-resolution normals: exact f32, as the CPU reference reads them.
+const HALF_NORMAL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 
 /// `@workgroup_size(8, 8)` of every shading pass.
 const TILE: u32 = 8;
@@ -101,11 +108,34 @@ fn target(device: &wgpu::Device, label: &str, format: wgpu::TextureFormat, width
 struct Targets {
     width: u32,
     height: u32,
-    /// The method's term.
+    /// The method's term (at half resolution: the upsampled term).
     term: Target,
     /// The blurred term.
     blurred: Target,
     shaded: Target,
+    /// Made on the first half-resolution frame, then kept at the targets' size.
+    half: Option<HalfTargets>,
+}
+
+/// The half-resolution G-buffer (`cpu::downsample`) and the term and blurred
+/// term computed on it, ⌈width / 2⌉ × ⌈height / 2⌉.
+struct HalfTargets {
+    depth: Target,
+    normal: Target,
+    term: Target,
+    blurred: Target,
+}
+
+impl HalfTargets {
+    fn new(device: &wgpu::Device, frame: &FrameConsts) -> HalfTargets {
+        let (w, h) = (frame.width, frame.height);
+        HalfTargets {
+            depth: target(device, "shading half depth", GBuffer::LINEAR_DEPTH_FORMAT, w, h),
+            normal: target(device, "shading half normal", HALF_NORMAL_FORMAT, w, h),
+            term: target(device, "shading half term", TERM_FORMAT, w, h),
+            blurred: target(device, "shading half term blurred", TERM_FORMAT, w, h),
+        }
+    }
 }
 
 /// The targets, the term passes and the blur and compose passes of the shading stage.
@@ -113,10 +143,17 @@ pub struct ShadingPass {
     term_layout: wgpu::BindGroupLayout,
     blur_layout: wgpu::BindGroupLayout,
     compose_layout: wgpu::BindGroupLayout,
+    downsample_layout: wgpu::BindGroupLayout,
+    upsample_layout: wgpu::BindGroupLayout,
     terms: Terms,
     blur: wgpu::ComputePipeline,
     compose: wgpu::ComputePipeline,
+    downsample: wgpu::ComputePipeline,
+    upsample: wgpu::ComputePipeline,
+    /// The full frame's uniform (downsample, upsample, compose; every step at full resolution).
     uniform: wgpu::Buffer,
+    /// The term's and the blur's at half resolution (the half frame's size).
+    half_uniform: wgpu::Buffer,
     /// Bound at the table's binding for a method that samples none.
     empty_table: wgpu::Buffer,
     targets: Targets,
@@ -147,12 +184,39 @@ impl ShadingPass {
         let blur_layout = step_layout("ao blur", TERM_FORMAT);
         let compose_layout = step_layout("shade compose", SHADED_FORMAT);
         let term_layout = term::layout(device);
-        let uniform = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("shade uniform"),
-            size: size_of::<ShadeUniform>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let resample_layout = |label, entries: &[wgpu::BindGroupLayoutEntry]| {
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries })
+        };
+        let downsample_layout = resample_layout(
+            "ao downsample",
+            &[
+                uniform_entry::<ShadeUniform>(0, compute),
+                texture_entry(1, compute, unfiltered),
+                texture_entry(2, compute, unfiltered),
+                storage_texture_entry(3, GBuffer::LINEAR_DEPTH_FORMAT),
+                storage_texture_entry(4, HALF_NORMAL_FORMAT),
+            ],
+        );
+        let upsample_layout = resample_layout(
+            "ao upsample",
+            &[
+                uniform_entry::<ShadeUniform>(0, compute),
+                texture_entry(1, compute, unfiltered),
+                texture_entry(2, compute, unfiltered),
+                texture_entry(3, compute, unfiltered),
+                storage_texture_entry(4, TERM_FORMAT),
+            ],
+        );
+        let uniform_buffer = |label| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size_of::<ShadeUniform>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let uniform = uniform_buffer("shade uniform");
+        let half_uniform = uniform_buffer("shade uniform (half resolution)");
         let empty_table = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("shading sample table (none)"),
             size: 32,
@@ -165,10 +229,21 @@ impl ShadingPass {
             terms: Terms::new(device, &term_layout),
             blur: compute_pipeline(device, "ao_blur.wgsl", BLUR_SHADER, "main", &[&blur_layout]),
             compose: compute_pipeline(device, "shade_compose.wgsl", COMPOSE_SHADER, "main", &[&compose_layout]),
+            downsample: compute_pipeline(
+                device,
+                "ao_downsample.wgsl",
+                DOWNSAMPLE_SHADER,
+                "main",
+                &[&downsample_layout],
+            ),
+            upsample: compute_pipeline(device, "ao_upsample.wgsl", UPSAMPLE_SHADER, "main", &[&upsample_layout]),
             term_layout,
             blur_layout,
             compose_layout,
+            downsample_layout,
+            upsample_layout,
             uniform,
+            half_uniform,
             empty_table,
             targets,
             timer: GpuTimer::new(ctx, "reading back the shading timestamps", 2),
@@ -185,6 +260,7 @@ impl ShadingPass {
             term: target(device, "shading term", TERM_FORMAT, width, height),
             blurred: target(device, "shading term blurred", TERM_FORMAT, width, height),
             shaded: target(device, "shaded colour", SHADED_FORMAT, width, height),
+            half: None,
         }
     }
 
@@ -261,33 +337,65 @@ impl ShadingPass {
             self.blit.set_source(device, &self.targets.shaded.view);
         }
         let frame = FrameConsts::new(width, height, params.fov_y);
-        // The fields every pass reads; the method's pass fills its own.
-        let mut uniform = ShadeUniform {
-            width,
-            height,
+        let half = params.half_resolution();
+        // The frame the term and the blur run on.
+        let level = if half { cpu::half_frame(&frame) } else { frame };
+        if half && self.targets.half.is_none() {
+            self.targets.half = Some(HalfTargets::new(device, &level));
+        }
+        // The fields every pass reads; the method's pass fills its own (in
+        // the term's uniform, of the term's frame).
+        let uniform_of = |f: &FrameConsts| ShadeUniform {
+            width: f.width,
+            height: f.height,
             rings: 1,
             samples: 1,
-            tan_half_fov: frame.tan_half_fov(),
-            aspect: frame.aspect(),
+            tan_half_fov: f.tan_half_fov(),
+            aspect: f.aspect(),
             gain: params.gain(),
             ..bytemuck::Zeroable::zeroed()
         };
+        let uniform = uniform_of(&frame);
+        let mut level_uniform = uniform_of(&level);
         let method = self.terms.get(params.shading);
-        method.prepare(ctx, params, &frame, &mut uniform);
-        ctx.queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&uniform));
+        method.prepare(ctx, params, &level, &mut level_uniform);
+        let level_buffer = if half { &self.half_uniform } else { &self.uniform };
+        ctx.queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(if half { &uniform } else { &level_uniform }));
+        if half {
+            ctx.queue.write_buffer(&self.half_uniform, 0, bytemuck::bytes_of(&level_uniform));
+        }
 
         let t = &self.targets;
         let uniform_entry = wgpu::BindGroupEntry { binding: 0, resource: self.uniform.as_entire_binding() };
+        let level_entry = wgpu::BindGroupEntry { binding: 0, resource: level_buffer.as_entire_binding() };
+        // The inputs and outputs of the term and the blur: full or half resolution.
+        let (level_depth, level_normal, level_term, level_blurred) = match t.half.as_ref().filter(|_| half) {
+            Some(ht) => (&ht.depth.view, &ht.normal.view, &ht.term.view, &ht.blurred.view),
+            None => (views.depth, views.normal, &t.term.view, &t.blurred.view),
+        };
+        let downsample_group = half.then(|| {
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("ao downsample"),
+                layout: &self.downsample_layout,
+                entries: &[
+                    uniform_entry.clone(),
+                    view_entry(1, views.depth),
+                    view_entry(2, views.normal),
+                    view_entry(3, level_depth),
+                    view_entry(4, level_normal),
+                ],
+            })
+        });
         let table = method.table().unwrap_or(&self.empty_table);
         let term_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("shading term"),
             layout: &self.term_layout,
             entries: &[
-                uniform_entry.clone(),
-                view_entry(1, views.depth),
-                view_entry(2, views.normal),
+                level_entry.clone(),
+                view_entry(1, level_depth),
+                view_entry(2, level_normal),
                 wgpu::BindGroupEntry { binding: 4, resource: table.as_entire_binding() },
-                view_entry(5, &t.term.view),
+                view_entry(5, level_term),
             ],
         });
         let blur = params.blur();
@@ -296,14 +404,28 @@ impl ShadingPass {
                 label: Some("ao blur"),
                 layout: &self.blur_layout,
                 entries: &[
-                    uniform_entry.clone(),
-                    view_entry(1, views.depth),
-                    view_entry(2, &t.term.view),
-                    view_entry(3, &t.blurred.view),
+                    level_entry.clone(),
+                    view_entry(1, level_depth),
+                    view_entry(2, level_term),
+                    view_entry(3, level_blurred),
                 ],
             })
         });
-        let final_term = if blur { &t.blurred.view } else { &t.term.view };
+        let level_final = if blur { level_blurred } else { level_term };
+        let upsample_group = half.then(|| {
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("ao upsample"),
+                layout: &self.upsample_layout,
+                entries: &[
+                    uniform_entry.clone(),
+                    view_entry(1, views.depth),
+                    view_entry(2, level_depth),
+                    view_entry(3, level_final),
+                    view_entry(4, &t.term.view),
+                ],
+            })
+        });
+        let final_term = if half { &t.term.view } else { level_final };
         let compose_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("shade compose"),
             layout: &self.compose_layout,
@@ -317,6 +439,7 @@ impl ShadingPass {
 
         let timer = self.timer.as_ref().filter(|_| self.timing);
         let groups = (width.div_ceil(TILE), height.div_ceil(TILE));
+        let level_groups = (level.width.div_ceil(TILE), level.height.div_ceil(TILE));
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("shading") });
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -324,21 +447,24 @@ impl ShadingPass {
                 timestamp_writes: timer.map(|t| t.compute_pass(Some(0), Some(1))),
             });
             let steps = [
-                Some((method.pipeline(), &term_group)),
-                blur_group.as_ref().map(|group| (&self.blur, group)),
-                Some((&self.compose, &compose_group)),
+                downsample_group.as_ref().map(|group| (&self.downsample, group, level_groups)),
+                Some((method.pipeline(), &term_group, level_groups)),
+                blur_group.as_ref().map(|group| (&self.blur, group, level_groups)),
+                upsample_group.as_ref().map(|group| (&self.upsample, group, groups)),
+                Some((&self.compose, &compose_group, groups)),
             ];
-            for (pipeline, group) in steps.into_iter().flatten() {
+            for (pipeline, group, (gx, gy)) in steps.into_iter().flatten() {
                 pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, group, &[]);
-                pass.dispatch_workgroups(groups.0, groups.1, 1);
+                pass.dispatch_workgroups(gx, gy, 1);
             }
         }
         if let Some(timer) = timer {
             timer.resolve(&mut encoder);
         }
         ctx.queue.submit([encoder.finish()]);
-        self.last_term_is_blurred = blur;
+        // At half resolution the upsample wrote the full-resolution term.
+        self.last_term_is_blurred = blur && !half;
         let Some(timer) = timer else { return Ok(None) };
         Ok(timer.read_ms(ctx)?.map(|ms| ms[0]))
     }

@@ -13,6 +13,16 @@
 //! sign, which negates the integer offset too, so the flip never needs a
 //! rounding of its own. Offsets are rounded here, once, on the CPU: GPU and
 //! CPU read exactly the same pixels.
+//!
+//! **Interleaving** (N = 2 or 4, [`super::AoCost::interleave`]): the N×N
+//! tile of pixels shares one Fibonacci set of N² × `samples` directions per
+//! ring, and the pixel in slot k = (x mod N) + N (y mod N) of its tile takes
+//! directions k, k + N², k + 2N², …: `samples` each, the tile all of them,
+//! every pixel a subset spread over the whole sphere (the set's z strata and
+//! golden-angle azimuths taken with a stride). N divides 4, so the slot is a
+//! function of the rotation index and the split is part of the table: the
+//! passes read it as at N = 1, each pixel's directions still rotated by its
+//! own angle. N = 1 is the table as it was.
 
 /// One sample: the pixel offset for the unflipped direction, its length
 /// factor (SSAO's kernel scale; 1 elsewhere) and the unit direction (view space).
@@ -23,6 +33,10 @@ pub struct Sample {
     pub length: f32,
     /// View space, +z towards the eye.
     pub dir: [f32; 3],
+    /// The reach of this sample's ring at its rotation: the smallest
+    /// max(|offset.x|, |offset.y|) of the ring's samples (the same for each),
+    /// for [`ring_off_target`].
+    pub reach: f32,
 }
 
 /// Rotations of the interleaved pattern (a 4×4 block).
@@ -56,33 +70,66 @@ pub fn clamp_radius_px(r: f32, width: u32, height: u32) -> f32 {
     }
 }
 
-/// A table of `rings` rings of `samples` directions for every rotation;
-/// ring `j` has pixel radius `radius_px(j)` and sample `i` length `length(i)`.
+/// The slot of rotation index `rotation` in its N×N tile (N = 1, 2 or 4).
+pub fn interleave_slot(rotation: usize, n: u32) -> usize {
+    let n = n as usize;
+    (rotation % 4) % n + n * ((rotation / 4) % n)
+}
+
+/// A table of `rings` rings of `samples` directions a pixel for every
+/// rotation, the directions split between the pixels of an `interleave` ×
+/// `interleave` tile (1, 2 or 4; see the module's doc); ring `j` has pixel
+/// radius `radius_px(j)` and the tile's direction `i` length `length(i)`.
 pub fn table(
     rings: usize,
     samples: usize,
+    interleave: u32,
     radius_px: impl Fn(usize) -> f32,
     length: impl Fn(usize) -> f32,
 ) -> Vec<Sample> {
+    let stride = (interleave * interleave) as usize;
+    let set = samples * stride;
     let mut out = Vec::with_capacity(ROTATIONS * rings * samples);
-    for bayer in BAYER4 {
+    for (rotation, bayer) in BAYER4.into_iter().enumerate() {
+        let slot = interleave_slot(rotation, interleave);
         for ring in 0..rings {
             let r = f64::from(radius_px(ring));
             let theta = std::f64::consts::TAU * (f64::from(bayer) + 0.5) / 16.0 + ring as f64 * GOLDEN_ANGLE;
             let (s, c) = theta.sin_cos();
-            for i in 0..samples {
-                let [x, y, z] = fibonacci(i, samples);
+            let start = out.len();
+            for m in 0..samples {
+                let i = slot + stride * m;
+                let [x, y, z] = fibonacci(i, set);
                 let (x, y) = (x * c - y * s, x * s + y * c);
                 let len = f64::from(length(i));
                 out.push(Sample {
                     offset: [(r * len * x).round() as f32, (-r * len * y).round() as f32],
                     length: len as f32,
                     dir: [x as f32, y as f32, z as f32],
+                    reach: 0.0,
                 });
+            }
+            let ring_samples = &mut out[start..];
+            let reach =
+                ring_samples.iter().map(|s| s.offset[0].abs().max(s.offset[1].abs())).fold(f32::INFINITY, f32::min);
+            for s in ring_samples {
+                s.reach = reach;
             }
         }
     }
     out
+}
+
+/// Whether no sample of a ring of this `reach` can land on the target from
+/// pixel (x, y), whichever way each is flipped: a sample at offset ±o is off
+/// in x whenever |o.x| > max(x, width − 1 − x), and every sample has
+/// |o.x| or |o.y| ≥ reach. Conservative (it may say no where all fall off),
+/// never wrong, so skipping such a ring changes no term. The shaders'
+/// `ring_off_target` (shaders/shade_depth.wgsl) is the twin.
+pub fn ring_off_target(x: u32, y: u32, width: u32, height: u32, reach: f32) -> bool {
+    let ex = x.max(width.saturating_sub(1).saturating_sub(x));
+    let ey = y.max(height.saturating_sub(1).saturating_sub(y));
+    reach > ex.max(ey) as f32
 }
 
 /// SSAO's kernel lengths: 0.1 … 1, denser near the centre, decorrelated from
@@ -101,11 +148,11 @@ pub fn edl_offsets(radius: f32) -> [[f32; 2]; 8] {
     })
 }
 
-/// The table as the shaders read it: two vec4 a sample.
+/// The table as the shaders read it: two vec4 a sample, (offset, length, reach), (dir, 0).
 pub fn to_gpu(table: &[Sample]) -> Vec<[f32; 4]> {
     table
         .iter()
-        .flat_map(|s| [[s.offset[0], s.offset[1], s.length, 0.0], [s.dir[0], s.dir[1], s.dir[2], 0.0]])
+        .flat_map(|s| [[s.offset[0], s.offset[1], s.length, s.reach], [s.dir[0], s.dir[1], s.dir[2], 0.0]])
         .collect()
 }
 
@@ -115,9 +162,9 @@ mod tests {
 
     #[test]
     fn tables_are_unit_directions_with_integer_offsets_and_deterministic() {
-        let a = table(3, 17, |j| 2.0 + 5.0 * j as f32, |_| 1.0);
+        let a = table(3, 17, 1, |j| 2.0 + 5.0 * j as f32, |_| 1.0);
         assert_eq!(a.len(), ROTATIONS * 3 * 17);
-        assert_eq!(a, table(3, 17, |j| 2.0 + 5.0 * j as f32, |_| 1.0));
+        assert_eq!(a, table(3, 17, 1, |j| 2.0 + 5.0 * j as f32, |_| 1.0));
         for s in &a {
             let len = (s.dir[0] * s.dir[0] + s.dir[1] * s.dir[1] + s.dir[2] * s.dir[2]).sqrt();
             assert!((len - 1.0).abs() < 1e-5);
@@ -126,5 +173,33 @@ mod tests {
         assert_eq!(rotation_of(5, 6), 1 + 4 * 2);
         assert_eq!(clamp_radius_px(f32::NAN, 10, 10), 1.0);
         assert_eq!(clamp_radius_px(f32::INFINITY, 10, 10), 40.0);
+    }
+
+    #[test]
+    fn an_interleaved_tile_takes_the_whole_set_once_and_n1_is_the_plain_table() {
+        // The slots of one tile's pixels are all different, and together
+        // they take every direction of the tile's set exactly once.
+        for n in [1u32, 2, 4] {
+            let t = table(2, 3, n, |j| 4.0 + 9.0 * j as f32, |_| 1.0);
+            assert_eq!(t.len(), ROTATIONS * 2 * 3);
+            let set = 3 * (n * n) as usize;
+            let tile: Vec<usize> = (0..n).flat_map(|y| (0..n).map(move |x| rotation_of(x, y))).collect();
+            let mut z: Vec<i64> = tile
+                .iter()
+                .flat_map(|&r| (0..3).map(move |m| (r * 2) * 3 + m))
+                .map(|k| (f64::from(t[k].dir[2]) * 1e6).round() as i64)
+                .collect();
+            z.sort_unstable();
+            let mut want: Vec<i64> =
+                (0..set).map(|i| ((1.0 - (2.0 * i as f64 + 1.0) / set as f64) * 1e6).round() as i64).collect();
+            want.sort_unstable();
+            assert_eq!(z, want, "N = {n}: the tile's ring 0 is the Fibonacci set of {set}");
+        }
+        let reach = table(1, 8, 1, |_| 30.0, |_| 1.0);
+        for ring in reach.chunks(8) {
+            let min = ring.iter().map(|s| s.offset[0].abs().max(s.offset[1].abs())).fold(f32::INFINITY, f32::min);
+            assert!(ring.iter().all(|s| s.reach == min));
+        }
+        assert!(ring_off_target(5, 5, 10, 10, 6.0) && !ring_off_target(5, 5, 10, 10, 5.0));
     }
 }

@@ -135,6 +135,10 @@ pub struct Consts {
     pub plane: bool,
     pub tan_half_fov: f32,
     pub aspect: f32,
+    /// Hemispheres left out (bit j for j; `cpu::pointao_skipped_rings`).
+    pub skip_rings: u32,
+    /// Leave out hemispheres no sample of which can land on the target.
+    pub skip_far: bool,
 }
 
 /// The view-space ray through the centre of pixel (x, y), at view distance 1.
@@ -160,6 +164,12 @@ pub fn occlusion_at(depth: &[f32], normals: &[[f32; 3]], x: u32, y: u32, c: &Con
     let rotation = super::pattern::rotation_of(x, y);
     let mut total = 0.0f32;
     for j in 0..s_r {
+        let ring = (rotation * s_r as usize + j as usize) * s_h as usize;
+        if c.skip_rings & (1 << j) != 0
+            || (c.skip_far && super::pattern::ring_off_target(x, y, width, height, table[ring].reach))
+        {
+            continue;
+        }
         let delta_l = delta(j, s_r, delta0);
         let mut sum = 0.0f32;
         let mut count = 0u32;

@@ -7,11 +7,12 @@ use crate::shading::{cpu, pointao, FrameConsts, ShadeParams};
 
 pub(crate) const SHADER: &str = depth_pass_shader!("shade_pointao.wgsl");
 
-/// What PointAO's table is made of: the counts, the radius settings (as bits)
-/// and the target size (the radii are fractions of its height).
+/// What PointAO's table is made of: the counts, the interleave, the radius
+/// settings (as bits) and the target size (the radii are fractions of its height).
 #[derive(PartialEq)]
 struct TableKey {
     counts: (u32, u32),
+    interleave: u32,
     r0: u32,
     radius: u32,
     size: (u32, u32),
@@ -31,13 +32,21 @@ impl PointAoPass {
 impl TermPass for PointAoPass {
     fn prepare(&mut self, ctx: &RenderContext, params: &ShadeParams, frame: &FrameConsts, uniform: &mut ShadeUniform) {
         let ao = &params.ao;
-        let counts = cpu::ao_counts(ao);
+        let interleave = params.interleave();
+        let counts = cpu::ao_counts(ao, interleave);
         (uniform.rings, uniform.samples) = counts;
         uniform.delta0 = pointao::clamp_delta0(ao.delta0);
         uniform.plane = u32::from(ao.plane_reference);
-        let key =
-            TableKey { counts, r0: ao.r0.to_bits(), radius: ao.radius.to_bits(), size: (frame.width, frame.height) };
-        self.table.ensure(ctx, key, || cpu::pointao_table(ao, frame));
+        uniform.skip_rings = cpu::pointao_skipped_rings(ao, frame, params.skip());
+        uniform.skip_far = u32::from(params.skip());
+        let key = TableKey {
+            counts,
+            interleave,
+            r0: ao.r0.to_bits(),
+            radius: ao.radius.to_bits(),
+            size: (frame.width, frame.height),
+        };
+        self.table.ensure(ctx, key, || cpu::pointao_table(ao, interleave, frame));
     }
 
     fn pipeline(&self) -> &wgpu::ComputePipeline {
