@@ -15,7 +15,8 @@ pub fn ao_counts(ao: &AoParams, interleave: u32) -> (u32, u32) {
 
 /// ⌈samples / N²⌉: what one pixel of an N×N tile takes.
 pub fn per_pixel_samples(samples: u32, interleave: u32) -> u32 {
-    samples.div_ceil(interleave * interleave).max(1)
+    let n = interleave.max(1);
+    samples.div_ceil(n * n).max(1)
 }
 
 /// The pixel radius of PointAO hemisphere `j` as the settings ask, before

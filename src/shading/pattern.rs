@@ -72,7 +72,7 @@ pub fn clamp_radius_px(r: f32, width: u32, height: u32) -> f32 {
 
 /// The slot of rotation index `rotation` in its N×N tile (N = 1, 2 or 4).
 pub fn interleave_slot(rotation: usize, n: u32) -> usize {
-    let n = n as usize;
+    let n = n.max(1) as usize;
     (rotation % 4) % n + n * ((rotation / 4) % n)
 }
 
@@ -87,7 +87,7 @@ pub fn table(
     radius_px: impl Fn(usize) -> f32,
     length: impl Fn(usize) -> f32,
 ) -> Vec<Sample> {
-    let stride = (interleave * interleave) as usize;
+    let stride = (interleave.max(1) * interleave.max(1)) as usize;
     let set = samples * stride;
     let mut out = Vec::with_capacity(ROTATIONS * rings * samples);
     for (rotation, bayer) in BAYER4.into_iter().enumerate() {
