@@ -463,3 +463,31 @@ fn the_interleave_flag_takes_1_2_or_4_and_refuses_others_in_one_line() {
         assert!(help.contains(flag), "render --help names {flag}");
     }
 }
+
+#[test]
+fn the_render_flags_reach_the_term() {
+    // `render --aov ao` of a small synthetic scan: half resolution and
+    // interleaving change the term, skipping (no hemisphere under a pixel
+    // at 144 rows) does not.
+    let d = tmp();
+    let las = d.path().join("scene.las");
+    let octree = d.path().join("scene.octree");
+    let ok = |o: std::process::Output| assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(pointao(&["synth", "-q", "--points", "30000", "-o"], &[&las]));
+    ok(pointao(&["convert", "-o"], &[&octree, &las]));
+    let render = |name: &str, flags: &[&str]| {
+        let png = d.path().join(format!("{name}.png"));
+        let mut args = vec!["render", "--size", "192x144", "--aov", "ao", "-o"];
+        args.push(png.to_str().unwrap());
+        args.extend_from_slice(flags);
+        ok(pointao(&args, &[&octree]));
+        image::open(&png).unwrap().to_luma8()
+    };
+    let full = render("full", &[]);
+    assert!(full.pixels().any(|p| p.0[0] < 250), "the scan has some occlusion");
+    assert_eq!(full, render("skip_off", &["--ao-skip", "off"]), "skip off changes nothing here");
+    assert_ne!(full, render("half", &["--ao-resolution", "half"]), "half resolution reaches the term");
+    assert_ne!(full, render("interleave", &["--ao-interleave", "4"]), "interleaving reaches the term");
+    let ssao = render("ssao", &["--shading", "ssao"]);
+    assert_ne!(ssao, render("ssao_half", &["--shading", "ssao", "--ao-resolution", "half"]), "and SSAO's");
+}
