@@ -1,6 +1,6 @@
 // The shading passes' uniform; the shading stage prepends this file to each
 // of its passes (WGSL has no includes).
-// Mirrors `ShadeUniform` in src/shading/gpu.rs (64 bytes).
+// Mirrors `ShadeUniform` in src/shading/gpu.rs (80 bytes).
 struct Shade {
     width: u32,
     height: u32,
@@ -18,4 +18,8 @@ struct Shade {
     plane: u32,
     light: u32,
     slope_bias: f32,
+    skip_rings: u32,
+    skip_far: u32,
+    _pad1: u32,
+    _pad2: u32,
 };

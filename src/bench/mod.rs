@@ -13,6 +13,9 @@ pub mod render;
 pub mod sheet;
 pub mod tune;
 
+/// The cost rows of `bench ao` (resolution, interleaving, skipping).
+pub mod ao_cost;
+
 pub use crate::stats::median;
 
 /// A one-line description of the machine, for every report.

@@ -32,6 +32,11 @@ pub struct ShadeUniform {
     pub light: u32,
     /// PointAO: tan of the angle bias (plane reference only).
     pub slope_bias: f32,
+    /// PointAO, SSAO: hemispheres left out for being under a pixel (bit j).
+    pub skip_rings: u32,
+    /// PointAO, SSAO: 1 when hemispheres with no sample on the target are left out.
+    pub skip_far: u32,
+    pub _pad: [u32; 2],
 }
 
-const _: () = assert!(std::mem::size_of::<ShadeUniform>() == 64);
+const _: () = assert!(std::mem::size_of::<ShadeUniform>() == 80);
