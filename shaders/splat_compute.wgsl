@@ -69,14 +69,6 @@ struct NodeDraw {
     _pad2: u32,
 };
 
-// Mirrors `LodNode` in src/render/gpu.rs (48 bytes): a drawn node's box
-// centre (eye-relative), its own level's spacing, and per octant (bit 2 = x,
-// 1 = y, 0 = z) the table index of the drawn child there, or NO_CHILD.
-struct LodNode {
-    eye_from_centre: vec3<f32>,
-    spacing: f32,
-    children: array<u32, 8>,
-};
 
 // Mirrors `PointVertex` in src/render/gpu.rs (16 bytes).
 struct PointVertex {
@@ -98,11 +90,6 @@ const MAX_RADIUS_PX: f32 = 64.0;
 const MIN_DISC_PX: f32 = 0.7072;
 // Blend off: how many ulps apart two passes' depths of one point may be.
 const TIE_ULPS: u32 = 4u;
-// `NO_CHILD` in src/render/mod.rs.
-const NO_CHILD: u32 = 0xffffffffu;
-// A walk down the LOD tree takes at most this many steps (an octree of the
-// dataset's 20 levels needs fewer), whatever the table holds.
-const MAX_LOD_STEPS: u32 = 24u;
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<uniform> dispatch: Dispatch;
@@ -141,21 +128,6 @@ fn job(wg: vec3<u32>) -> Job {
     return Job(task.first, min(draw.end, task.first + TASK_STEPS * WORKGROUP), draw.eye_from_node, draw.lod);
 }
 
-// The spacing of the deepest drawn node that holds the point at `p` (eye-
-// relative), walking down from the table entry `lod`.
-fn spacing_at(p: vec3<f32>, lod: u32) -> f32 {
-    var node = lod;
-    for (var step = 0u; step < MAX_LOD_STEPS; step++) {
-        let c = lods[node].eye_from_centre;
-        let octant = select(0u, 4u, p.x > c.x) | select(0u, 2u, p.y > c.y) | select(0u, 1u, p.z > c.z);
-        let child = lods[node].children[octant];
-        if child == NO_CHILD || child >= arrayLength(&lods) {
-            break;
-        }
-        node = child;
-    }
-    return lods[node].spacing;
-}
 
 // One point's splat on screen: the projected centre (pixels), its radius
 // (pixels; negative: culled) and depth (reverse-Z).
@@ -176,9 +148,8 @@ fn splat(position: vec3<f32>, eye_from_node: vec3<f32>, lod: u32) -> Splat {
     if !(ndc.z >= MIN_DEPTH && ndc.z <= 1.0) {
         return culled;
     }
-    let spacing = spacing_at(p, lod);
-    // The quad path's size (splat_quad.wgsl), as a radius.
-    let size_px = clamp(frame.point_size * spacing * frame.proj_scale / clip.w, frame.min_point_px, frame.max_point_px);
+    // The size rule both paths share (splat_lod.wgsl), as a radius.
+    let size_px = splat_size_px(p, lod, clip.w);
     let radius = clamp(0.5 * size_px, 0.5, MAX_RADIUS_PX);
     let centre = vec2<f32>((ndc.x * 0.5 + 0.5) * frame.viewport.x, (0.5 - ndc.y * 0.5) * frame.viewport.y);
     // Off screen by more than its radius (or not a number): nothing to cover.

@@ -6,9 +6,10 @@
 // is (node origin − eye), computed in f64 on the CPU: every number here is
 // small, so there is no jitter at UTM coordinates.
 //
-// Size: Potree's adaptive size, point_size × node spacing × projection scale /
-// view distance, clamped to [min_point_px, max_point_px] pixels. Splats are
-// round (discard outside the circle) but never smaller than their pixel.
+// Size: the rule both paths share (splat_lod.wgsl, prepended): Potree's
+// adaptive size with the spacing of the deepest drawn level at the point's
+// place, found in the frame's LOD table (`lods`, read in the vertex shader).
+// Splats are round (discard outside the circle) but never smaller than their pixel.
 //
 // Output: colour (Rgba8Unorm), the linear depth's bits (R32Uint: the point
 // centre's view distance, constant over the splat; normals.wgsl turns it into
@@ -17,14 +18,15 @@
 
 // `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
 
-// Mirrors `DrawUniform` in src/render/gpu.rs (16 bytes).
+// Mirrors `DrawUniform` in src/render/gpu.rs (16 bytes): the node's entry in `lods`.
 struct Draw {
     eye_from_node: vec3<f32>,
-    spacing: f32,
+    lod: u32,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<uniform> draw: Draw;
+@group(0) @binding(2) var<storage, read> lods: array<LodNode>;
 
 struct VertexIn {
     @builtin(vertex_index) corner: u32,
@@ -46,7 +48,8 @@ fn vs_main(in: VertexIn) -> VertexOut {
     var out: VertexOut;
     // Triangle strip order: (-1,-1), (1,-1), (-1,1), (1,1).
     let corner = vec2<f32>(f32(in.corner & 1u), f32(in.corner >> 1u)) * 2.0 - 1.0;
-    let clip = frame.clip_from_eye_relative * vec4<f32>(draw.eye_from_node + in.position, 1.0);
+    let p = draw.eye_from_node + in.position;
+    let clip = frame.clip_from_eye_relative * vec4<f32>(p, 1.0);
     out.uv = corner;
     out.color = unpack4x8unorm(in.color);
     // Behind the near plane, or not a number: a zero-area quad outside the
@@ -57,7 +60,7 @@ fn vs_main(in: VertexIn) -> VertexOut {
         out.radius_px = 0.0;
         return out;
     }
-    let size_px = clamp(frame.point_size * draw.spacing * frame.proj_scale / clip.w, frame.min_point_px, frame.max_point_px);
+    let size_px = splat_size_px(p, draw.lod, clip.w);
     // Half the size in pixels is size_px / viewport in NDC (NDC spans 2).
     let offset_ndc = corner * size_px * frame.inv_viewport;
     out.clip = vec4<f32>(clip.xy + offset_ndc * clip.w, clip.z, clip.w);

@@ -29,49 +29,146 @@ pub struct Camera {
 /// World up: LiDAR scans are Z-up.
 pub const WORLD_UP: DVec3 = DVec3::Z;
 
+/// How far below the horizon [`Camera::framing`] looks, degrees (as
+/// Potree's default view): oblique enough to show relief.
+pub const FRAMING_PITCH_DEGREES: f64 = 45.0;
+
+/// The pitches [`Camera::framing_points`] tries, obliquest first: steeper
+/// ones make a flat scan's far side less narrow than its near side.
+pub const FRAMING_PITCHES_DEGREES: [f64; 6] = [45.0, 50.0, 55.0, 60.0, 65.0, 70.0];
+
+/// The part of the frame [`Camera::framing`] leaves free on the tighter
+/// axis, as a fraction of the half-width (a few pixels of border).
+pub const FRAMING_MARGIN: f64 = 0.03;
+
 impl Camera {
     pub fn new(eye: DVec3, target: DVec3, fov_y_degrees: f64) -> Camera {
         Camera { eye, target, fov_y: fov_y_degrees.to_radians(), near: 0.05 }
     }
 
-    /// A camera that sees the whole box from above and to the south, as a
-    /// first view of a scan; `aspect` is width / height. The distance is the
-    /// smallest at which all eight corners project inside the view (with a
-    /// 5 % margin), found by bisection from the bounding sphere's distance.
+    /// A first view of a box: [`Camera::fit`] of its eight corners at
+    /// [`FRAMING_PITCH_DEGREES`].
     pub fn framing(min: DVec3, max: DVec3, fov_y_degrees: f64, aspect: f64) -> Camera {
-        let center = (min + max) * 0.5;
-        let radius = ((max - min) * 0.5).length().max(1e-3);
-        let fov = fov_y_degrees.to_radians();
-        let fov_min = if aspect < 1.0 { 2.0 * ((fov * 0.5).tan() * aspect).atan() } else { fov };
-        let dir = DVec3::new(0.0, -0.8, 0.6).normalize();
-        let at = |distance: f64| {
-            let mut cam = Camera::new(center + dir * distance, center, fov_y_degrees);
-            cam.near = (distance - radius).max(distance * 1e-4).max(1e-3) * 0.5;
-            cam
-        };
-        let (w, h) = (1000.0 * aspect, 1000.0);
-        let fits = |cam: &Camera| {
-            (0..8).all(|i| {
-                let p = DVec3::new(
-                    if i & 1 == 0 { min.x } else { max.x },
-                    if i & 2 == 0 { min.y } else { max.y },
-                    if i & 4 == 0 { min.z } else { max.z },
-                );
-                cam.project(p, w as u32, h as u32).is_some_and(|(px, _, _)| {
-                    px[0] >= 0.05 * w && px[0] <= 0.95 * w && px[1] >= 0.05 * h && px[1] <= 0.95 * h
-                })
+        let (min, max) = (min.min(max), min.max(max));
+        let corners: [DVec3; 8] = std::array::from_fn(|i| {
+            DVec3::new(
+                if i & 1 == 0 { min.x } else { max.x },
+                if i & 2 == 0 { min.y } else { max.y },
+                if i & 4 == 0 { min.z } else { max.z },
+            )
+        });
+        Camera::fit(&corners, FRAMING_PITCH_DEGREES, fov_y_degrees, aspect)
+            .unwrap_or_else(|| Camera::new((min + max) * 0.5 - DVec3::Y, (min + max) * 0.5, fov_y_degrees))
+    }
+
+    /// A first view of a scan from a sample of its points (a few coarse
+    /// levels, which spread over the whole scan): [`Camera::fit`] at each of
+    /// [`FRAMING_PITCHES_DEGREES`], keeping the obliquest whose sample covers
+    /// within 3 % of the frame the best one covers (coverage estimated on a
+    /// coarse grid of cells). A flat, wide tile seen at 45° is a thin band
+    /// across the frame; a steeper look fills it. `None` without finite points.
+    pub fn framing_points(points: &[DVec3], fov_y_degrees: f64, aspect: f64) -> Option<Camera> {
+        let fits: Vec<(Camera, f64)> = FRAMING_PITCHES_DEGREES
+            .iter()
+            .filter_map(|&pitch| Camera::fit(points, pitch, fov_y_degrees, aspect))
+            .map(|cam| {
+                let covered = cam.sample_coverage(points, aspect);
+                (cam, covered)
             })
-        };
-        let (mut lo, mut hi) = (0.0, radius / (fov_min * 0.5).sin() * 1.2);
-        for _ in 0..40 {
-            let mid = 0.5 * (lo + hi);
-            if fits(&at(mid)) {
-                hi = mid;
-            } else {
-                lo = mid;
+            .collect();
+        let best = fits.iter().map(|(_, c)| *c).fold(0.0, f64::max);
+        fits.into_iter().find(|(_, c)| *c >= best - 0.03).map(|(cam, _)| cam)
+    }
+
+    /// The fraction of a coarse grid of cells (54 rows) over the frame that
+    /// at least one of `points` falls in.
+    fn sample_coverage(&self, points: &[DVec3], aspect: f64) -> f64 {
+        let rows = 54u32;
+        let cols = ((f64::from(rows) * aspect).round() as u32).clamp(1, 54 * 8);
+        let mut cells = vec![false; (rows * cols) as usize];
+        for p in points {
+            if let Some((px, _, _)) = self.project(*p, cols, rows) {
+                let (x, y) = (px[0].floor(), px[1].floor());
+                if x >= 0.0 && y >= 0.0 && x < f64::from(cols) && y < f64::from(rows) {
+                    cells[y as usize * cols as usize + x as usize] = true;
+                }
             }
         }
-        at(hi)
+        cells.iter().filter(|c| **c).count() as f64 / cells.len() as f64
+    }
+
+    /// A camera `pitch_degrees` below the horizon, looking along the
+    /// points' shorter horizontal extent (so that the longer one spans the
+    /// frame's longer side: from the south when they spread wider in x, from
+    /// the west when in y), placed so that the points' projected extent
+    /// fills the frame (`aspect` = width / height) up to [`FRAMING_MARGIN`]
+    /// on its tighter axis and is centred on the other. The bounding sphere
+    /// would leave a flat airborne tile a band across the middle of the
+    /// frame. `None` without finite points.
+    pub fn fit(points: &[DVec3], pitch_degrees: f64, fov_y_degrees: f64, aspect: f64) -> Option<Camera> {
+        let finite: Vec<DVec3> = points.iter().copied().filter(|p| p.is_finite()).collect();
+        let min = finite.iter().copied().reduce(DVec3::min)?;
+        let max = finite.iter().copied().reduce(DVec3::max)?;
+        let center = (min + max) * 0.5;
+        let size = max - min;
+        let radius = (size * 0.5).length().max(1e-3);
+        let aspect = if aspect.is_finite() && aspect > 0.0 { aspect } else { 1.0 };
+        let th = (fov_y_degrees.to_radians() * 0.5).tan();
+        let tw = th * aspect;
+        let horizontal = if (size.x >= size.y) == (aspect >= 1.0) { DVec3::Y } else { DVec3::X };
+        let pitch = pitch_degrees.to_radians();
+        let forward = horizontal * pitch.cos() - WORLD_UP * pitch.sin();
+        let rotation = Camera::new(center - forward, center, fov_y_degrees).view_from_world_rotation();
+        let (right, up) = (rotation.row(0), rotation.row(1));
+        // The points' extent in normalised device coordinates (±1 at the
+        // frame's edges) and their smallest view depth, seen from `distance`
+        // before `target`; `None` when one is not in front of the eye.
+        let extent = |target: DVec3, distance: f64| {
+            let eye = target - forward * distance;
+            let (mut lo, mut hi, mut nearest) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2], f64::INFINITY);
+            for c in &finite {
+                let v = rotation * (*c - eye);
+                let z = -v.z;
+                if z <= 1e-6 * distance {
+                    return None;
+                }
+                let ndc = [v.x / (z * tw), v.y / (z * th)];
+                for k in 0..2 {
+                    lo[k] = lo[k].min(ndc[k]);
+                    hi[k] = hi[k].max(ndc[k]);
+                }
+                nearest = nearest.min(z);
+            }
+            Some((lo, hi, nearest))
+        };
+        let (mut target, mut distance) = (center, radius / th.min(tw).atan().sin() * 1.05);
+        // Fixed-point iteration: centre the extent (a pan at the target's
+        // depth), then scale the distance by how much too big or small it is.
+        for _ in 0..48 {
+            let Some((lo, hi, _)) = extent(target, distance) else {
+                distance *= 2.0;
+                continue;
+            };
+            let (cx, cy) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
+            let half = (0.5 * (hi[0] - lo[0])).max(0.5 * (hi[1] - lo[1]));
+            target += right * (cx * distance * tw) + up * (cy * distance * th);
+            distance *= (half / (1.0 - FRAMING_MARGIN)).clamp(0.5, 2.0);
+        }
+        // It converges from either side; step back until every point is inside.
+        let inside = |(lo, hi, _): ([f64; 2], [f64; 2], f64)| {
+            let edge = 1.0 - 0.5 * FRAMING_MARGIN;
+            lo.iter().chain(&hi).all(|v| v.abs() <= edge)
+        };
+        for _ in 0..400 {
+            if extent(target, distance).is_some_and(inside) {
+                break;
+            }
+            distance *= 1.01;
+        }
+        let nearest = extent(target, distance).map_or(distance, |(_, _, n)| n);
+        let mut cam = Camera::new(target - forward * distance, target, fov_y_degrees);
+        cam.near = nearest.max(distance * 1e-4).max(1e-3) * 0.5;
+        Some(cam)
     }
 
     /// Unit viewing direction.

@@ -85,6 +85,10 @@ pub fn check_view(
     Ok(())
 }
 
+/// Points [`Session::framing_camera`] reads at least (where the dataset has
+/// them) to frame the scan: a few coarse nodes, a few ms.
+pub const FRAMING_SAMPLE_POINTS: usize = 50_000;
+
 /// What one frame did.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct FrameStats {
@@ -183,11 +187,26 @@ impl Session {
         self.options.color.resolve(&self.dataset)
     }
 
-    /// A camera framing the whole dataset.
+    /// A camera whose frame the dataset fills ([`Camera::framing_points`]
+    /// of the points of its first, coarsest nodes, at least
+    /// [`FRAMING_SAMPLE_POINTS`] of them where there are; the bounding box's
+    /// [`Camera::framing`] if none can be read).
     pub fn framing_camera(&self, fov_y_degrees: f64, aspect: f64) -> Camera {
-        let b = self.dataset.metadata.bounds;
-        let (lo, hi) = b.map(|b| (DVec3::from(b.min), DVec3::from(b.max))).unwrap_or((DVec3::ZERO, DVec3::ONE));
-        Camera::framing(lo, hi, fov_y_degrees, aspect)
+        let mut sample: Vec<DVec3> = Vec::new();
+        // Breadth-first: the coarse levels first, which span the whole scan.
+        for node in &self.dataset.nodes {
+            if sample.len() >= FRAMING_SAMPLE_POINTS {
+                break;
+            }
+            if let Ok(points) = self.dataset.world_positions(node) {
+                sample.extend(points.into_iter().map(DVec3::from));
+            }
+        }
+        Camera::framing_points(&sample, fov_y_degrees, aspect).unwrap_or_else(|| {
+            let b = self.dataset.metadata.bounds;
+            let (lo, hi) = b.map(|b| (DVec3::from(b.min), DVec3::from(b.max))).unwrap_or((DVec3::ZERO, DVec3::ONE));
+            Camera::framing(lo, hi, fov_y_degrees, aspect)
+        })
     }
 
     /// Draws one frame. With `wait`, blocks until every selected node is loaded
@@ -273,10 +292,9 @@ impl Session {
         }
         let eye = camera.eye;
         // Additive LOD: where children are drawn, the parent's points are
-        // interleaved with theirs, so its splats take the spacing of the
-        // deepest drawn level below it (as Potree's adaptive size does per
-        // pixel, here per node) instead of covering its children's detail.
-        let deepest = deepest_levels(&keys);
+        // interleaved with theirs, so each point takes the spacing of the
+        // deepest drawn level at its place (as Potree's adaptive size does),
+        // which both splat paths look up in the tree of drawn nodes built below.
         let grid = &self.dataset.metadata.grid;
         // Front to back (by node centre): near points win their pixels first,
         // so both splat paths reject more of the rest with a depth test that
@@ -291,7 +309,7 @@ impl Session {
         keys.sort_by_cached_key(|k| distance(k).to_bits());
         let resident: Vec<(NodeKey, &Resident)> =
             keys.iter().filter_map(|k| self.cache.peek(&(*k, color)).map(|r| (*k, r))).collect();
-        // The tree of drawn nodes, for the compute path's per-point size: each
+        // The tree of drawn nodes, for the per-point size of both paths: each
         // item's drawn children by octant, as indices into the items.
         let index: HashMap<NodeKey, u32> = resident.iter().enumerate().map(|(i, (k, _))| (*k, i as u32)).collect();
         let items: Vec<DrawItem> = resident
@@ -300,12 +318,8 @@ impl Session {
                 let children = std::array::from_fn(|d| index.get(&k.child(d as u8)).copied().unwrap_or(NO_CHILD));
                 let (min, max) = grid.node_bounds(k);
                 let centre = (DVec3::from(min) + DVec3::from(max)) * 0.5;
-                DrawItem::new(&r.gpu, r.origin, eye, grid.spacing(deepest[&k]).min(r.spacing)).with_children(
-                    centre,
-                    eye,
-                    grid.spacing(k.level).min(r.spacing),
-                    children,
-                )
+                let spacing = grid.spacing(k.level).min(r.spacing);
+                DrawItem::new(&r.gpu, r.origin, eye, spacing).with_children(centre, eye, spacing, children)
             })
             .collect();
         stats.nodes_drawn = items.len();
@@ -389,9 +403,8 @@ impl Session {
     }
 
     /// World positions (f64) of the points a converged frame of `camera` draws,
-    /// each with the spacing its splat takes (its node's, or the deepest
-    /// selected level's below it, as [`Session::frame`] sizes the quads): the
-    /// scene a ground truth traces.
+    /// each with the spacing its splat takes (the deepest selected level's
+    /// at its place, as both splat paths size it): the scene a ground truth traces.
     pub fn selected_points(&self, camera: &Camera, width: u32, height: u32) -> Result<Vec<(DVec3, f64)>, DatasetError> {
         let p = SelectionParams {
             point_budget: self.options.point_budget,
@@ -399,14 +412,15 @@ impl Session {
             width,
             height,
         };
-        let keys: Vec<NodeKey> = select(&self.hierarchy, camera, &p).iter().map(|s| s.key).collect();
-        let deepest = deepest_levels(&keys);
+        let keys: HashSet<NodeKey> = select(&self.hierarchy, camera, &p).iter().map(|s| s.key).collect();
         let grid = &self.dataset.metadata.grid;
         let mut points = Vec::new();
         for k in &keys {
             if let Some(node) = self.dataset.node(*k) {
-                let spacing = grid.spacing(deepest[k]);
-                points.extend(self.dataset.world_positions(node)?.into_iter().map(|p| (DVec3::from(p), spacing)));
+                points.extend(self.dataset.world_positions(node)?.into_iter().map(|p| {
+                    let p = DVec3::from(p);
+                    (p, spacing_at(grid, &keys, *k, p))
+                }));
             }
         }
         Ok(points)
@@ -418,22 +432,21 @@ impl Session {
     }
 }
 
-/// Per node, the deepest level among it and its descendants in `keys` (a
-/// set closed under parents, as the drawn and the selected nodes are): the
-/// level whose spacing its splats take under additive LOD.
-fn deepest_levels(keys: &[NodeKey]) -> HashMap<NodeKey, u8> {
-    let mut deepest: HashMap<NodeKey, u8> = keys.iter().map(|k| (*k, k.level)).collect();
-    for k in keys {
-        let mut up = k.parent();
-        while let Some(p) = up {
-            match deepest.get_mut(&p) {
-                Some(d) if *d < k.level => *d = k.level,
-                _ => break,
-            }
-            up = p.parent();
+/// The spacing of the deepest of `keys` that holds `p`: from `key` down
+/// through the children in `keys` whose octant holds it, the CPU twin of
+/// `spacing_at` in shaders/splat_lod.wgsl (the size rule of both splat paths).
+fn spacing_at(grid: &crate::dataset::Grid, keys: &HashSet<NodeKey>, key: NodeKey, p: DVec3) -> f64 {
+    let mut k = key;
+    loop {
+        let (min, max) = grid.node_bounds(k);
+        let c = (DVec3::from(min) + DVec3::from(max)) * 0.5;
+        let digit = (u8::from(p.x > c.x) << 2) | (u8::from(p.y > c.y) << 1) | u8::from(p.z > c.z);
+        let child = k.child(digit);
+        if !keys.contains(&child) {
+            return grid.spacing(k.level);
         }
+        k = child;
     }
-    deepest
 }
 
 /// Which G-buffer layer an image shows.
@@ -459,34 +472,50 @@ pub fn output_image(
     params: &ShadeParams,
     aov: Aov,
 ) -> Result<image::RgbaImage, RenderError> {
+    Ok(output_image_timed(ctx, renderer, pass, params, aov)?.0)
+}
+
+/// [`output_image`], and the shading pass's GPU ms when it ran and the
+/// device has timestamp queries (`render --json`'s `shading_gpu_ms`).
+pub fn output_image_timed(
+    ctx: &RenderContext,
+    renderer: &Renderer,
+    pass: &mut Option<ShadingPass>,
+    params: &ShadeParams,
+    aov: Aov,
+) -> Result<(image::RgbaImage, Option<f64>), RenderError> {
     let (w, h) = (renderer.width(), renderer.height());
     fn shaded<'p>(
         pass: &'p mut Option<ShadingPass>,
         ctx: &RenderContext,
         renderer: &Renderer,
         params: &ShadeParams,
-    ) -> Result<&'p ShadingPass, RenderError> {
+    ) -> Result<(&'p ShadingPass, Option<f64>), RenderError> {
         let (w, h) = (renderer.width(), renderer.height());
         if pass.as_ref().is_some_and(|p| (p.width(), p.height()) != (w, h)) {
             *pass = None;
         }
         let p = pass.get_or_insert_with(|| ShadingPass::new(ctx, w, h));
-        p.run(ctx, renderer, params)?;
-        Ok(p)
+        let ms = p.run(ctx, renderer, params)?;
+        Ok((p, ms))
     }
-    match aov {
-        Aov::Color if params.shading == Shading::None => renderer.read_color(ctx),
-        Aov::Color => shaded(pass, ctx, renderer, params)?.read_shaded(ctx),
+    Ok(match aov {
+        Aov::Color if params.shading == Shading::None => (renderer.read_color(ctx)?, None),
+        Aov::Color => {
+            let (p, ms) = shaded(pass, ctx, renderer, params)?;
+            (p.read_shaded(ctx)?, ms)
+        }
         Aov::Ao => {
             let params = match params.shading {
                 Shading::PointAo | Shading::Ssao | Shading::Edl => *params,
                 _ => ShadeParams { shading: Shading::PointAo, ..*params },
             };
-            let term = shaded(pass, ctx, renderer, &params)?.read_ao(ctx)?;
-            Ok(image::DynamicImage::ImageLuma8(term_to_grey(&term, w, h, params.gain())).to_rgba8())
+            let (p, ms) = shaded(pass, ctx, renderer, &params)?;
+            let term = p.read_ao(ctx)?;
+            (image::DynamicImage::ImageLuma8(term_to_grey(&term, w, h, params.gain())).to_rgba8(), ms)
         }
-        Aov::Depth | Aov::Normal => aov_image(ctx, renderer, aov),
-    }
+        Aov::Depth | Aov::Normal => (aov_image(ctx, renderer, aov)?, None),
+    })
 }
 
 /// Reads one layer of the renderer's G-buffer as an image.

@@ -116,7 +116,7 @@ fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
         .collect();
     on_disk.sort();
     // WGSL has no includes: these preludes are prepended to the passes that use them.
-    let preludes = ["frame.wgsl", "shade.wgsl", "shade_depth.wgsl"];
+    let preludes = ["frame.wgsl", "shade.wgsl", "shade_depth.wgsl", "splat_lod.wgsl"];
     let compiled_in =
         |name: &str| pointao::render::SHADERS.iter().chain(pointao::shading::SHADERS).any(|(n, _)| *n == name);
     for name in &on_disk {
@@ -143,7 +143,7 @@ fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
                 blend_epsilon,
             ]
         ),
-        mirror!("Draw", DrawUniform, [eye_from_node, spacing]),
+        mirror!("Draw", DrawUniform, [eye_from_node, lod]),
         mirror!("PointVertex", PointVertex, [position, color]),
         mirror!("Task", SplatTask, [first, draw]),
         mirror!("NodeDraw", NodeDraw, [eye_from_node, end, lod]),

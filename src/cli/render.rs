@@ -8,7 +8,7 @@ use pointao::camera::{Camera, CameraPath};
 use pointao::progress::{count, Progress};
 use pointao::render::holes::depth_hole_stats;
 use pointao::render::{RenderContext, Renderer};
-use pointao::session::{output_image, Aov, Session};
+use pointao::session::{output_image, output_image_timed, Aov, Session};
 use pointao::shading::ShadingPass;
 use std::path::{Path, PathBuf};
 
@@ -58,8 +58,11 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     let stats = session.converge(&ctx, &mut renderer, &camera, &params)?;
     // A node that cannot be loaded leaves the frame incomplete: no image, a non-zero exit naming it.
     let failed = stats.load_error();
+    let mut shading_gpu_ms = None;
     if failed.is_none() {
-        let image = output_image(&ctx, &renderer, &mut None, &a.view.shading.params(params.fov_y), a.aov.into())?;
+        let shade = a.view.shading.params(params.fov_y);
+        let (image, ms) = output_image_timed(&ctx, &renderer, &mut None, &shade, a.aov.into())?;
+        shading_gpu_ms = ms;
         save_png(image, &a.output)?;
     }
     let holes = depth_hole_stats(&renderer.read_linear_depth(&ctx)?, w as usize, h as usize);
@@ -67,6 +70,8 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         let mut v = serde_json::to_value(&stats)?;
         v["coverage"] = serde_json::json!(holes.coverage);
         v["holes"] = serde_json::json!(holes.holes);
+        // The shading pass alone (null when no shading ran or the adapter has no timestamps).
+        v["shading_gpu_ms"] = serde_json::json!(shading_gpu_ms);
         v["adapter"] = serde_json::json!(ctx.describe());
         v["output"] = serde_json::json!(a.output.display().to_string());
         v["eye"] = serde_json::json!(camera.eye.to_array());

@@ -74,8 +74,10 @@ const _: () = assert!(std::mem::size_of::<FrameUniform>() == 128);
 pub struct DrawUniform {
     /// (node origin − eye), computed in f64 and cast.
     pub eye_from_node: [f32; 3],
-    /// The node's point spacing, world units.
-    pub spacing: f32,
+    /// The node's entry in the frame's LOD table ([`LodNode`]), where each
+    /// point's walk to the deepest drawn level at its place starts (as on
+    /// the compute path).
+    pub lod: u32,
 }
 const _: () = assert!(std::mem::size_of::<DrawUniform>() == 16);
 

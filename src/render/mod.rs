@@ -140,13 +140,10 @@ pub struct DrawItem<'a> {
     pub node: &'a GpuNode,
     /// (node origin − eye), computed in f64 and cast.
     pub eye_from_node: [f32; 3],
-    /// The spacing the quad path sizes all the node's splats by, world units
-    /// (the deepest level drawn below it: one size a node).
-    pub spacing: f32,
     /// (node box centre − eye), f64 and cast; with `children` and
-    /// `level_spacing` the compute path sizes each point by the deepest
-    /// level drawn at its place, so neighbouring nodes of different levels
-    /// meet without holes or blobs.
+    /// `level_spacing` both splat paths size each point by the deepest
+    /// level drawn at its place (shaders/splat_lod.wgsl), so neighbouring
+    /// nodes of different levels meet without holes, blobs or seams.
     pub eye_from_centre: [f32; 3],
     /// The spacing of the node's own level: what its points take where no drawn child contains them.
     pub level_spacing: f32,
@@ -160,13 +157,11 @@ impl<'a> DrawItem<'a> {
     /// children: every point takes `spacing`.
     pub fn new(node: &'a GpuNode, node_origin: DVec3, eye: DVec3, spacing: f64) -> DrawItem<'a> {
         let eye_from_node = (node_origin - eye).as_vec3().to_array();
-        let spacing = spacing as f32;
         DrawItem {
             node,
             eye_from_node,
-            spacing,
             eye_from_centre: eye_from_node,
-            level_spacing: spacing,
+            level_spacing: spacing as f32,
             children: [NO_CHILD; 8],
         }
     }

@@ -1,7 +1,7 @@
 //! The long-lived renderer: layouts, pipelines and targets of one size, and
 //! the frame: splat (quad or compute) → fill (when on) → normals.
 //!
-//! Per-draw constants (`DrawUniform`: eye_from_node, spacing) go into
+//! Per-draw constants (`DrawUniform`: eye_from_node, LOD table entry) go into
 //! one uniform buffer per frame, one slot per draw at the device's dynamic
 //! offset alignment, so a frame of thousands of nodes is one buffer write and
 //! one bind group with a dynamic offset, not a bind group per node (quad
@@ -47,16 +47,32 @@ pub struct Renderer {
     max_groups_per_dimension: u32,
 }
 
-/// The per-draw uniform buffer and the group-0 bind group that points into it.
+/// The quad path's per-draw uniform buffer, its LOD table (the same
+/// [`LodNode`]s as the compute path's) and the group-0 bind group of both.
 struct DrawSlots {
     buffer: wgpu::Buffer,
+    lods: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
     capacity: u32,
+    lod_capacity: u32,
     stride: u32,
 }
 
 impl DrawSlots {
-    fn new(device: &wgpu::Device, layout: &wgpu::BindGroupLayout, frame: &wgpu::Buffer, capacity: u32) -> DrawSlots {
+    fn new(
+        device: &wgpu::Device,
+        layout: &wgpu::BindGroupLayout,
+        frame: &wgpu::Buffer,
+        capacity: u32,
+        lod_capacity: u32,
+    ) -> DrawSlots {
+        let lod_capacity = lod_capacity.max(1);
+        let lods = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("quad LOD table"),
+            size: u64::from(lod_capacity) * size_of::<LodNode>() as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let alignment = device.limits().min_uniform_buffer_offset_alignment.max(1);
         let stride = (std::mem::size_of::<DrawUniform>() as u32).div_ceil(alignment) * alignment;
         let buffer = device.create_buffer(&wgpu::BufferDescriptor {
@@ -78,9 +94,10 @@ impl DrawSlots {
                         size: NonZeroU64::new(std::mem::size_of::<DrawUniform>() as u64),
                     }),
                 },
+                wgpu::BindGroupEntry { binding: 2, resource: lods.as_entire_binding() },
             ],
         });
-        DrawSlots { buffer, bind_group, capacity, stride }
+        DrawSlots { buffer, lods, bind_group, capacity, lod_capacity, stride }
     }
 }
 
@@ -129,7 +146,11 @@ impl Renderer {
         let stages = wgpu::ShaderStages::VERTEX_FRAGMENT | wgpu::ShaderStages::COMPUTE;
         let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("frame and draw uniforms"),
-            entries: &[uniform_entry::<FrameUniform>(0, stages), dynamic_uniform_entry::<DrawUniform>(1, stages)],
+            entries: &[
+                uniform_entry::<FrameUniform>(0, stages),
+                dynamic_uniform_entry::<DrawUniform>(1, stages),
+                storage_entry(2, wgpu::ShaderStages::VERTEX, true, NonZeroU64::new(size_of::<LodNode>() as u64)),
+            ],
         });
         let points_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("node points"),
@@ -143,7 +164,7 @@ impl Renderer {
         let gbuffer = GBuffer::new(device, width, height);
         let limits = device.limits();
         Renderer {
-            draws: DrawSlots::new(device, &frame_layout, &frame_buffer, 64),
+            draws: DrawSlots::new(device, &frame_layout, &frame_buffer, 64, 64),
             quad: QuadSplatPass::new(device, &frame_layout),
             compute: ComputeSplatPass::new(device, &points_layout),
             fill: FillPass::new(device, &frame_buffer, &gbuffer),
@@ -188,9 +209,18 @@ impl Renderer {
     }
 
     /// Whether [`Renderer::render`] measures GPU time (when the device can; on by
-    /// default). Measuring waits for each frame to finish.
+    /// default). Measuring waits for each frame to finish, unless deferred.
     pub fn set_gpu_timing(&mut self, on: bool) {
         self.timing = on;
+    }
+
+    /// With `true` (the viewer), [`Renderer::render`] never waits for its
+    /// timestamps: it returns the figures of an earlier frame once they have
+    /// arrived ([`GpuTimes::frame`] says which), else `None` (see [`super::timer`]).
+    pub fn set_gpu_timing_deferred(&mut self, deferred: bool) {
+        if let Some(timer) = self.timer.as_mut() {
+            timer.set_deferred(deferred);
+        }
     }
 
     /// Copies the points to the GPU, into the renderer's point pool, split into
@@ -248,21 +278,41 @@ impl Renderer {
             }
         }
 
+        // The tree of drawn nodes, one entry an item, where both paths look
+        // up each point's size (shaders/splat_lod.wgsl); a child that is
+        // not drawn (or out of range) is no child.
+        let lods: Vec<LodNode> = items
+            .iter()
+            .map(|i| LodNode {
+                eye_from_centre: i.eye_from_centre,
+                spacing: sane(i.level_spacing),
+                children: i.children.map(|c| if drawn.get(c as usize) == Some(&true) { c } else { NO_CHILD }),
+            })
+            .collect();
         let timer = self.timer.as_ref().filter(|_| self.timing);
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         match frame.splat {
             SplatMode::Quad => {
-                // One draw slot per range.
+                // One draw slot per range, one LOD entry per item.
                 let slots = u32::try_from(ranges.len()).expect("fewer than 4G draws");
-                if slots > self.draws.capacity {
-                    self.draws =
-                        DrawSlots::new(device, &self.frame_layout, &self.frame_buffer, slots.next_power_of_two());
+                let lod_count = u32::try_from(lods.len()).expect("fewer than 4G items");
+                if slots > self.draws.capacity || lod_count > self.draws.lod_capacity {
+                    self.draws = DrawSlots::new(
+                        device,
+                        &self.frame_layout,
+                        &self.frame_buffer,
+                        slots.max(self.draws.capacity).next_power_of_two(),
+                        lod_count.max(self.draws.lod_capacity).next_power_of_two(),
+                    );
+                }
+                if !lods.is_empty() {
+                    ctx.queue.write_buffer(&self.draws.lods, 0, bytemuck::cast_slice(&lods));
                 }
                 let stride = self.draws.stride as usize;
                 if !ranges.is_empty() {
                     let mut bytes = vec![0u8; ranges.len() * stride];
-                    for (i, (_, _, item)) in ranges.iter().enumerate() {
-                        let uniform = DrawUniform { eye_from_node: item.eye_from_node, spacing: sane(item.spacing) };
+                    for (i, (_, item_index, item)) in ranges.iter().enumerate() {
+                        let uniform = DrawUniform { eye_from_node: item.eye_from_node, lod: *item_index };
                         let at = i * stride;
                         bytes[at..at + std::mem::size_of::<DrawUniform>()]
                             .copy_from_slice(bytemuck::bytes_of(&uniform));
@@ -287,16 +337,6 @@ impl Renderer {
                 self.quad.draw(&mut pass, &self.draws.bind_group, &draws);
             }
             SplatMode::Compute => {
-                // The tree of drawn nodes, one entry an item; a child that is
-                // not drawn (or out of range) is no child.
-                let lods: Vec<LodNode> = items
-                    .iter()
-                    .map(|i| LodNode {
-                        eye_from_centre: i.eye_from_centre,
-                        spacing: sane(i.level_spacing),
-                        children: i.children.map(|c| if drawn.get(c as usize) == Some(&true) { c } else { NO_CHILD }),
-                    })
-                    .collect();
                 let ranges: Vec<(NodeChunk, [f32; 3], u32)> =
                     ranges.iter().map(|(c, i, item)| (*c, item.eye_from_node, *i)).collect();
                 self.compute.rasterize(
@@ -332,7 +372,7 @@ impl Renderer {
         }
         ctx.queue.submit([encoder.finish()]);
         let Some(timer) = timer else { return Ok(None) };
-        Ok(timer.read_ms(ctx)?.map(|ms| GpuTimes { splat_ms: ms[0], frame_ms: ms[1] }))
+        Ok(timer.read_ms(ctx)?.map(|t| GpuTimes { splat_ms: t.ms[0], frame_ms: t.ms[1], frame: t.frame }))
     }
 
     /// GPU bytes of the compute path's per-pixel buffers (depth, nearest

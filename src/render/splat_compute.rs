@@ -51,8 +51,11 @@ use super::node::{NodeChunk, PoolState};
 use super::wgpu_util::{dynamic_uniform_entry, uniform_entry};
 use std::num::NonZeroU64;
 
-pub(crate) const SHADER: &str =
-    concat!(include_str!("../../shaders/frame.wgsl"), include_str!("../../shaders/splat_compute.wgsl"));
+pub(crate) const SHADER: &str = concat!(
+    include_str!("../../shaders/frame.wgsl"),
+    include_str!("../../shaders/splat_lod.wgsl"),
+    include_str!("../../shaders/splat_compute.wgsl")
+);
 pub(crate) const RESOLVE_SHADER: &str =
     concat!(include_str!("../../shaders/frame.wgsl"), include_str!("../../shaders/splat_resolve.wgsl"));
 

@@ -15,8 +15,11 @@
 use super::gbuffer::GBuffer;
 use super::node::NodeChunk;
 
-pub(crate) const SHADER: &str =
-    concat!(include_str!("../../shaders/frame.wgsl"), include_str!("../../shaders/splat_quad.wgsl"));
+pub(crate) const SHADER: &str = concat!(
+    include_str!("../../shaders/frame.wgsl"),
+    include_str!("../../shaders/splat_lod.wgsl"),
+    include_str!("../../shaders/splat_quad.wgsl")
+);
 
 const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x3, 1 => Uint32];
 

@@ -193,6 +193,14 @@ impl ShadingPass {
         self.timing = on;
     }
 
+    /// With `true`, [`ShadingPass::run`] never waits for its timestamps and
+    /// returns an earlier frame's once they arrive (`crate::render::timer`).
+    pub fn set_gpu_timing_deferred(&mut self, deferred: bool) {
+        if let Some(timer) = self.timer.as_mut() {
+            timer.set_deferred(deferred);
+        }
+    }
+
     pub fn width(&self) -> u32 {
         self.targets.width
     }
@@ -340,7 +348,7 @@ impl ShadingPass {
         ctx.queue.submit([encoder.finish()]);
         self.last_term_is_blurred = blur;
         let Some(timer) = timer else { return Ok(None) };
-        Ok(timer.read_ms(ctx)?.map(|ms| ms[0]))
+        Ok(timer.read_ms(ctx)?.map(|t| t.ms[0]))
     }
 
     /// The last run's term (after the blur when it was on), row-major, top row

@@ -9,7 +9,11 @@
 //! Surface states: `Outdated` and `Suboptimal` reconfigure to the window's
 //! size, `Lost` recreates the surface, `Timeout` and `Occluded` skip the
 //! present; a zero-sized (minimised) window draws nothing until it is
-//! resized. A scripted run renders at its fixed size whatever the window's,
+//! resized. A surface that cannot be recreated or validated, a lost device
+//! and any wgpu error outside the renderer's error scopes end the loop with
+//! an error (wgpu's default handler would panic). GPU timestamps are read
+//! back deferred, a frame or more late, so no frame waits for the GPU to
+//! report its own time. A scripted run renders at its fixed size whatever the window's,
 //! so its screenshot has the size that was asked for.
 
 use super::controls::FlyControls;
@@ -22,7 +26,7 @@ use crate::session::{FrameStats, Session};
 use crate::shading::{ShadeParams, Shading, ShadingPass};
 use glam::DVec3;
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use winit::application::ApplicationHandler;
 use winit::dpi::PhysicalSize;
@@ -94,6 +98,8 @@ struct Gpu {
     egui_ctx: egui::Context,
     egui_state: egui_winit::State,
     egui_renderer: egui_wgpu::Renderer,
+    /// The first device loss or uncaptured wgpu error, set from wgpu's callbacks.
+    fault: Arc<Mutex<Option<String>>>,
 }
 
 /// The application: state that outlives the window.
@@ -122,6 +128,8 @@ enum Presented {
     Yes,
     /// Skipped; try again on the next redraw.
     Retry,
+    /// The surface cannot be presented to: end the loop with this.
+    Failed(ViewError),
 }
 
 impl Viewer {
@@ -196,6 +204,16 @@ impl Viewer {
         let surface = self.instance.create_surface(window.clone())?;
         let ctx = RenderContext::for_surface(&self.instance, &surface)?;
         let adapter = ctx.describe();
+        let fault: Arc<Mutex<Option<String>>> = Arc::default();
+        let record = |fault: &Arc<Mutex<Option<String>>>, what: String| {
+            let mut f = fault.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            f.get_or_insert(what.split_whitespace().collect::<Vec<_>>().join(" "));
+        };
+        let (on_error, on_lost) = (fault.clone(), fault.clone());
+        ctx.device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| record(&on_error, e.to_string())));
+        ctx.device.set_device_lost_callback(move |reason, message| {
+            record(&on_lost, format!("device lost ({reason:?}): {message}"));
+        });
         let caps = surface.get_capabilities(&ctx.adapter);
         // egui wants a non-sRGB target; the blit handles either.
         let format = caps
@@ -217,8 +235,10 @@ impl Viewer {
             surface.configure(&ctx.device, &config);
         }
         let (rw, rh) = if self.script.is_some() { self.size } else { (config.width, config.height) };
-        let renderer = Renderer::new(&ctx, rw, rh);
-        let shading = ShadingPass::new(&ctx, rw, rh);
+        let mut renderer = Renderer::new(&ctx, rw, rh);
+        let mut shading = ShadingPass::new(&ctx, rw, rh);
+        renderer.set_gpu_timing_deferred(true);
+        shading.set_gpu_timing_deferred(true);
 
         let egui_ctx = egui::Context::default();
         fonts::install(&egui_ctx);
@@ -244,6 +264,7 @@ impl Viewer {
             egui_ctx,
             egui_state,
             egui_renderer,
+            fault,
         })
     }
 
@@ -321,10 +342,13 @@ impl Viewer {
                 Ok(None)
             }
         });
-        self.shade_ms = match shade_ms {
-            Ok(ms) => ms,
+        // Deferred timings arrive a frame or more late: keep the last one.
+        match shade_ms {
+            Ok(Some(ms)) => self.shade_ms = Some(ms),
+            Ok(None) if !gpu.shaded => self.shade_ms = None,
+            Ok(None) => {}
             Err(e) => return self.fail(event_loop, ViewError::Render(e)),
-        };
+        }
         self.fps.tick(now);
 
         // 3. overlay
@@ -350,6 +374,13 @@ impl Viewer {
         let presented = gpu.present(&self.instance, &primitives, &output.textures_delta, output.pixels_per_point);
 
         // 5. what next
+        if let Presented::Failed(e) = presented {
+            return self.fail(event_loop, e);
+        }
+        if let Some(detail) = gpu.fault() {
+            let adapter = gpu.adapter.clone();
+            return self.fail(event_loop, ViewError::GpuFailed { adapter, detail });
+        }
         if last {
             let screenshot = self.script.as_ref().and_then(|s| s.screenshot.clone());
             if let Some(path) = screenshot {
@@ -382,6 +413,11 @@ impl Viewer {
 }
 
 impl Gpu {
+    /// The device loss or uncaptured wgpu error recorded so far, if any.
+    fn fault(&self) -> Option<String> {
+        self.fault.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()
+    }
+
     fn configure(&mut self, size: PhysicalSize<u32>) {
         self.config.width = size.width;
         self.config.height = size.height;
@@ -435,13 +471,16 @@ impl Gpu {
                         self.surface = surface;
                         self.configure(size);
                     }
-                    Err(e) => eprintln!("pointao view: cannot recreate the lost surface: {e}"),
+                    Err(e) => {
+                        let detail = format!("the surface was lost and cannot be recreated: {e}");
+                        return Presented::Failed(ViewError::PresentFailed { adapter: self.adapter.clone(), detail });
+                    }
                 }
                 return Presented::Retry;
             }
-            other => {
-                eprintln!("pointao view: cannot get the next surface texture: {other:?}");
-                return Presented::Retry;
+            wgpu::CurrentSurfaceTexture::Validation => {
+                let detail = self.fault().unwrap_or_else(|| "the next surface texture failed validation".into());
+                return Presented::Failed(ViewError::PresentFailed { adapter: self.adapter.clone(), detail });
             }
         };
         let view = frame

@@ -134,6 +134,12 @@ pub enum ViewError {
     Surface(#[from] wgpu::CreateSurfaceError),
     #[error("adapter {adapter:?} cannot present to this window")]
     SurfaceUnsupported { adapter: String },
+    /// The device was lost (a driver reset, a removed GPU) or wgpu reported
+    /// an error outside the renderer's own checks: the viewer cannot go on.
+    #[error("the GPU failed on adapter {adapter:?}: {detail}")]
+    GpuFailed { adapter: String, detail: String },
+    #[error("cannot present to the window on adapter {adapter:?}: {detail}")]
+    PresentFailed { adapter: String, detail: String },
     #[error("cannot write screenshot {}: {source}", path.display())]
     Screenshot {
         path: PathBuf,

@@ -1,0 +1,49 @@
+// The splat size rule both splat paths share (splat_quad.wgsl, splat_compute.wgsl
+// prepend it): a point takes the spacing of the deepest drawn node that
+// holds it (Potree's adaptive size, per point rather than per node), found by
+// walking the frame's tree of drawn nodes (`lods`, which the including
+// shader binds) from its own node down through the drawn children whose
+// octant holds it; its diameter is point_size × that spacing × proj_scale /
+// view distance, clamped to [min_point_px, max_point_px] pixels. So where a
+// node of one level meets a deeper neighbour, the points on either side of
+// the boundary get the size of the level actually drawn there, on both paths.
+
+// Mirrors `LodNode` in src/render/gpu.rs (48 bytes): a drawn node's box
+// centre (eye-relative), its own level's spacing, and per octant (bit 2 = x,
+// 1 = y, 0 = z) the table index of the drawn child there, or NO_CHILD.
+struct LodNode {
+    eye_from_centre: vec3<f32>,
+    spacing: f32,
+    children: array<u32, 8>,
+};
+
+// `NO_CHILD` in src/render/mod.rs.
+const NO_CHILD: u32 = 0xffffffffu;
+// A walk down the LOD tree takes at most this many steps (an octree of the
+// dataset's 20 levels needs fewer), whatever the table holds.
+const MAX_LOD_STEPS: u32 = 24u;
+
+// The spacing of the deepest drawn node that holds the point at `p` (eye-
+// relative), walking down from the table entry `lod`.
+fn spacing_at(p: vec3<f32>, lod: u32) -> f32 {
+    var node = lod;
+    if node >= arrayLength(&lods) {
+        return 0.0;
+    }
+    for (var step = 0u; step < MAX_LOD_STEPS; step++) {
+        let c = lods[node].eye_from_centre;
+        let octant = select(0u, 4u, p.x > c.x) | select(0u, 2u, p.y > c.y) | select(0u, 1u, p.z > c.z);
+        let child = lods[node].children[octant];
+        if child == NO_CHILD || child >= arrayLength(&lods) {
+            break;
+        }
+        node = child;
+    }
+    return lods[node].spacing;
+}
+
+// The splat's diameter in pixels at view distance `w` for a point at `p`
+// (eye-relative) of LOD table entry `lod`.
+fn splat_size_px(p: vec3<f32>, lod: u32, w: f32) -> f32 {
+    return clamp(frame.point_size * spacing_at(p, lod) * frame.proj_scale / w, frame.min_point_px, frame.max_point_px);
+}
