@@ -58,22 +58,28 @@ fn sector(d: vec2<i32>) -> u32 {
 // 4 depths once instead of 81.
 const SIDE: i32 = 16;
 var<workgroup> tile: array<f32, 256>;
-// How many of the tile's pixels are covered: none (open sky) ends the group early.
+// How many invocations loaded a covered pixel: none (open sky) ends the group
+// early. One atomic an invocation at most, not one a pixel (atomics are what
+// a CPU adapter pays for).
 var<workgroup> covered: atomic<u32>;
 
 @compute @workgroup_size(8, 8)
 fn main(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocation_index) li: u32,
         @builtin(workgroup_id) group: vec3<u32>) {
     let origin = vec2<i32>(group.xy) * 8 - vec2<i32>(RADIUS);
+    var any_mine = false;
     for (var k = li; k < 256u; k += 64u) {
         let d = depth_at(origin + vec2<i32>(i32(k % 16u), i32(k / 16u)));
         tile[k] = d;
-        if d > 0.0 {
-            atomicAdd(&covered, 1u);
-        }
+        any_mine = any_mine || d > 0.0;
+    }
+    if any_mine {
+        atomicAdd(&covered, 1u);
     }
     workgroupBarrier();
-    let any_covered = workgroupUniformLoad(&covered) > 0u;
+    // No barrier follows, so a plain atomic load (not a uniform one, which
+    // costs a second barrier) will do.
+    let any_covered = atomicLoad(&covered) > 0u;
     if id.x >= frame.width || id.y >= frame.height {
         return;
     }

@@ -19,16 +19,24 @@ struct LodNode {
 
 // `NO_CHILD` in src/render/mod.rs.
 const NO_CHILD: u32 = 0xffffffffu;
+// Set in a draw's `lod` (`LEAF_LOD` in src/render/gpu.rs) when its node has
+// no drawn child: its points take its own spacing without a walk (most
+// points of a frame are in such nodes; the quad path does this per vertex).
+const LEAF_LOD: u32 = 0x80000000u;
 // A walk down the LOD tree takes at most this many steps (an octree of the
 // dataset's 20 levels needs fewer), whatever the table holds.
 const MAX_LOD_STEPS: u32 = 24u;
 
 // The spacing of the deepest drawn node that holds the point at `p` (eye-
-// relative), walking down from the table entry `lod`.
+// relative), walking down from the table entry `lod` (with LEAF_LOD: that
+// entry's own).
 fn spacing_at(p: vec3<f32>, lod: u32) -> f32 {
-    var node = lod;
+    var node = lod & ~LEAF_LOD;
     if node >= arrayLength(&lods) {
         return 0.0;
+    }
+    if (lod & LEAF_LOD) != 0u {
+        return lods[node].spacing;
     }
     for (var step = 0u; step < MAX_LOD_STEPS; step++) {
         let c = lods[node].eye_from_centre;

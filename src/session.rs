@@ -100,6 +100,9 @@ pub struct FrameStats {
     /// GPU time of the splat work alone (quad pass, or compute rasterizer and
     /// resolve), without the normal pass.
     pub splat_gpu_ms: Option<f64>,
+    /// GPU time of the fill pass (0 with fill off); the frame's rest after
+    /// splats and fill is the normal pass.
+    pub fill_gpu_ms: Option<f64>,
     pub nodes_selected: usize,
     pub points_selected: u64,
     pub nodes_drawn: usize,
@@ -327,6 +330,7 @@ impl Session {
         let gpu = renderer.render(ctx, params, &items)?;
         stats.gpu_ms = gpu.map(|g| g.frame_ms);
         stats.splat_gpu_ms = gpu.map(|g| g.splat_ms);
+        stats.fill_gpu_ms = gpu.map(|g| g.fill_ms);
         drop(items);
 
         // 5. evict

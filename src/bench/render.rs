@@ -24,6 +24,9 @@ pub struct PathSummary {
     pub median_gpu_ms: Option<f64>,
     /// Median GPU time of the splat work alone (no normal pass).
     pub median_splat_gpu_ms: Option<f64>,
+    /// Median GPU time of the fill pass; the frame's GPU time less splats
+    /// and fill is the normal pass.
+    pub median_fill_gpu_ms: Option<f64>,
     /// Median over frames of points drawn / frame time.
     pub points_per_second: f64,
     /// Median over frames of points drawn / splat GPU time: the splat path's
@@ -95,6 +98,7 @@ pub fn bench_render(
         let ms: Vec<f64> = stats.iter().map(|s| s.frame_ms).collect();
         let gpu: Vec<f64> = stats.iter().filter_map(|s| s.gpu_ms).collect();
         let splat_gpu: Vec<f64> = stats.iter().filter_map(|s| s.splat_gpu_ms).collect();
+        let fill_gpu: Vec<f64> = stats.iter().filter_map(|s| s.fill_gpu_ms).collect();
         let per_second = |points: u64, ms: f64| points as f64 / (ms * 1e-3).max(1e-9);
         let pps: Vec<f64> = stats.iter().map(|s| per_second(s.points_drawn, s.frame_ms)).collect();
         let splat_pps: Vec<f64> = stats
@@ -110,6 +114,7 @@ pub fn bench_render(
             p95_frame_ms: p95(&ms),
             median_gpu_ms: median(&gpu),
             median_splat_gpu_ms: median(&splat_gpu),
+            median_fill_gpu_ms: median(&fill_gpu),
             points_per_second: median(&pps).unwrap_or_default(),
             splat_points_per_second: median(&splat_pps),
             median_points_drawn: median(&drawn).unwrap_or_default(),
@@ -135,11 +140,11 @@ pub fn bench_render(
 impl RenderBench {
     pub fn table(&self) -> String {
         let mut out = String::from(
-            "| splat | frames | median ms | p95 ms | p95/median | median GPU ms | median splat GPU ms | median points drawn | M points/s | splat M points/s | MB uploaded | holes | coverage |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| splat | frames | median ms | p95 ms | p95/median | median GPU ms | median splat GPU ms | median fill GPU ms | median points drawn | M points/s | splat M points/s | MB uploaded | holes | coverage |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for p in &self.paths {
             out += &format!(
-                "| {} | {} | {:.1} | {:.1} | {:.2} | {} | {} | {:.0} | {:.2} | {} | {:.1} | {:.1} % | {:.1} % |\n",
+                "| {} | {} | {:.1} | {:.1} | {:.2} | {} | {} | {} | {:.0} | {:.2} | {} | {:.1} | {:.1} % | {:.1} % |\n",
                 p.splat,
                 p.frames.len(),
                 p.median_frame_ms,
@@ -147,6 +152,7 @@ impl RenderBench {
                 p.p95_frame_ms / p.median_frame_ms,
                 ms_or_dash(p.median_gpu_ms),
                 ms_or_dash(p.median_splat_gpu_ms),
+                ms_or_dash(p.median_fill_gpu_ms),
                 p.median_points_drawn,
                 p.points_per_second / 1e6,
                 p.splat_points_per_second.map_or_else(|| "-".into(), |v| format!("{:.2}", v / 1e6)),

@@ -94,11 +94,16 @@ impl FillPass {
 
     /// Fills the G-buffer's colour and linear depth bits in place (through the
     /// pass's own targets and a copy back).
-    pub fn encode(&self, encoder: &mut wgpu::CommandEncoder, gbuffer: &GBuffer) {
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        gbuffer: &GBuffer,
+        timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
         let (width, height) = self.targets.size;
         {
-            let mut pass = encoder
-                .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("fill"), timestamp_writes: None });
+            let mut pass =
+                encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("fill"), timestamp_writes });
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &self.targets.bind_group, &[]);
             pass.dispatch_workgroups(width.div_ceil(TILE), height.div_ceil(TILE), 1);

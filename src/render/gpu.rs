@@ -76,10 +76,15 @@ pub struct DrawUniform {
     pub eye_from_node: [f32; 3],
     /// The node's entry in the frame's LOD table ([`LodNode`]), where each
     /// point's walk to the deepest drawn level at its place starts (as on
-    /// the compute path).
+    /// the compute path); with [`LEAF_LOD`] set, a node without drawn
+    /// children whose points take its own spacing without a walk.
     pub lod: u32,
 }
 const _: () = assert!(std::mem::size_of::<DrawUniform>() == 16);
+
+/// Marks a draw's LOD entry as a node without drawn children
+/// ([`DrawUniform::lod`], [`NodeDraw::lod`]; `LEAF_LOD` in shaders/splat_lod.wgsl).
+pub const LEAF_LOD: u32 = 1 << 31;
 
 /// One drawn node range of the compute path, in the frame's node table.
 /// Mirrors `NodeDraw` in shaders/splat_compute.wgsl.

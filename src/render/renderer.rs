@@ -12,7 +12,7 @@
 use super::blit::BlitPass;
 use super::fill::FillPass;
 use super::gbuffer::{self, GBuffer};
-use super::gpu::{DrawUniform, FrameUniform, LodNode, PointVertex};
+use super::gpu::{DrawUniform, FrameUniform, LodNode, PointVertex, LEAF_LOD};
 use super::node::{self, GpuNode, NodeChunk, PointPool};
 use super::normals::NormalPass;
 use super::splat_compute::ComputeSplatPass;
@@ -22,11 +22,13 @@ use super::wgpu_util::{dynamic_uniform_entry, read_texture, scoped, storage_entr
 use super::{DrawItem, FrameParams, RenderContext, RenderError, SplatMode, NO_CHILD};
 use std::num::NonZeroU64;
 
-/// The frame's timestamps (see [`super::timer`]): start, end of the splat work, end.
-const TIMESTAMPS: u32 = 3;
+/// The frame's timestamps (see [`super::timer`]): start, end of the splat
+/// work, end of the fill (without fill: the start of the normals), end.
+const TIMESTAMPS: u32 = 4;
 const START: Option<u32> = Some(0);
 const SPLATS_END: Option<u32> = Some(1);
-const FRAME_END: Option<u32> = Some(2);
+const FILL_END: Option<u32> = Some(2);
+const FRAME_END: Option<u32> = Some(3);
 
 /// Pipelines, layouts and the G-buffer for one target size.
 pub struct Renderer {
@@ -289,6 +291,16 @@ impl Renderer {
                 children: i.children.map(|c| if drawn.get(c as usize) == Some(&true) { c } else { NO_CHILD }),
             })
             .collect();
+        // An item's reference into `lods` as both paths' draws carry it: its
+        // index, flagged when it has no drawn child (no walk needed).
+        let lod_ref = |i: u32| {
+            let leaf = lods.get(i as usize).is_some_and(|l| l.children.iter().all(|c| *c == NO_CHILD));
+            if leaf {
+                i | LEAF_LOD
+            } else {
+                i
+            }
+        };
         let timer = self.timer.as_ref().filter(|_| self.timing);
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         match frame.splat {
@@ -312,7 +324,7 @@ impl Renderer {
                 if !ranges.is_empty() {
                     let mut bytes = vec![0u8; ranges.len() * stride];
                     for (i, (_, item_index, item)) in ranges.iter().enumerate() {
-                        let uniform = DrawUniform { eye_from_node: item.eye_from_node, lod: *item_index };
+                        let uniform = DrawUniform { eye_from_node: item.eye_from_node, lod: lod_ref(*item_index) };
                         let at = i * stride;
                         bytes[at..at + std::mem::size_of::<DrawUniform>()]
                             .copy_from_slice(bytemuck::bytes_of(&uniform));
@@ -338,7 +350,7 @@ impl Renderer {
             }
             SplatMode::Compute => {
                 let ranges: Vec<(NodeChunk, [f32; 3], u32)> =
-                    ranges.iter().map(|(c, i, item)| (*c, item.eye_from_node, *i)).collect();
+                    ranges.iter().map(|(c, i, item)| (*c, item.eye_from_node, lod_ref(*i))).collect();
                 self.compute.rasterize(
                     device,
                     &ctx.queue,
@@ -364,15 +376,21 @@ impl Renderer {
         }
         drop(pool);
         if frame.fill {
-            self.fill.encode(&mut encoder, &self.gbuffer);
+            self.fill.encode(&mut encoder, &self.gbuffer, timer.map(|t| t.compute_pass(None, FILL_END)));
         }
-        self.normals.encode(&mut encoder, timer.map(|t| t.compute_pass(None, FRAME_END)));
+        let normals_start = if frame.fill { None } else { FILL_END };
+        self.normals.encode(&mut encoder, timer.map(|t| t.compute_pass(normals_start, FRAME_END)));
         if let Some(timer) = timer {
             timer.resolve(&mut encoder);
         }
         ctx.queue.submit([encoder.finish()]);
         let Some(timer) = timer else { return Ok(None) };
-        Ok(timer.read_ms(ctx)?.map(|t| GpuTimes { splat_ms: t.ms[0], frame_ms: t.ms[1], frame: t.frame }))
+        Ok(timer.read_ms(ctx)?.map(|t| GpuTimes {
+            splat_ms: t.ms[0],
+            fill_ms: t.ms[1] - t.ms[0],
+            frame_ms: t.ms[2],
+            frame: t.frame,
+        }))
     }
 
     /// GPU bytes of the compute path's per-pixel buffers (depth, nearest

@@ -16,9 +16,9 @@
 //! no frame ever waits for the GPU. When every buffer of the ring is still in
 //! flight (the GPU is that far behind), a frame goes untimed rather than wait.
 //!
-//! The renderer's frame writes three: the start of its first pass, the end of
-//! the splat work (for the compute path, the end of its resolve) and the end
-//! of its last pass ([`GpuTimes`]). The shading pass writes two: its start and end.
+//! The renderer's frame writes four: the start of its first pass, the end of
+//! the splat work (for the compute path, the end of its resolve), the end of
+//! the fill and the end of its last pass ([`GpuTimes`]). The shading pass writes two: its start and end.
 
 use super::wgpu_util::map_and_read;
 use super::{GpuFailure, RenderContext, RenderError};
@@ -64,6 +64,9 @@ pub struct GpuTimes {
     pub frame_ms: f64,
     /// The splat work alone: the quad pass, or the compute rasterizer and its resolve.
     pub splat_ms: f64,
+    /// The fill pass and its copy back (0 with fill off); the rest of the
+    /// frame after splats and fill is the normal pass.
+    pub fill_ms: f64,
     /// Which frame of its renderer (1 for the first `render` call) these are
     /// the figures of: the frame itself, or with deferred timing an earlier one.
     pub frame: u64,
