@@ -334,7 +334,13 @@ impl Viewer {
         };
         let shade = ShadeParams { fov_y: params.fov_y, ..self.settings.shade };
         gpu.shaded = shade.shading != Shading::None;
-        let shade_ms = stats.and_then(|stats| {
+        let shade_ms = stats.and_then(|mut stats| {
+            // Deferred timings arrive a frame or more late: keep the last ones meanwhile.
+            if stats.gpu_ms.is_none() {
+                stats.gpu_ms = self.stats.gpu_ms;
+                stats.splat_gpu_ms = self.stats.splat_gpu_ms;
+                stats.fill_gpu_ms = self.stats.fill_gpu_ms;
+            }
             self.stats = stats;
             if gpu.shaded {
                 gpu.shading.run(&gpu.ctx, &gpu.renderer, &shade)

@@ -96,6 +96,9 @@ fn hud(ui: &mut egui::Ui, info: &HudInfo<'_>) {
         row("fps", info.fps.map_or("–".into(), |f| format!("{f:.1}")));
         let gpu = s.gpu_ms.map_or(String::new(), |g| format!(" (GPU {g:.2})"));
         row("frame", format!("{:.1} ms{gpu}", s.frame_ms));
+        if let (Some(splat), Some(fill)) = (s.splat_gpu_ms, s.fill_gpu_ms) {
+            row("GPU passes", format!("splats {splat:.2}, fill {fill:.2} ms"));
+        }
         if let Some(ms) = info.shade_ms {
             row("shading", format!("{ms:.2} ms GPU"));
         }
