@@ -133,10 +133,8 @@ impl Camera {
                     return None;
                 }
                 let ndc = [v.x / (z * tw), v.y / (z * th)];
-                for k in 0..2 {
-                    lo[k] = lo[k].min(ndc[k]);
-                    hi[k] = hi[k].max(ndc[k]);
-                }
+                lo = [lo[0].min(ndc[0]), lo[1].min(ndc[1])];
+                hi = [hi[0].max(ndc[0]), hi[1].max(ndc[1])];
                 nearest = nearest.min(z);
             }
             Some((lo, hi, nearest))
