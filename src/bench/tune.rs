@@ -231,18 +231,16 @@ pub fn evaluate(set: &TuneSet, label: String, params: ShadeParams) -> Candidate 
 }
 
 /// The PointAO settings swept (S_r = 3, S_h = 32, the cost the issue fixes):
-/// depth reference × light term × radius × r0 × δ0.
+/// depth reference × light term × radius × r0 × δ0 × angle bias (plane only).
 pub fn pointao_grid() -> Vec<(String, ShadeParams)> {
     let mut grid = Vec::new();
     for plane in [false, true] {
         for light in crate::shading::LightTerm::ALL {
-            for radius in [0.01f32, 0.015, 0.02, 0.03, 0.045] {
-                for r0 in [0.0f32, 1.0, 2.0] {
-                    for delta0 in [0.001f32, 0.003, 0.01, 0.03] {
-                        for angle_bias in [0.0f32, 10.0, 20.0, 30.0] {
-                            if !plane && angle_bias > 0.0 {
-                                continue;
-                            }
+            for radius in [0.02f32, 0.03, 0.045, 0.06] {
+                for r0 in [1.0f32, 2.0] {
+                    for delta0 in [0.001f32, 0.01] {
+                        let biases: &[f32] = if plane { &[0.0, 15.0, 30.0] } else { &[0.0] };
+                        for &angle_bias in biases {
                             let mut p = ShadeParams::new(crate::shading::Shading::PointAo, 1.0);
                             p.ao = crate::shading::AoParams {
                                 plane_reference: plane,
@@ -253,12 +251,7 @@ pub fn pointao_grid() -> Vec<(String, ShadeParams)> {
                                 angle_bias,
                                 ..p.ao
                             };
-                            let reference = if plane { "plane" } else { "pixel" };
-                            let label = format!(
-                                "pointao {reference} light={} radius={radius} r0={r0} δ0={delta0} bias={angle_bias}°",
-                                light.name()
-                            );
-                            grid.push((label, p));
+                            grid.push((pointao_label(&p.ao), p));
                         }
                     }
                 }
@@ -268,15 +261,42 @@ pub fn pointao_grid() -> Vec<(String, ShadeParams)> {
     grid
 }
 
+/// A PointAO setting in the words of its flags.
+pub fn pointao_label(ao: &crate::shading::AoParams) -> String {
+    let reference = if ao.plane_reference { format!("plane bias={}°", ao.angle_bias) } else { "pixel".into() };
+    format!("pointao {reference} light={} radius={} r0={} δ0={}", ao.light.name(), ao.radius, ao.r0, ao.delta0)
+}
+
+/// An SSAO setting in the words of its flags.
+pub fn ssao_label(ssao: &crate::shading::SsaoParams) -> String {
+    format!("ssao radius={} bias={}", ssao.radius, ssao.bias)
+}
+
 /// The SSAO settings swept (32 samples): radius × bias.
 pub fn ssao_grid() -> Vec<(String, ShadeParams)> {
     let mut grid = Vec::new();
-    for radius in [0.06f32, 0.1, 0.15, 0.2, 0.3, 0.45, 0.6] {
+    for radius in [0.03f32, 0.1, 0.2, 0.3, 0.45, 0.6] {
         for bias in [0.002f32, 0.01, 0.03] {
             let mut p = ShadeParams::new(crate::shading::Shading::Ssao, 1.0);
             p.ssao = crate::shading::SsaoParams { radius, bias, ..p.ssao };
-            grid.push((format!("ssao radius={radius} bias={bias}"), p));
+            grid.push((ssao_label(&p.ssao), p));
         }
     }
     grid
+}
+
+/// Every setting of `grid` scored on `set`, best first (by the tuning views'
+/// mean r), and the library default of the same method scored beside them.
+pub fn rank(set: &TuneSet, grid: Vec<(String, ShadeParams)>, progress: &dyn Fn(usize, usize)) -> Vec<Candidate> {
+    let total = grid.len();
+    let mut ranked: Vec<Candidate> = grid
+        .into_iter()
+        .enumerate()
+        .map(|(i, (label, params))| {
+            progress(i, total);
+            evaluate(set, label, params)
+        })
+        .collect();
+    ranked.sort_by(|a, b| b.tuning_r.total_cmp(&a.tuning_r));
+    ranked
 }

@@ -99,6 +99,35 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Choose the shading defaults by measurement: PointAO and SSAO settings over a grid, each scored against the exact
+    /// AO of the stairs, trench and tower from five views (the box held out and reported beside), on the G-buffer the
+    /// renderer splats from the scenes' points (or their exact one). Prints the best settings and the defaults' rank.
+    Tune {
+        /// Which G-buffer the terms read: the renderer's, splatted from points (what a user sees), or the exact one.
+        #[arg(long, value_enum, default_value_t = PipelineArg::Splatted)]
+        pipeline: PipelineArg,
+        /// Which methods' grids to run.
+        #[arg(long, value_enum, value_delimiter = ',', default_values_t = [MethodArg::Pointao, MethodArg::Ssao])]
+        method: Vec<MethodArg>,
+        /// Image size, WIDTHxHEIGHT.
+        #[arg(long, default_value = "320x180", value_parser = super::args::parse_size)]
+        size: (u32, u32),
+        /// Occlusion rays per pixel of the truth.
+        #[arg(long, default_value_t = 256)]
+        rays: u32,
+        /// Truth: occluders farther than this from the surface count not (metres; the box's height).
+        #[arg(long, default_value_t = 2.0)]
+        truth_distance: f64,
+        /// Rows printed per method (the default's row is printed too).
+        #[arg(long, default_value_t = 8)]
+        top: usize,
+        /// Folder for the scenes' LAS files and datasets (default: a temporary folder, removed after).
+        #[arg(long)]
+        scratch: Option<PathBuf>,
+        /// Print every setting's scores as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Fly a camera path through a dataset from a cold start: per frame ms, points, nodes, bytes uploaded; median and p95 per splat path.
     Render {
         /// Dataset folder (written by `pointao convert`).
@@ -134,6 +163,22 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// `bench tune --pipeline`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PipelineArg {
+    /// The renderer's G-buffer, splatted from the scenes written as points.
+    Splatted,
+    /// The truth's own depth and normals (the methods' error alone).
+    Exact,
+}
+
+/// `bench tune --method`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MethodArg {
+    Pointao,
+    Ssao,
 }
 
 pub fn run(b: BenchCommand) -> Result<()> {
@@ -186,6 +231,12 @@ pub fn run(b: BenchCommand) -> Result<()> {
                 })
                 .collect::<Vec<_>>();
             analytic(&views, size, &truth, truth_png.as_deref(), plot.as_deref().map(|p| (p, plot_size)), json)
+        }
+        BenchCommand::Tune { pipeline, method, size, rays, truth_distance, top, scratch, json } => {
+            if !(truth_distance > 0.0) {
+                anyhow::bail!("--truth-distance must be a positive number of metres, got {truth_distance}");
+            }
+            tune(pipeline, &method, size, rays, truth_distance, top, scratch.as_deref(), json)
         }
         BenchCommand::Convert { inputs, runs, scratch, settings, json } => {
             let opts = settings.options(false, true)?;
@@ -452,4 +503,104 @@ fn analytic(
         }
     }
     Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn tune(
+    pipeline: PipelineArg,
+    methods: &[MethodArg],
+    size: (u32, u32),
+    rays: u32,
+    truth_distance: f64,
+    top: usize,
+    scratch: Option<&Path>,
+    json: bool,
+) -> Result<()> {
+    use pointao::bench::tune;
+    use pointao::shading::{ShadeParams, Shading};
+    let truth = pointao::shading::truth::TruthParams { rays, max_distance: truth_distance, ..Default::default() };
+    let progress = Progress::new(!json);
+    progress.println("casting the truth and drawing the G-buffers of 4 scenes × 5 views …");
+    let temp = tempdir_for_tune(scratch)?;
+    let ctx = match pipeline {
+        PipelineArg::Splatted => Some(RenderContext::headless()?),
+        PipelineArg::Exact => None,
+    };
+    let splatting = ctx.as_ref().map(|ctx| tune::Splatting { ctx, scratch: temp.path() });
+    let set = tune::TuneSet::new(size, pointao::camera::DEFAULT_FOV_DEGREES, &truth, splatting.as_ref())?;
+    let mut reports = Vec::new();
+    for &m in methods {
+        let (shading, grid) = match m {
+            MethodArg::Pointao => (Shading::PointAo, tune::pointao_grid()),
+            MethodArg::Ssao => (Shading::Ssao, tune::ssao_grid()),
+        };
+        progress.phase(shading.name(), grid.len() as u64);
+        let ranked = tune::rank(&set, grid, &|_, _| progress.inc(1));
+        let default = ShadeParams::new(shading, 1.0);
+        let label = match shading {
+            Shading::PointAo => tune::pointao_label(&default.ao),
+            _ => tune::ssao_label(&default.ssao),
+        };
+        let default_row = tune::evaluate(&set, format!("{label} (default)"), default);
+        let rank = ranked.iter().position(|c| c.label == label).map(|i| i + 1);
+        reports.push((shading, ranked, default_row, rank));
+    }
+    progress.finish();
+    if json {
+        let v: Vec<_> = reports
+            .iter()
+            .map(|(s, ranked, d, rank)| {
+                serde_json::json!({"method": s.name(), "pipeline": format!("{pipeline:?}").to_lowercase(),
+                    "default": d, "default_rank": rank, "settings": ranked})
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!(
+        "{} G-buffer, {}x{}, truth {rays} rays (occluders within {truth_distance} m); r averaged over 15 tuning views \
+         (stairs, trench, tower) and the held-out box's 5 views\n",
+        format!("{pipeline:?}").to_lowercase(),
+        size.0,
+        size.1
+    );
+    println!("| setting | r tuning | crease | behind | r box | lowest box view | fit slope |\n|---|---:|---:|---:|---:|---:|---:|");
+    for (shading, ranked, default, rank) in &reports {
+        for c in ranked.iter().take(top).chain(std::iter::once(default)) {
+            println!(
+                "| {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} |",
+                c.label, c.tuning_r, c.tuning_crease_r, c.tuning_behind_r, c.box_r, c.box_min_r, c.fit_slope
+            );
+        }
+        match rank {
+            Some(r) => println!("| *{}: the default ranks {r} of {}* | | | | | | |", shading.name(), ranked.len()),
+            None => println!("| *{}: the default is not on the grid* | | | | | | |", shading.name()),
+        }
+    }
+    Ok(())
+}
+
+/// The folder `bench tune` writes the scenes to: the user's, kept, or a temporary one.
+fn tempdir_for_tune(scratch: Option<&Path>) -> Result<TuneScratch> {
+    Ok(match scratch {
+        Some(p) => {
+            std::fs::create_dir_all(p).with_context(|| format!("cannot create {}", p.display()))?;
+            TuneScratch::Kept(p.to_path_buf())
+        }
+        None => TuneScratch::Temp(tempfile::tempdir().context("cannot create a temporary folder")?),
+    })
+}
+
+enum TuneScratch {
+    Kept(PathBuf),
+    Temp(tempfile::TempDir),
+}
+
+impl TuneScratch {
+    fn path(&self) -> &Path {
+        match self {
+            TuneScratch::Kept(p) => p,
+            TuneScratch::Temp(t) => t.path(),
+        }
+    }
 }
