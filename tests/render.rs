@@ -23,6 +23,8 @@ struct Frame {
     height: u32,
     color: image::RgbaImage,
     depth: Vec<f32>,
+    /// The depth the splat pass wrote, before the normals pass fits it.
+    splat_depth: Vec<f32>,
     normals: Vec<[f32; 3]>,
 }
 
@@ -82,6 +84,7 @@ fn render_with(
         height: size.1,
         color: renderer.read_color(ctx).unwrap(),
         depth: renderer.read_linear_depth(ctx).unwrap(),
+        splat_depth: renderer.read_splat_depth(ctx).unwrap(),
         normals: renderer.read_normals(ctx).unwrap(),
     }
 }
@@ -296,7 +299,10 @@ fn quad_and_compute_paths_agree_on_one_pixel_points() {
     let (mut either, mut both, mut depth_ok, mut color_ok) = (0, 0, 0, 0);
     for y in 0..size.1 {
         for x in 0..size.0 {
-            let (a, b) = (quad.depth_at(x, y), compute.depth_at(x, y));
+            // The splat depths: the published ones are fitted over a window,
+            // which spreads one pixel's difference to its 7×7 neighbours.
+            let i = (y * size.0 + x) as usize;
+            let (a, b) = (quad.splat_depth[i], compute.splat_depth[i]);
             either += usize::from(a > 0.0 || b > 0.0);
             if a > 0.0 && b > 0.0 {
                 both += 1;

@@ -63,7 +63,7 @@ impl GBuffer {
         let (linear_depth_bits, linear_depth_bits_view) = target(
             "gbuffer linear depth bits",
             Self::LINEAR_DEPTH_BITS_FORMAT,
-            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_DST,
+            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC | U::COPY_DST,
         );
         let (normal, normal_view) =
             target("gbuffer normal", Self::NORMAL_FORMAT, U::STORAGE_BINDING | U::TEXTURE_BINDING | U::COPY_SRC);

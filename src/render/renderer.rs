@@ -416,6 +416,14 @@ impl Renderer {
         Ok(bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
     }
 
+    /// The view distance each pixel's splat wrote (0 = no point), before the
+    /// normals pass replaces it with the fitted surface's: what the splat
+    /// paths themselves produced, to compare them.
+    pub fn read_splat_depth(&self, ctx: &RenderContext) -> Result<Vec<f32>, RenderError> {
+        let bytes = read_texture(ctx, &self.gbuffer.linear_depth_bits, 4, "reading back the splat depth")?;
+        Ok(bytes.chunks_exact(4).map(|b| f32::from_bits(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))).collect())
+    }
+
     /// View-space normals (0 where none), row-major, top row first.
     pub fn read_normals(&self, ctx: &RenderContext) -> Result<Vec<[f32; 3]>, RenderError> {
         let bytes = read_texture(ctx, &self.gbuffer.normal, 8, "reading back the normals")?;
