@@ -87,6 +87,8 @@ pub struct DatasetInfo {
     pub format_version: u32,
     /// `"verified"`, or why there was nothing to verify.
     pub checksums: &'static str,
+    /// How node blocks are stored: compressed (format version 3) or not.
+    pub compression: &'static str,
     pub header: Option<HeaderFields>,
     pub points: u64,
     pub bounds: Option<Bounds>,
@@ -190,6 +192,11 @@ fn dataset_info(ds: &Dataset) -> DatasetInfo {
         kind: Kind::Dataset,
         format_version: m.version,
         checksums: if m.has_checksums() { "verified" } else { "none (format version 1)" },
+        compression: if m.is_compressed() {
+            "bit-packed position deltas, zstd for the other attributes"
+        } else {
+            "none"
+        },
         header: m.header.clone(),
         points: m.points,
         bounds: m.bounds,
@@ -238,7 +245,7 @@ pub fn to_text(info: &Info) -> String {
     match info {
         Info::Dataset(d) => {
             out += &format!("  nodes       {}  in {} levels\n", d.nodes, d.levels);
-            out += &format!("  on disk     {:.1} bytes/point\n", d.bytes_per_point);
+            out += &format!("  on disk     {:.1} bytes/point (compression: {})\n", d.bytes_per_point, d.compression);
             out += "  level  nodes      points    spacing\n";
             for l in &d.per_level {
                 out += &format!(
@@ -293,7 +300,7 @@ mod tests {
         let ds = info(&out).unwrap();
         assert_eq!(
             keys(&ds),
-            set("attributes bounds bytes_per_point checksums crs cube format_version header kind levels nodes \
+            set("attributes bounds bytes_per_point checksums compression crs cube format_version header kind levels nodes \
                  octree_bytes offset path per_level point_format points root_spacing scale settings sources")
         );
         let json = serde_json::to_value(&ds).unwrap();

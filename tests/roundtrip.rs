@@ -82,6 +82,8 @@ fn dropping_attributes_reads_no_other_blocks() {
     let out = dir.path().join("i.octree");
     let opts = pointao::convert::ConvertOptions {
         attributes: Some(vec![pointao::dataset::AttributeKind::Intensity]),
+        // Uncompressed (format version 2), so the size on disk shows which attributes are stored.
+        compression: false,
         ..small_opts()
     };
     convert_to(&[data("extrabytes.las")], &out, &opts);

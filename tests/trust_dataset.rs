@@ -17,6 +17,14 @@ fn dataset(dir: &Path, name: &str) -> PathBuf {
     out
 }
 
+/// The same, uncompressed (format version 2: what a version 1 dataset is made from).
+fn dataset_v2(dir: &Path, name: &str) -> PathBuf {
+    let out = dir.join(name);
+    let opts = pointao::convert::ConvertOptions { compression: false, ..small_opts() };
+    convert_to(&[data("simple.las")], &out, &opts);
+    out
+}
+
 /// Every record of an export, sorted (positions as stored integers).
 /// Every point of a LAS file: lattice XYZ and the rest of the record.
 type Points = Vec<([i64; 3], Vec<u8>)>;
@@ -265,7 +273,7 @@ fn export_writes_a_creation_date() {
     assert!(date == before || date == after, "{date} is today");
 
     // A version 1 dataset (no header fields) gets today's date too.
-    let ds_path = dataset(dir.path(), "v1.octree");
+    let ds_path = dataset_v2(dir.path(), "v1.octree");
     make_version_1(&ds_path);
     let out = dir.path().join("v1.las");
     pointao::dataset::export(&Dataset::open(&ds_path).unwrap(), &out, &Default::default(), false).unwrap();
@@ -291,7 +299,7 @@ fn make_version_1(ds: &Path) {
 #[test]
 fn version_1_datasets_still_open() {
     let dir = tmp();
-    let ds_path = dataset(dir.path(), "d.octree");
+    let ds_path = dataset_v2(dir.path(), "d.octree");
     let want = exported_points(&Dataset::open(&ds_path).unwrap(), &dir.path().join("v2.las")).unwrap();
     make_version_1(&ds_path);
     let ds = Dataset::open(&ds_path).unwrap();

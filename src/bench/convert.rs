@@ -1,7 +1,17 @@
-//! `pointao bench convert`: throughput, phase times, peak memory and size on disk.
+//! `pointao bench convert`: throughput, phase times, peak memory, size on
+//! disk, and how fast the dataset decodes.
+//!
+//! Decoding is timed on one thread over every node of the converted dataset,
+//! in thread CPU time (the blocks were just written, so they are in the page
+//! cache, and other processes on a shared machine do not count): once the
+//! position and colour blocks as a loader reads them (positioned read, CRC,
+//! decompression), and once as the view's decode, which also turns them into
+//! f32 offsets and RGBA8.
 
 use super::{median, memory};
 use crate::convert::{convert, ConvertError, ConvertOptions};
+use crate::dataset::{AttributeKind, Dataset, DatasetError};
+use crate::stream::{decode, ColorMode, ColorScale};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -30,8 +40,76 @@ pub struct ConvertBench {
     pub max_peak_rss_bytes: Option<u64>,
     pub dataset_bytes: u64,
     pub bytes_per_point: f64,
+    /// Format version written (3: compressed blocks, 2: uncompressed).
+    pub format_version: u32,
     pub nodes: u64,
     pub levels: u32,
+    pub decode: DecodeRate,
+}
+
+/// Decode throughput of the converted dataset, points a second of one core.
+#[derive(Debug, Clone, Serialize)]
+pub struct DecodeRate {
+    /// The colour attribute timed with positions (`rgb`, else `intensity`, else none).
+    pub colour: Option<&'static str>,
+    /// Position and colour blocks read, checked and decompressed.
+    pub blocks_points_per_second: f64,
+    /// Every stored attribute read, checked and decompressed.
+    pub all_attributes_points_per_second: f64,
+    /// The view's decode of positions and colour (also f32 offsets and RGBA8).
+    pub view_points_per_second: f64,
+}
+
+/// CPU seconds this thread has run.
+fn thread_cpu_seconds() -> f64 {
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `t` is a valid timespec for clock_gettime to fill.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    if r != 0 {
+        return f64::NAN;
+    }
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+/// Times decoding every node of the dataset at `path` on this thread.
+pub fn decode_rate(path: &Path) -> Result<DecodeRate, DatasetError> {
+    let ds = Dataset::open(path)?;
+    let points = ds.metadata.points.max(1) as f64;
+    let colour = [AttributeKind::Rgb, AttributeKind::Intensity]
+        .into_iter()
+        .find_map(|k| ds.metadata.attribute_index(k).map(|i| (k, i)));
+    let mut buf = Vec::new();
+    let time = |attributes: &[usize], buf: &mut Vec<u8>| -> Result<f64, DatasetError> {
+        let t = thread_cpu_seconds();
+        for n in &ds.nodes {
+            for &a in attributes {
+                ds.read_block_into(n, a, buf)?;
+            }
+        }
+        Ok(points / (thread_cpu_seconds() - t))
+    };
+    let mut drawn = vec![0];
+    drawn.extend(colour.map(|c| c.1));
+    let blocks = time(&drawn, &mut buf)?;
+    let all: Vec<usize> = (0..ds.metadata.attributes.len()).collect();
+    let all = time(&all, &mut buf)?;
+    let mode = match colour.map(|c| c.0) {
+        Some(AttributeKind::Rgb) => ColorMode::Rgb,
+        Some(_) => ColorMode::Intensity,
+        None => ColorMode::Elevation,
+    };
+    let scale = ColorScale::for_dataset(&ds);
+    let t = thread_cpu_seconds();
+    for n in &ds.nodes {
+        decode::decode(&ds, n.key, mode, &scale)?;
+    }
+    let view = points / (thread_cpu_seconds() - t);
+    Ok(DecodeRate {
+        colour: colour.map(|c| c.0.name()),
+        blocks_points_per_second: blocks,
+        all_attributes_points_per_second: all,
+        view_points_per_second: view,
+    })
 }
 
 /// Converts `inputs` `runs` times into a scratch folder under `scratch`.
@@ -56,7 +134,10 @@ pub fn bench_convert(
         });
         last = Some(report);
     }
+    let decode = decode_rate(&out);
+    let format_version = Dataset::open(&out).map(|d| d.metadata.version).unwrap_or_default();
     let _ = std::fs::remove_dir_all(&out);
+    let decode = decode.map_err(|e| ConvertError::ReadBack(Box::new(e)))?;
     let report = last.expect("at least one run");
     let secs: Vec<f64> = results.iter().map(|r| r.seconds).collect();
     // At least one run, so the medians exist.
@@ -90,8 +171,10 @@ pub fn bench_convert(
         max_peak_rss_bytes: results.iter().filter_map(|r| r.peak_rss_bytes).max(),
         dataset_bytes: report.dataset_bytes,
         bytes_per_point: report.dataset_bytes as f64 / report.points.max(1) as f64,
+        format_version,
         nodes: report.nodes,
         levels: report.levels,
+        decode,
         runs: results,
     })
 }
@@ -101,7 +184,7 @@ impl ConvertBench {
     pub fn table_row(&self) -> String {
         let phases: Vec<String> = self.median_phases.iter().map(|(_, s)| format!("{s:.2}")).collect();
         format!(
-            "| {} | {} | {} | {:.2} | {:.2} | {} | {:.0} | {:.1} |",
+            "| {} | {} | {} | {:.2} | {:.2} | {} | {:.0} | {:.1} | {:.0} | {:.0} |",
             self.input,
             crate::progress::count(self.points),
             self.sampling,
@@ -110,13 +193,15 @@ impl ConvertBench {
             phases.join(" / "),
             self.max_peak_rss_bytes.map(|b| b as f64 / 1048576.0).unwrap_or(f64::NAN),
             self.bytes_per_point,
+            self.decode.blocks_points_per_second / 1e6,
+            self.decode.view_points_per_second / 1e6,
         )
     }
 
     pub fn table_header(&self) -> String {
         let names: Vec<&str> = self.median_phases.iter().map(|(n, _)| n.as_str()).collect();
         format!(
-            "| input | points | sampling | wall s | M pts/s | {} s | peak RSS MiB | bytes/pt |\n|---|---|---|---|---|---|---|---|",
+            "| input | points | sampling | wall s | M pts/s | {} s | peak RSS MiB | bytes/pt | decode M pts/s (xyz+colour) | view decode M pts/s |\n|---|---|---|---|---|---|---|---|---|---|",
             names.join(" / ")
         )
     }

@@ -1,6 +1,6 @@
 //! `pointao convert`, and the conversion settings `bench convert` shares.
 
-use super::args::{parse_bytes, SamplingArg};
+use super::args::{parse_bytes, SamplingArg, Toggle};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use pointao::convert::ConvertOptions;
@@ -38,6 +38,10 @@ pub struct ConvertSettings {
     /// What to do with tiles in different coordinate systems.
     #[arg(long, value_enum, default_value_t = CrsMismatch::Refuse)]
     crs_mismatch: CrsMismatch,
+    /// Compress node blocks (format version 3, about 15 bytes a point with every attribute);
+    /// off writes uncompressed blocks (format version 2, the LAS record size a point).
+    #[arg(long, value_enum, default_value_t = Toggle::On)]
+    compression: Toggle,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -80,6 +84,7 @@ impl ConvertSettings {
             max_chunk_points: self.max_chunk_points,
             rescale,
             ignore_crs_mismatch: self.crs_mismatch == CrsMismatch::Ignore,
+            compression: self.compression.on(),
         })
     }
 }

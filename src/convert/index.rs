@@ -21,7 +21,7 @@
 use super::sampler::{Candidate, Sampler};
 use super::writer::EncodedNode;
 use super::ConvertError;
-use crate::dataset::{block_checksum, FieldLayout, Grid, NodeKey};
+use crate::dataset::{FieldLayout, Grid, NodeKey};
 
 /// Points held in memory: records of the output schema whose XYZ slot holds
 /// cube-relative lattice coordinates (u32).
@@ -205,8 +205,8 @@ impl Indexer<'_> {
     }
 }
 
-/// Encodes a node's points into one block per stored attribute, with each
-/// block's checksum (computed here, on the indexing threads, not on the writer's).
+/// Encodes a node's points into one block per stored attribute (the
+/// sender compresses and checksums them, still on the indexing thread).
 pub fn encode(
     grid: &Grid,
     stored: &[FieldLayout],
@@ -235,8 +235,7 @@ pub fn encode(
             block
         })
         .collect();
-    let checksums = blocks.iter().map(|b| block_checksum(b)).collect();
-    EncodedNode { key, child_mask, points: idx.len() as u32, blocks, checksums }
+    EncodedNode { key, child_mask, points: idx.len() as u32, blocks, checksums: Vec::new() }
 }
 
 /// The split rule inside a chunk: split while over the leaf size, above the

@@ -35,7 +35,7 @@ pub use sampler::Sampling;
 use crate::dataset::{
     block_checksum, grid::MAX_CUBE_UNITS, hex, type_name, AttributeKind, Bounds, Grid, HeaderFields, Metadata, NodeKey,
     NodeRecord, Settings, SourceFile, StoredAttribute, StoredVlr, FORMAT_NAME, FORMAT_VERSION, HIERARCHY_FILE,
-    METADATA_FILE, OCTREE_FILE,
+    METADATA_FILE, OCTREE_FILE, UNCOMPRESSED_FORMAT_VERSION,
 };
 use crate::las::{InputError, InputFile};
 use crate::progress::Progress;
@@ -48,7 +48,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
-use writer::OctreeWriter;
+use writer::{BlockEncoding, OctreeWriter};
 
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -119,6 +119,9 @@ pub enum ConvertError {
     ChunkCount { chunk: usize, received: u64, counted: u64 },
     #[error("internal error: the octree stores {stored} points of the {read} read")]
     PointsLost { stored: u64, read: u64 },
+    /// Reading a dataset just written back (`bench convert` times its decoding).
+    #[error("reading the converted dataset back: {0}")]
+    ReadBack(Box<crate::dataset::DatasetError>),
 }
 
 /// A byte count as a user would write it to `--memory-limit`.
@@ -153,6 +156,10 @@ pub struct ConvertOptions {
     pub rescale: Option<[f64; 3]>,
     /// Merge tiles whose coordinate systems differ (with a warning) instead of refusing.
     pub ignore_crs_mismatch: bool,
+    /// Compress node blocks (format version 3); off writes version 2, whose
+    /// blocks are the raw per-attribute arrays (readable by older builds and
+    /// by tools that map them directly, and a little faster to convert).
+    pub compression: bool,
 }
 
 impl Default for ConvertOptions {
@@ -168,6 +175,7 @@ impl Default for ConvertOptions {
             max_chunk_points: None,
             rescale: None,
             ignore_crs_mismatch: false,
+            compression: true,
         }
     }
 }
@@ -285,7 +293,11 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     // 4. index, 5. finish: the levels above the chunks, then hierarchy and metadata.
     let t = Instant::now();
     progress.phase("indexing", total);
-    let writer = OctreeWriter::start(&staging.path().join(OCTREE_FILE), budget.writer_backlog)?;
+    let encoding = match opts.compression {
+        true => BlockEncoding::Compressed(schema.stored.iter().map(|f| (f.kind.content(f.size), f.size)).collect()),
+        false => BlockEncoding::Raw,
+    };
+    let writer = OctreeWriter::start(&staging.path().join(OCTREE_FILE), budget.writer_backlog, encoding)?;
     let indexed = (|| -> Result<Instant, ConvertError> {
         let store = upper::ResidueStore::create(&staging.path().join("residues.bin"), schema.record_len)?;
         let residues = index_chunks(&plan, &chunk_dir, &grid, &schema, opts, &writer, &store, &progress)?;
@@ -533,7 +545,7 @@ fn build_metadata(
     }
     Metadata {
         format: FORMAT_NAME.into(),
-        version: FORMAT_VERSION,
+        version: if opts.compression { FORMAT_VERSION } else { UNCOMPRESSED_FORMAT_VERSION },
         points: files.iter().map(|f| f.points()).sum(),
         bounds: counts.tight.map(|(lo, hi)| Bounds { min: world(lo), max: world(hi) }),
         grid: *grid,

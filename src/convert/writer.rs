@@ -2,15 +2,21 @@
 //!
 //! Indexing workers send encoded nodes through a bounded channel, so when the
 //! disk falls behind the workers block instead of piling nodes up in memory
-//! (back-pressure). The writer records where each attribute block landed; the
-//! hierarchy is written from those records at the end.
+//! (back-pressure). Each worker's [`NodeSender`] compresses the blocks
+//! (format version 3, [`crate::dataset::codec`]) and checksums what will be
+//! stored before it queues them, so that work runs on every indexing thread
+//! in parallel and the queue holds compressed bytes. The writer records where
+//! each attribute block landed; the hierarchy is written from those records
+//! at the end.
 
 use super::ConvertError;
-use crate::dataset::{NodeKey, NodeRecord};
+use crate::dataset::codec::{encode_block, Content};
+use crate::dataset::{block_checksum, NodeKey, NodeRecord};
 use crossbeam::channel::{bounded, Receiver, Sender};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 
 /// A finished node: one byte block per stored attribute, and its checksum.
@@ -19,34 +25,57 @@ pub struct EncodedNode {
     pub child_mask: u8,
     pub points: u32,
     pub blocks: Vec<Vec<u8>>,
-    /// CRC-32 of each block, as the hierarchy record stores it.
+    /// CRC-32 of each stored block, as the hierarchy record stores it (the
+    /// [`NodeSender`] computes them).
     pub checksums: Vec<u32>,
+}
+
+/// How the senders store blocks: as they are (format version 2), or each
+/// compressed as its attribute's content and bytes a point say (version 3).
+#[derive(Debug, Clone)]
+pub enum BlockEncoding {
+    Raw,
+    Compressed(Arc<[(Content, usize)]>),
 }
 
 /// The records of every written node, and the size of `octree.bin`.
 type Written = (Vec<NodeRecord>, u64);
 
 pub struct OctreeWriter {
-    sender: Sender<EncodedNode>,
+    sender: NodeSender,
     thread: JoinHandle<Result<Written, ConvertError>>,
 }
 
 /// A worker's end of the writer's channel.
 #[derive(Clone)]
-pub struct NodeSender(Sender<EncodedNode>);
+pub struct NodeSender {
+    sender: Sender<EncodedNode>,
+    encoding: BlockEncoding,
+}
 
 impl NodeSender {
-    /// Queues a node, waiting while the backlog is full. Fails only when the
-    /// writer thread has stopped, with [`ConvertError::WriterStopped`]: why it
-    /// stopped is what [`OctreeWriter::finish`] returns.
-    pub fn send(&self, node: EncodedNode) -> Result<(), ConvertError> {
-        self.0.send(node).map_err(|_| ConvertError::WriterStopped)
+    /// Compresses the node's blocks (as the writer's encoding says) and
+    /// checksums them on the calling thread, then queues the node, waiting
+    /// while the backlog is full. Fails only when the writer thread has
+    /// stopped, with [`ConvertError::WriterStopped`]: why it stopped is what
+    /// [`OctreeWriter::finish`] returns.
+    pub fn send(&self, mut node: EncodedNode) -> Result<(), ConvertError> {
+        if let BlockEncoding::Compressed(contents) = &self.encoding {
+            for (block, &(content, element)) in node.blocks.iter_mut().zip(contents.iter()) {
+                let mut stored = Vec::new();
+                encode_block(block, element, content, &mut stored);
+                *block = stored;
+            }
+        }
+        node.checksums = node.blocks.iter().map(|b| block_checksum(b)).collect();
+        self.sender.send(node).map_err(|_| ConvertError::WriterStopped)
     }
 }
 
 impl OctreeWriter {
-    /// Starts the writer thread; at most `backlog` nodes wait in the channel.
-    pub fn start(path: &Path, backlog: usize) -> Result<OctreeWriter, ConvertError> {
+    /// Starts the writer thread; at most `backlog` nodes wait in the channel,
+    /// their blocks stored as `encoding` says.
+    pub fn start(path: &Path, backlog: usize, encoding: BlockEncoding) -> Result<OctreeWriter, ConvertError> {
         let file = File::create(path).map_err(|e| ConvertError::output(path, e))?;
         let (sender, receiver) = bounded(backlog.max(1));
         let path = path.to_path_buf();
@@ -54,11 +83,11 @@ impl OctreeWriter {
             .name("octree-writer".into())
             .spawn(move || write_loop(path, BufWriter::with_capacity(4 << 20, file), receiver))
             .map_err(|source| ConvertError::ThreadStart { thread: "octree writer", source })?;
-        Ok(OctreeWriter { sender, thread })
+        Ok(OctreeWriter { sender: NodeSender { sender, encoding }, thread })
     }
 
     pub fn sender(&self) -> NodeSender {
-        NodeSender(self.sender.clone())
+        self.sender.clone()
     }
 
     /// Waits for every node to be written, once the work that sent them ended
@@ -120,7 +149,7 @@ mod tests {
     fn blocks_land_at_the_recorded_offsets() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("octree.bin");
-        let writer = OctreeWriter::start(&path, 2).unwrap();
+        let writer = OctreeWriter::start(&path, 2, BlockEncoding::Raw).unwrap();
         // Blocks of different sizes (an empty one among them), sent from two threads.
         let sent: Vec<EncodedNode> = (0..8u8)
             .map(|d| node(d, vec![vec![d; 12 * usize::from(d)], vec![0xa0 | d; 5 + usize::from(d) * 1000]]))
@@ -161,7 +190,7 @@ mod tests {
     #[test]
     fn a_full_disk_is_the_error_the_senders_see() {
         let full = Path::new("/dev/full");
-        let writer = OctreeWriter::start(full, 1).unwrap();
+        let writer = OctreeWriter::start(full, 1, BlockEncoding::Raw).unwrap();
         let sender = writer.sender();
         // Blocks larger than the write buffer go to the file at once, so the writer fails on the first.
         let sent = (0..64u8).try_for_each(|d| sender.send(node(d % 8, vec![vec![d; 5 << 20]])));
@@ -176,14 +205,14 @@ mod tests {
         assert!(e.to_string().starts_with("cannot write /dev/full: "), "{e}");
 
         // An error of the senders' own came first, and is the one reported.
-        let writer = OctreeWriter::start(full, 1).unwrap();
+        let writer = OctreeWriter::start(full, 1, BlockEncoding::Raw).unwrap();
         writer.sender().send(node(0, vec![vec![1; 100]])).unwrap();
         let first = ConvertError::ChunkCount { chunk: 3, received: 1, counted: 2 };
         let e = writer.finish::<()>(Err(first)).unwrap_err();
         assert!(matches!(e, ConvertError::ChunkCount { chunk: 3, .. }), "{e:?}");
 
         // Nothing failed on the senders' side: the writer's last flush is what failed.
-        let writer = OctreeWriter::start(full, 1).unwrap();
+        let writer = OctreeWriter::start(full, 1, BlockEncoding::Raw).unwrap();
         writer.sender().send(node(0, vec![vec![1; 100]])).unwrap();
         assert!(matches!(writer.finish(Ok(())), Err(ConvertError::Output { .. })));
     }

@@ -5,6 +5,7 @@
 //! by intensity never touches RGB. This table is the single place that knows
 //! the LAS 1.4 record layouts of point formats 0–10.
 
+use super::codec::{Content, Filter};
 use serde::{Deserialize, Serialize};
 
 /// One stored attribute kind.
@@ -64,6 +65,28 @@ impl AttributeKind {
             AttributeKind::Waveform => "waveform",
             AttributeKind::ExtraBytes => "extra_bytes",
         }
+    }
+
+    /// How a block of this attribute (`size` bytes a point) is compressed in
+    /// version 3: numbers that change slowly between neighbouring points are
+    /// delta-coded, colour channels predicted from each other, flags and
+    /// codes (returns, classes, user data, source IDs, waveform, extra
+    /// bytes) only shuffled into byte planes.
+    pub fn content(self, size: usize) -> Content {
+        Content::Values(match self {
+            AttributeKind::Position => return Content::Positions,
+            AttributeKind::Intensity | AttributeKind::Nir => Filter::Delta2,
+            AttributeKind::ScanAngle if size == 1 => Filter::Delta1,
+            AttributeKind::ScanAngle => Filter::Delta2,
+            AttributeKind::GpsTime => Filter::Delta8,
+            AttributeKind::Rgb => Filter::Channels,
+            AttributeKind::Returns
+            | AttributeKind::Classification
+            | AttributeKind::UserData
+            | AttributeKind::PointSourceId
+            | AttributeKind::Waveform
+            | AttributeKind::ExtraBytes => Filter::None,
+        })
     }
 
     pub fn from_name(name: &str) -> Option<AttributeKind> {

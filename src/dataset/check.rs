@@ -7,10 +7,12 @@
 //! levels and cells inside the cube, every node inside its parent and named
 //! by its child mask (so a walk from the root reaches every node), point
 //! counts summing to the total, and blocks of the right size that tile
-//! `octree.bin` without gaps or overlaps. Random bytes inside a block are
+//! `octree.bin` without gaps or overlaps (compressed blocks: at most their
+//! points' bytes plus the codec byte). Random bytes inside a block are
 //! found by the block checksums when the block is read (see
 //! [`super::Dataset::read_block`]), which costs no read at open.
 
+use super::codec::CodecError;
 use super::{record_layout, AttributeKind, Grid, Metadata, NodeKey, NodeRecord, MAX_LEVEL};
 use std::collections::HashMap;
 
@@ -77,6 +79,11 @@ pub enum Corruption {
     PointTotal { sum: u64, points: u64 },
     #[error("{key}: {attribute} block is {size} bytes, but {points} points take {expected}")]
     BlockSize { key: NodeKey, attribute: &'static str, size: u64, points: u32, expected: u64 },
+    #[error(
+        "{key}: compressed {attribute} block is {size} bytes for {points} points (at most {limit}, \
+         and none for no points)"
+    )]
+    CompressedBlockSize { key: NodeKey, attribute: &'static str, size: u64, points: u32, limit: u64 },
     #[error("{key}: {attribute} block at {offset} (+{size} bytes) ends past octree.bin's {len} bytes")]
     BlockOutside { key: NodeKey, attribute: &'static str, offset: u64, size: u64, len: u64 },
     #[error("{key}: {attribute} block at {offset} overlaps or leaves a gap after the block that ends at {end}")]
@@ -94,6 +101,8 @@ pub enum Corruption {
         "{key}: {attribute} block (bytes {offset}..{end}) lies past the end of the file (changed since it was opened?)"
     )]
     Truncated { key: NodeKey, attribute: &'static str, offset: u64, end: u64 },
+    #[error("{key}: {attribute} block (bytes {offset}..{end}) does not decode: {problem}")]
+    Decode { key: NodeKey, attribute: &'static str, offset: u64, end: u64, problem: CodecError },
     #[error("{key}: point {index} has {axis} {value}, outside the node's {extent} lattice steps")]
     PointOutsideNode { key: NodeKey, index: usize, axis: char, value: u32, extent: u64 },
 }
@@ -233,7 +242,13 @@ pub fn hierarchy(
         for (at, &(offset, size)) in m.attributes.iter().zip(&n.blocks) {
             let expected = at.size as u64 * u64::from(n.points);
             let attribute = at.name.name();
-            if size != expected {
+            // A compressed block is never larger than its points plus the codec byte (the writer stores it raw then).
+            let limit = if expected == 0 { 0 } else { expected + 1 };
+            if m.is_compressed() && (size > limit || (size == 0) != (expected == 0)) {
+                let points = n.points;
+                return Err(h(Corruption::CompressedBlockSize { key, attribute, size, points, limit }));
+            }
+            if !m.is_compressed() && size != expected {
                 return Err(h(Corruption::BlockSize { key, attribute, size, points: n.points, expected }));
             }
             if offset.checked_add(size).is_none_or(|end| end > octree_len) {

@@ -5,8 +5,12 @@ use serde::{Deserialize, Serialize};
 
 pub const FORMAT_NAME: &str = "pointao-octree";
 /// The version this build writes: 2 adds a CRC-32 per node block to the
-/// hierarchy records and the LAS header fields ([`HeaderFields`]).
-pub const FORMAT_VERSION: u32 = 2;
+/// hierarchy records and the LAS header fields ([`HeaderFields`]); 3
+/// compresses each block ([`super::codec`]). `convert --compression off`
+/// writes version 2.
+pub const FORMAT_VERSION: u32 = 3;
+/// The version of uncompressed datasets.
+pub const UNCOMPRESSED_FORMAT_VERSION: u32 = 2;
 /// The oldest version this build opens (version 1: no checksums, no header fields).
 pub const OLDEST_FORMAT_VERSION: u32 = 1;
 
@@ -219,6 +223,11 @@ impl Metadata {
     /// Whether the hierarchy records carry block checksums (version 2 on).
     pub fn has_checksums(&self) -> bool {
         self.version >= 2
+    }
+
+    /// Whether node blocks are compressed ([`super::codec`]; version 3 on).
+    pub fn is_compressed(&self) -> bool {
+        self.version >= 3
     }
 
     /// Index of an attribute in the node records, if stored.

@@ -5,11 +5,13 @@
 //! caller's buffer, so a reader still touches only the nodes and attributes
 //! it asks for, and a file truncated or replaced while open is an error for
 //! the node being read, not a SIGBUS that kills the process. Each block read
-//! from a version 2 dataset is checked against its CRC-32 (several GB/s), so
-//! random bytes in `octree.bin` are an error naming the node, never wrong
-//! points.
+//! from a version 2 or 3 dataset is checked against its CRC-32 (several
+//! GB/s), so random bytes in `octree.bin` are an error naming the node,
+//! never wrong points; version 3 blocks are then decoded ([`codec`]) into
+//! exactly the node's points, or refused with what is wrong.
 
 use super::check::{self, Corruption, Part};
+use super::codec;
 use super::{
     AttributeKind, Metadata, NodeKey, NodeRecord, FORMAT_NAME, FORMAT_VERSION, HIERARCHY_FILE, METADATA_FILE,
     OCTREE_FILE, OLDEST_FORMAT_VERSION,
@@ -125,8 +127,28 @@ impl Dataset {
     }
 
     /// Reads one attribute block of a node into `buf` (replacing its
-    /// contents) and checks it against its checksum.
-    pub fn read_block_into(&self, node: &Node, attribute: usize, buf: &mut Vec<u8>) -> Result<(), DatasetError> {
+    /// contents), checks the stored bytes against their checksum and, in a
+    /// compressed dataset, decodes them (to exactly the node's points);
+    /// returns how many bytes were read from `octree.bin`.
+    pub fn read_block_into(&self, node: &Node, attribute: usize, buf: &mut Vec<u8>) -> Result<u64, DatasetError> {
+        if !self.metadata.is_compressed() {
+            self.read_stored(node, attribute, buf)?;
+            return Ok(buf.len() as u64);
+        }
+        STORED.with_borrow_mut(|stored| {
+            self.read_stored(node, attribute, stored)?;
+            let (offset, size) = node.blocks[attribute];
+            let at = &self.metadata.attributes[attribute];
+            codec::decode_block(stored, node.points as usize, at.size, buf).map_err(|problem| {
+                let (key, attribute, end) = (node.key, at.name.name(), offset + size);
+                self.octree_error(Corruption::Decode { key, attribute, offset, end, problem })
+            })?;
+            Ok(size)
+        })
+    }
+
+    /// Reads the stored bytes of a block into `buf` and checks them against their checksum.
+    fn read_stored(&self, node: &Node, attribute: usize, buf: &mut Vec<u8>) -> Result<(), DatasetError> {
         let (offset, size) = node.blocks[attribute];
         let name = self.metadata.attributes[attribute].name.name();
         let (key, end) = (node.key, offset + size);
@@ -161,9 +183,10 @@ impl Dataset {
     }
 
     /// Reads a node's position block into `buf` and checks that every point
-    /// lies inside the node (which is all a version 1 dataset can check).
-    pub fn read_positions_into(&self, node: &Node, buf: &mut Vec<u8>) -> Result<(), DatasetError> {
-        self.read_block_into(node, 0, buf)?;
+    /// lies inside the node (which is all a version 1 dataset can check);
+    /// returns the bytes read from `octree.bin`.
+    pub fn read_positions_into(&self, node: &Node, buf: &mut Vec<u8>) -> Result<u64, DatasetError> {
+        let read = self.read_block_into(node, 0, buf)?;
         let g = &self.metadata.grid;
         let idx = [node.key.x, node.key.y, node.key.z];
         let extent: [u64; 3] = std::array::from_fn(|a| {
@@ -179,7 +202,7 @@ impl Dataset {
                 }
             }
         }
-        Ok(())
+        Ok(read)
     }
 
     /// Reads every block of every node, in file order, checking checksums and positions.
@@ -194,7 +217,7 @@ impl Dataset {
             match a {
                 0 => self.read_positions_into(&self.nodes[n], &mut buf)?,
                 _ => self.read_block_into(&self.nodes[n], a, &mut buf)?,
-            }
+            };
         }
         Ok(())
     }
@@ -226,6 +249,11 @@ impl Dataset {
         let (key, mask) = (node.key, node.child_mask);
         (0..8u8).filter(move |d| mask >> d & 1 == 1).map(move |d| key.child(d))
     }
+}
+
+thread_local! {
+    /// The stored bytes of a compressed block, before decoding; reused block to block.
+    static STORED: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// The little-endian u32 at `at` (callers hold whole 12-byte positions).

@@ -1,7 +1,7 @@
 //! Decoding one node for a view: positions plus the one attribute its colour
-//! mode needs, read with positioned reads and checked against their
-//! checksums ([`Dataset::read_block_into`]), so a damaged or truncated
-//! `octree.bin` is an error for that node.
+//! mode needs, read with positioned reads, checked against their checksums
+//! and decompressed ([`Dataset::read_block_into`]) here, on the loader
+//! threads, so a damaged or truncated `octree.bin` is an error for that node.
 //!
 //! Positions become f32 offsets from the node's origin (its minimum corner,
 //! kept in f64): at most the node's edge, so f32 is exact to well under a
@@ -89,7 +89,7 @@ pub struct DecodedNode {
     pub positions: Vec<[f32; 3]>,
     /// RGBA8, red in the low byte.
     pub colors: Vec<u32>,
-    /// Bytes read from the dataset's blocks.
+    /// Bytes read from the dataset's blocks (as stored: compressed in version 3).
     pub bytes_read: u64,
 }
 
@@ -135,7 +135,7 @@ pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -
     let origin =
         DVec3::from_array(std::array::from_fn(|a| (g.min_units[a] + base[a] as i64) as f64 * g.scale[a] + g.offset[a]));
     let mut pos_block = Vec::new();
-    ds.read_positions_into(node, &mut pos_block)?;
+    let mut bytes_read = ds.read_positions_into(node, &mut pos_block)?;
     let positions: Vec<[f32; 3]> = pos_block
         .chunks_exact(12)
         .map(|p| {
@@ -145,10 +145,10 @@ pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -
             })
         })
         .collect();
-    let mut bytes_read = pos_block.len() as u64;
-    let colors: Vec<u32> = match mode.attribute().map(|a| ds.read_attribute(node, a)).transpose()?.flatten() {
-        Some(block) => {
-            bytes_read += block.len() as u64;
+    let colors: Vec<u32> = match mode.attribute().and_then(|a| ds.metadata.attribute_index(a)) {
+        Some(index) => {
+            let mut block = Vec::new();
+            bytes_read += ds.read_block_into(node, index, &mut block)?;
             match mode {
                 ColorMode::Rgb => block
                     .chunks_exact(6)
@@ -228,7 +228,8 @@ mod tests {
             let class = decode(&ds, n.key, ColorMode::Classification, &scale).unwrap();
             assert_eq!(rgb.positions, class.positions);
             assert_eq!(rgb.positions.len(), n.points as usize);
-            assert_eq!(rgb.bytes_read, u64::from(n.points) * (12 + 6), "positions and RGB only");
+            let rgb_block = n.blocks[ds.metadata.attribute_index(AttributeKind::Rgb).unwrap()].1;
+            assert_eq!(rgb.bytes_read, n.blocks[0].1 + rgb_block, "positions and RGB only");
             for (k, p) in rgb.positions.iter().enumerate() {
                 let world: [i64; 3] =
                     std::array::from_fn(|a| ((rgb.origin[a] + f64::from(p[a])) / 0.01).round() as i64);
