@@ -37,7 +37,7 @@
 //! shuffle on the default synthetic scene (15M points, every attribute).
 //! LZ4 has no entropy stage, so a plane whose bytes are skewed but not
 //! repeated (the low bytes of colour, time and intensity differences) stays
-//! at 8 bits a byte: the attributes besides positions took 12.6 bytes a
+//! at 8 bits a byte: the attributes besides positions took 13.2 bytes a
 //! point with LZ4 against 10.8 with zstd level 1, and the dataset's target is
 //! 15 bytes a point in all. zstd level 1 (the fastest level that
 //! entropy-codes; level 7 gained 2 % more) decodes at hundreds of MB/s a
@@ -346,20 +346,6 @@ fn pack_groups(streams: &[&[u64]], n: usize, out: &mut Vec<u8>) {
     w.finish();
 }
 
-/// The little-endian u64 at byte `at`, zero past the end of `b`.
-#[inline(always)]
-fn u64_at(b: &[u8], at: usize) -> u64 {
-    match b.get(at..at + 8) {
-        Some(s) => u64::from_le_bytes([s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]]),
-        None => {
-            let mut v = [0u8; 8];
-            let tail = b.get(at..).unwrap_or_default();
-            v[..tail.len()].copy_from_slice(tail);
-            u64::from_le_bytes(v)
-        }
-    }
-}
-
 /// Unpacks what [`pack_groups`] wrote for `streams` streams of `n` values,
 /// each at most `max_width` bits, into `values` (stream-major: stream s's
 /// values at `s * n..`), after checking that the payload is exactly as long
@@ -398,43 +384,52 @@ fn unpack_groups(
     if payload.len() + 1 != expected {
         return Err(CodecError::Length { codec, stored: payload.len() + 1, points: n, expected });
     }
-    let stream = rest;
-    values.clear();
-    values.resize(streams * n, 0);
-    let mut pos = 0usize;
-    for g in 0..groups {
-        let start = g * GROUP;
-        let len = (n - start).min(GROUP);
-        for s in 0..streams {
-            let w = u32::from(widths[g * streams + s]);
-            let dst = &mut values[s * n + start..s * n + start + len];
-            if w == 0 {
-                continue;
-            }
-            if w <= 56 {
-                let mask = (1u64 << w) - 1;
-                for v in dst {
-                    *v = (u64_at(stream, pos >> 3) >> (pos & 7)) & mask;
-                    pos += w as usize;
+    // Read 8 bytes at any bit position without a bounds branch: copy the stream with zero padding.
+    PADDED.with_borrow_mut(|padded| {
+        padded.clear();
+        padded.extend_from_slice(rest);
+        padded.extend_from_slice(&[0; 16]);
+        let word = |pos: usize| {
+            let at = pos >> 3;
+            let b = &padded[at..at + 8];
+            u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) >> (pos & 7)
+        };
+        values.clear();
+        values.resize(streams * n, 0);
+        let mut pos = 0usize;
+        for g in 0..groups {
+            let start = g * GROUP;
+            let len = (n - start).min(GROUP);
+            for s in 0..streams {
+                let w = usize::from(widths[g * streams + s]);
+                let dst = &mut values[s * n + start..s * n + start + len];
+                if w == 0 {
+                    continue;
                 }
-            } else {
-                let mask = if w == 64 { u64::MAX } else { (1u64 << (w - 32)) - 1 };
-                for v in dst {
-                    let lo = (u64_at(stream, pos >> 3) >> (pos & 7)) & 0xffff_ffff;
-                    let p = pos + 32;
-                    let hi = (u64_at(stream, p >> 3) >> (p & 7)) & mask;
-                    *v = lo | hi << 32;
-                    pos += w as usize;
+                if w <= 56 {
+                    let mask = (1u64 << w) - 1;
+                    for v in dst {
+                        *v = word(pos) & mask;
+                        pos += w;
+                    }
+                } else {
+                    let mask = if w == 64 { u64::MAX } else { (1u64 << (w - 32)) - 1 };
+                    for v in dst {
+                        *v = (word(pos) & 0xffff_ffff) | (word(pos + 32) & mask) << 32;
+                        pos += w;
+                    }
                 }
             }
         }
-    }
+    });
     Ok(())
 }
 
 thread_local! {
     /// Unpacked values of a position block, reused block to block.
     static VALUES: std::cell::RefCell<Vec<u64>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// A position block's bit stream with zero padding, reused block to block.
+    static PADDED: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
     /// Decoded planes before they are interleaved again, reused block to block.
     static PLANES: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
 }
@@ -642,17 +637,18 @@ fn from_planes<const W: usize>(planes: &[u8], element: usize, out: &mut [u8]) {
 /// The ratio of a point's first channel to the previous point's, by which
 /// the other channels are predicted (shading scales every channel alike);
 /// `None` where the previous first channel is 0 (then each channel is
-/// predicted by its previous value). Exact IEEE arithmetic, so encoder and
-/// decoder agree on every machine.
+/// predicted by its previous value). Exact IEEE f32 arithmetic (24 bits hold
+/// any u16 exactly), so encoder and decoder agree on every machine.
 #[inline(always)]
-fn channel_ratio(first: u16, prev_first: u16) -> Option<f64> {
-    (prev_first != 0).then(|| f64::from(first) / f64::from(prev_first))
+fn channel_ratio(first: u16, prev_first: u16) -> Option<f32> {
+    (prev_first != 0).then(|| f32::from(first) / f32::from(prev_first))
 }
 
+/// `round(ratio × prev)`, saturating at u16::MAX.
 #[inline(always)]
-fn predict_channel(ratio: Option<f64>, prev: u16) -> u16 {
+fn predict_channel(ratio: Option<f32>, prev: u16) -> u16 {
     match ratio {
-        Some(r) => (r * f64::from(prev) + 0.5).min(65535.0) as u16,
+        Some(r) => (r * f32::from(prev) + 0.5) as u16,
         None => prev,
     }
 }
@@ -693,6 +689,9 @@ fn channels_to_planes(decoded: &[u8], element: usize, planes: &mut [u8]) {
 /// The inverse of [`channels_to_planes`].
 fn planes_to_channels(planes: &[u8], element: usize, out: &mut [u8]) {
     let (n, count) = (out.len() / element, element / 2);
+    if count == 3 {
+        return planes_to_rgb(planes, n, out);
+    }
     let mut prev = [0u16; 4];
     for (i, e) in out.chunks_exact_mut(element).enumerate() {
         let z = |j: usize| unzigzag16(u16::from_le_bytes([planes[2 * j * n + i], planes[(2 * j + 1) * n + i]]));
@@ -705,6 +704,24 @@ fn planes_to_channels(planes: &[u8], element: usize, out: &mut [u8]) {
             prev[j] = c;
         }
         prev[0] = first;
+    }
+}
+
+/// [`planes_to_channels`] for three channels (RGB, the common case), with
+/// the planes walked as slices so the loop has no index arithmetic.
+fn planes_to_rgb(planes: &[u8], n: usize, out: &mut [u8]) {
+    let p: Vec<&[u8]> = planes.chunks_exact(n).collect();
+    let (r0, r1, g0, g1, b0, b1) = (p[0], p[1], p[2], p[3], p[4], p[5]);
+    let mut prev = [0u16; 3];
+    let planes = r0.iter().zip(r1).zip(g0.iter().zip(g1)).zip(b0.iter().zip(b1));
+    for (e, (((&r0, &r1), (&g0, &g1)), (&b0, &b1))) in out.chunks_exact_mut(6).zip(planes) {
+        let r = prev[0].wrapping_add(unzigzag16(u16::from_le_bytes([r0, r1])));
+        let ratio = channel_ratio(r, prev[0]);
+        let g = predict_channel(ratio, prev[1]).wrapping_add(unzigzag16(u16::from_le_bytes([g0, g1])));
+        let b = predict_channel(ratio, prev[2]).wrapping_add(unzigzag16(u16::from_le_bytes([b0, b1])));
+        let (r_, g_, b_) = (r.to_le_bytes(), g.to_le_bytes(), b.to_le_bytes());
+        e.copy_from_slice(&[r_[0], r_[1], g_[0], g_[1], b_[0], b_[1]]);
+        prev = [r, g, b];
     }
 }
 
