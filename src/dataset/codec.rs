@@ -349,7 +349,7 @@ fn pack_groups(streams: &[&[u64]], n: usize, out: &mut Vec<u8>) {
 /// Unpacks what [`pack_groups`] wrote for `streams` streams of `n` values,
 /// each at most `max_width` bits, into `values` (stream-major: stream s's
 /// values at `s * n..`), after checking that the payload is exactly as long
-/// as its widths say. Returns the bytes consumed.
+/// as its widths say.
 fn unpack_groups(
     payload: &[u8],
     n: usize,
