@@ -635,22 +635,23 @@ fn from_planes<const W: usize>(planes: &[u8], element: usize, out: &mut [u8]) {
 }
 
 /// The ratio of a point's first channel to the previous point's, by which
-/// the other channels are predicted (shading scales every channel alike);
-/// `None` where the previous first channel is 0 (then each channel is
-/// predicted by its previous value). Exact IEEE f32 arithmetic (24 bits hold
-/// any u16 exactly), so encoder and decoder agree on every machine.
+/// the other channels are predicted (shading scales every channel alike),
+/// as a 16.16 fixed-point integer; 1.0 where the previous first channel is 0
+/// (then each channel is predicted by its previous value). Integers, so
+/// encoder and decoder agree on every machine, and the division lies outside
+/// the loop-carried chain of the decoder (prediction, add, next prediction).
 #[inline(always)]
-fn channel_ratio(first: u16, prev_first: u16) -> Option<f32> {
-    (prev_first != 0).then(|| f32::from(first) / f32::from(prev_first))
+fn channel_ratio(first: u16, prev_first: u16) -> u64 {
+    match prev_first {
+        0 => 1 << 16,
+        p => u64::from((u32::from(first) << 16) / u32::from(p)),
+    }
 }
 
-/// `round(ratio × prev)`, saturating at u16::MAX.
+/// `round(ratio × prev)` with the 16.16 `ratio`, saturated to u16 (exactly `prev` for a ratio of 1.0).
 #[inline(always)]
-fn predict_channel(ratio: Option<f32>, prev: u16) -> u16 {
-    match ratio {
-        Some(r) => (r * f32::from(prev) + 0.5) as u16,
-        None => prev,
-    }
+fn predict_channel(ratio: u64, prev: u16) -> u16 {
+    ((ratio * u64::from(prev) + (1 << 15)) >> 16).min(0xffff) as u16
 }
 
 #[inline(always)]
