@@ -6,7 +6,7 @@
 // `smooth_h` come from shade.wgsl and shade_depth.wgsl, prepended at compile time.
 
 @group(0) @binding(2) var normals: texture_2d<f32>;
-// Two vec4 a sample: (offset.xy, length, 0), (direction.xyz, 0); see src/shading/pattern.rs.
+// Two vec4 a sample: (offset.xy, length, ring reach), (direction.xyz, 0); see src/shading/pattern.rs.
 @group(0) @binding(4) var<storage, read> table: array<vec4<f32>>;
 @group(0) @binding(5) var term_out: texture_storage_2d<r32float, write>;
 
@@ -29,6 +29,20 @@ fn ray(p: vec2<i32>) -> vec3<f32> {
     return vec3<f32>(ndc_x * t * shade.aspect, ndc_y * t, -1.0);
 }
 
+// g_light of a direction with |<w, n>| = c: 0 slides (1 - c), 1 uniform, 2 cosine (c);
+// see `LightTerm` in src/shading/mod.rs.
+fn light_weight(c: f32, has_normal: bool) -> f32 {
+    if !has_normal {
+        return 1.0;
+    }
+    let cc = clamp(c, 0.0, 1.0);
+    switch shade.light {
+        case 1u: { return 1.0; }
+        case 2u: { return cc; }
+        default: { return 1.0 - cc; }
+    }
+}
+
 fn dot_n(n: vec3<f32>, v: vec3<f32>) -> f32 {
     return n.x * v.x + n.y * v.y + n.z * v.z;
 }
@@ -46,6 +60,9 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let n = textureLoad(normals, p, 0).xyz;
     let plane = shade.plane != 0u;
+    let has_normal = dot(n, n) > 0.0;
+    // Relative lateral distance (world distance / z) of one pixel on screen.
+    let pixel = 2.0 * shade.tan_half_fov / f32(shade.height);
     let n_p = dot_n(n, ray(p)) * zp;
     let rotation = (id.x & 3u) + 4u * (id.y & 3u);
     let s_r = shade.rings;
@@ -53,11 +70,15 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     let delta0 = shade.delta0;
     var total = 0.0;
     for (var j = 0u; j < s_r; j++) {
+        let base = (rotation * s_r + j) * s_h;
+        // Skipped hemispheres (under a pixel, or no sample on the target) add 0.
+        if (shade.skip_rings & (1u << j)) != 0u || (shade.skip_far != 0u && ring_off_target(p, table[2u * base].w)) {
+            continue;
+        }
         let t = 1.0 - f32(j) / f32(s_r);
         let delta_l = max(t * t, delta0 + 1e-4);
         var sum = 0.0;
         var count = 0u;
-        let base = (rotation * s_r + j) * s_h;
         for (var i = 0u; i < s_h; i++) {
             let a = table[2u * (base + i)];
             let dir = table[2u * (base + i) + 1u].xyz;
@@ -73,18 +94,19 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
                 continue;
             }
             var zr = zp;
+            var bias = 0.0;
             if plane {
                 let n_q = dot_n(n, ray(q));
                 if n_q < -1e-3 {
                     zr = n_p / n_q;
                 }
+                bias = shade.slope_bias * pixel * sqrt(a.x * a.x + a.y * a.y);
             }
-            let dd = clamp((zr - zq) / zp, -1.0, 1.0);
+            let dd = clamp((zr - zq) / zp - bias, -1.0, 1.0);
             if dd <= 0.0 {
                 continue;
             }
-            let light = clamp(1.0 - abs(dotn), 0.0, 1.0);
-            sum += depth_weight(dd, delta0, delta_l) * light;
+            sum += depth_weight(dd, delta0, delta_l) * light_weight(abs(dotn), has_normal);
         }
         total += sum / f32(max(count, 1u));
     }

@@ -12,6 +12,13 @@
 //!    for PointAO and SSAO and 1 otherwise. Colours are multiplied as stored
 //!    (sRGB-encoded bytes), as Potree does.
 //!
+//! At `AoCost::resolution` half (PointAO and SSAO), a **downsample**
+//! (`shaders/ao_downsample.wgsl`) first makes a half-size G-buffer, the term
+//! and the blur run on it, and an **upsample** (`shaders/ao_upsample.wgsl`)
+//! brings the term back by depth before the compose ([`cpu::downsample`],
+//! [`cpu::upsample`]). Interleaving and skipping ([`AoCost`]) change what
+//! the term samples, not the steps.
+//!
 //! Sample directions come from a fixed table (see [`pattern`]) made on the CPU
 //! and uploaded: a golden-ratio (spherical Fibonacci) set of unit vectors,
 //! rotated about the view axis by one of 16 angles chosen by the pixel's place
@@ -24,9 +31,7 @@
 //! for every trap of the slides' formulas and what this crate does about it.
 
 pub mod analytic_truth;
-pub mod bench;
 pub mod cpu;
-pub mod font;
 pub mod gpu;
 pub mod metrics;
 mod pass;
@@ -44,6 +49,8 @@ pub const SHADERS: &[(&str, &str)] = &[
     term::SHADERS[2],
     term::SHADERS[3],
     ("ao_blur.wgsl", pass::BLUR_SHADER),
+    ("ao_downsample.wgsl", pass::DOWNSAMPLE_SHADER),
+    ("ao_upsample.wgsl", pass::UPSAMPLE_SHADER),
     ("shade_compose.wgsl", pass::COMPOSE_SHADER),
 ];
 
@@ -102,19 +109,79 @@ pub struct AoParams {
     /// the weight rises smoothly from 0 at Δd = 0 to 1 at δ0, so slopes do
     /// not occlude themselves (see [`pointao`]).
     pub plane_reference: bool,
+    /// How a sample's direction ω weighs its occlusion (see [`LightTerm`]).
+    pub light: LightTerm,
+    /// With `plane_reference`: degrees above the tangent plane an occluder
+    /// must rise before it counts (its elevation seen from the pixel), so the
+    /// small errors of normals fitted to splats do not grey open ground.
+    pub angle_bias: f32,
+}
+
+/// PointAO's weight of an occluding sample by the angle of its direction ω
+/// to the pixel's normal n.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LightTerm {
+    /// The slides' g_light = 1 − ⟨ω, n⟩: grazing directions weigh most.
+    Slides,
+    /// No weight: every direction of the hemisphere counts the same.
+    #[default]
+    Uniform,
+    /// ⟨ω, n⟩, the cosine of the rendering equation: directions near the normal weigh most.
+    Cosine,
+}
+
+impl LightTerm {
+    pub const ALL: [LightTerm; 3] = [LightTerm::Slides, LightTerm::Uniform, LightTerm::Cosine];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            LightTerm::Slides => "slides",
+            LightTerm::Uniform => "uniform",
+            LightTerm::Cosine => "cosine",
+        }
+    }
+
+    /// The weight of a direction whose |⟨ω, n⟩| is `cos` (in [0, 1]); a pixel
+    /// without a normal passes cos = 0.
+    pub fn weight(self, cos: f32) -> f32 {
+        let c = cos.clamp(0.0, 1.0);
+        match self {
+            LightTerm::Slides => 1.0 - c,
+            LightTerm::Uniform => 1.0,
+            LightTerm::Cosine => c,
+        }
+    }
+
+    /// The id the shader's uniform holds (`shade.light`).
+    pub fn id(self) -> u32 {
+        match self {
+            LightTerm::Slides => 0,
+            LightTerm::Uniform => 1,
+            LightTerm::Cosine => 2,
+        }
+    }
 }
 
 impl Default for AoParams {
     fn default() -> AoParams {
+        // Chosen by `pointao bench tune` (src/bench/tune.rs): the best mean r
+        // against the exact truth over 15 views of the stairs, trench and
+        // tower as the renderer splats them, the box held out; the strength
+        // is the mean slope of the fit truth ≈ a·term + b there, so
+        // 1 − strength × term reads as the truth's visibility. The slides'
+        // form stays one flag away (`plane_reference: false, light: LightTerm::Slides`).
         AoParams {
             hemispheres: 3,
             samples: 32,
             r0: 1.0,
-            radius: 0.03,
-            delta0: 0.001,
-            strength: 1.0,
+            radius: 0.045,
+            delta0: 0.01,
+            strength: 1.5,
             blur: false,
-            plane_reference: false,
+            plane_reference: true,
+            light: LightTerm::Uniform,
+            angle_bias: 30.0,
         }
     }
 }
@@ -135,7 +202,8 @@ pub struct SsaoParams {
 
 impl Default for SsaoParams {
     fn default() -> SsaoParams {
-        SsaoParams { samples: 32, radius: 0.03, bias: 0.002, strength: 1.0, blur: false }
+        // Chosen by the same measurement as PointAO's (`pointao bench tune`).
+        SsaoParams { samples: 32, radius: 0.6, bias: 0.01, strength: 1.0, blur: false }
     }
 }
 
@@ -166,6 +234,66 @@ impl Default for PhongParams {
     }
 }
 
+/// The resolution the AO term (PointAO, SSAO) is computed at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AoResolution {
+    /// Every pixel of the target.
+    #[default]
+    Full,
+    /// A G-buffer of half the width and height (each 2×2 block represented by
+    /// its nearest surface, see [`cpu::downsample`]), brought back with a
+    /// depth-aware upsample that never blends across a depth edge
+    /// ([`cpu::upsample`]): about a quarter of the sampling.
+    Half,
+}
+
+/// What the AO term (PointAO and SSAO; EDL and Phong ignore it) costs, and
+/// the work it leaves out. Each knob is a GPU step with its CPU twin in [`cpu`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct AoCost {
+    pub resolution: AoResolution,
+    /// N of interleaved sampling (1, 2 or 4; see [`AoCost::interleave`]): the
+    /// N×N tile of pixels shares one set of N² × ⌈S/N²⌉ directions, each
+    /// pixel takes every N²-th of them ([`pattern::table`]), and the
+    /// edge-aware blur (on whenever N > 1) gathers the tile: the sampling
+    /// costs about 1/N².
+    pub interleave: u32,
+    /// Skip hemispheres (PointAO's, SSAO's one) whose radius is under one
+    /// pixel, and hemispheres of which no sample can land on the target.
+    ///
+    /// On by default because it changes nothing where nothing is skipped:
+    /// a hemisphere none of whose samples land on the target contributes 0
+    /// with or without the skip (the test is conservative, see
+    /// [`pattern::ring_off_target`]), and every radius is constant in
+    /// pixels, so at the default radii (≥ 10 px at 180 rows) no hemisphere is
+    /// under a pixel and the image is bit for bit the same. Where one is
+    /// (a small radius, a thumbnail), it would sample at the 1 px minimum
+    /// ([`pattern::clamp_radius_px`]), a scale nobody asked for that reads
+    /// only the pixel's neighbours; skipped, it contributes no occlusion
+    /// (the term stays the mean over all S_r, as for a hemisphere with no
+    /// sample on the target).
+    pub skip: bool,
+}
+
+impl Default for AoCost {
+    fn default() -> AoCost {
+        AoCost { resolution: AoResolution::Full, interleave: 1, skip: true }
+    }
+}
+
+impl AoCost {
+    /// The interleave used: 0 and 1 → 1, 2 and 3 → 2, 4 and more → 4 (the
+    /// tile must divide the 4×4 block of rotations, see [`pattern`]).
+    pub fn interleave(&self) -> u32 {
+        match self.interleave {
+            0 | 1 => 1,
+            2 | 3 => 2,
+            _ => 4,
+        }
+    }
+}
+
 /// Everything [`ShadingPass::run`] needs besides the G-buffer.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct ShadeParams {
@@ -176,6 +304,9 @@ pub struct ShadeParams {
     pub ssao: SsaoParams,
     pub edl: EdlParams,
     pub phong: PhongParams,
+    /// Resolution, interleaving and skipping of the AO term.
+    #[serde(default)]
+    pub cost: AoCost,
 }
 
 impl ShadeParams {
@@ -184,13 +315,38 @@ impl ShadeParams {
         ShadeParams { shading, fov_y, ..Default::default() }
     }
 
-    /// Whether this method's term is blurred.
+    /// Whether this method's term is blurred (always with interleaving,
+    /// whose blur gathers the tile's directions).
     pub fn blur(&self) -> bool {
         match self.shading {
-            Shading::PointAo => self.ao.blur,
-            Shading::Ssao => self.ssao.blur,
+            Shading::PointAo => self.ao.blur || self.interleave() > 1,
+            Shading::Ssao => self.ssao.blur || self.interleave() > 1,
             _ => false,
         }
+    }
+
+    /// Whether the method is an AO term, the one [`AoCost`] applies to.
+    pub fn is_ao(&self) -> bool {
+        matches!(self.shading, Shading::PointAo | Shading::Ssao)
+    }
+
+    /// Whether the term is computed at half resolution.
+    pub fn half_resolution(&self) -> bool {
+        self.is_ao() && self.cost.resolution == AoResolution::Half
+    }
+
+    /// The interleave N of the term (1 for methods that are not AO).
+    pub fn interleave(&self) -> u32 {
+        if self.is_ao() {
+            self.cost.interleave()
+        } else {
+            1
+        }
+    }
+
+    /// Whether hemispheres under a pixel or off the target are skipped.
+    pub fn skip(&self) -> bool {
+        self.is_ao() && self.cost.skip
     }
 
     /// The compose pass's gain on the term.
