@@ -317,3 +317,31 @@ fn an_analytic_scene_that_cannot_be_written_is_an_error_naming_the_file() {
     assert!(err.to_string().contains("box.txt"), "{err}");
     assert!(!dir.path().join("box.txt").exists());
 }
+
+#[test]
+fn bench_analytic_draws_a_contact_sheet_a_row_per_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("sheet.png");
+    let o = std::process::Command::new(bin())
+        .args(["bench", "analytic", "--scene", "box,tower", "--size", "64x40", "--rays", "16", "--truth-distance", "2"])
+        .args(["--sheet", png.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sheet = image::open(&png).unwrap().to_luma8();
+    // Six panels (truth, PointAO, SSAO small and large, EDL, Phong) of 64 px
+    // with 6 px gaps; a row is the panel, a 10 px label in a 22 px band and a gap.
+    let (gap, band) = (6, 22);
+    assert_eq!(sheet.dimensions(), (6 * (64 + gap) + gap, 2 * (40 + band + gap)));
+    // The box's PointAO panel is a picture, not a flat grey: its surface
+    // pixels (the background is black) spread; a constant term fits to one grey.
+    let pointao: Vec<f64> = (band..band + 40)
+        .flat_map(|y| (0..64).map(move |x| (gap + 64 + gap + x, y)))
+        .map(|(x, y)| f64::from(sheet.get_pixel(x, y).0[0]))
+        .filter(|&v| v > 0.0)
+        .collect();
+    assert!(pointao.len() > 1000, "too few surface pixels: {}", pointao.len());
+    let mean = pointao.iter().sum::<f64>() / pointao.len() as f64;
+    let sd = (pointao.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / pointao.len() as f64).sqrt();
+    assert!(sd > 5.0, "PointAO panel nearly flat: standard deviation {sd:.1} grey levels");
+}

@@ -80,7 +80,11 @@ fn splatted_normals_follow_the_surface_not_the_flat_splats() {
         let median = angles[angles.len() / 2];
         let p90 = angles[angles.len() * 9 / 10];
         eprintln!("box {}: normal error median {median:.2}°, 90th percentile {p90:.2}°", view.label);
-        assert!(median < 3.0 && p90 < 15.0, "box {}: normals off by {median:.2}° (median), {p90:.2}° (p90)", view.label);
+        assert!(
+            median < 3.0 && p90 < 15.0,
+            "box {}: normals off by {median:.2}° (median), {p90:.2}° (p90)",
+            view.label
+        );
     }
 }
 

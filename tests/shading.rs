@@ -273,8 +273,8 @@ fn a_flat_plane_facing_the_camera_is_unoccluded() {
 fn with_the_plane_reference_a_tilted_open_plane_is_unoccluded_and_the_crack_still_dark() {
     let a = 50f64.to_radians();
     let tilted = planes_scene(96, 72, &[([a.sin(), 0.3, a.cos()], -12.0)], 0.0, false);
-    let slides = gpu(&tilted, &with_ao(AoParams::default())).0;
-    let plane = gpu(&tilted, &with_ao(AoParams { plane_reference: true, ..Default::default() })).0;
+    let slides = gpu(&tilted, &with_ao(AoParams::slides())).0;
+    let plane = gpu(&tilted, &with_ao(AoParams { plane_reference: true, ..AoParams::slides() })).0;
     let mean = |t: &[f32]| t.iter().sum::<f32>() / t.len() as f32;
     eprintln!("tilted plane: slides' form {:.3}, plane reference {:.4}", mean(&slides), mean(&plane));
     assert!(

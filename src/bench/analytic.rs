@@ -63,6 +63,28 @@ impl AnalyticBench {
         image::DynamicImage::ImageLuma8(grey).to_rgba8()
     }
 
+    /// The truth beside each of [`super::sheet::compared_settings`]' terms on
+    /// the exact G-buffer, each after its a·term + b fit to the truth (the
+    /// calibration the scores allow it), all as grey visibility on the
+    /// truth's scale: what the r and RMSE columns measure, to look at.
+    pub fn sheet(&self) -> Result<image::RgbaImage, PlotError> {
+        let t = &self.truth;
+        let (w, h) = (t.image.width, t.image.height);
+        let normals = t.view_normals(&self.camera);
+        let frame = crate::shading::FrameConsts::new(w, h, self.camera.fov_y as f32);
+        let covered: Vec<bool> = t.surface.iter().map(Option::is_some).collect();
+        let mut panels = vec![(format!("{}: exact AO", self.scene), self.truth_image())];
+        for (label, params) in super::sheet::compared_settings(frame.fov_y) {
+            let term = crate::shading::cpu::term(&t.image.depth, &normals, &frame, &params);
+            let (a, b) = metrics::fit(&term, &t.image.ao, &covered).unwrap_or((0.0, 0.0));
+            let fitted: Vec<f32> =
+                term.iter().zip(&covered).map(|(&v, &c)| if c { (a * f64::from(v) + b) as f32 } else { 1.0 }).collect();
+            let grey = crate::shading::term_to_grey(&fitted, w, h, 1.0);
+            panels.push((label, image::DynamicImage::ImageLuma8(grey).to_rgba8()));
+        }
+        super::sheet::contact_sheet(&panels)
+    }
+
     /// The report as JSON.
     pub fn json(&self) -> serde_json::Value {
         let t = &self.truth;

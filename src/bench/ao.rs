@@ -55,8 +55,8 @@ pub struct AoSetting {
 }
 
 /// The grid: PointAO S_r ∈ {1, 2, 3, 4} × S_h ∈ {4, 8, 16, 32, 64} ×
-/// blur off/on, the same without blur with the tangent-plane reference
-/// ("pointao-plane", `AoParams::plane_reference`), SSAO at 8 … 128 samples ×
+/// blur off/on, the same without blur in the slides' form
+/// ("pointao-slides", [`AoParams::slides`]), SSAO at 8 … 128 samples ×
 /// blur, and EDL.
 pub fn default_grid(fov_y: f32) -> Vec<AoSetting> {
     let mut grid = Vec::new();
@@ -76,10 +76,11 @@ pub fn default_grid(fov_y: f32) -> Vec<AoSetting> {
         if !blur {
             for s_r in [1, 2, 3, 4] {
                 for s_h in [4, 8, 16, 32, 64] {
+                    // The slides' form beside the measured defaults.
                     let mut p = ShadeParams::new(Shading::PointAo, fov_y);
-                    p.ao = AoParams { hemispheres: s_r, samples: s_h, plane_reference: true, ..p.ao };
+                    p.ao = AoParams { hemispheres: s_r, samples: s_h, ..AoParams::slides() };
                     grid.push(AoSetting {
-                        method: "pointao-plane".into(),
+                        method: "pointao-slides".into(),
                         settings: format!("S_r={s_r} S_h={s_h}"),
                         params: p,
                     });
@@ -234,26 +235,9 @@ pub fn time(
     })
 }
 
-/// Least-squares a, b with a·x + b ≈ y over the masked pixels.
+/// Least-squares a, b with a·x + b ≈ y over the masked pixels ((0, 0) with none).
 pub fn fit(x: &[f32], y: &[f32], mask: &[bool]) -> (f64, f64) {
-    let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for ((&a, &b), _) in x.iter().zip(y).zip(mask).filter(|(_, &m)| m) {
-        let (a, b) = (f64::from(a), f64::from(b));
-        n += 1.0;
-        sx += a;
-        sy += b;
-        sxx += a * a;
-        sxy += a * b;
-    }
-    if n == 0.0 {
-        return (0.0, 0.0);
-    }
-    let var = sxx / n - (sx / n).powi(2);
-    if var < 1e-12 {
-        return (0.0, sy / n);
-    }
-    let a = (sxy / n - sx / n * sy / n) / var;
-    (a, sy / n - a * sx / n)
+    crate::shading::metrics::fit(x, y, mask).unwrap_or((0.0, 0.0))
 }
 
 /// (RMSE, mean SSIM) of `x` against `y` on the masked pixels, after [`fit`].
@@ -485,18 +469,18 @@ pub fn plot(
     canvas.into_image()
 }
 
-/// The same view with every shading, in the demo's order (none, phong, ssao, edl, pointao).
+/// The same view unshaded, then with each of [`super::sheet::compared_settings`].
 pub fn shade_all(
     ctx: &RenderContext,
     pass: &mut ShadingPass,
     source: Source<'_>,
     fov_y: f32,
 ) -> Result<Vec<(String, image::RgbaImage)>, RenderError> {
-    [Shading::None, Shading::Phong, Shading::Ssao, Shading::Edl, Shading::PointAo]
-        .into_iter()
-        .map(|s| {
-            source.run(ctx, pass, &ShadeParams::new(s, fov_y))?;
-            Ok((s.name().to_string(), pass.read_shaded(ctx)?))
+    std::iter::once(("none".to_string(), ShadeParams::new(Shading::None, fov_y)))
+        .chain(super::sheet::compared_settings(fov_y))
+        .map(|(label, params)| {
+            source.run(ctx, pass, &params)?;
+            Ok((label, pass.read_shaded(ctx)?))
         })
         .collect()
 }

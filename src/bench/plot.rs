@@ -360,7 +360,7 @@ mod tests {
         assert_eq!(log_ticks(1.2, 100.0), [2.0, 5.0, 10.0, 20.0, 50.0, 100.0]);
         assert_eq!(linear_ticks(0.0, 0.2, 5), [0.0, 0.05, 0.1, 0.15, 0.2]);
         assert_eq!(linear_ticks(-0.9, 1.0, 8), [-0.8, -0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6, 0.8, 1.0]);
-        let c = method_colours(&["pointao", "pointao+blur", "ssao", "ssao+blur", "edl", "pointao-plane"]);
+        let c = method_colours(&["pointao", "pointao+blur", "ssao", "ssao+blur", "edl", "pointao-slides"]);
         for (i, a) in c.iter().enumerate() {
             assert!(c[i + 1..].iter().all(|b| b != a), "{c:?}");
         }

@@ -87,8 +87,13 @@ pub fn orbit(eye: DVec3, target: DVec3, azimuth: f64, elevation: f64) -> DVec3 {
 }
 
 /// The views every scene is scored from: its own, turned 40° either way, lower and higher by 15°.
-pub const VIEWS: [(&str, f64, f64); 5] =
-    [("default", 0.0, 0.0), ("left 40°", 40.0, 0.0), ("right 40°", -40.0, 0.0), ("lower 15°", 0.0, -15.0), ("higher 15°", 0.0, 15.0)];
+pub const VIEWS: [(&str, f64, f64); 5] = [
+    ("default", 0.0, 0.0),
+    ("left 40°", 40.0, 0.0),
+    ("right 40°", -40.0, 0.0),
+    ("lower 15°", 0.0, -15.0),
+    ("higher 15°", 0.0, 15.0),
+];
 
 /// The truth of `scene` from each of [`VIEWS`], with the exact G-buffer, or
 /// with the renderer's when `splatting` is given (the scene is written to

@@ -89,6 +89,10 @@ pub enum BenchCommand {
         /// with several scenes, one NAME_SCENE.png each.
         #[arg(long)]
         truth_png: Option<PathBuf>,
+        /// Write a contact sheet (PNG), a row per scene: the exact AO beside PointAO, SSAO with a small and a large
+        /// hemisphere, EDL and Phong, each term fitted to the truth (a·term + b) and drawn on its grey scale.
+        #[arg(long)]
+        sheet: Option<PathBuf>,
         /// Write a bar plot of each method's Pearson r per region (all, crease, behind), a panel per scene (PNG).
         #[arg(long)]
         plot: Option<PathBuf>,
@@ -204,7 +208,19 @@ pub fn run(b: BenchCommand) -> Result<()> {
             }
             ao(&dataset, camera, &truth, repeats, plot.as_deref().map(|p| (p, plot_size)), &view, json)
         }
-        BenchCommand::Analytic { scene, camera, size, fov, rays, truth_distance, truth_png, plot, plot_size, json } => {
+        BenchCommand::Analytic {
+            scene,
+            camera,
+            size,
+            fov,
+            rays,
+            truth_distance,
+            truth_png,
+            sheet,
+            plot,
+            plot_size,
+            json,
+        } => {
             let Some(kinds) = scene.iter().map(|s| s.analytic()).collect::<Option<Vec<_>>>() else {
                 anyhow::bail!(
                     "bench analytic needs analytic scenes (box, stairs, trench, tower), not the airborne scan"
@@ -230,7 +246,12 @@ pub fn run(b: BenchCommand) -> Result<()> {
                     (config, Camera::new(eye, target, fov))
                 })
                 .collect::<Vec<_>>();
-            analytic(&views, size, &truth, truth_png.as_deref(), plot.as_deref().map(|p| (p, plot_size)), json)
+            let outputs = AnalyticOutputs {
+                truth_png: truth_png.as_deref(),
+                sheet: sheet.as_deref(),
+                plot: plot.as_deref().map(|p| (p, plot_size)),
+            };
+            analytic(&views, size, &truth, &outputs, json)
         }
         BenchCommand::Tune { pipeline, method, size, rays, truth_distance, top, scratch, json } => {
             if !(truth_distance > 0.0) {
@@ -465,23 +486,42 @@ fn check_plot_size((w, h): (u32, u32), (min_w, min_h): (u32, u32)) -> Result<()>
     Ok(())
 }
 
+/// The images `bench analytic` writes, each where asked.
+struct AnalyticOutputs<'a> {
+    truth_png: Option<&'a Path>,
+    sheet: Option<&'a Path>,
+    plot: Option<(&'a Path, (u32, u32))>,
+}
+
 fn analytic(
     views: &[(pointao::synth::AnalyticConfig, Camera)],
     size: (u32, u32),
     params: &pointao::shading::truth::TruthParams,
-    truth_png: Option<&Path>,
-    plot: Option<(&Path, (u32, u32))>,
+    outputs: &AnalyticOutputs<'_>,
     json: bool,
 ) -> Result<()> {
     use pointao::bench::analytic;
     let benches: Vec<_> =
         views.iter().map(|(config, camera)| analytic::bench_analytic(config, camera, size, params)).collect();
-    let figure = plot
+    // Everything is drawn before anything is written, so a failure leaves no partial output.
+    let figure = outputs
+        .plot
         .map(|(p, plot_size)| {
             analytic::plot(&benches, plot_size).with_context(|| format!("cannot draw {}", p.display())).map(|f| (p, f))
         })
         .transpose()?;
-    if let Some(p) = truth_png {
+    let sheet = outputs
+        .sheet
+        .map(|p| {
+            let rows = benches.iter().map(analytic::AnalyticBench::sheet).collect::<Result<Vec<_>, _>>();
+            rows.map(|rows| (p, pointao::bench::sheet::stack(&rows)))
+                .with_context(|| format!("cannot draw {}", p.display()))
+        })
+        .transpose()?;
+    if let Some((p, sheet)) = sheet {
+        save_png(sheet, p)?;
+    }
+    if let Some(p) = outputs.truth_png {
         for b in &benches {
             let path = if benches.len() == 1 { p.to_path_buf() } else { sibling_png(p, b.scene) };
             save_png(b.truth_image(), &path)?;

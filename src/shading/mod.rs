@@ -186,6 +186,15 @@ impl Default for AoParams {
     }
 }
 
+impl AoParams {
+    /// The slides' form: depth differences from the pixel's own depth and the
+    /// light term 1 − ⟨ω, n⟩ (the angle bias applies to the plane reference
+    /// only), the rest at the defaults (`--ao-plane-reference off --ao-light slides`).
+    pub fn slides() -> AoParams {
+        AoParams { plane_reference: false, light: LightTerm::Slides, ..AoParams::default() }
+    }
+}
+
 /// SSAO settings.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SsaoParams {

@@ -55,24 +55,46 @@
 //! - **Slopes occlude themselves.** Read literally (Δd against the pixel's own
 //!   depth, full weight below δ0), every surface that is not perpendicular to
 //!   the view axis sees the nearer half of itself as occluders: an open
-//!   tilted wall is grey. The default keeps the slides' form; with
-//!   `AoParams::plane_reference` Δd is measured from the depth the pixel's
-//!   tangent plane (from its normal) has at the sample, z_ref = ⟨n, P⟩/⟨n, ray(q)⟩
-//!   (the pixel's own depth where the plane is within 0.06° of grazing, or
-//!   without a normal), and the weight rises smoothly from 0 at Δd = 0 to 1
-//!   at δ0, so planes get no occlusion at any angle.
-//! - **g_light** = 1 − ⟨ω, n⟩ with ω flipped into the normal's hemisphere, so it
-//!   lies in [0, 1] (clamped for the slightly non-unit half-float normals); a
-//!   pixel without a normal (0) gets g_light = 1.
+//!   tilted wall is grey. With `AoParams::plane_reference` (the default) Δd is
+//!   measured from the depth the pixel's tangent plane (from its normal) has
+//!   at the sample, z_ref = ⟨n, P⟩/⟨n, ray(q)⟩ (the pixel's own depth where
+//!   the plane is within 0.06° of grazing, or without a normal), and the
+//!   weight rises smoothly from 0 at Δd = 0 to 1 at δ0, so planes get no
+//!   occlusion at any angle.
+//! - **Angle bias** (plane reference only): a sample counts only when it lies
+//!   above the tangent plane by more than tan(`angle_bias`) × its lateral
+//!   distance, as horizon-based AO does. Normals fitted to splatted depth
+//!   still wobble by a few degrees; without the bias a gently curved or noisy
+//!   floor occludes itself in stripes. The default 30° is the measurement's.
+//! - **g_light** = 1 − ⟨ω, n⟩ (`LightTerm::Slides`) with ω flipped into the
+//!   normal's hemisphere, so it lies in [0, 1] (clamped for the slightly
+//!   non-unit half-float normals); a pixel without a normal (0) gets
+//!   g_light = 1. `LightTerm::Uniform` (the default) weighs every direction
+//!   alike and `LightTerm::Cosine` by ⟨ω, n⟩, the rendering equation's weight.
 //! - **No NaN/Inf:** every division has a positive denominator (z(P) > 0,
 //!   δ(l) − δ0 ≥ 1e-4, max(count, 1)); depths that are not positive finite
 //!   floats are treated as background before any arithmetic.
 //!
+//! **Defaults, by measurement, not the slides'.** `pointao bench tune`
+//! ([`crate::bench::tune`]) scores every setting of a grid against the exact
+//! AO of the analytic scenes as the renderer splats them (stairs, trench and
+//! tower from five views each; the box held out). Two of the slides' choices
+//! lose there and are not the default: measuring Δd from the pixel's own
+//! depth (slopes occlude themselves: mean r 0.45 on the tuning views with the
+//! exact G-buffer, against 0.83 with the tangent plane) and the light term
+//! 1 − ⟨ω, n⟩ (it weighs grazing directions most, which the truth's cosine
+//! weighs least; uniform ranks above it). The defaults are the plane
+//! reference, the uniform light term, radius 0.045, r0 = 1, δ0 = 0.01, a 30°
+//! angle bias and strength 1.5 (the fit's mean slope, so 1 − strength × AO
+//! reads as the truth's visibility); on the splatted box they reach r 0.87.
+//! The slides' form is one set of flags away:
+//! `--ao-plane-reference off --ao-light slides`.
+//!
 //! Where this differs from OpenWalnut's public implementation (which also
 //! differs from the slides): it uses j·r0 + j(j−1)/2 with r0 = 1.5, δ(l) over
-//! S_r − 1 and a light term 1.5 − …; here the slides' form is the default
-//! (j² + j·r0 with j counted from 1, r0 = 1, δ over S_r, light 1 − ⟨ω, n⟩)
-//! because it is what the paper publishes and it has no division by S_r − 1.
+//! S_r − 1 and a light term 1.5 − …; here the radius is the slides'
+//! (j² + j·r0 with j counted from 1, δ over S_r) because it is what the paper
+//! publishes and it has no division by S_r − 1.
 
 use super::pattern::Sample;
 
