@@ -118,9 +118,12 @@ impl Canvas {
 /// The area every figure draws on.
 pub type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
+/// A line of text's glyph coverage: (x, y, coverage) from its top-left corner.
+type Coverage = Vec<(i32, i32, f32)>;
+
 /// One line of text `size` pixels high (ascender to descender): its glyphs'
-/// coverage as (x, y, coverage) from the line's top-left corner, and its width.
-fn rasterize(text: &str, size: f64) -> Result<(Vec<(i32, i32, f32)>, f64), PlotError> {
+/// coverage, and its width.
+fn rasterize(text: &str, size: f64) -> Result<(Coverage, f64), PlotError> {
     let font = face()?.as_scaled(PxScale::from(size as f32));
     let ascent = font.ascent();
     let (mut pen, mut prev, mut pixels) = (0.0_f32, None, Vec::new());
@@ -330,9 +333,7 @@ pub fn method_colours(methods: &[&str]) -> Vec<RGBColor> {
 
 /// A tick label without trailing zeros: 0.05, 0.5, 2, 15.
 pub fn tick(v: f64) -> String {
-    let digits = if v == 0.0 || !v.is_finite() {
-        0
-    } else if v.abs() >= 10.0 {
+    let digits = if v == 0.0 || !v.is_finite() || v.abs() >= 10.0 {
         0
     } else if v.abs() >= 1.0 {
         1

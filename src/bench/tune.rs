@@ -242,7 +242,7 @@ pub fn pointao_grid() -> Vec<(String, ShadeParams)> {
     for plane in [false, true] {
         for light in crate::shading::LightTerm::ALL {
             for radius in [0.02f32, 0.03, 0.045, 0.06] {
-                for r0 in [1.0f32, 2.0] {
+                for r0 in [1.0f32, 2.0, 3.0] {
                     for delta0 in [0.001f32, 0.01] {
                         let biases: &[f32] = if plane { &[0.0, 15.0, 30.0] } else { &[0.0] };
                         for &angle_bias in biases {
@@ -280,7 +280,7 @@ pub fn ssao_label(ssao: &crate::shading::SsaoParams) -> String {
 /// The SSAO settings swept (32 samples): radius × bias.
 pub fn ssao_grid() -> Vec<(String, ShadeParams)> {
     let mut grid = Vec::new();
-    for radius in [0.03f32, 0.1, 0.2, 0.3, 0.45, 0.6] {
+    for radius in [0.03f32, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0] {
         for bias in [0.002f32, 0.01, 0.03] {
             let mut p = ShadeParams::new(crate::shading::Shading::Ssao, 1.0);
             p.ssao = crate::shading::SsaoParams { radius, bias, ..p.ssao };

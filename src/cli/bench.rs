@@ -254,7 +254,7 @@ pub fn run(b: BenchCommand) -> Result<()> {
             analytic(&views, size, &truth, &outputs, json)
         }
         BenchCommand::Tune { pipeline, method, size, rays, truth_distance, top, scratch, json } => {
-            if !(truth_distance > 0.0) {
+            if truth_distance.is_nan() || truth_distance <= 0.0 {
                 anyhow::bail!("--truth-distance must be a positive number of metres, got {truth_distance}");
             }
             tune(pipeline, &method, size, rays, truth_distance, top, scratch.as_deref(), json)
