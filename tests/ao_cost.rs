@@ -6,82 +6,10 @@
 //! depth edge, skipping where it must change nothing, and no NaN/Inf.
 
 mod common;
+use common::gbuffer::*;
 use common::*;
 
-use pointao::shading::{
-    cpu, pattern, AoCost, AoParams, AoResolution, FrameConsts, ShadeParams, Shading, ShadingInputs, ShadingPass,
-    SsaoParams,
-};
-use std::sync::{Mutex, OnceLock};
-
-const FOV: f32 = 1.0;
-
-/// One pass for the file (a pass resizes itself to its inputs).
-fn pass() -> std::sync::MutexGuard<'static, ShadingPass> {
-    static PASS: OnceLock<Mutex<ShadingPass>> = OnceLock::new();
-    PASS.get_or_init(|| Mutex::new(ShadingPass::new(gpu_context(), 64, 64))).lock().unwrap_or_else(|p| p.into_inner())
-}
-
-/// A synthetic G-buffer.
-struct Scene {
-    color: image::RgbaImage,
-    depth: Vec<f32>,
-    normals: Vec<[f32; 3]>,
-}
-
-impl Scene {
-    fn frame(&self) -> FrameConsts {
-        FrameConsts::new(self.color.width(), self.color.height(), FOV)
-    }
-}
-
-fn ray(x: u32, y: u32, frame: &FrameConsts) -> [f64; 3] {
-    let t = f64::from(frame.tan_half_fov());
-    let ndc_x = (f64::from(x) + 0.5) * 2.0 / f64::from(frame.width) - 1.0;
-    let ndc_y = 1.0 - (f64::from(y) + 0.5) * 2.0 / f64::from(frame.height);
-    [ndc_x * t * f64::from(frame.aspect()), ndc_y * t, -1.0]
-}
-
-/// The nearest of `planes` (view space: unit normal n towards the eye,
-/// n·X = c) at each pixel, with relative depth bumps and, where `holes`,
-/// 4 % of the pixels left as background; the top 6 rows are background.
-fn planes_scene(w: u32, h: u32, planes: &[([f64; 3], f64)], bumps: f64, holes: bool) -> Scene {
-    let frame = FrameConsts::new(w, h, FOV);
-    let mut depth = vec![0.0f32; (w * h) as usize];
-    let mut normals = vec![[0.0f32; 3]; (w * h) as usize];
-    for y in 6..h {
-        for x in 0..w {
-            let d = ray(x, y, &frame);
-            let mut best: Option<(f64, [f64; 3])> = None;
-            for &(n, c) in planes {
-                let nd = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
-                let t = c / nd;
-                if nd.abs() > 1e-9 && t > 0.0 && best.is_none_or(|(b, _)| t < b) {
-                    best = Some((t, n));
-                }
-            }
-            let hash = (x.wrapping_mul(73_856_093) ^ y.wrapping_mul(19_349_663)) % 97;
-            let Some((t, n)) = best else { continue };
-            if holes && hash < 4 {
-                continue;
-            }
-            let i = (y * w + x) as usize;
-            let bump = 1.0 + bumps * ((f64::from(x) * 0.7).sin() * (f64::from(y) * 0.45).cos());
-            depth[i] = (t * bump) as f32;
-            normals[i] = [n[0] as f32, n[1] as f32, n[2] as f32];
-        }
-    }
-    let color =
-        image::RgbaImage::from_fn(w, h, |x, y| image::Rgba([200, (x * 3 % 256) as u8, (y * 5 % 256) as u8, 255]));
-    Scene { color, depth, normals }
-}
-
-/// A V-shaped crack (two walls 8 m away, each turned 35°) with 1 % bumps and holes.
-fn crack_scene(w: u32, h: u32) -> Scene {
-    let a = 35f64.to_radians();
-    let planes = [([a.sin(), 0.0, a.cos()], -8.0 * a.cos()), ([-a.sin(), 0.0, a.cos()], -8.0 * a.cos())];
-    planes_scene(w, h, &planes, 0.01, true)
-}
+use pointao::shading::{cpu, pattern, AoCost, AoParams, AoResolution, ShadeParams, Shading, SsaoParams};
 
 /// A square facing the camera at 12 m over columns `xs` and rows `ys`, in
 /// front of a facing plane at 20 m.
@@ -99,14 +27,6 @@ fn square_scene(w: u32, h: u32, xs: std::ops::Range<u32>, ys: std::ops::Range<u3
         }
     }
     s
-}
-
-fn gpu(scene: &Scene, params: &ShadeParams) -> (Vec<f32>, image::RgbaImage) {
-    let ctx = gpu_context();
-    let inputs = ShadingInputs::upload(ctx, &scene.color, &scene.depth, &scene.normals);
-    let mut pass = pass();
-    pass.run_inputs(ctx, &inputs, params).unwrap();
-    (pass.read_ao(ctx).unwrap(), pass.read_shaded(ctx).unwrap())
 }
 
 /// GPU term and shaded colour against the CPU reference: the term within

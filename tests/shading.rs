@@ -8,102 +8,14 @@
 //! small (≤ 160 × 120).
 
 mod common;
+use common::gbuffer::*;
 use common::gpu_context;
 
 use glam::DVec3;
 use pointao::camera::Camera;
 use pointao::render::gpu::PointVertex;
 use pointao::render::{DrawItem, FrameParams, Renderer};
-use pointao::shading::{
-    cpu, AoParams, EdlParams, FrameConsts, ShadeParams, Shading, ShadingInputs, ShadingPass, SsaoParams,
-};
-use std::sync::{Mutex, OnceLock};
-
-const FOV: f32 = 1.0;
-
-/// One pass for the file (a pass resizes itself to its inputs).
-fn pass() -> std::sync::MutexGuard<'static, ShadingPass> {
-    static PASS: OnceLock<Mutex<ShadingPass>> = OnceLock::new();
-    PASS.get_or_init(|| Mutex::new(ShadingPass::new(gpu_context(), 64, 64))).lock().unwrap_or_else(|p| p.into_inner())
-}
-
-/// A synthetic G-buffer.
-struct Scene {
-    color: image::RgbaImage,
-    depth: Vec<f32>,
-    normals: Vec<[f32; 3]>,
-}
-
-fn ray(x: u32, y: u32, frame: &FrameConsts) -> [f64; 3] {
-    let t = f64::from(frame.tan_half_fov());
-    let ndc_x = (f64::from(x) + 0.5) * 2.0 / f64::from(frame.width) - 1.0;
-    let ndc_y = 1.0 - (f64::from(y) + 0.5) * 2.0 / f64::from(frame.height);
-    [ndc_x * t * f64::from(frame.aspect()), ndc_y * t, -1.0]
-}
-
-/// The visible one of `planes` (view space: unit normal n towards the eye, n·X = c),
-/// taken as the nearest hit (a concave arrangement), as linear depth and normal.
-fn planes_scene(w: u32, h: u32, planes: &[([f64; 3], f64)], bumps: f64, holes: bool) -> Scene {
-    let frame = FrameConsts::new(w, h, FOV);
-    let mut depth = vec![0.0f32; (w * h) as usize];
-    let mut normals = vec![[0.0f32; 3]; (w * h) as usize];
-    for y in 0..h {
-        for x in 0..w {
-            let d = ray(x, y, &frame);
-            let i = (y * w + x) as usize;
-            let mut best: Option<(f64, [f64; 3])> = None;
-            for &(n, c) in planes {
-                let nd = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
-                if nd.abs() < 1e-9 {
-                    continue;
-                }
-                let t = c / nd;
-                if t > 0.0 && best.is_none_or(|(b, _)| t < b) {
-                    best = Some((t, n));
-                }
-            }
-            let hash = (x.wrapping_mul(73_856_093) ^ y.wrapping_mul(19_349_663)) % 97;
-            if let Some((t, n)) = best {
-                if holes && hash < 4 {
-                    continue;
-                }
-                let bump = 1.0 + bumps * ((f64::from(x) * 0.7).sin() * (f64::from(y) * 0.45).cos());
-                depth[i] = (t * bump) as f32;
-                let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-                normals[i] = [(n[0] / len) as f32, (n[1] / len) as f32, (n[2] / len) as f32];
-            }
-        }
-    }
-    let color =
-        image::RgbaImage::from_fn(w, h, |x, y| image::Rgba([200, (x * 3 % 256) as u8, (y * 5 % 256) as u8, 255]));
-    Scene { color, depth, normals }
-}
-
-/// A V-shaped crack (two walls meeting 8 m away, each turned 35° from facing)
-/// with 1 % bumps in depth
-/// in front of a far wall, with bumps and holes; the top rows are background.
-fn crack_scene(w: u32, h: u32) -> Scene {
-    crack_scene_with(w, h, 0.01)
-}
-
-fn crack_scene_with(w: u32, h: u32, bumps: f64) -> Scene {
-    let a = 35f64.to_radians();
-    let planes = [([a.sin(), 0.0, a.cos()], -8.0 * a.cos()), ([-a.sin(), 0.0, a.cos()], -8.0 * a.cos())];
-    let mut s = planes_scene(w, h, &planes, bumps, true);
-    for i in 0..(w * 6) as usize {
-        s.depth[i] = 0.0;
-        s.normals[i] = [0.0; 3];
-    }
-    s
-}
-
-fn gpu(scene: &Scene, params: &ShadeParams) -> (Vec<f32>, image::RgbaImage) {
-    let ctx = gpu_context();
-    let inputs = ShadingInputs::upload(ctx, &scene.color, &scene.depth, &scene.normals);
-    let mut pass = pass();
-    pass.run_inputs(ctx, &inputs, params).unwrap();
-    (pass.read_ao(ctx).unwrap(), pass.read_shaded(ctx).unwrap())
-}
+use pointao::shading::{cpu, AoParams, EdlParams, ShadeParams, Shading, ShadingPass, SsaoParams};
 
 fn assert_matches(scene: &Scene, params: &ShadeParams, what: &str) {
     let (term, shaded) = gpu(scene, params);

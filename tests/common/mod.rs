@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod gbuffer;
+
 use pointao::convert::{convert, ConvertOptions, ConvertReport};
 use std::path::{Path, PathBuf};
 

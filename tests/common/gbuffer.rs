@@ -1,0 +1,100 @@
+//! Synthetic G-buffers of planes in view space, and the shading pass the
+//! shading tests run on them (`tests/shading.rs`, `tests/ao_cost.rs`).
+
+use super::gpu_context;
+use pointao::shading::{FrameConsts, ShadeParams, ShadingInputs, ShadingPass};
+use std::sync::{Mutex, OnceLock};
+
+/// The vertical field of view of every synthetic G-buffer, radians.
+pub const FOV: f32 = 1.0;
+
+/// One shading pass for every test of a binary (resized as each needs).
+pub fn pass() -> std::sync::MutexGuard<'static, ShadingPass> {
+    static PASS: OnceLock<Mutex<ShadingPass>> = OnceLock::new();
+    PASS.get_or_init(|| Mutex::new(ShadingPass::new(gpu_context(), 64, 64))).lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// A synthetic G-buffer.
+pub struct Scene {
+    pub color: image::RgbaImage,
+    pub depth: Vec<f32>,
+    pub normals: Vec<[f32; 3]>,
+}
+
+impl Scene {
+    pub fn frame(&self) -> FrameConsts {
+        FrameConsts::new(self.color.width(), self.color.height(), FOV)
+    }
+}
+
+pub fn ray(x: u32, y: u32, frame: &FrameConsts) -> [f64; 3] {
+    let t = f64::from(frame.tan_half_fov());
+    let ndc_x = (f64::from(x) + 0.5) * 2.0 / f64::from(frame.width) - 1.0;
+    let ndc_y = 1.0 - (f64::from(y) + 0.5) * 2.0 / f64::from(frame.height);
+    [ndc_x * t * f64::from(frame.aspect()), ndc_y * t, -1.0]
+}
+
+/// The visible one of `planes` (view space: unit normal n towards the eye, n·X = c),
+/// taken as the nearest hit (a concave arrangement), as linear depth and normal.
+pub fn planes_scene(w: u32, h: u32, planes: &[([f64; 3], f64)], bumps: f64, holes: bool) -> Scene {
+    let frame = FrameConsts::new(w, h, FOV);
+    let mut depth = vec![0.0f32; (w * h) as usize];
+    let mut normals = vec![[0.0f32; 3]; (w * h) as usize];
+    for y in 0..h {
+        for x in 0..w {
+            let d = ray(x, y, &frame);
+            let i = (y * w + x) as usize;
+            let mut best: Option<(f64, [f64; 3])> = None;
+            for &(n, c) in planes {
+                let nd = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
+                if nd.abs() < 1e-9 {
+                    continue;
+                }
+                let t = c / nd;
+                if t > 0.0 && best.is_none_or(|(b, _)| t < b) {
+                    best = Some((t, n));
+                }
+            }
+            let hash = (x.wrapping_mul(73_856_093) ^ y.wrapping_mul(19_349_663)) % 97;
+            if let Some((t, n)) = best {
+                if holes && hash < 4 {
+                    continue;
+                }
+                let bump = 1.0 + bumps * ((f64::from(x) * 0.7).sin() * (f64::from(y) * 0.45).cos());
+                depth[i] = (t * bump) as f32;
+                let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                normals[i] = [(n[0] / len) as f32, (n[1] / len) as f32, (n[2] / len) as f32];
+            }
+        }
+    }
+    let color =
+        image::RgbaImage::from_fn(w, h, |x, y| image::Rgba([200, (x * 3 % 256) as u8, (y * 5 % 256) as u8, 255]));
+    Scene { color, depth, normals }
+}
+
+/// A V-shaped crack (two walls meeting 8 m away, each turned 35° from facing)
+/// with 1 % bumps in depth and 4 % holes; the top 6 rows are background.
+pub fn crack_scene(w: u32, h: u32) -> Scene {
+    crack_scene_with(w, h, 0.01)
+}
+
+/// [`crack_scene`] with bumps of the given relative depth.
+pub fn crack_scene_with(w: u32, h: u32, bumps: f64) -> Scene {
+    let a = 35f64.to_radians();
+    let planes = [([a.sin(), 0.0, a.cos()], -8.0 * a.cos()), ([-a.sin(), 0.0, a.cos()], -8.0 * a.cos())];
+    let mut s = planes_scene(w, h, &planes, bumps, true);
+    for i in 0..(w * 6) as usize {
+        s.depth[i] = 0.0;
+        s.normals[i] = [0.0; 3];
+    }
+    s
+}
+
+/// The GPU pass on `scene`: its term and shaded colour.
+pub fn gpu(scene: &Scene, params: &ShadeParams) -> (Vec<f32>, image::RgbaImage) {
+    let ctx = gpu_context();
+    let inputs = ShadingInputs::upload(ctx, &scene.color, &scene.depth, &scene.normals);
+    let mut pass = pass();
+    pass.run_inputs(ctx, &inputs, params).unwrap();
+    (pass.read_ao(ctx).unwrap(), pass.read_shaded(ctx).unwrap())
+}
