@@ -174,10 +174,10 @@ impl Default for AoParams {
         AoParams {
             hemispheres: 3,
             samples: 32,
-            r0: 1.0,
+            r0: 2.0,
             radius: 0.045,
             delta0: 0.01,
-            strength: 1.5,
+            strength: 1.6,
             blur: false,
             plane_reference: true,
             light: LightTerm::Uniform,

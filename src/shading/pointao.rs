@@ -84,8 +84,8 @@
 //! exact G-buffer, against 0.83 with the tangent plane) and the light term
 //! 1 − ⟨ω, n⟩ (it weighs grazing directions most, which the truth's cosine
 //! weighs least; uniform ranks above it). The defaults are the plane
-//! reference, the uniform light term, radius 0.045, r0 = 1, δ0 = 0.01, a 30°
-//! angle bias and strength 1.5 (the fit's mean slope, so 1 − strength × AO
+//! reference, the uniform light term, radius 0.045, r0 = 2, δ0 = 0.01, a 30°
+//! angle bias and strength 1.6 (the fit's mean slope, so 1 − strength × AO
 //! reads as the truth's visibility); on the splatted box they reach r 0.87.
 //! The slides' form is one set of flags away:
 //! `--ao-plane-reference off --ao-light slides`.
