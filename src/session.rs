@@ -16,13 +16,24 @@
 //! failed: it is not requested again, and every frame that selects it lists it
 //! in [`FrameStats::failed_nodes`], so a converged frame ends instead of
 //! waiting for it and `render` can refuse to write a partial image.
+//!
+//! A paged dataset ([`Dataset::open_paged`]) opens with its root hierarchy
+//! page only. Selection names the unloaded pages it reaches; step 2 requests
+//! them (first: they are small and unlock the detail below) through the same
+//! loader threads, and step 3 adds each arriving page to the hierarchy, whose
+//! nodes the next frame can select. The pages' bytes are charged to the cache
+//! budget and kept. A page that cannot be read is remembered as failed like a
+//! node (named by its root, with the message naming `hierarchy.bin` and the
+//! page) and its subtree is not drawn; the rest of the view is.
 
 use crate::camera::Camera;
-use crate::dataset::{Dataset, DatasetError, NodeKey};
+use crate::dataset::{Dataset, DatasetError, HierarchyLoaded, NodeKey};
 use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, RenderError, Renderer, NO_CHILD};
 use crate::shading::{term_to_grey, ShadeParams, Shading, ShadingPass};
-use crate::stream::loader::{LoadKey, Loaded};
-use crate::stream::{select, ColorMode, ColorScale, DecodedNode, Hierarchy, Loader, NodeCache, SelectionParams};
+use crate::stream::loader::{Done, LoadKey};
+use crate::stream::{
+    select, select_with_pages, ColorMode, ColorScale, DecodedNode, Hierarchy, Loader, NodeCache, SelectionParams,
+};
 use glam::DVec3;
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -115,7 +126,13 @@ pub struct FrameStats {
     pub nodes_resident: usize,
     pub gpu_bytes: u64,
     pub loads_in_flight: usize,
-    /// Selected nodes that could not be loaded, with why.
+    /// Hierarchy pages that arrived this frame (a later frame may select below them).
+    pub pages_arrived: usize,
+    /// How much of the hierarchy is in memory.
+    #[serde(flatten)]
+    pub hierarchy: HierarchyLoaded,
+    /// Selected nodes that could not be loaded, and hierarchy pages the view
+    /// reached that could not be read (named by their root node), with why.
     pub failed_nodes: Vec<FailedNode>,
     /// Every selected node was drawn and nothing is loading.
     pub complete: bool,
@@ -154,6 +171,10 @@ pub struct Session {
     cache: NodeCache<LoadKey, Resident>,
     /// Loads that failed, with their message; never requested again.
     failed: HashMap<LoadKey, String>,
+    /// Hierarchy pages that failed to load, by root key, with their message.
+    failed_pages: HashMap<NodeKey, String>,
+    /// Hierarchy bytes charged to the cache so far.
+    hierarchy_charged: u64,
     /// A decoded node past the last frame's upload budget: the next frame uploads it first.
     held: Option<DecodedNode>,
     pub options: SessionOptions,
@@ -162,7 +183,7 @@ pub struct Session {
 
 impl Session {
     pub fn open(path: &Path, options: SessionOptions) -> Result<Session, DatasetError> {
-        Ok(Session::new(Arc::new(Dataset::open(path)?), options))
+        Ok(Session::new(Arc::new(Dataset::open_paged(path)?), options))
     }
 
     pub fn new(dataset: Arc<Dataset>, options: SessionOptions) -> Session {
@@ -173,16 +194,26 @@ impl Session {
         } else {
             2 * options.point_budget * std::mem::size_of::<PointVertex>() as u64
         };
+        let mut cache = NodeCache::new(budget);
+        let hierarchy_charged = dataset.hierarchy_loaded().hierarchy_bytes_loaded;
+        cache.reserve(hierarchy_charged, 0);
         Session {
             hierarchy: Hierarchy::from_dataset(&dataset),
             dataset,
             loader,
-            cache: NodeCache::new(budget),
+            cache,
             failed: HashMap::new(),
+            failed_pages: HashMap::new(),
+            hierarchy_charged,
             held: None,
             options,
             frame: 0,
         }
+    }
+
+    /// How much of the dataset's hierarchy is in memory.
+    pub fn hierarchy_loaded(&self) -> HierarchyLoaded {
+        self.dataset.hierarchy_loaded()
     }
 
     /// The colour mode in effect (modes whose attribute is not stored fall back to elevation).
@@ -235,19 +266,34 @@ impl Session {
             width,
             height,
         };
-        let selected = select(&self.hierarchy, camera, &sel);
+        let (selected, pages) = select_with_pages(&self.hierarchy, camera, &sel);
         let wanted: HashSet<NodeKey> = selected.iter().map(|s| s.key).collect();
 
         // 2. request, most important first
-        self.request(&selected, color);
+        self.request(&selected, &pages, color);
 
         // 3. upload
         let mut stats = FrameStats { frame, ..FrameStats::default() };
-        while let Some(loaded) = self.next_loaded(wait) {
-            let node = match loaded {
-                Ok(node) => node,
-                Err(f) => {
+        while let Some(done) = self.next_loaded(wait) {
+            let node = match done {
+                Done::Node(Ok(node)) => node,
+                Done::Node(Err(f)) => {
                     self.failed.insert(f.key, f.to_string());
+                    continue;
+                }
+                Done::Page(p) => {
+                    match p.page {
+                        Ok(page) => {
+                            self.hierarchy.add_page(p.key, &page);
+                            stats.pages_arrived += 1;
+                        }
+                        Err(e) => {
+                            self.failed_pages.insert(p.key, e.to_string());
+                        }
+                    }
+                    if wait {
+                        self.request(&selected, &pages, color);
+                    }
                     continue;
                 }
             };
@@ -277,7 +323,7 @@ impl Session {
             );
             if wait {
                 // Everything selected has been requested once the loader had room for it.
-                self.request(&selected, color);
+                self.request(&selected, &pages, color);
             }
         }
 
@@ -333,23 +379,42 @@ impl Session {
         stats.fill_gpu_ms = gpu.map(|g| g.fill_ms);
         drop(items);
 
-        // 5. evict
+        // 5. evict, with the hierarchy pages that arrived charged to the budget
+        stats.hierarchy = self.dataset.hierarchy_loaded();
+        let charge = stats.hierarchy.hierarchy_bytes_loaded.saturating_sub(self.hierarchy_charged);
+        self.hierarchy_charged += charge;
+        self.cache.reserve(charge, frame);
         self.cache.evict(frame);
         stats.nodes_resident = self.cache.len();
-        stats.gpu_bytes = self.cache.bytes();
+        stats.gpu_bytes = self.cache.bytes() - self.cache.reserved();
         stats.loads_in_flight = self.loader.in_flight();
         stats.failed_nodes = selected
             .iter()
             .filter_map(|s| Some(FailedNode { key: s.key, error: self.failed.get(&(s.key, color))?.clone() }))
+            .chain(pages.iter().filter_map(|k| Some(FailedNode { key: *k, error: self.failed_pages.get(k)?.clone() })))
             .collect();
-        stats.complete = stats.nodes_drawn == stats.nodes_selected && stats.loads_in_flight == 0;
+        // Nothing left to load that this view reaches: every page it named came or failed.
+        let pages_settled = pages.iter().all(|k| self.failed_pages.contains_key(k));
+        stats.complete = stats.nodes_drawn == stats.nodes_selected
+            && stats.loads_in_flight == 0
+            && stats.pages_arrived == 0
+            && pages_settled;
         stats.frame_ms = started.elapsed().as_secs_f64() * 1e3;
         Ok(stats)
     }
 
-    /// Requests the selected nodes that are neither resident, held nor
-    /// failed, in order, until the loader is full.
-    fn request(&mut self, selected: &[crate::stream::Selected], color: ColorMode) {
+    /// Requests the hierarchy pages the view reached and have not failed,
+    /// then the selected nodes that are neither resident, held nor failed,
+    /// in order, until the loader is full.
+    fn request(&mut self, selected: &[crate::stream::Selected], pages: &[NodeKey], color: ColorMode) {
+        for k in pages {
+            if self.hierarchy.unloaded_pages.contains(k)
+                && !self.failed_pages.contains_key(k)
+                && !self.loader.request_page(*k)
+            {
+                return;
+            }
+        }
         let held = self.held.as_ref().map(|n| (n.key, n.mode));
         for s in selected {
             let key = (s.key, color);
@@ -365,20 +430,21 @@ impl Session {
 
     /// The node held back by the last frame's upload budget, else the next
     /// load that came back (with `wait`, waiting for it while any is in flight).
-    fn next_loaded(&mut self, wait: bool) -> Option<Loaded> {
+    fn next_loaded(&mut self, wait: bool) -> Option<Done> {
         if let Some(node) = self.held.take() {
-            return Some(Ok(node));
+            return Some(Done::Node(Ok(node)));
         }
         if wait {
-            self.loader.wait()
+            self.loader.wait_any()
         } else {
-            self.loader.poll(1).pop()
+            self.loader.poll_any()
         }
     }
 
     /// Frames with a still camera until every selected node is drawn, or
     /// until what is missing is only what failed to load (then the returned
-    /// stats list it in `failed_nodes`).
+    /// stats list it in `failed_nodes`). Each frame may bring hierarchy pages
+    /// that let the next select deeper, so this takes a frame or so per page level.
     pub fn converge(
         &mut self,
         ctx: &RenderContext,
@@ -389,7 +455,8 @@ impl Session {
         let mut last = FrameStats::default();
         for _ in 0..64 {
             last = self.frame(ctx, renderer, camera, params, true)?;
-            if last.complete || !last.failed_nodes.is_empty() {
+            let settled = last.loads_in_flight == 0 && last.pages_arrived == 0;
+            if last.complete || (!last.failed_nodes.is_empty() && settled) {
                 break;
             }
         }
@@ -420,8 +487,8 @@ impl Session {
         let grid = &self.dataset.metadata.grid;
         let mut points = Vec::new();
         for k in &keys {
-            if let Some(node) = self.dataset.node(*k) {
-                points.extend(self.dataset.world_positions(node)?.into_iter().map(|p| {
+            if let Some(node) = self.dataset.lookup(*k) {
+                points.extend(self.dataset.world_positions(&node)?.into_iter().map(|p| {
                     let p = DVec3::from(p);
                     (p, spacing_at(grid, &keys, *k, p))
                 }));

@@ -38,10 +38,14 @@ pub struct ConvertSettings {
     /// What to do with tiles in different coordinate systems.
     #[arg(long, value_enum, default_value_t = CrsMismatch::Refuse)]
     crs_mismatch: CrsMismatch,
-    /// Compress node blocks (format version 3, about 15 bytes a point with every attribute);
+    /// Compress node blocks (format version 3 or 4, about 15 bytes a point with every attribute);
     /// off writes uncompressed blocks (format version 2, the LAS record size a point).
     #[arg(long, value_enum, default_value_t = Toggle::On)]
     compression: Toggle,
+    /// Store the hierarchy in pages of 4 levels that a viewer reads as it needs them
+    /// (format version 4); off writes one flat hierarchy read whole (version 3).
+    #[arg(long, value_enum, default_value_t = Toggle::On)]
+    paging: Toggle,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -85,6 +89,7 @@ impl ConvertSettings {
             rescale,
             ignore_crs_mismatch: self.crs_mismatch == CrsMismatch::Ignore,
             compression: self.compression.on(),
+            paging: self.paging.on(),
         })
     }
 }

@@ -33,9 +33,10 @@ mod writer;
 pub use sampler::Sampling;
 
 use crate::dataset::{
-    block_checksum, grid::MAX_CUBE_UNITS, hex, type_name, AttributeKind, Bounds, Grid, HeaderFields, Metadata, NodeKey,
-    NodeRecord, Settings, SourceFile, StoredAttribute, StoredVlr, FORMAT_NAME, FORMAT_VERSION, HIERARCHY_FILE,
-    METADATA_FILE, OCTREE_FILE, UNCOMPRESSED_FORMAT_VERSION,
+    block_checksum, grid::MAX_CUBE_UNITS, hex, type_name, write_pages, AttributeKind, Bounds, Grid, HeaderFields,
+    HierarchyPages, Metadata, NodeKey, NodeRecord, Settings, SourceFile, StoredAttribute, StoredVlr,
+    FLAT_FORMAT_VERSION, FORMAT_NAME, FORMAT_VERSION, HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE, PAGE_LEVELS,
+    UNCOMPRESSED_FORMAT_VERSION,
 };
 use crate::las::{InputError, InputFile};
 use crate::progress::Progress;
@@ -160,6 +161,9 @@ pub struct ConvertOptions {
     /// blocks are the raw per-attribute arrays (readable by older builds and
     /// by tools that map them directly, and a little faster to convert).
     pub compression: bool,
+    /// With compression: store the hierarchy in pages a viewer reads on
+    /// demand (format version 4); off writes one flat hierarchy (version 3).
+    pub paging: bool,
 }
 
 impl Default for ConvertOptions {
@@ -176,6 +180,7 @@ impl Default for ConvertOptions {
             rescale: None,
             ignore_crs_mismatch: false,
             compression: true,
+            paging: true,
         }
     }
 }
@@ -328,10 +333,22 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         });
     }
     records.sort_by_key(|r| (r.key.level, r.key.morton()));
-    let mut hierarchy = Vec::with_capacity(records.len() * NodeRecord::record_size(schema.stored.len(), true));
-    for r in &records {
-        r.write_to(&mut hierarchy);
-    }
+    let version = match (opts.compression, opts.paging) {
+        (false, _) => UNCOMPRESSED_FORMAT_VERSION,
+        (true, false) => FLAT_FORMAT_VERSION,
+        (true, true) => FORMAT_VERSION,
+    };
+    let (hierarchy, pages) = if version >= 4 {
+        let (bytes, root, pages) = write_pages(&records);
+        let paged = HierarchyPages { levels_per_page: PAGE_LEVELS, pages, bytes: bytes.len() as u64, root };
+        (bytes, Some(paged))
+    } else {
+        let mut hierarchy = Vec::with_capacity(records.len() * NodeRecord::record_size(schema.stored.len(), true));
+        for r in &records {
+            r.write_to(&mut hierarchy);
+        }
+        (hierarchy, None)
+    };
     let hier_path = staging.path().join(HIERARCHY_FILE);
     std::fs::write(&hier_path, &hierarchy).map_err(|e| ConvertError::output(&hier_path, e))?;
     let stored_points: u64 = records.iter().map(|r| u64::from(r.points)).sum();
@@ -350,6 +367,8 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         records.len() as u64,
         levels,
         octree_bytes,
+        version,
+        pages,
     );
     let meta_path = staging.path().join(METADATA_FILE);
     let json = serde_json::to_string_pretty(&metadata)
@@ -521,6 +540,8 @@ fn build_metadata(
     nodes: u64,
     levels: u32,
     octree_bytes: u64,
+    version: u32,
+    hierarchy_pages: Option<HierarchyPages>,
 ) -> Metadata {
     let world = |u: [i64; 3]| -> [f64; 3] { std::array::from_fn(|a| u[a] as f64 * grid.scale[a] + grid.offset[a]) };
     let mut vlrs = Vec::new();
@@ -545,7 +566,7 @@ fn build_metadata(
     }
     Metadata {
         format: FORMAT_NAME.into(),
-        version: if opts.compression { FORMAT_VERSION } else { UNCOMPRESSED_FORMAT_VERSION },
+        version,
         points: files.iter().map(|f| f.points()).sum(),
         bounds: counts.tight.map(|(lo, hi)| Bounds { min: world(lo), max: world(hi) }),
         grid: *grid,
@@ -566,6 +587,7 @@ fn build_metadata(
         nodes,
         levels,
         hierarchy_record_size: NodeRecord::record_size(schema.stored.len(), true),
+        hierarchy_pages,
         octree_bytes,
         sources: files
             .iter()

@@ -13,7 +13,7 @@
 //! [`super::Dataset::read_block`]), which costs no read at open.
 
 use super::codec::CodecError;
-use super::{record_layout, AttributeKind, Grid, Metadata, NodeKey, NodeRecord, MAX_LEVEL};
+use super::{record_layout, AttributeKind, Grid, Metadata, NodeKey, NodeRecord, MAX_LEVEL, PAGE_LEVELS};
 use std::collections::HashMap;
 
 /// What is wrong with a dataset; the error that carries it names the file.
@@ -103,6 +103,10 @@ pub enum Corruption {
     Truncated { key: NodeKey, attribute: &'static str, offset: u64, end: u64 },
     #[error("{key}: {attribute} block (bytes {offset}..{end}) does not decode: {problem}")]
     Decode { key: NodeKey, attribute: &'static str, offset: u64, end: u64, problem: CodecError },
+    #[error("the page of {key} (bytes {offset}..{end}): {problem}")]
+    Page { key: NodeKey, offset: u64, end: u64, problem: String },
+    #[error("hierarchy pages: {problem}")]
+    PageLayout { problem: String },
     #[error("{key}: point {index} has {axis} {value}, outside the node's {extent} lattice steps")]
     PointOutsideNode { key: NodeKey, index: usize, axis: char, value: u32, extent: u64 },
 }
@@ -194,6 +198,24 @@ pub fn metadata(m: &Metadata) -> Result<(), Corruption> {
             attributes: m.attributes.len(),
         });
     }
+    match (m.is_paged(), &m.hierarchy_pages) {
+        (true, None) => {
+            return Err(Corruption::PageLayout { problem: "version 4 metadata has no hierarchy_pages".into() })
+        }
+        (false, Some(_)) => {
+            let problem = format!("version {} has one flat hierarchy, but metadata.json names pages", m.version);
+            return Err(Corruption::PageLayout { problem });
+        }
+        (true, Some(p)) if p.levels_per_page != PAGE_LEVELS => {
+            let problem = format!("{} levels per page; this build reads pages of {PAGE_LEVELS}", p.levels_per_page);
+            return Err(Corruption::PageLayout { problem });
+        }
+        (true, Some(p)) if p.root.end() != p.bytes => {
+            let problem = format!("the root page ends at byte {}, not at the end ({})", p.root.end(), p.bytes);
+            return Err(Corruption::PageLayout { problem });
+        }
+        _ => {}
+    }
     if let Some(v) = m.vlrs.iter().find(|v| v.data().is_none()) {
         return Err(Corruption::VlrData { user_id: v.user_id.clone(), record_id: v.record_id });
     }
@@ -217,6 +239,38 @@ fn cube_steps(g: &Grid) -> [u64; 3] {
     }
 }
 
+/// One node on its own against the metadata and an `octree.bin` of
+/// `octree_len` bytes: its level and cell inside the cube, its blocks of the
+/// right size inside the file. What a page read on demand can check.
+pub fn node(m: &Metadata, n: &NodeRecord, octree_len: u64) -> Result<(), (Part, Corruption)> {
+    let h = |c| (Part::Hierarchy, c);
+    let key = n.key;
+    if u32::from(key.level) >= m.levels {
+        return Err(h(Corruption::NodeLevel { key, levels: m.levels }));
+    }
+    let last = (1u32 << key.level) - 1;
+    if key.x > last || key.y > last || key.z > last {
+        return Err(h(Corruption::CellOutsideCube { key, last }));
+    }
+    for (at, &(offset, size)) in m.attributes.iter().zip(&n.blocks) {
+        let expected = at.size as u64 * u64::from(n.points);
+        let attribute = at.name.name();
+        // A compressed block is never larger than its points plus the codec byte (the writer stores it raw then).
+        let limit = if expected == 0 { 0 } else { expected + 1 };
+        if m.is_compressed() && (size > limit || (size == 0) != (expected == 0)) {
+            let points = n.points;
+            return Err(h(Corruption::CompressedBlockSize { key, attribute, size, points, limit }));
+        }
+        if !m.is_compressed() && size != expected {
+            return Err(h(Corruption::BlockSize { key, attribute, size, points: n.points, expected }));
+        }
+        if offset.checked_add(size).is_none_or(|end| end > octree_len) {
+            return Err(h(Corruption::BlockOutside { key, attribute, offset, size, len: octree_len }));
+        }
+    }
+    Ok(())
+}
+
 /// The nodes against the metadata and an `octree.bin` of `octree_len` bytes;
 /// `index` maps each key to its node. Returns the file the problem is in.
 pub fn hierarchy(
@@ -231,30 +285,7 @@ pub fn hierarchy(
     }
     // Each node on its own first, so a damaged record is named rather than its neighbours.
     for n in nodes {
-        let key = n.key;
-        if u32::from(key.level) >= m.levels {
-            return Err(h(Corruption::NodeLevel { key, levels: m.levels }));
-        }
-        let last = (1u32 << key.level) - 1;
-        if key.x > last || key.y > last || key.z > last {
-            return Err(h(Corruption::CellOutsideCube { key, last }));
-        }
-        for (at, &(offset, size)) in m.attributes.iter().zip(&n.blocks) {
-            let expected = at.size as u64 * u64::from(n.points);
-            let attribute = at.name.name();
-            // A compressed block is never larger than its points plus the codec byte (the writer stores it raw then).
-            let limit = if expected == 0 { 0 } else { expected + 1 };
-            if m.is_compressed() && (size > limit || (size == 0) != (expected == 0)) {
-                let points = n.points;
-                return Err(h(Corruption::CompressedBlockSize { key, attribute, size, points, limit }));
-            }
-            if !m.is_compressed() && size != expected {
-                return Err(h(Corruption::BlockSize { key, attribute, size, points: n.points, expected }));
-            }
-            if offset.checked_add(size).is_none_or(|end| end > octree_len) {
-                return Err(h(Corruption::BlockOutside { key, attribute, offset, size, len: octree_len }));
-            }
-        }
+        node(m, n, octree_len)?;
     }
     let mut sum = 0u64;
     let mut deepest = 0u8;

@@ -1,14 +1,17 @@
 //! `metadata.json`: everything needed to interpret the binary files.
 
-use super::{AttributeKind, Grid};
+use super::{AttributeKind, Grid, PageRef};
 use serde::{Deserialize, Serialize};
 
 pub const FORMAT_NAME: &str = "pointao-octree";
 /// The version this build writes: 2 adds a CRC-32 per node block to the
 /// hierarchy records and the LAS header fields ([`HeaderFields`]); 3
-/// compresses each block ([`super::codec`]). `convert --compression off`
-/// writes version 2.
-pub const FORMAT_VERSION: u32 = 3;
+/// compresses each block ([`super::codec`]); 4 stores the hierarchy in pages
+/// ([`super::PAGE_LEVELS`] levels each) that a viewer reads on demand.
+/// `convert --compression off` writes version 2, `--hierarchy flat` version 3.
+pub const FORMAT_VERSION: u32 = 4;
+/// The version of compressed datasets with one flat hierarchy (read whole).
+pub const FLAT_FORMAT_VERSION: u32 = 3;
 /// The version of uncompressed datasets.
 pub const UNCOMPRESSED_FORMAT_VERSION: u32 = 2;
 /// The oldest version this build opens (version 1: no checksums, no header fields).
@@ -187,6 +190,19 @@ pub struct Settings {
     pub threads: usize,
 }
 
+/// The paged hierarchy of a version 4 dataset ([`super::hierarchy`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HierarchyPages {
+    /// Octree levels per page.
+    pub levels_per_page: u8,
+    /// Number of pages.
+    pub pages: u64,
+    /// Size of `hierarchy.bin`.
+    pub bytes: u64,
+    /// The root page, which opening a dataset reads (the last in the file).
+    pub root: PageRef,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metadata {
     pub format: String,
@@ -209,6 +225,9 @@ pub struct Metadata {
     /// Number of levels (deepest level + 1).
     pub levels: u32,
     pub hierarchy_record_size: usize,
+    /// Version 4: where the pages of `hierarchy.bin` are; absent before.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hierarchy_pages: Option<HierarchyPages>,
     pub octree_bytes: u64,
     pub sources: Vec<SourceFile>,
     pub crs: Option<Crs>,
@@ -228,6 +247,11 @@ impl Metadata {
     /// Whether node blocks are compressed ([`super::codec`]; version 3 on).
     pub fn is_compressed(&self) -> bool {
         self.version >= 3
+    }
+
+    /// Whether the hierarchy is stored in pages (version 4 on).
+    pub fn is_paged(&self) -> bool {
+        self.version >= 4
     }
 
     /// Index of an attribute in the node records, if stored.

@@ -1,9 +1,10 @@
-//! The on-disk octree dataset (format version 3): shared types and the reader.
+//! The on-disk octree dataset (format version 4): shared types and the reader.
 //!
 //! A dataset is a folder of three files:
 //!
 //! - `metadata.json` ([`Metadata`]): counts, bounds, the integer grid, attributes, CRS, LAS header fields, settings;
-//! - `hierarchy.bin` ([`NodeRecord`]): one fixed-size record per node, breadth first, with a CRC-32 per block;
+//! - `hierarchy.bin` ([`NodeRecord`]): one fixed-size record per node, with a CRC-32 per block, in
+//!   pages of [`PAGE_LEVELS`] levels (version 4, [`Page`]) or one breadth-first run (1 to 3);
 //! - `octree.bin`: node blocks, one block per stored attribute (structure of
 //!   arrays), compressed losslessly in version 3 ([`codec`]), as they are in 1 and 2.
 //!
@@ -12,8 +13,12 @@
 //! UTM coordinates (or at 1e7 m) is exact on disk and never hands a large number
 //! to the GPU. [`Grid`] owns that integer domain and its exact node arithmetic.
 //! Opening cross-checks the three files ([`check`]); version 1 datasets (no
-//! checksums, no header fields) and version 2 (uncompressed blocks, what
-//! `convert --compression off` writes) still open.
+//! checksums, no header fields), version 2 (uncompressed blocks, what
+//! `convert --compression off` writes) and version 3 (one flat hierarchy,
+//! `convert --hierarchy flat`) still open. [`Dataset::open`] reads the whole
+//! hierarchy (all pages), for commands that need every node;
+//! [`Dataset::open_paged`] reads the root page only, and a viewer loads the
+//! other pages as it reaches them ([`Dataset::load_page`]).
 
 mod attributes;
 pub mod check;
@@ -28,12 +33,16 @@ pub use attributes::{record_layout, record_len, AttributeKind, FieldLayout};
 pub use check::Corruption;
 pub use export::{export, ExportError, ExportFilter, ExportSummary};
 pub use grid::{Grid, NodeKey, MAX_LEVEL};
-pub use hierarchy::{block_checksum, NodeRecord, RECORD_HEADER_SIZE};
-pub use metadata::{
-    hex, type_name, unhex, Bounds, CreationDate, Crs, HeaderFields, Metadata, Settings, SourceFile, StoredAttribute,
-    StoredVlr, FORMAT_NAME, FORMAT_VERSION, GLOBAL_ENCODING_KEPT, OLDEST_FORMAT_VERSION, UNCOMPRESSED_FORMAT_VERSION,
+pub use hierarchy::{
+    block_checksum, read_page, write_pages, NodeRecord, Page, PageRef, PAGE_HEADER_SIZE, PAGE_LEVELS, PAGE_REF_SIZE,
+    RECORD_HEADER_SIZE,
 };
-pub use reader::{Dataset, DatasetError, Node};
+pub use metadata::{
+    hex, type_name, unhex, Bounds, CreationDate, Crs, HeaderFields, HierarchyPages, Metadata, Settings, SourceFile,
+    StoredAttribute, StoredVlr, FLAT_FORMAT_VERSION, FORMAT_NAME, FORMAT_VERSION, GLOBAL_ENCODING_KEPT,
+    OLDEST_FORMAT_VERSION, UNCOMPRESSED_FORMAT_VERSION,
+};
+pub use reader::{Dataset, DatasetError, HierarchyLoaded, Node};
 
 /// File names inside a dataset folder.
 pub const METADATA_FILE: &str = "metadata.json";

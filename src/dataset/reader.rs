@@ -1,6 +1,11 @@
 //! Opening a dataset: metadata and hierarchy in memory, checked; node blocks
 //! read on demand with positioned reads.
 //!
+//! [`Dataset::open`] reads the whole hierarchy; [`Dataset::open_paged`]
+//! reads a version 4 dataset's root page only, and [`Dataset::load_page`]
+//! adds a page at a time as a view reaches it (on the loader threads), each
+//! page checked against the CRC-32 its parent holds.
+//!
 //! `octree.bin` is not mapped: a block is read with `pread` into the
 //! caller's buffer, so a reader still touches only the nodes and attributes
 //! it asks for, and a file truncated or replaced while open is an error for
@@ -13,13 +18,14 @@
 use super::check::{self, Corruption, Part};
 use super::codec;
 use super::{
-    AttributeKind, Metadata, NodeKey, NodeRecord, FORMAT_NAME, FORMAT_VERSION, HIERARCHY_FILE, METADATA_FILE,
-    OCTREE_FILE, OLDEST_FORMAT_VERSION,
+    read_page, AttributeKind, Metadata, NodeKey, NodeRecord, Page, PageRef, FORMAT_NAME, FORMAT_VERSION,
+    HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE, OLDEST_FORMAT_VERSION,
 };
 use std::collections::HashMap;
 use std::fs::File;
 use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -40,73 +46,191 @@ pub enum DatasetError {
     Corrupt { path: PathBuf, problem: Corruption },
     #[error("{}: no {key} in the hierarchy", path.display())]
     UnknownNode { path: PathBuf, key: NodeKey },
+    #[error("{}: no unloaded page of {key}", path.display())]
+    UnknownPage { path: PathBuf, key: NodeKey },
 }
 
 /// A node of an opened dataset.
 pub type Node = NodeRecord;
 
+/// How much of a dataset's hierarchy is in memory: what `render --json` and
+/// the viewer's HUD report (a close-up view of a paged dataset reads a small
+/// part of it).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct HierarchyLoaded {
+    /// Bytes of `hierarchy.bin` read so far.
+    pub hierarchy_bytes_loaded: u64,
+    /// Size of `hierarchy.bin`.
+    pub hierarchy_bytes: u64,
+    /// Pages read so far (a flat hierarchy, versions 1 to 3, is one page).
+    pub hierarchy_pages_loaded: u64,
+    pub hierarchy_pages: u64,
+}
+
+/// The pages of a paged dataset read after it opened, shared by the loader threads.
+#[derive(Default)]
+struct Paging {
+    /// Nodes of the pages loaded since open (the root page's are in [`Dataset::nodes`]).
+    nodes: HashMap<NodeKey, Node>,
+    /// Pages named by a loaded page and not loaded yet, by root key.
+    unloaded: HashMap<NodeKey, PageRef>,
+    loaded: HierarchyLoaded,
+}
+
 /// An opened dataset.
 pub struct Dataset {
     pub path: PathBuf,
     pub metadata: Metadata,
-    /// Breadth-first, as stored.
+    /// Breadth-first: every node ([`Dataset::open`]), or those of the root
+    /// page ([`Dataset::open_paged`] of a version 4 dataset).
     pub nodes: Vec<Node>,
     index: HashMap<NodeKey, usize>,
     octree: File,
+    hierarchy: File,
+    paging: Mutex<Paging>,
 }
 
 impl Dataset {
-    /// Opens `path` and cross-checks its three files ([`check`]); nothing of
-    /// `octree.bin` is read yet.
+    /// Opens `path`, reads its whole hierarchy (every page of a version 4
+    /// dataset) and cross-checks its three files ([`check`]); nothing of
+    /// `octree.bin` is read yet. For commands that need every node (info,
+    /// export, check); a viewer opens with [`Dataset::open_paged`].
     pub fn open(path: &Path) -> Result<Dataset, DatasetError> {
-        let meta_path = path.join(METADATA_FILE);
-        if !meta_path.is_file() {
-            return Err(DatasetError::NotADataset { path: path.to_path_buf() });
-        }
-        let io = |f: &Path| {
-            let f = f.to_path_buf();
-            move |source| DatasetError::Io { path: f, source }
-        };
-        let corrupt = |f: &Path, problem| DatasetError::Corrupt { path: f.to_path_buf(), problem };
-        let text = std::fs::read_to_string(&meta_path).map_err(io(&meta_path))?;
-        let metadata: Metadata = serde_json::from_str(&text)
-            .map_err(|e| DatasetError::Metadata { path: meta_path.clone(), reason: e.to_string() })?;
-        if metadata.format != FORMAT_NAME || !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&metadata.version) {
-            return Err(DatasetError::Version { path: meta_path, format: metadata.format, version: metadata.version });
-        }
-        check::metadata(&metadata).map_err(|p| corrupt(&meta_path, p))?;
-
-        let hier_path = path.join(HIERARCHY_FILE);
-        let hier = std::fs::read(&hier_path).map_err(io(&hier_path))?;
-        let (attrs, rec) = (metadata.attributes.len(), metadata.hierarchy_record_size);
-        if metadata.nodes.checked_mul(rec as u64) != Some(hier.len() as u64) {
-            let problem =
-                Corruption::HierarchyLength { bytes: hier.len() as u64, nodes: metadata.nodes, record_size: rec };
-            return Err(corrupt(&hier_path, problem));
-        }
-        let checksums = metadata.has_checksums();
-        let nodes: Vec<Node> = hier.chunks_exact(rec).map(|b| NodeRecord::read_from(b, attrs, checksums)).collect();
-        let mut index = HashMap::with_capacity(nodes.len());
-        for (i, n) in nodes.iter().enumerate() {
-            if index.insert(n.key, i).is_some() {
-                return Err(corrupt(&hier_path, Corruption::DuplicateNode { key: n.key }));
+        let files = Files::open(path)?;
+        let (m, hier_path) = (&files.metadata, path.join(HIERARCHY_FILE));
+        let corrupt = |problem| DatasetError::Corrupt { path: hier_path.clone(), problem };
+        let hier = std::fs::read(&hier_path).map_err(|source| DatasetError::Io { path: hier_path.clone(), source })?;
+        let attrs = m.attributes.len();
+        let (nodes, pages) = match m.hierarchy_pages {
+            Some(p) => {
+                if p.bytes != hier.len() as u64 {
+                    let problem = format!("{} bytes, but metadata.json says {}", hier.len(), p.bytes);
+                    return Err(corrupt(Corruption::PageLayout { problem }));
+                }
+                let mut nodes = Vec::new();
+                let mut queue = vec![(NodeKey::ROOT, p.root)];
+                let mut pages = 0u64;
+                while let Some((key, at)) = queue.pop() {
+                    let bytes = hier
+                        .get(at.offset as usize..at.end() as usize)
+                        .ok_or_else(|| corrupt(page_problem(key, &at, "lies past the end of the file".into())))?;
+                    let page = read_page(bytes, &at, key, attrs).map_err(|p| corrupt(page_problem(key, &at, p)))?;
+                    nodes.extend(page.nodes);
+                    queue.extend(page.children);
+                    pages += 1;
+                }
+                if pages != p.pages || nodes.len() as u64 != m.nodes {
+                    let problem = format!(
+                        "{pages} pages of {} records, but metadata.json says {} pages of {} nodes",
+                        nodes.len(),
+                        p.pages,
+                        m.nodes
+                    );
+                    return Err(corrupt(Corruption::PageLayout { problem }));
+                }
+                nodes.sort_by_key(|n: &Node| (n.key.level, n.key.morton()));
+                (nodes, pages)
             }
-        }
+            None => {
+                let rec = m.hierarchy_record_size;
+                if m.nodes.checked_mul(rec as u64) != Some(hier.len() as u64) {
+                    let problem =
+                        Corruption::HierarchyLength { bytes: hier.len() as u64, nodes: m.nodes, record_size: rec };
+                    return Err(corrupt(problem));
+                }
+                let checksums = m.has_checksums();
+                (hier.chunks_exact(rec).map(|b| NodeRecord::read_from(b, attrs, checksums)).collect(), 1)
+            }
+        };
+        let index = index_of(&nodes).map_err(corrupt)?;
+        check::hierarchy(m, &nodes, &index, files.octree_len).map_err(|(part, p)| files.corrupt(part, p))?;
+        let loaded = HierarchyLoaded {
+            hierarchy_bytes_loaded: hier.len() as u64,
+            hierarchy_bytes: hier.len() as u64,
+            hierarchy_pages_loaded: pages,
+            hierarchy_pages: pages,
+        };
+        Ok(files.into_dataset(nodes, index, Paging { loaded, ..Paging::default() }))
+    }
 
-        let oct_path = path.join(OCTREE_FILE);
-        let octree = File::open(&oct_path).map_err(io(&oct_path))?;
-        let len = octree.metadata().map_err(io(&oct_path))?.len();
-        if len != metadata.octree_bytes {
-            return Err(corrupt(&oct_path, Corruption::OctreeLength { found: len, expected: metadata.octree_bytes }));
+    /// Opens `path` reading only the root page of its hierarchy (a version 4
+    /// dataset; older ones are read whole, as [`Dataset::open`] does), so a
+    /// view of a huge dataset starts after a few KB; each node is checked on
+    /// its own as its page arrives ([`Dataset::load_page`]). The checks that
+    /// need every node (point total, blocks tiling `octree.bin`) are
+    /// [`Dataset::open`]'s.
+    pub fn open_paged(path: &Path) -> Result<Dataset, DatasetError> {
+        let files = Files::open(path)?;
+        let Some(p) = files.metadata.hierarchy_pages else { return Dataset::open(path) };
+        let hier_path = path.join(HIERARCHY_FILE);
+        let len = files.hierarchy.metadata().map_err(|source| DatasetError::Io { path: hier_path.clone(), source })?;
+        if len.len() != p.bytes {
+            let problem = format!("{} bytes, but metadata.json says {}", len.len(), p.bytes);
+            return Err(DatasetError::Corrupt { path: hier_path, problem: Corruption::PageLayout { problem } });
         }
-        check::hierarchy(&metadata, &nodes, &index, len).map_err(|(part, p)| {
-            let file = match part {
-                Part::Hierarchy => &hier_path,
-                Part::Octree => &oct_path,
-            };
-            corrupt(file, p)
-        })?;
-        Ok(Dataset { path: path.to_path_buf(), metadata, nodes, index, octree })
+        let page = files.read_page(NodeKey::ROOT, &p.root)?;
+        let index = index_of(&page.nodes).map_err(|problem| DatasetError::Corrupt { path: hier_path, problem })?;
+        let loaded = HierarchyLoaded {
+            hierarchy_bytes_loaded: u64::from(p.root.size),
+            hierarchy_bytes: p.bytes,
+            hierarchy_pages_loaded: 1,
+            hierarchy_pages: p.pages,
+        };
+        let paging = Paging { nodes: HashMap::new(), unloaded: page.children.into_iter().collect(), loaded };
+        Ok(files.into_dataset(page.nodes, index, paging))
+    }
+
+    /// Reads the page rooted at `key` (one a loaded page names), checks it
+    /// and its nodes, and adds them to the dataset; returns the page. A page
+    /// that cannot be read or is damaged is an error naming `hierarchy.bin`
+    /// and the page, and leaves the dataset as it was: the rest of the
+    /// hierarchy stays usable.
+    pub fn load_page(&self, key: NodeKey) -> Result<Page, DatasetError> {
+        let at = self.paging().unloaded.get(&key).copied();
+        let Some(at) = at else {
+            return Err(DatasetError::UnknownPage { path: self.path.join(HIERARCHY_FILE), key });
+        };
+        let files = FilesRef { path: &self.path, metadata: &self.metadata, hierarchy: &self.hierarchy };
+        let page = files.read_page(key, &at)?;
+        let mut paging = self.paging();
+        if paging.unloaded.remove(&key).is_some() {
+            paging.nodes.extend(page.nodes.iter().map(|n| (n.key, n.clone())));
+            paging.unloaded.extend(page.children.iter().copied());
+            paging.loaded.hierarchy_bytes_loaded += u64::from(at.size);
+            paging.loaded.hierarchy_pages_loaded += 1;
+        }
+        Ok(page)
+    }
+
+    /// Root keys of the pages named by loaded pages and not loaded yet.
+    pub fn unloaded_pages(&self) -> Vec<NodeKey> {
+        self.paging().unloaded.keys().copied().collect()
+    }
+
+    /// Every node in memory: [`Dataset::nodes`] and those of pages loaded since.
+    pub fn loaded_nodes(&self) -> Vec<Node> {
+        let paging = self.paging();
+        self.nodes.iter().chain(paging.nodes.values()).cloned().collect()
+    }
+
+    /// How much of the hierarchy has been read.
+    pub fn hierarchy_loaded(&self) -> HierarchyLoaded {
+        self.paging().loaded
+    }
+
+    fn paging(&self) -> std::sync::MutexGuard<'_, Paging> {
+        self.paging.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The node of `key`, wherever it was loaded from (a copy: pages load
+    /// while others read); `None` when no loaded page has it.
+    pub fn lookup(&self, key: NodeKey) -> Option<Node> {
+        self.node(key).cloned().or_else(|| self.paging().nodes.get(&key).cloned())
+    }
+
+    /// [`Dataset::lookup`], or an error naming the dataset and the key.
+    pub fn require_loaded(&self, key: NodeKey) -> Result<Node, DatasetError> {
+        self.lookup(key).ok_or_else(|| DatasetError::UnknownNode { path: self.path.clone(), key })
     }
 
     pub fn node(&self, key: NodeKey) -> Option<&Node> {
@@ -249,6 +373,118 @@ impl Dataset {
         let (key, mask) = (node.key, node.child_mask);
         (0..8u8).filter(move |d| mask >> d & 1 == 1).map(move |d| key.child(d))
     }
+}
+
+/// A dataset's metadata (read and checked) and its open binary files, before its hierarchy is read.
+struct Files {
+    path: PathBuf,
+    metadata: Metadata,
+    octree: File,
+    octree_len: u64,
+    hierarchy: File,
+}
+
+impl Files {
+    fn open(path: &Path) -> Result<Files, DatasetError> {
+        let meta_path = path.join(METADATA_FILE);
+        if !meta_path.is_file() {
+            return Err(DatasetError::NotADataset { path: path.to_path_buf() });
+        }
+        let io = |f: &Path| {
+            let f = f.to_path_buf();
+            move |source| DatasetError::Io { path: f, source }
+        };
+        let text = std::fs::read_to_string(&meta_path).map_err(io(&meta_path))?;
+        let metadata: Metadata = serde_json::from_str(&text)
+            .map_err(|e| DatasetError::Metadata { path: meta_path.clone(), reason: e.to_string() })?;
+        if metadata.format != FORMAT_NAME || !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&metadata.version) {
+            return Err(DatasetError::Version { path: meta_path, format: metadata.format, version: metadata.version });
+        }
+        check::metadata(&metadata).map_err(|problem| DatasetError::Corrupt { path: meta_path.clone(), problem })?;
+        let hier_path = path.join(HIERARCHY_FILE);
+        let hierarchy = File::open(&hier_path).map_err(io(&hier_path))?;
+        let oct_path = path.join(OCTREE_FILE);
+        let octree = File::open(&oct_path).map_err(io(&oct_path))?;
+        let octree_len = octree.metadata().map_err(io(&oct_path))?.len();
+        if octree_len != metadata.octree_bytes {
+            let problem = Corruption::OctreeLength { found: octree_len, expected: metadata.octree_bytes };
+            return Err(DatasetError::Corrupt { path: oct_path, problem });
+        }
+        Ok(Files { path: path.to_path_buf(), metadata, octree, octree_len, hierarchy })
+    }
+
+    fn corrupt(&self, part: Part, problem: Corruption) -> DatasetError {
+        let file = match part {
+            Part::Hierarchy => HIERARCHY_FILE,
+            Part::Octree => OCTREE_FILE,
+        };
+        DatasetError::Corrupt { path: self.path.join(file), problem }
+    }
+
+    fn read_page(&self, key: NodeKey, at: &PageRef) -> Result<Page, DatasetError> {
+        FilesRef { path: &self.path, metadata: &self.metadata, hierarchy: &self.hierarchy }.read_page(key, at)
+    }
+
+    fn into_dataset(self, nodes: Vec<Node>, index: HashMap<NodeKey, usize>, paging: Paging) -> Dataset {
+        Dataset {
+            path: self.path,
+            metadata: self.metadata,
+            nodes,
+            index,
+            octree: self.octree,
+            hierarchy: self.hierarchy,
+            paging: Mutex::new(paging),
+        }
+    }
+}
+
+/// What reading one page needs, borrowed from a [`Files`] or a [`Dataset`].
+struct FilesRef<'a> {
+    path: &'a Path,
+    metadata: &'a Metadata,
+    hierarchy: &'a File,
+}
+
+impl FilesRef<'_> {
+    /// Reads the page of `key` at `at` with a positioned read, checks it
+    /// ([`read_page`]) and each of its nodes on its own ([`check::node`]).
+    fn read_page(&self, key: NodeKey, at: &PageRef) -> Result<Page, DatasetError> {
+        let hier_path = self.path.join(HIERARCHY_FILE);
+        let corrupt = |problem| DatasetError::Corrupt { path: hier_path.clone(), problem };
+        let mut bytes = vec![0; at.size as usize];
+        self.hierarchy.read_exact_at(&mut bytes, at.offset).map_err(|source| match source.kind() {
+            std::io::ErrorKind::UnexpectedEof => corrupt(page_problem(key, at, "lies past the end of the file".into())),
+            _ => DatasetError::Io { path: hier_path.clone(), source },
+        })?;
+        let page = read_page(&bytes, at, key, self.metadata.attributes.len())
+            .map_err(|problem| corrupt(page_problem(key, at, problem)))?;
+        for n in &page.nodes {
+            check::node(self.metadata, n, self.metadata.octree_bytes).map_err(|(part, problem)| {
+                let file = match part {
+                    Part::Hierarchy => HIERARCHY_FILE,
+                    Part::Octree => OCTREE_FILE,
+                };
+                DatasetError::Corrupt { path: self.path.join(file), problem }
+            })?;
+        }
+        Ok(page)
+    }
+}
+
+/// A page's problem, naming the page.
+fn page_problem(key: NodeKey, at: &PageRef, problem: String) -> Corruption {
+    Corruption::Page { key, offset: at.offset, end: at.end(), problem }
+}
+
+/// Each node's position in `nodes`; a key that appears twice is corrupt.
+fn index_of(nodes: &[Node]) -> Result<HashMap<NodeKey, usize>, Corruption> {
+    let mut index = HashMap::with_capacity(nodes.len());
+    for (i, n) in nodes.iter().enumerate() {
+        if index.insert(n.key, i).is_some() {
+            return Err(Corruption::DuplicateNode { key: n.key });
+        }
+    }
+    Ok(index)
 }
 
 thread_local! {

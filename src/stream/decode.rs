@@ -129,7 +129,7 @@ pub fn class_color(class: u8) -> u32 {
 
 /// Decodes `key` for `mode` (already resolved for the dataset).
 pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -> Result<DecodedNode, DatasetError> {
-    let node = ds.require(key)?;
+    let node = &ds.require_loaded(key)?;
     let g = &ds.metadata.grid;
     let base = g.node_min_rel3(key);
     let origin =

@@ -7,9 +7,13 @@
 //! requests in flight is bounded, and the caller issues them in priority
 //! order, so the nodes the view needs most arrive first and a fast flight
 //! never queues thousands of stale loads.
+//!
+//! Hierarchy pages of a paged dataset ([`Dataset::load_page`]) go through the
+//! same queue and threads: a [`Job::Page`] comes back as a [`Done::Page`]
+//! with the page's nodes (already added to the dataset) or why it failed.
 
 use super::decode::{decode, ColorMode, ColorScale, DecodedNode};
-use crate::dataset::{Dataset, DatasetError, NodeKey};
+use crate::dataset::{Dataset, DatasetError, NodeKey, Page};
 use crossbeam::channel::{unbounded, Receiver, Sender};
 use std::collections::HashSet;
 use std::sync::Arc;
@@ -26,20 +30,42 @@ pub struct LoadFailure {
     pub error: Box<DatasetError>,
 }
 
-/// What one request came back as.
+/// What one node request came back as.
 pub type Loaded = Result<DecodedNode, LoadFailure>;
 
+/// One hierarchy page request come back: its root key and its page, or why not.
+pub struct PageLoaded {
+    pub key: NodeKey,
+    pub page: Result<Page, Box<DatasetError>>,
+}
+
+/// Work for a loader thread.
+enum Job {
+    Node(LoadKey),
+    /// The hierarchy page rooted at this node.
+    Page(NodeKey),
+}
+
+/// What a loader thread sends back.
+pub enum Done {
+    Node(Loaded),
+    Page(PageLoaded),
+}
+
 pub struct Loader {
-    requests: Option<Sender<LoadKey>>,
-    results: Receiver<Loaded>,
+    requests: Option<Sender<Job>>,
+    results: Receiver<Done>,
     in_flight: HashSet<LoadKey>,
+    pages_in_flight: HashSet<NodeKey>,
+    /// Pages that came back while [`Loader::wait`] or [`Loader::poll`] looked for nodes.
+    pages_done: Vec<PageLoaded>,
     max_in_flight: usize,
     workers: Vec<JoinHandle<()>>,
 }
 
 impl Loader {
     pub fn new(ds: Arc<Dataset>, scale: ColorScale, threads: usize, max_in_flight: usize) -> Loader {
-        let (req_tx, req_rx) = unbounded::<LoadKey>();
+        let (req_tx, req_rx) = unbounded::<Job>();
         let (res_tx, res_rx) = unbounded();
         let workers = (0..threads.max(1))
             .map(|i| {
@@ -47,10 +73,17 @@ impl Loader {
                 std::thread::Builder::new()
                     .name(format!("loader-{i}"))
                     .spawn(move || {
-                        for (key, mode) in rx {
-                            let loaded = decode(&ds, key, mode, &scale)
-                                .map_err(|error| LoadFailure { key: (key, mode), error: Box::new(error) });
-                            if tx.send(loaded).is_err() {
+                        for job in rx {
+                            let done = match job {
+                                Job::Node((key, mode)) => Done::Node(
+                                    decode(&ds, key, mode, &scale)
+                                        .map_err(|error| LoadFailure { key: (key, mode), error: Box::new(error) }),
+                                ),
+                                Job::Page(key) => {
+                                    Done::Page(PageLoaded { key, page: ds.load_page(key).map_err(Box::new) })
+                                }
+                            };
+                            if tx.send(done).is_err() {
                                 break;
                             }
                         }
@@ -62,6 +95,8 @@ impl Loader {
             requests: Some(req_tx),
             results: res_rx,
             in_flight: HashSet::new(),
+            pages_in_flight: HashSet::new(),
+            pages_done: Vec::new(),
             max_in_flight: max_in_flight.max(1),
             workers,
         }
@@ -73,12 +108,28 @@ impl Loader {
         if self.in_flight.contains(&(key, mode)) {
             return true;
         }
-        if self.in_flight.len() >= self.max_in_flight {
+        if self.in_flight() >= self.max_in_flight {
             return false;
         }
-        let sent = self.requests.as_ref().is_some_and(|r| r.send((key, mode)).is_ok());
+        let sent = self.requests.as_ref().is_some_and(|r| r.send(Job::Node((key, mode))).is_ok());
         if sent {
             self.in_flight.insert((key, mode));
+        }
+        sent
+    }
+
+    /// Asks for the hierarchy page rooted at `key`, as [`Loader::request`]
+    /// does for a node (pages share the bound on requests in flight).
+    pub fn request_page(&mut self, key: NodeKey) -> bool {
+        if self.pages_in_flight.contains(&key) {
+            return true;
+        }
+        if self.in_flight() >= self.max_in_flight {
+            return false;
+        }
+        let sent = self.requests.as_ref().is_some_and(|r| r.send(Job::Page(key)).is_ok());
+        if sent {
+            self.pages_in_flight.insert(key);
         }
         sent
     }
@@ -87,38 +138,66 @@ impl Loader {
         self.in_flight.contains(&(key, mode))
     }
 
+    /// Node and page requests in flight.
     pub fn in_flight(&self) -> usize {
-        self.in_flight.len()
+        self.in_flight.len() + self.pages_in_flight.len()
     }
 
-    fn finish(&mut self, r: Loaded) -> Loaded {
-        let key = match &r {
-            Ok(node) => (node.key, node.mode),
-            Err(failure) => failure.key,
+    fn finish(&mut self, done: Done) -> Done {
+        match &done {
+            Done::Node(Ok(node)) => self.in_flight.remove(&(node.key, node.mode)),
+            Done::Node(Err(failure)) => self.in_flight.remove(&failure.key),
+            Done::Page(p) => self.pages_in_flight.remove(&p.key),
         };
-        self.in_flight.remove(&key);
-        r
+        done
     }
 
-    /// Requests that came back by now (decoded or failed), without waiting.
+    /// The next request come back, node or page, without waiting.
+    pub fn poll_any(&mut self) -> Option<Done> {
+        if let Some(p) = self.pages_done.pop() {
+            return Some(Done::Page(p));
+        }
+        let done = self.results.try_recv().ok()?;
+        Some(self.finish(done))
+    }
+
+    /// Waits for the next request to come back, node or page; `None` when nothing is in flight.
+    pub fn wait_any(&mut self) -> Option<Done> {
+        if let Some(p) = self.pages_done.pop() {
+            return Some(Done::Page(p));
+        }
+        if self.in_flight() == 0 {
+            return None;
+        }
+        let done = self.results.recv().ok()?;
+        Some(self.finish(done))
+    }
+
+    /// Node requests that came back by now (decoded or failed), without
+    /// waiting; pages that come back meanwhile wait for [`Loader::poll_any`].
     pub fn poll(&mut self, max: usize) -> Vec<Loaded> {
         let mut out = Vec::new();
         while out.len() < max {
             match self.results.try_recv() {
-                Ok(r) => out.push(self.finish(r)),
+                Ok(done) => match self.finish(done) {
+                    Done::Node(r) => out.push(r),
+                    Done::Page(p) => self.pages_done.push(p),
+                },
                 Err(_) => break,
             }
         }
         out
     }
 
-    /// Waits for the next request to come back; `None` when nothing is in flight.
+    /// Waits for the next node request to come back; `None` when no node is in flight.
     pub fn wait(&mut self) -> Option<Loaded> {
-        if self.in_flight.is_empty() {
-            return None;
+        while !self.in_flight.is_empty() {
+            match self.finish(self.results.recv().ok()?) {
+                Done::Node(r) => return Some(r),
+                Done::Page(p) => self.pages_done.push(p),
+            }
         }
-        let r = self.results.recv().ok()?;
-        Some(self.finish(r))
+        None
     }
 }
 

@@ -15,5 +15,5 @@ pub mod selection;
 
 pub use cache::NodeCache;
 pub use decode::{ColorMode, ColorScale, DecodedNode};
-pub use loader::{LoadFailure, Loaded, Loader};
-pub use selection::{select, Hierarchy, Selected, SelectionParams};
+pub use loader::{Done, LoadFailure, Loaded, Loader, PageLoaded};
+pub use selection::{select, select_with_pages, Hierarchy, Selected, SelectionParams};

@@ -7,26 +7,41 @@
 //! reached through its parent, so every selected node's ancestors are
 //! selected too; with additive LOD that is what keeps the picture whole while
 //! children are still loading.
+//!
+//! In a paged dataset a node's children may sit in a hierarchy page not
+//! loaded yet; selection then names that page ([`select_with_pages`]), in
+//! the order it reached it, and the caller loads it for a later frame.
 
 use crate::camera::Camera;
 use crate::dataset::{Grid, NodeKey};
 use glam::DVec3;
 use std::cmp::Ordering;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::{BinaryHeap, HashMap, HashSet};
 
 /// The part of a dataset's hierarchy that selection reads.
 pub struct Hierarchy {
     pub grid: Grid,
     /// Per node: point count and child mask.
     pub nodes: HashMap<NodeKey, (u32, u8)>,
+    /// Root keys of hierarchy pages not loaded yet.
+    pub unloaded_pages: HashSet<NodeKey>,
 }
 
 impl Hierarchy {
+    /// The nodes and pages the dataset has loaded so far.
     pub fn from_dataset(ds: &crate::dataset::Dataset) -> Hierarchy {
         Hierarchy {
             grid: ds.metadata.grid,
-            nodes: ds.nodes.iter().map(|n| (n.key, (n.points, n.child_mask))).collect(),
+            nodes: ds.loaded_nodes().iter().map(|n| (n.key, (n.points, n.child_mask))).collect(),
+            unloaded_pages: ds.unloaded_pages().into_iter().collect(),
         }
+    }
+
+    /// Adds a page that arrived: its nodes, and its child pages as not loaded.
+    pub fn add_page(&mut self, key: NodeKey, page: &crate::dataset::Page) {
+        self.unloaded_pages.remove(&key);
+        self.nodes.extend(page.nodes.iter().map(|n| (n.key, (n.points, n.child_mask))));
+        self.unloaded_pages.extend(page.children.iter().map(|c| c.0));
     }
 }
 
@@ -93,6 +108,12 @@ pub fn projected_radius(grid: &Grid, key: NodeKey, cam: &Camera, height: u32) ->
 /// The nodes to draw for `cam`, highest priority first; their points sum to at
 /// most the budget. Traversal stops at the first node that does not fit.
 pub fn select(h: &Hierarchy, cam: &Camera, p: &SelectionParams) -> Vec<Selected> {
+    select_with_pages(h, cam, p).0
+}
+
+/// [`select`], and the unloaded hierarchy pages whose roots the traversal
+/// would have considered (visible and large enough), in the order it reached them.
+pub fn select_with_pages(h: &Hierarchy, cam: &Camera, p: &SelectionParams) -> (Vec<Selected>, Vec<NodeKey>) {
     let aspect = f64::from(p.width) / f64::from(p.height.max(1));
     let frustum = cam.frustum(aspect);
     let visible = |key: NodeKey| {
@@ -100,6 +121,7 @@ pub fn select(h: &Hierarchy, cam: &Camera, p: &SelectionParams) -> Vec<Selected>
         frustum.intersects_box(DVec3::from(lo), DVec3::from(hi))
     };
     let mut out = Vec::new();
+    let mut pages = Vec::new();
     let mut heap = BinaryHeap::new();
     if h.nodes.contains_key(&NodeKey::ROOT) && visible(NodeKey::ROOT) {
         heap.push(Entry { priority: projected_radius(&h.grid, NodeKey::ROOT, cam, p.height), key: NodeKey::ROOT });
@@ -117,14 +139,20 @@ pub fn select(h: &Hierarchy, cam: &Camera, p: &SelectionParams) -> Vec<Selected>
                 continue;
             }
             let child = key.child(d);
-            if !h.nodes.contains_key(&child) || !visible(child) {
+            let known = h.nodes.contains_key(&child);
+            if !(known || h.unloaded_pages.contains(&child)) || !visible(child) {
                 continue;
             }
             let r = projected_radius(&h.grid, child, cam, p.height);
-            if r >= p.min_node_px * 0.5 {
+            if r < p.min_node_px * 0.5 {
+                continue;
+            }
+            if known {
                 heap.push(Entry { priority: r, key: child });
+            } else {
+                pages.push(child);
             }
         }
     }
-    out
+    (out, pages)
 }
