@@ -99,6 +99,9 @@ pub struct DatasetInfo {
     pub attributes: Vec<&'static str>,
     pub nodes: u64,
     pub levels: u32,
+    /// Pages of the hierarchy (format version 4; 1 for a flat hierarchy) and their bytes.
+    pub hierarchy_pages: u64,
+    pub hierarchy_bytes: u64,
     pub per_level: Vec<LevelInfo>,
     pub root_spacing: f64,
     pub octree_bytes: u64,
@@ -207,6 +210,8 @@ fn dataset_info(ds: &Dataset) -> DatasetInfo {
         attributes: m.attributes.iter().map(|a| a.name.name()).collect(),
         nodes: m.nodes,
         levels: m.levels,
+        hierarchy_pages: ds.hierarchy_loaded().hierarchy_pages,
+        hierarchy_bytes: ds.hierarchy_loaded().hierarchy_bytes,
         per_level,
         root_spacing: m.root_spacing,
         octree_bytes: m.octree_bytes,
@@ -245,6 +250,7 @@ pub fn to_text(info: &Info) -> String {
     match info {
         Info::Dataset(d) => {
             out += &format!("  nodes       {}  in {} levels\n", d.nodes, d.levels);
+            out += &format!("  hierarchy   {} bytes in {} pages\n", d.hierarchy_bytes, d.hierarchy_pages);
             out += &format!("  on disk     {:.1} bytes/point (compression: {})\n", d.bytes_per_point, d.compression);
             out += "  level  nodes      points    spacing\n";
             for l in &d.per_level {
@@ -300,8 +306,9 @@ mod tests {
         let ds = info(&out).unwrap();
         assert_eq!(
             keys(&ds),
-            set("attributes bounds bytes_per_point checksums compression crs cube format_version header kind levels nodes \
-                 octree_bytes offset path per_level point_format points root_spacing scale settings sources")
+            set("attributes bounds bytes_per_point checksums compression crs cube format_version header hierarchy_bytes \
+                 hierarchy_pages kind levels nodes octree_bytes offset path per_level point_format points root_spacing \
+                 scale settings sources")
         );
         let json = serde_json::to_value(&ds).unwrap();
         assert_eq!(json["kind"], "dataset");

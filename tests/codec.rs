@@ -250,7 +250,7 @@ fn version_3_round_trips_every_shared_real_file_losslessly() {
         let out = dir.path().join(format!("{name}.octree"));
         convert_to(std::slice::from_ref(&input), &out, &small_opts());
         let ds = Dataset::open(&out).unwrap();
-        assert_eq!(ds.metadata.version, 3, "{}: compressed by default", row.file);
+        assert_eq!(ds.metadata.version, 4, "{}: compressed (and paged) by default", row.file);
         let raw: u64 = ds.metadata.attributes.iter().map(|a| a.size as u64).sum::<u64>() * row.points;
         assert!(ds.metadata.octree_bytes < raw || row.points < 50, "{}: {} bytes", row.file, ds.metadata.octree_bytes);
         ds.verify().unwrap_or_else(|e| panic!("{}: {e}", row.file));
@@ -315,7 +315,7 @@ fn attributes_at_their_limits_survive_a_compressed_dataset() {
     let out = dir.path().join("limits.octree");
     convert_to(std::slice::from_ref(&las_path), &out, &small_opts());
     let ds = Dataset::open(&out).unwrap();
-    assert_eq!(ds.metadata.version, 3);
+    assert_eq!(ds.metadata.version, 4);
     let exported = dir.path().join("back.las");
     pointao::dataset::export(&ds, &exported, &Default::default(), false).unwrap();
     let mut a = points_of(&las_path);
@@ -362,7 +362,8 @@ fn a_corrupt_compressed_block_is_a_one_line_error_naming_the_node() {
     let dir = tmp();
     let fresh = |name: &str| {
         let out = dir.path().join(name);
-        convert_to(&[data("simple.las")], &out, &small_opts());
+        // A flat hierarchy (version 3): its block CRCs sit at fixed offsets `damage` can rewrite.
+        convert_to(&[data("simple.las")], &out, &pointao::convert::ConvertOptions { paging: false, ..small_opts() });
         out
     };
     let las = dir.path().join("out.las");
@@ -413,7 +414,7 @@ fn a_corrupt_compressed_block_is_a_one_line_error_naming_the_node() {
 }
 
 /// `--compression off` writes format version 2 (raw blocks, the LAS record
-/// size a point); on (the default) writes version 3, smaller, with the same points.
+/// size a point); on (the default) writes version 4, smaller, with the same points.
 #[test]
 fn compression_off_writes_version_2_with_the_same_points() {
     let dir = tmp();
@@ -425,7 +426,7 @@ fn compression_off_writes_version_2_with_the_same_points() {
     let o = pointao(&args, &[&data("simple.las")]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (a, b) = (Dataset::open(&on).unwrap(), Dataset::open(&off).unwrap());
-    assert_eq!((a.metadata.version, b.metadata.version), (3, 2));
+    assert_eq!((a.metadata.version, b.metadata.version), (4, 2));
     let record: u64 = b.metadata.attributes.iter().map(|x| x.size as u64).sum();
     assert_eq!(b.metadata.octree_bytes, record * 1065);
     assert!(a.metadata.octree_bytes < b.metadata.octree_bytes, "{} bytes", a.metadata.octree_bytes);

@@ -17,6 +17,15 @@ fn dataset(dir: &Path, name: &str) -> PathBuf {
     out
 }
 
+/// The same with one flat hierarchy (format version 3), whose records sit at
+/// fixed offsets a test can edit (a paged one refuses any edit by its CRCs).
+fn dataset_flat(dir: &Path, name: &str) -> PathBuf {
+    let out = dir.join(name);
+    let opts = pointao::convert::ConvertOptions { paging: false, ..small_opts() };
+    convert_to(&[data("simple.las")], &out, &opts);
+    out
+}
+
 /// The same, uncompressed (format version 2: what a version 1 dataset is made from).
 fn dataset_v2(dir: &Path, name: &str) -> PathBuf {
     let out = dir.join(name);
@@ -77,7 +86,7 @@ fn edit_metadata(ds: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
 #[test]
 fn one_byte_changed_in_hierarchy_is_refused() {
     let dir = tmp();
-    let ds_path = dataset(dir.path(), "d.octree");
+    let ds_path = dataset_flat(dir.path(), "d.octree");
     let good = Dataset::open(&ds_path).unwrap();
     let want = exported_points(&good, &dir.path().join("good.las")).unwrap();
     assert_eq!(want.len(), 1065);
@@ -341,7 +350,7 @@ fn max_leaf_points_above_chunk_cap_does_not_panic() {
 #[test]
 fn info_refuses_a_node_level_beyond_the_levels() {
     let dir = tmp();
-    let ds_path = dataset(dir.path(), "d.octree");
+    let ds_path = dataset_flat(dir.path(), "d.octree");
     let ds = Dataset::open(&ds_path).unwrap();
     let (levels, rec) = (ds.metadata.levels, ds.metadata.hierarchy_record_size);
     let last = ds.nodes.len() - 1;

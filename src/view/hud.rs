@@ -107,6 +107,17 @@ fn hud(ui: &mut egui::Ui, info: &HudInfo<'_>) {
         let state = if s.complete { "complete" } else { "streaming" };
         row("loads", format!("{} in flight ({state})", s.loads_in_flight));
         row("GPU memory", format!("{:.0} / {:.0} MiB", mib(info.gpu_memory.0), mib(info.gpu_memory.1)));
+        let h = &s.hierarchy;
+        row(
+            "hierarchy",
+            format!(
+                "{:.1} of {:.1} MiB, {} of {} pages",
+                mib(h.hierarchy_bytes_loaded),
+                mib(h.hierarchy_bytes),
+                h.hierarchy_pages_loaded,
+                h.hierarchy_pages
+            ),
+        );
         if info.compute_bytes > 0 {
             row("compute buffers", format!("{:.0} MiB", mib(info.compute_bytes)));
         }
