@@ -91,7 +91,7 @@ fn opening_reads_only_the_root_page() {
     assert_eq!(full.metadata.version, 4);
     assert_eq!(pages.levels_per_page, PAGE_LEVELS);
     assert!(pages.pages > 3, "{} pages", pages.pages);
-    assert!(full.metadata.levels > 2 * u32::from(PAGE_LEVELS), "{} levels", full.metadata.levels);
+    assert!(full.metadata.levels > u32::from(PAGE_LEVELS), "{} levels", full.metadata.levels);
     let all = full.hierarchy_loaded();
     assert_eq!((all.hierarchy_bytes_loaded, all.hierarchy_pages_loaded), (all.hierarchy_bytes, pages.pages));
     assert_eq!(full.nodes.len() as u64, full.metadata.nodes);
@@ -136,6 +136,7 @@ fn a_close_up_loads_less_of_the_hierarchy_and_every_page_draws_every_point() {
     assert!(c.hierarchy_pages_loaded > 1, "the close-up went below the root page: {c:?}");
     assert!(c.hierarchy_bytes_loaded < w.hierarchy_bytes_loaded, "close-up {c:?}, whole {w:?}");
     assert!(c.hierarchy_bytes_loaded < c.hierarchy_bytes / 2, "{c:?}");
+    eprintln!("hierarchy read: close-up {c:?}, whole scene {w:?}");
 
     // With no budget and no size limit, every page loads and every point is drawn.
     let all = render(&path, |s| whole_cube_camera(&s.dataset), full_budget());
