@@ -147,8 +147,10 @@ fn the_default_view_fills_most_of_the_frame() {
     // Every point of the scan stays inside the frame.
     let session = Session::open(&autzen, SessionOptions::default()).unwrap();
     let camera = session.framing_camera(60.0, 16.0 / 9.0);
-    for node in &session.dataset.nodes {
-        for p in session.dataset.world_positions(node).unwrap() {
+    // Every node: the session read only the root page of the hierarchy.
+    let all = pointao::dataset::Dataset::open(&autzen).unwrap();
+    for node in &all.nodes {
+        for p in all.world_positions(node).unwrap() {
             let (px, _, _) = camera.project(DVec3::from(p), 1600, 900).expect("in front of the camera");
             assert!((0.0..=1600.0).contains(&px[0]) && (0.0..=900.0).contains(&px[1]), "{p:?} at {px:?}");
         }

@@ -8,7 +8,7 @@ pub const FORMAT_NAME: &str = "pointao-octree";
 /// hierarchy records and the LAS header fields ([`HeaderFields`]); 3
 /// compresses each block ([`super::codec`]); 4 stores the hierarchy in pages
 /// ([`super::PAGE_LEVELS`] levels each) that a viewer reads on demand.
-/// `convert --compression off` writes version 2, `--hierarchy flat` version 3.
+/// `convert --compression off` writes version 2, `--paging off` version 3.
 pub const FORMAT_VERSION: u32 = 4;
 /// The version of compressed datasets with one flat hierarchy (read whole).
 pub const FLAT_FORMAT_VERSION: u32 = 3;

@@ -15,7 +15,7 @@
 //! Opening cross-checks the three files ([`check`]); version 1 datasets (no
 //! checksums, no header fields), version 2 (uncompressed blocks, what
 //! `convert --compression off` writes) and version 3 (one flat hierarchy,
-//! `convert --hierarchy flat`) still open. [`Dataset::open`] reads the whole
+//! `convert --paging off`) still open. [`Dataset::open`] reads the whole
 //! hierarchy (all pages), for commands that need every node;
 //! [`Dataset::open_paged`] reads the root page only, and a viewer loads the
 //! other pages as it reaches them ([`Dataset::load_page`]).
