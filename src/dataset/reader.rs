@@ -163,9 +163,9 @@ impl Dataset {
         let files = Files::open(path)?;
         let Some(p) = files.metadata.hierarchy_pages else { return Dataset::open(path) };
         let hier_path = path.join(HIERARCHY_FILE);
-        let len = files.hierarchy.metadata().map_err(|source| DatasetError::Io { path: hier_path.clone(), source })?;
-        if len.len() != p.bytes {
-            let problem = format!("{} bytes, but metadata.json says {}", len.len(), p.bytes);
+        let stat = files.hierarchy.metadata().map_err(|source| DatasetError::Io { path: hier_path.clone(), source })?;
+        if stat.len() != p.bytes {
+            let problem = format!("{} bytes, but metadata.json says {}", stat.len(), p.bytes);
             return Err(DatasetError::Corrupt { path: hier_path, problem: Corruption::PageLayout { problem } });
         }
         let page = files.read_page(NodeKey::ROOT, &p.root)?;
@@ -451,9 +451,14 @@ impl FilesRef<'_> {
     fn read_page(&self, key: NodeKey, at: &PageRef) -> Result<Page, DatasetError> {
         let hier_path = self.path.join(HIERARCHY_FILE);
         let corrupt = |problem| DatasetError::Corrupt { path: hier_path.clone(), problem };
+        let past_end = |at: &PageRef| corrupt(page_problem(key, at, "lies past the end of the file".into()));
+        // A reference is trusted only as far as its parent's CRC: never allocate past the file.
+        if self.metadata.hierarchy_pages.is_some_and(|p| at.end() > p.bytes) {
+            return Err(past_end(at));
+        }
         let mut bytes = vec![0; at.size as usize];
         self.hierarchy.read_exact_at(&mut bytes, at.offset).map_err(|source| match source.kind() {
-            std::io::ErrorKind::UnexpectedEof => corrupt(page_problem(key, at, "lies past the end of the file".into())),
+            std::io::ErrorKind::UnexpectedEof => past_end(at),
             _ => DatasetError::Io { path: hier_path.clone(), source },
         })?;
         let page = read_page(&bytes, at, key, self.metadata.attributes.len())
