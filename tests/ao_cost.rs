@@ -207,7 +207,7 @@ fn skipping_leaves_out_the_hemispheres_under_a_pixel_on_the_gpu_as_on_the_cpu() 
     let scene = crack_scene(96, 72);
     let frame = scene.frame();
     // Hemispheres of 0.29, 0.86 and 1.73 px at 72 rows: the first two are skipped.
-    let ao = AoParams { radius: 0.002, ..Default::default() };
+    let ao = AoParams { radius: 0.002, r0: 1.0, ..Default::default() };
     assert_eq!(cpu::pointao_skipped_rings(&ao, &frame, true), 0b011);
     assert_eq!(cpu::pointao_skipped_rings(&ao, &frame, false), 0);
     let on = ShadeParams { ao, ..params(Shading::PointAo, AoCost::default()) };

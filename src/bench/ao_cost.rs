@@ -7,14 +7,16 @@
 //! Methods `pointao-cost` and `ssao-cost`, one curve each on the plot: the
 //! front through them is what the knobs trade. The skip pair at the default
 //! radius shows that skipping changes nothing there; the pair at
-//! `radius = 0.002` (S_r = 4: hemispheres of 0.72, 2.2, 4.3 and 7.2 px at 180
+//! `radius = 0.002`, `r0 = 1` (S_r = 4: hemispheres of 0.72, 2.2, 4.3 and 7.2 px at 180
 //! rows) shows a hemisphere under a pixel left out (at 1280×720 none is,
 //! and the two rows agree).
 
 use crate::shading::{AoCost, AoResolution, ShadeParams, Shading};
 
-/// The radius of the skip rows that put a hemisphere under a pixel at 180 rows.
+/// The radius and r0 of the skip rows that put a hemisphere under a pixel at
+/// 180 rows (r0 fixed, so the rows keep their meaning as the default r0 is tuned).
 pub const SMALL_RADIUS: f32 = 0.002;
+pub const SMALL_R0: f32 = 1.0;
 
 /// (method, settings, params) of each cost row, in the order of the table.
 pub fn cost_grid(fov_y: f32) -> Vec<(String, String, ShadeParams)> {
@@ -40,8 +42,9 @@ pub fn cost_grid(fov_y: f32) -> Vec<(String, String, ShadeParams)> {
         let mut p = ShadeParams { cost: AoCost { skip, ..full }, ..pointao };
         p.ao.hemispheres = 4;
         p.ao.radius = SMALL_RADIUS;
+        p.ao.r0 = SMALL_R0;
         let on = if skip { "on" } else { "off" };
-        add("pointao-cost", format!("S_r=4 S_h={} radius={SMALL_RADIUS} skip {on}", p.ao.samples), p);
+        add("pointao-cost", format!("S_r=4 S_h={} radius={SMALL_RADIUS} r0={SMALL_R0} skip {on}", p.ao.samples), p);
     }
     let ssao = ShadeParams::new(Shading::Ssao, fov_y);
     for (label, cost) in common {
