@@ -170,7 +170,7 @@ impl Default for AoParams {
         // tower as the renderer splats them, the box held out; the strength
         // is the mean slope of the fit truth ≈ a·term + b there, so
         // 1 − strength × term reads as the truth's visibility. The slides'
-        // form stays one flag away (`plane_reference: false, light: LightTerm::Slides`).
+        // form is [`AoParams::slides`].
         AoParams {
             hemispheres: 3,
             samples: 32,

@@ -80,8 +80,8 @@
 //! AO of the analytic scenes as the renderer splats them (stairs, trench and
 //! tower from five views each; the box held out). Two of the slides' choices
 //! lose there and are not the default: measuring Δd from the pixel's own
-//! depth (slopes occlude themselves: mean r 0.45 on the tuning views with the
-//! exact G-buffer, against 0.83 with the tangent plane) and the light term
+//! depth (slopes occlude themselves: mean r 0.44 on the tuning views with the
+//! exact G-buffer, against 0.77 with the tangent plane) and the light term
 //! 1 − ⟨ω, n⟩ (it weighs grazing directions most, which the truth's cosine
 //! weighs least; uniform ranks above it). The defaults are the plane
 //! reference, the uniform light term, radius 0.045, r0 = 2, δ0 = 0.01, a 30°
