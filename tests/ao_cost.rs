@@ -29,34 +29,6 @@ fn square_scene(w: u32, h: u32, xs: std::ops::Range<u32>, ys: std::ops::Range<u3
     s
 }
 
-/// GPU term and shaded colour against the CPU reference: the term within
-/// 1e-3 everywhere, finite and in [0, 1], the colour within 1 step. Returns the GPU term.
-fn assert_matches(scene: &Scene, params: &ShadeParams, what: &str) -> Vec<f32> {
-    let (term, shaded) = gpu(scene, params);
-    let (want, want_shaded) = cpu::shade(&scene.color, &scene.depth, &scene.normals, params);
-    let w = scene.color.width() as usize;
-    assert_eq!(term.len(), want.len(), "{what}: one term a pixel");
-    let mut worst = (0.0f32, 0usize);
-    for (i, (g, c)) in term.iter().zip(&want).enumerate() {
-        assert!(g.is_finite() && (0.0..=1.0).contains(g), "{what}: GPU term {g} at ({}, {})", i % w, i / w);
-        assert!(c.is_finite() && (0.0..=1.0).contains(c), "{what}: CPU term {c} at ({}, {})", i % w, i / w);
-        let e = (g - c).abs();
-        if e > worst.0 {
-            worst = (e, i);
-        }
-    }
-    let (e, i) = worst;
-    assert!(e <= 1e-3, "{what}: GPU {} vs CPU {} at ({}, {})", term[i], want[i], i % w, i / w);
-    for (g, c) in shaded.pixels().zip(want_shaded.pixels()) {
-        for k in 0..4 {
-            assert!((i32::from(g.0[k]) - i32::from(c.0[k])).abs() <= 1, "{what}: shaded {g:?} vs {c:?}");
-        }
-    }
-    let occluded = want.iter().filter(|&&t| t > 1e-3).count();
-    eprintln!("{what}: max |GPU − CPU| = {e:.2e}, {occluded} pixels with a term");
-    term
-}
-
 fn params(shading: Shading, cost: AoCost) -> ShadeParams {
     ShadeParams { cost, ..ShadeParams::new(shading, FOV) }
 }

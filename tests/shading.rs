@@ -17,29 +17,6 @@ use pointao::render::gpu::PointVertex;
 use pointao::render::{DrawItem, FrameParams, Renderer};
 use pointao::shading::{cpu, AoParams, EdlParams, ShadeParams, Shading, ShadingPass, SsaoParams};
 
-fn assert_matches(scene: &Scene, params: &ShadeParams, what: &str) {
-    let (term, shaded) = gpu(scene, params);
-    let (want, want_shaded) = cpu::shade(&scene.color, &scene.depth, &scene.normals, params);
-    let w = scene.color.width() as usize;
-    let mut worst = (0.0f32, 0usize);
-    for (i, (g, c)) in term.iter().zip(&want).enumerate() {
-        assert!(g.is_finite() && (0.0..=1.0).contains(g), "{what}: GPU term {g} at ({}, {})", i % w, i / w);
-        let e = (g - c).abs();
-        if e > worst.0 {
-            worst = (e, i);
-        }
-    }
-    let (e, i) = worst;
-    assert!(e <= 1e-3, "{what}: GPU {} vs CPU {} at ({}, {})", term[i], want[i], i % w, i / w);
-    for (g, c) in shaded.pixels().zip(want_shaded.pixels()) {
-        for k in 0..4 {
-            assert!((i32::from(g.0[k]) - i32::from(c.0[k])).abs() <= 1, "{what}: shaded {g:?} vs {c:?}");
-        }
-    }
-    let occluded = want.iter().filter(|&&t| t > 1e-3).count();
-    eprintln!("{what}: max |GPU − CPU| = {e:.2e}, {occluded} pixels with a term");
-}
-
 fn with_ao(ao: AoParams) -> ShadeParams {
     ShadeParams { ao, ..ShadeParams::new(Shading::PointAo, FOV) }
 }
