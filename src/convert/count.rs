@@ -11,6 +11,7 @@ use super::batches::for_each_batch;
 use super::schema::Schema;
 use super::spill::Spill;
 use super::ConvertError;
+use crate::dataset::grid::demorton3;
 use crate::dataset::{Grid, NodeKey};
 use crate::las::InputFile;
 use crate::progress::Progress;
@@ -167,21 +168,6 @@ pub fn plan_chunks(counts: &Counts, max_points: u64) -> ChunkPlan {
         }
     }
     plan
-}
-
-fn compact(mut x: u64) -> u32 {
-    x &= 0x1249249249249249;
-    x = (x ^ (x >> 2)) & 0x10c30c30c30c30c3;
-    x = (x ^ (x >> 4)) & 0x100f00f00f00f00f;
-    x = (x ^ (x >> 8)) & 0x1f0000ff0000ff;
-    x = (x ^ (x >> 16)) & 0x1f00000000ffff;
-    x = (x ^ (x >> 32)) & 0x1f_ffff;
-    x as u32
-}
-
-/// Inverse of [`crate::dataset::grid::morton3`].
-pub fn demorton3(m: u64) -> (u32, u32, u32) {
-    (compact(m >> 2), compact(m >> 1), compact(m))
 }
 
 #[cfg(test)]

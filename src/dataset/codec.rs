@@ -447,33 +447,6 @@ fn unzigzag32(z: u64) -> u32 {
     (z >> 1) ^ (z & 1).wrapping_neg()
 }
 
-fn spread(v: u32) -> u64 {
-    let mut x = u64::from(v) & 0x1f_ffff;
-    x = (x | x << 32) & 0x1f00000000ffff;
-    x = (x | x << 16) & 0x1f0000ff0000ff;
-    x = (x | x << 8) & 0x100f00f00f00f00f;
-    x = (x | x << 4) & 0x10c30c30c30c30c3;
-    x = (x | x << 2) & 0x1249249249249249;
-    x
-}
-
-fn compact(v: u64) -> u32 {
-    let mut x = v & 0x1249249249249249;
-    x = (x ^ (x >> 2)) & 0x10c30c30c30c30c3;
-    x = (x ^ (x >> 4)) & 0x100f00f00f00f00f;
-    x = (x ^ (x >> 8)) & 0x1f0000ff0000ff;
-    x = (x ^ (x >> 16)) & 0x1f00000000ffff;
-    x = (x ^ (x >> 32)) & 0x1f_ffff;
-    x as u32
-}
-
-/// Morton order of 21-bit coordinates, x in the highest bit of each triple
-/// (as [`super::grid::morton3`] and the writer's sort).
-#[inline]
-fn morton(x: u32, y: u32, z: u32) -> u64 {
-    spread(x) << 2 | spread(y) << 1 | spread(z)
-}
-
 /// Appends the position block's codec byte and payload: Morton deltas or
 /// axis deltas, whichever packs into fewer bits (Morton deltas only where
 /// they apply).
@@ -530,7 +503,7 @@ fn morton_deltas(decoded: &[u8]) -> Option<Vec<u64>> {
             if (x | y | z) >> 21 != 0 {
                 return None;
             }
-            let m = morton(x, y, z);
+            let m = super::grid::morton3(x, y, z);
             let d = m.checked_sub(prev)?;
             prev = m;
             Some(d)
@@ -564,9 +537,10 @@ fn decode_morton(payload: &[u8], n: usize, out: &mut Vec<u8>) -> Result<(), Code
                 Some(m) if m >> 63 == 0 => m,
                 _ => return Err(CodecError::Outside { codec, index }),
             };
-            rec[0..4].copy_from_slice(&compact(m >> 2).to_le_bytes());
-            rec[4..8].copy_from_slice(&compact(m >> 1).to_le_bytes());
-            rec[8..12].copy_from_slice(&compact(m).to_le_bytes());
+            let (x, y, z) = super::grid::demorton3(m);
+            rec[0..4].copy_from_slice(&x.to_le_bytes());
+            rec[4..8].copy_from_slice(&y.to_le_bytes());
+            rec[8..12].copy_from_slice(&z.to_le_bytes());
         }
         Ok(())
     })

@@ -89,6 +89,21 @@ pub fn morton3(x: u32, y: u32, z: u32) -> u64 {
     spread(x) << 2 | spread(y) << 1 | spread(z)
 }
 
+fn compact(mut x: u64) -> u32 {
+    x &= 0x1249249249249249;
+    x = (x ^ (x >> 2)) & 0x10c30c30c30c30c3;
+    x = (x ^ (x >> 4)) & 0x100f00f00f00f00f;
+    x = (x ^ (x >> 8)) & 0x1f0000ff0000ff;
+    x = (x ^ (x >> 16)) & 0x1f00000000ffff;
+    x = (x ^ (x >> 32)) & 0x1f_ffff;
+    x as u32
+}
+
+/// Inverse of [`morton3`].
+pub fn demorton3(m: u64) -> (u32, u32, u32) {
+    (compact(m >> 2), compact(m >> 1), compact(m))
+}
+
 /// The lattice and cube of a dataset.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Grid {
