@@ -255,13 +255,7 @@ fn version_3_round_trips_every_shared_real_file_losslessly() {
         assert!(ds.metadata.octree_bytes < raw || row.points < 50, "{}: {} bytes", row.file, ds.metadata.octree_bytes);
         ds.verify().unwrap_or_else(|e| panic!("{}: {e}", row.file));
         let exported = dir.path().join(format!("{name}.las"));
-        let s = pointao::dataset::export(&ds, &exported, &Default::default(), false).unwrap();
-        assert_eq!(s.points, row.points);
-        let mut a = points_of(&input);
-        let mut b = points_of(&exported);
-        a.sort();
-        b.sort();
-        assert!(a == b, "{}: exported points differ from the input", row.file);
+        assert_export_equals_input(&ds, &input, &exported, row.points, &row.file);
     }
 }
 

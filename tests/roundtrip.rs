@@ -35,13 +35,7 @@ fn every_manifest_file_round_trips_exactly() {
         let ds = Dataset::open(&out).unwrap();
         for ext in ["las", "laz"] {
             let exported = dir.path().join(format!("{name}.{ext}"));
-            let s = pointao::dataset::export(&ds, &exported, &Default::default(), false).unwrap();
-            assert_eq!(s.points, row.points);
-            let mut a = points_of(&input);
-            let mut b = points_of(&exported);
-            a.sort();
-            b.sort();
-            assert!(a == b, "{}: exported points differ from the input ({ext})", row.file);
+            assert_export_equals_input(&ds, &input, &exported, row.points, &format!("{} ({ext})", row.file));
             let h_in = las::Reader::from_path(&input).unwrap().header().clone();
             let h_out = las::Reader::from_path(&exported).unwrap().header().clone();
             assert_eq!(h_in.transforms(), h_out.transforms());

@@ -57,6 +57,24 @@ pub fn convert_to(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Conv
 }
 
 /// Every point of a LAS/LAZ file as (world x, y, z as lattice-exact f64, rest of the record bytes).
+/// Exports `ds` to `exported` and checks that it holds exactly the points
+/// of `input` (`points` of them), record for record in any order.
+pub fn assert_export_equals_input(
+    ds: &pointao::dataset::Dataset,
+    input: &Path,
+    exported: &Path,
+    points: u64,
+    what: &str,
+) {
+    let s = pointao::dataset::export(ds, exported, &Default::default(), false).unwrap();
+    assert_eq!(s.points, points, "{what}");
+    let mut a = points_of(input);
+    let mut b = points_of(exported);
+    a.sort();
+    b.sort();
+    assert!(a == b, "{what}: exported points differ from the input");
+}
+
 pub fn points_of(path: &Path) -> Vec<([i64; 3], Vec<u8>)> {
     let mut reader = las::Reader::from_path(path).unwrap();
     let t = *reader.header().transforms();
