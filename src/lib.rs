@@ -12,6 +12,7 @@ pub mod convert;
 pub mod dataset;
 pub mod info;
 pub mod las;
+pub mod memory;
 pub mod progress;
 pub mod render;
 pub mod rng;

@@ -255,6 +255,31 @@ fn a_small_memory_limit_gives_the_same_dataset_and_holds() {
     check_invariants(&small, true);
 }
 
+/// The plan holds at any input size: four times the points (and chunks)
+/// under the same small limit stays under it too, and the peak does not grow
+/// with the input (the distribution buffers share a fixed budget).
+#[test]
+fn a_small_memory_limit_holds_at_two_input_sizes() {
+    let dir = tmp();
+    let mut peaks = Vec::new();
+    for points in [1_500_000, 6_000_000] {
+        let scene = dir.path().join(format!("scene-{points}.las"));
+        let config = pointao::synth::SynthConfig { points, seed: 5, ..Default::default() };
+        pointao::synth::write_scene(&scene, &config, &mut |_| {}).unwrap();
+        let (ds, peak) = convert_with_limit(&scene, &dir.path().join(format!("out-{points}")), "96M");
+        assert_eq!(ds.metadata.points, points);
+        assert!(peak < 96 << 20, "{points} points: peak RSS {} MiB over the 96 MiB limit", peak >> 20);
+        peaks.push(peak);
+        std::fs::remove_file(&scene).unwrap();
+    }
+    assert!(
+        peaks[1] as f64 <= 1.25 * peaks[0] as f64,
+        "4x the points raised the peak from {} to {} MiB",
+        peaks[0] >> 20,
+        peaks[1] >> 20
+    );
+}
+
 #[test]
 fn a_memory_limit_below_the_fixed_costs_is_refused() {
     let dir = tmp();

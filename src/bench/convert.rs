@@ -8,8 +8,8 @@
 //! decompression), and once as the view's decode, which also turns them into
 //! f32 offsets and RGBA8.
 
-use super::{median, memory};
-use crate::convert::{convert, ConvertError, ConvertOptions};
+use super::median;
+use crate::convert::{convert, ConvertError, ConvertOptions, Phase};
 use crate::dataset::{AttributeKind, Dataset, DatasetError};
 use crate::stream::{decode, ColorMode, ColorScale};
 use serde::Serialize;
@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 pub struct ConvertRun {
     pub seconds: f64,
     pub points_per_second: f64,
-    pub phases: Vec<(String, f64)>,
+    pub phases: Vec<Phase>,
     pub peak_rss_bytes: Option<u64>,
 }
 
@@ -35,8 +35,8 @@ pub struct ConvertBench {
     pub runs: Vec<ConvertRun>,
     pub median_seconds: f64,
     pub median_points_per_second: f64,
-    /// Median wall seconds per phase, in pipeline order.
-    pub median_phases: Vec<(String, f64)>,
+    /// Per phase, in pipeline order: the median wall seconds and the largest peak RSS of the runs.
+    pub median_phases: Vec<Phase>,
     pub max_peak_rss_bytes: Option<u64>,
     pub dataset_bytes: u64,
     pub bytes_per_point: f64,
@@ -123,14 +123,13 @@ pub fn bench_convert(
     let mut results = Vec::new();
     let mut last = None;
     for _ in 0..runs.max(1) {
-        memory::reset_peak();
         let opts = ConvertOptions { force: true, ..opts.clone() };
         let report = convert(inputs, &out, &opts)?;
         results.push(ConvertRun {
             seconds: report.seconds,
             points_per_second: report.points as f64 / report.seconds.max(1e-9),
             phases: report.phases.clone(),
-            peak_rss_bytes: memory::peak_rss_bytes(),
+            peak_rss_bytes: report.peak_rss_bytes,
         });
         last = Some(report);
     }
@@ -146,9 +145,13 @@ pub fn bench_convert(
         .phases
         .iter()
         .enumerate()
-        .map(|(i, (name, _))| {
-            let seconds: Vec<f64> = results.iter().map(|r| r.phases[i].1).collect();
-            (name.clone(), median(&seconds).unwrap_or_default())
+        .map(|(i, p)| {
+            let seconds: Vec<f64> = results.iter().map(|r| r.phases[i].seconds).collect();
+            Phase {
+                name: p.name.clone(),
+                seconds: median(&seconds).unwrap_or_default(),
+                peak_rss_bytes: results.iter().filter_map(|r| r.phases[i].peak_rss_bytes).max(),
+            }
         })
         .collect();
     let input_bytes = crate::las::expand_inputs(inputs)
@@ -182,16 +185,18 @@ pub fn bench_convert(
 impl ConvertBench {
     /// A Markdown table row (see [`ConvertBench::table_header`]).
     pub fn table_row(&self) -> String {
-        let phases: Vec<String> = self.median_phases.iter().map(|(_, s)| format!("{s:.2}")).collect();
+        let phases: Vec<String> = self.median_phases.iter().map(|p| format!("{:.2}", p.seconds)).collect();
+        let rss: Vec<String> = self.median_phases.iter().map(|p| format!("{:.0}", mib(p.peak_rss_bytes))).collect();
         format!(
-            "| {} | {} | {} | {:.2} | {:.2} | {} | {:.0} | {:.1} | {:.0} | {:.0} |",
+            "| {} | {} | {} | {:.2} | {:.2} | {} | {:.0} | {} | {:.1} | {:.0} | {:.0} |",
             self.input,
             crate::progress::count(self.points),
             self.sampling,
             self.median_seconds,
             self.median_points_per_second / 1e6,
             phases.join(" / "),
-            self.max_peak_rss_bytes.map(|b| b as f64 / 1048576.0).unwrap_or(f64::NAN),
+            mib(self.max_peak_rss_bytes),
+            rss.join(" / "),
             self.bytes_per_point,
             self.decode.blocks_points_per_second / 1e6,
             self.decode.view_points_per_second / 1e6,
@@ -199,10 +204,15 @@ impl ConvertBench {
     }
 
     pub fn table_header(&self) -> String {
-        let names: Vec<&str> = self.median_phases.iter().map(|(n, _)| n.as_str()).collect();
+        let names: Vec<&str> = self.median_phases.iter().map(|p| p.name.as_str()).collect();
         format!(
-            "| input | points | sampling | wall s | M pts/s | {} s | peak RSS MiB | bytes/pt | decode M pts/s (xyz+colour) | view decode M pts/s |\n|---|---|---|---|---|---|---|---|---|---|",
-            names.join(" / ")
+            "| input | points | sampling | wall s | M pts/s | {names} s | peak RSS MiB | {names} peak RSS MiB | bytes/pt | decode M pts/s (xyz+colour) | view decode M pts/s |\n|---|---|---|---|---|---|---|---|---|---|---|",
+            names = names.join(" / ")
         )
     }
+}
+
+/// Bytes in MiB for a table (NaN where the platform does not report memory).
+fn mib(bytes: Option<u64>) -> f64 {
+    bytes.map(|b| b as f64 / 1048576.0).unwrap_or(f64::NAN)
 }

@@ -7,7 +7,6 @@ pub mod analytic;
 pub mod ao;
 pub mod convert;
 pub mod lod;
-pub mod memory;
 pub mod plot;
 pub mod render;
 pub mod sheet;
@@ -29,7 +28,7 @@ pub fn machine() -> String {
                 .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
         })
         .unwrap_or_else(|| "unknown CPU".into());
-    let mem = memory::total_memory_bytes()
+    let mem = crate::memory::total_memory_bytes()
         .map(|b| format!(", {:.0} GiB", b as f64 / f64::from(1u32 << 30)))
         .unwrap_or_default();
     format!("{cores} cores, {cpu}{mem}")

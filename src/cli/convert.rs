@@ -122,9 +122,7 @@ pub fn run(a: &ConvertArgs) -> Result<()> {
         eprintln!("warning: {w}");
     }
     if a.json {
-        let mut v = serde_json::to_value(&report)?;
-        v["peak_rss_bytes"] = serde_json::json!(pointao::bench::memory::peak_rss_bytes());
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
     for n in &report.notes {

@@ -14,6 +14,12 @@ use super::{count, upper, ConvertError, ConvertOptions};
 /// and peak lower), and the result does not depend on the chunk size.
 const MAX_CHUNK_POINTS: f64 = 1e6;
 
+/// What one worker's distribution buffers take together at most: enough that
+/// each write is tens of KiB or more up to ~1000 chunks (150M points: 73 KiB a
+/// write, as fast as the old 1 MiB buffers in `bench convert`), small beside
+/// the batches and the chunks being indexed.
+const DISTRIBUTION_BYTES_PER_WORKER: f64 = 32.0 * 1024.0 * 1024.0;
+
 /// Memory the process needs whatever the settings: code, stacks, allocator
 /// arenas, reader buffers.
 const BASELINE_BYTES: u64 = 24 << 20;
@@ -22,7 +28,7 @@ const BASELINE_BYTES: u64 = 24 << 20;
 ///
 /// Fixed costs come first (the baseline, each worker's 16 MiB sampling grid,
 /// the counting grids); what remains is split: 15 % for the batches in
-/// flight, 15 % for the distribution buffers, 50 % for the chunks being
+/// flight, 15 % (at most 32 MiB a worker) for the distribution buffers, 50 % for the chunks being
 /// indexed (and later the groups of residues above them, see [`upper`]), and
 /// the rest as headroom for the writer's backlog and allocator slack.
 pub(super) struct Budget {
@@ -84,8 +90,16 @@ impl Budget {
 
     /// Each worker's buffer per chunk while distributing, from the real
     /// number of chunks (every worker holds one buffer for each).
+    ///
+    /// A worker's buffers together take a fixed share, at most
+    /// [`DISTRIBUTION_BYTES_PER_WORKER`], whatever the number of chunks: a
+    /// larger input has more chunks, and with a fixed size per buffer the
+    /// memory would grow with the input (it did: 474 MiB at 150M points
+    /// against 247 MiB at 15M). Only the 4 KiB floor grows with the chunks,
+    /// 4 KiB a chunk a worker.
     pub(super) fn buffer_bytes(&self, chunks: usize) -> usize {
-        ((0.15 * self.free) / (self.threads as f64 * chunks.max(1) as f64)).clamp(4096.0, 1024.0 * 1024.0) as usize
+        let per_worker = (0.15 * self.free / self.threads as f64).min(DISTRIBUTION_BYTES_PER_WORKER);
+        (per_worker / chunks.max(1) as f64).clamp(4096.0, 1024.0 * 1024.0) as usize
     }
 
     pub(super) fn upper(&self, record_len: usize) -> upper::UpperBudget {

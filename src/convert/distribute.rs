@@ -35,6 +35,24 @@ impl Sinks<'_> {
     }
 }
 
+/// Every chunk file stays open while distributing: raise the soft limit on
+/// open files (often 1024, under the ~1500 chunks of a 500M-point input) to
+/// `needed`, up to the hard limit, or refuse before anything is written.
+fn allow_open_files(needed: u64) -> Result<(), ConvertError> {
+    let mut lim = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    // SAFETY: `lim` is a valid rlimit for getrlimit to fill.
+    if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 || lim.rlim_cur >= needed {
+        return Ok(());
+    }
+    let raised = libc::rlimit { rlim_cur: needed.min(lim.rlim_max), rlim_max: lim.rlim_max };
+    // SAFETY: setrlimit reads a valid rlimit; raising the soft limit up to the hard one is always allowed.
+    let ok = unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &raised) } == 0;
+    if !ok || raised.rlim_cur < needed {
+        return Err(ConvertError::OpenFiles { needed, limit: lim.rlim_max });
+    }
+    Ok(())
+}
+
 #[allow(clippy::too_many_arguments)]
 pub fn distribute(
     inputs: &[InputFile],
@@ -47,6 +65,7 @@ pub fn distribute(
     buffer_bytes: usize,
     progress: &Progress,
 ) -> Result<(), ConvertError> {
+    allow_open_files(plan.chunks.len() as u64 + 64)?;
     let files = (0..plan.chunks.len())
         .map(|i| File::create(chunk_path(dir, i)).map_err(|e| ConvertError::output(&chunk_path(dir, i), e)))
         .collect::<Result<Vec<_>, _>>()?;

@@ -7,7 +7,8 @@
 //! 2. **count**: count points into a coarse grid ([`count`]), find tight bounds;
 //! 3. **distribute**: write each point into the file of its chunk ([`distribute`]);
 //! 4. **index**: build and sample each chunk's subtree in memory, in parallel ([`index`]);
-//! 5. **finish**: sample the levels above the chunks, write hierarchy and metadata.
+//! 5. **upper**: sample the levels above the chunks ([`upper`]);
+//! 6. **finish**: write hierarchy and metadata, rename the staging folder into place.
 //!
 //! Memory is bounded by `--memory-limit`, split between the batches in flight,
 //! the distribution buffers and the chunks being indexed; the chunk size follows
@@ -101,6 +102,11 @@ pub enum ConvertError {
         mib(*needed), mib(*limit)
     )]
     LeafSize { max_leaf_points: usize, needed: u64, limit: u64, threads: usize },
+    #[error(
+        "the conversion keeps {needed} files open (one a chunk) but this system allows at most {limit}: \
+         raise the hard limit on open files (ulimit -Hn) or convert the tiles in parts"
+    )]
+    OpenFiles { needed: u64, limit: u64 },
     #[error("cannot encode {}: {source}", path.display())]
     Metadata { path: PathBuf, source: serde_json::Error },
     #[error("cannot start the {thread} thread: {source}")]
@@ -195,8 +201,10 @@ pub struct ConvertReport {
     pub max_chunk_points: u64,
     pub octree_bytes: u64,
     pub dataset_bytes: u64,
-    /// (phase, wall seconds), in order.
-    pub phases: Vec<(String, f64)>,
+    /// The phases in pipeline order.
+    pub phases: Vec<Phase>,
+    /// Peak resident memory of the whole conversion (the largest phase peak), bytes; Linux only.
+    pub peak_rss_bytes: Option<u64>,
     pub seconds: f64,
     pub notes: Vec<String>,
     /// What is legal but suspicious (the same file twice, header counts that
@@ -204,11 +212,28 @@ pub struct ConvertReport {
     pub warnings: Vec<String>,
 }
 
+/// One phase of a conversion: its wall time and the peak resident memory while it ran.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Phase {
+    pub name: String,
+    pub seconds: f64,
+    /// Peak RSS from the phase's start to its end (Linux `VmHWM`, reset between phases), bytes.
+    pub peak_rss_bytes: Option<u64>,
+}
+
 /// Converts `inputs` (files or folders of LAS/LAZ) into a dataset at `out`.
 pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<ConvertReport, ConvertError> {
     let started = Instant::now();
     let mut phases = Vec::new();
-    let mut phase = |name: &str, t: Instant| phases.push((name.to_string(), t.elapsed().as_secs_f64()));
+    // Each phase's peak is measured from its own start, so `bench convert`
+    // can say which phase a growth in memory comes from.
+    crate::memory::reset_peak();
+    let mut phase = |name: &str, t: Instant| {
+        let peak_rss_bytes = crate::memory::peak_rss_bytes();
+        phases.push(Phase { name: name.to_string(), seconds: t.elapsed().as_secs_f64(), peak_rss_bytes });
+        crate::memory::release_free();
+        crate::memory::reset_peak();
+    };
     let progress = Progress::new(opts.progress);
 
     // 1. open
@@ -295,7 +320,7 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     }
     phase("distribute", t);
 
-    // 4. index, 5. finish: the levels above the chunks, then hierarchy and metadata.
+    // 4. index, 5. upper: the levels above the chunks, 6. finish: hierarchy and metadata.
     let t = Instant::now();
     progress.phase("indexing", total);
     let encoding = match opts.compression {
@@ -319,7 +344,8 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
             &budget.upper(schema.record_len),
         )?;
         store.remove()?;
-        Ok(t)
+        phase("upper", t);
+        Ok(Instant::now())
     })();
     // The writer's own error (a full disk under octree.bin) wins over what the senders saw.
     let (t, (mut records, octree_bytes)) = writer.finish(indexed)?;
@@ -380,7 +406,9 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     phase("finish", t);
     progress.finish();
 
+    let peak_rss_bytes = phases.iter().filter_map(|p| p.peak_rss_bytes).max();
     Ok(ConvertReport {
+        peak_rss_bytes,
         points: total,
         nodes: records.len() as u64,
         levels,
@@ -514,6 +542,10 @@ fn index_chunks(
                         let residue = indexer.run(set, chunk.key, &rule)?;
                         let pending = store.put(residue)?;
                         residues.lock().map_err(|_| ConvertError::Poisoned { lock: "list of residues" })?.push(pending);
+                        // Chunks differ in size, and the allocator's heaps fragment with them:
+                        // without this the RSS creeps up with the number of chunks (~90 MiB
+                        // over the 458 chunks of a 150M-point input), not with the plan.
+                        crate::memory::release_free();
                         progress.inc(chunk.points);
                     }
                     Ok(())

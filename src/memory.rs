@@ -27,3 +27,14 @@ pub fn total_memory_bytes() -> Option<u64> {
     let line = s.lines().find(|l| l.starts_with("MemTotal:"))?;
     line.split_whitespace().nth(1)?.parse::<u64>().ok().map(|k| k * 1024)
 }
+
+/// Hands memory the allocator holds but no longer uses back to the system
+/// (glibc keeps freed blocks in its arenas), so that one phase's buffers do
+/// not stay resident through the next. A no-op where the allocator is not glibc's.
+pub fn release_free() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only returns unused pages of the allocator's own heaps.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
