@@ -21,6 +21,8 @@ pub struct ConvertRun {
     pub points_per_second: f64,
     pub phases: Vec<Phase>,
     pub peak_rss_bytes: Option<u64>,
+    /// What the process held when the run began (earlier work in the same process).
+    pub start_rss_bytes: Option<u64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -38,6 +40,9 @@ pub struct ConvertBench {
     /// Per phase, in pipeline order: the median wall seconds and the largest peak RSS of the runs.
     pub median_phases: Vec<Phase>,
     pub max_peak_rss_bytes: Option<u64>,
+    /// The largest over the runs of peak RSS less the RSS at the run's start:
+    /// the conversion's own memory where the process did other work first.
+    pub max_rss_growth_bytes: Option<u64>,
     pub dataset_bytes: u64,
     pub bytes_per_point: f64,
     /// Format version written (3: compressed blocks, 2: uncompressed).
@@ -112,30 +117,34 @@ pub fn decode_rate(path: &Path) -> Result<DecodeRate, DatasetError> {
     })
 }
 
-/// Converts `inputs` `runs` times into a scratch folder under `scratch`.
+/// Converts `inputs` `runs` times into the dataset `out` (replaced each run);
+/// `keep`: leave the last run's dataset there, else remove it.
 pub fn bench_convert(
     inputs: &[PathBuf],
-    scratch: &Path,
+    out: &Path,
     opts: &ConvertOptions,
     runs: usize,
+    keep: bool,
 ) -> Result<ConvertBench, ConvertError> {
-    let out = scratch.join(format!("pointao-bench-{}", std::process::id()));
     let mut results = Vec::new();
     let mut last = None;
     for _ in 0..runs.max(1) {
-        let opts = ConvertOptions { force: true, ..opts.clone() };
-        let report = convert(inputs, &out, &opts)?;
+        let opts = ConvertOptions { force: true, phase_memory: true, ..opts.clone() };
+        let report = convert(inputs, out, &opts)?;
         results.push(ConvertRun {
             seconds: report.seconds,
             points_per_second: report.points as f64 / report.seconds.max(1e-9),
             phases: report.phases.clone(),
             peak_rss_bytes: report.peak_rss_bytes,
+            start_rss_bytes: report.start_rss_bytes,
         });
         last = Some(report);
     }
-    let decode = decode_rate(&out);
-    let format_version = Dataset::open(&out).map(|d| d.metadata.version).unwrap_or_default();
-    let _ = std::fs::remove_dir_all(&out);
+    let decode = decode_rate(out);
+    let format_version = Dataset::open(out).map(|d| d.metadata.version).unwrap_or_default();
+    if !keep {
+        let _ = std::fs::remove_dir_all(out);
+    }
     let decode = decode.map_err(|e| ConvertError::ReadBack(Box::new(e)))?;
     let report = last.expect("at least one run");
     let secs: Vec<f64> = results.iter().map(|r| r.seconds).collect();
@@ -172,6 +181,10 @@ pub fn bench_convert(
         median_points_per_second: report.points as f64 / median_seconds.max(1e-9),
         median_phases,
         max_peak_rss_bytes: results.iter().filter_map(|r| r.peak_rss_bytes).max(),
+        max_rss_growth_bytes: results
+            .iter()
+            .filter_map(|r| Some(r.peak_rss_bytes?.saturating_sub(r.start_rss_bytes?)))
+            .max(),
         dataset_bytes: report.dataset_bytes,
         bytes_per_point: report.dataset_bytes as f64 / report.points.max(1) as f64,
         format_version,

@@ -9,6 +9,7 @@ pub mod convert;
 pub mod lod;
 pub mod plot;
 pub mod render;
+pub mod scale;
 pub mod sheet;
 pub mod tune;
 

@@ -1,13 +1,14 @@
 //! `pointao bench render`: a fly-through, frame by frame, per splat path.
 //!
-//! Each path starts from a cold session (nothing resident), so streaming is
-//! part of the measurement: a stall while nodes load shows up as a p95 far
+//! Each path starts from a cold session on a freshly opened dataset (nothing
+//! resident, only the root hierarchy page read), so streaming, hierarchy
+//! pages included, is part of the measurement: a stall while nodes load shows up as a p95 far
 //! above the median. Frame time is wall time from selection to the GPU being
 //! done (the bench waits for the device after each frame).
 
 use super::median;
 use crate::camera::CameraPath;
-use crate::dataset::Dataset;
+use crate::dataset::{Dataset, HierarchyLoaded};
 use crate::render::holes::{depth_hole_stats, HoleStats};
 use crate::render::{FrameParams, RenderContext, RenderError, Renderer, SplatMode};
 use crate::session::{FrameStats, Session, SessionOptions};
@@ -38,6 +39,8 @@ pub struct PathSummary {
     pub median_holes: f64,
     /// Median over frames of the covered fraction of the image.
     pub median_coverage: f64,
+    /// The hierarchy read by the end of the path (pages load as the view reaches them).
+    pub hierarchy: HierarchyLoaded,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -62,10 +65,12 @@ pub fn p95(values: &[f64]) -> f64 {
     v.get(((v.len() as f64 * 0.95).ceil() as usize).saturating_sub(1)).copied().unwrap_or(f64::NAN)
 }
 
+/// Flies `path` once per splat path, each on the dataset `open` returns
+/// (called once a path, so each starts cold).
 #[allow(clippy::too_many_arguments)]
-pub fn bench_render(
+pub fn bench_render<E: From<RenderError>>(
     ctx: &RenderContext,
-    ds: Arc<Dataset>,
+    open: impl Fn() -> Result<Arc<Dataset>, E>,
     path: &CameraPath,
     frames: usize,
     size: (u32, u32),
@@ -74,10 +79,13 @@ pub fn bench_render(
     point_size: f32,
     blend: bool,
     fill: bool,
-) -> Result<RenderBench, RenderError> {
+) -> Result<RenderBench, E> {
     let mut paths = Vec::new();
+    let mut dataset = String::new();
     for &splat in splats {
-        let mut session = Session::new(ds.clone(), options);
+        let ds = open()?;
+        dataset = ds.path.display().to_string();
+        let mut session = Session::new(ds, options);
         let mut renderer = Renderer::new(ctx, size.0, size.1);
         let mut stats = Vec::with_capacity(frames);
         let mut pictures: Vec<HoleStats> = Vec::with_capacity(frames);
@@ -121,11 +129,12 @@ pub fn bench_render(
             total_bytes_uploaded: stats.iter().map(|s| s.bytes_uploaded).sum(),
             median_holes: median(&pictures.iter().map(|p| p.holes).collect::<Vec<_>>()).unwrap_or_default(),
             median_coverage: median(&pictures.iter().map(|p| p.coverage).collect::<Vec<_>>()).unwrap_or_default(),
+            hierarchy: session.hierarchy_loaded(),
             frames: stats,
         });
     }
     Ok(RenderBench {
-        dataset: ds.path.display().to_string(),
+        dataset,
         adapter: ctx.describe(),
         machine: super::machine(),
         width: size.0,
@@ -140,11 +149,11 @@ pub fn bench_render(
 impl RenderBench {
     pub fn table(&self) -> String {
         let mut out = String::from(
-            "| splat | frames | median ms | p95 ms | p95/median | median GPU ms | median splat GPU ms | median fill GPU ms | median points drawn | M points/s | splat M points/s | MB uploaded | holes | coverage |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| splat | frames | median ms | p95 ms | p95/median | median GPU ms | median splat GPU ms | median fill GPU ms | median points drawn | M points/s | splat M points/s | MB uploaded | holes | coverage | hierarchy KB read |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for p in &self.paths {
             out += &format!(
-                "| {} | {} | {:.1} | {:.1} | {:.2} | {} | {} | {} | {:.0} | {:.2} | {} | {:.1} | {:.1} % | {:.1} % |\n",
+                "| {} | {} | {:.1} | {:.1} | {:.2} | {} | {} | {} | {:.0} | {:.2} | {} | {:.1} | {:.1} % | {:.1} % | {:.0} of {:.0} |\n",
                 p.splat,
                 p.frames.len(),
                 p.median_frame_ms,
@@ -159,6 +168,8 @@ impl RenderBench {
                 p.total_bytes_uploaded as f64 / 1e6,
                 100.0 * p.median_holes,
                 100.0 * p.median_coverage,
+                p.hierarchy.hierarchy_bytes_loaded as f64 / 1e3,
+                p.hierarchy.hierarchy_bytes as f64 / 1e3,
             );
         }
         out

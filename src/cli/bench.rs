@@ -151,6 +151,37 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// The default synthetic scene at several sizes, each converted and flown through: time, peak RSS and bytes a point against N, frame time at a fixed budget, a table and a plot.
+    Scale {
+        /// Input sizes in points, comma-separated (500e6 writes 18 GB of LAS).
+        #[arg(long, value_delimiter = ',', default_values_t = [15_000_000u64, 150_000_000], value_parser = super::args::parse_count)]
+        points: Vec<u64>,
+        /// Folder for the LAS inputs (kept, and reused by the next run when they are the same scene) and the datasets.
+        #[arg(long)]
+        scratch: PathBuf,
+        /// Conversions per size (the median is reported).
+        #[arg(long, default_value_t = 1)]
+        runs: usize,
+        /// Frames along the fly-through at each size.
+        #[arg(long, default_value_t = 30)]
+        frames: usize,
+        /// Keep each size's dataset in the scratch folder (default: removed once measured).
+        #[arg(long)]
+        keep_datasets: bool,
+        /// Write the four panels (time, RSS, bytes a point, frame time against N) as a PNG.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Plot size, WIDTHxHEIGHT.
+        #[arg(long, default_value = "1000x700", value_parser = super::args::parse_size)]
+        plot_size: (u32, u32),
+        #[command(flatten)]
+        settings: ConvertSettings,
+        #[command(flatten)]
+        view: ViewArgs,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Convert a LAS/LAZ input several times: points/s, seconds per phase, peak RSS, bytes per point.
     Convert {
         #[arg(required = true)]
@@ -259,10 +290,46 @@ pub fn run(b: BenchCommand) -> Result<()> {
             }
             tune(pipeline, &method, size, rays, truth_distance, top, scratch.as_deref(), json)
         }
+        BenchCommand::Scale { points, scratch, runs, frames, keep_datasets, plot, plot_size, settings, view, json } => {
+            view.validate()?;
+            check_plot_size(plot_size, pointao::bench::scale::MIN_PLOT_SIZE)?;
+            let opts = pointao::bench::scale::ScaleOptions {
+                sizes: points,
+                scratch,
+                convert: settings.options(false, true)?,
+                runs,
+                frames,
+                image: view.size,
+                splat: view.splat.into(),
+                session: view.session(),
+                point_size: view.point_size,
+                blend: view.blend.on(),
+                fill: view.fill.on(),
+                remove_datasets: !keep_datasets,
+                progress: !json,
+            };
+            let b = pointao::bench::scale::bench_scale(RenderContext::headless, &opts)?;
+            if let Some(p) = &plot {
+                save_png(pointao::bench::scale::plot(&b, plot_size)?, p)?;
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&b)?);
+            } else {
+                let adapter = b.rows.first().map_or("", |r| r.render.adapter.as_str());
+                println!(
+                    "machine: {}
+adapter: {adapter}",
+                    b.machine
+                );
+                print!("{}", b.table());
+            }
+            Ok(())
+        }
         BenchCommand::Convert { inputs, runs, scratch, settings, json } => {
             let opts = settings.options(false, true)?;
             let scratch = scratch.unwrap_or_else(std::env::temp_dir);
-            let b = pointao::bench::convert::bench_convert(&inputs, &scratch, &opts, runs)?;
+            let out = scratch.join(format!("pointao-bench-{}", std::process::id()));
+            let b = pointao::bench::convert::bench_convert(&inputs, &out, &opts, runs, false)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&b)?);
             } else {
@@ -282,11 +349,12 @@ fn render(
     view: &ViewArgs,
     json: bool,
 ) -> Result<()> {
-    let ds = std::sync::Arc::new(Dataset::open(dataset)?);
+    // Paged: each splat path opens the dataset anew and reads only the pages its view reaches.
+    let open = || -> Result<_> { Ok(std::sync::Arc::new(Dataset::open_paged(dataset)?)) };
     let path = match path {
         Some(p) => CameraPath::load(p)?,
         None => {
-            let b = ds.metadata.bounds.context("the dataset has no points")?;
+            let b = open()?.metadata.bounds.context("the dataset has no points")?;
             CameraPath::flythrough(b.min.into(), b.max.into())
         }
     };
@@ -294,7 +362,7 @@ fn render(
     let splats: Vec<_> = splats.iter().map(|&s| s.into()).collect();
     let b = pointao::bench::render::bench_render(
         &ctx,
-        ds,
+        open,
         &path,
         frames,
         view.size,

@@ -90,6 +90,7 @@ impl ConvertSettings {
             ignore_crs_mismatch: self.crs_mismatch == CrsMismatch::Ignore,
             compression: self.compression.on(),
             paging: self.paging.on(),
+            phase_memory: defaults.phase_memory,
         })
     }
 }

@@ -28,6 +28,7 @@ mod output;
 pub mod sampler;
 pub mod schema;
 mod spill;
+pub mod subset;
 mod upper;
 mod writer;
 
@@ -170,6 +171,10 @@ pub struct ConvertOptions {
     /// With compression: store the hierarchy in pages a viewer reads on
     /// demand (format version 4); off writes one flat hierarchy (version 3).
     pub paging: bool,
+    /// Measure each phase's peak RSS (the benches): resets the process's peak
+    /// counter at each phase, so tools outside (`time -v`, `getrusage`) then
+    /// see only the last phase's peak. Off for `convert`.
+    pub phase_memory: bool,
 }
 
 impl Default for ConvertOptions {
@@ -187,6 +192,7 @@ impl Default for ConvertOptions {
             ignore_crs_mismatch: false,
             compression: true,
             paging: true,
+            phase_memory: false,
         }
     }
 }
@@ -203,8 +209,11 @@ pub struct ConvertReport {
     pub dataset_bytes: u64,
     /// The phases in pipeline order.
     pub phases: Vec<Phase>,
-    /// Peak resident memory of the whole conversion (the largest phase peak), bytes; Linux only.
+    /// Peak resident memory, bytes (Linux): with `phase_memory` the largest
+    /// phase peak, else the process's own peak so far (what `time -v` shows).
     pub peak_rss_bytes: Option<u64>,
+    /// Resident memory when the conversion began (what the process held before), bytes.
+    pub start_rss_bytes: Option<u64>,
     pub seconds: f64,
     pub notes: Vec<String>,
     /// What is legal but suspicious (the same file twice, header counts that
@@ -217,7 +226,8 @@ pub struct ConvertReport {
 pub struct Phase {
     pub name: String,
     pub seconds: f64,
-    /// Peak RSS from the phase's start to its end (Linux `VmHWM`, reset between phases), bytes.
+    /// Peak RSS from the phase's start to its end (Linux `VmHWM`, reset between
+    /// phases), bytes; only with [`ConvertOptions::phase_memory`].
     pub peak_rss_bytes: Option<u64>,
 }
 
@@ -225,14 +235,22 @@ pub struct Phase {
 pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<ConvertReport, ConvertError> {
     let started = Instant::now();
     let mut phases = Vec::new();
-    // Each phase's peak is measured from its own start, so `bench convert`
-    // can say which phase a growth in memory comes from.
-    crate::memory::reset_peak();
+    // What an earlier conversion in the same process freed is handed back
+    // first (`bench scale` converts several inputs in one process).
+    crate::memory::release_free();
+    if opts.phase_memory {
+        crate::memory::reset_peak();
+    }
+    let start_rss_bytes = crate::memory::rss_bytes();
     let mut phase = |name: &str, t: Instant| {
-        let peak_rss_bytes = crate::memory::peak_rss_bytes();
+        // With `phase_memory`, each phase's peak is measured from its own
+        // start, so `bench convert` can say which phase memory comes from.
+        let peak_rss_bytes = opts.phase_memory.then(crate::memory::peak_rss_bytes).flatten();
         phases.push(Phase { name: name.to_string(), seconds: t.elapsed().as_secs_f64(), peak_rss_bytes });
         crate::memory::release_free();
-        crate::memory::reset_peak();
+        if opts.phase_memory {
+            crate::memory::reset_peak();
+        }
     };
     let progress = Progress::new(opts.progress);
 
@@ -406,9 +424,13 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     phase("finish", t);
     progress.finish();
 
-    let peak_rss_bytes = phases.iter().filter_map(|p| p.peak_rss_bytes).max();
+    let peak_rss_bytes = match opts.phase_memory {
+        true => phases.iter().filter_map(|p| p.peak_rss_bytes).max(),
+        false => crate::memory::peak_rss_bytes(),
+    };
     Ok(ConvertReport {
         peak_rss_bytes,
+        start_rss_bytes,
         points: total,
         nodes: records.len() as u64,
         levels,
