@@ -2,7 +2,8 @@
 //!
 //! A dataset is opened with its cross-checks and then read once in full
 //! ([`Dataset::verify`]: every block against its checksum, every position
-//! inside its node), so `info` is also how to check a dataset for damage.
+//! inside its node), so `info` is also how to check a dataset for damage. A
+//! COPC file is reported as a dataset (kind `copc`), every chunk decoded.
 
 use crate::dataset::{Bounds, Crs, Dataset, DatasetError, HeaderFields, Settings, SourceFile, METADATA_FILE};
 use crate::las::{InputError, InputFile};
@@ -34,6 +35,8 @@ pub enum Kind {
     Las,
     Laz,
     Dataset,
+    /// A COPC file, opened as a dataset (its nodes are its LAZ chunks).
+    Copc,
 }
 
 impl Kind {
@@ -42,6 +45,7 @@ impl Kind {
             Kind::Las => "las",
             Kind::Laz => "laz",
             Kind::Dataset => "dataset",
+            Kind::Copc => "copc",
         }
     }
 }
@@ -82,7 +86,7 @@ pub struct VlrId {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DatasetInfo {
     pub path: String,
-    /// Always [`Kind::Dataset`].
+    /// [`Kind::Dataset`], or [`Kind::Copc`] for a COPC file.
     pub kind: Kind,
     pub format_version: u32,
     /// `"verified"`, or why there was nothing to verify.
@@ -131,7 +135,7 @@ pub struct LevelInfo {
 
 /// The report for `path`: a dataset folder or a LAS/LAZ file.
 pub fn info(path: &Path) -> Result<Info, InfoError> {
-    if path.is_dir() || path.join(METADATA_FILE).exists() {
+    if path.is_dir() || path.join(METADATA_FILE).exists() || crate::dataset::copc::is_copc(path) {
         let ds = Dataset::open(path)?;
         ds.verify()?;
         Ok(Info::Dataset(dataset_info(&ds)))
@@ -182,7 +186,7 @@ fn dataset_info(ds: &Dataset) -> DatasetInfo {
     let mut per_level: Vec<LevelInfo> = (0..levels)
         .map(|l| {
             let level = u8::try_from(l).unwrap_or(u8::MAX);
-            LevelInfo { level, nodes: 0, points: 0, spacing: g.spacing(level) }
+            LevelInfo { level, nodes: 0, points: 0, spacing: m.spacing(level) }
         })
         .collect();
     for n in &ds.nodes {
@@ -192,10 +196,18 @@ fn dataset_info(ds: &Dataset) -> DatasetInfo {
     }
     DatasetInfo {
         path: ds.path.display().to_string(),
-        kind: Kind::Dataset,
+        kind: if ds.is_copc() { Kind::Copc } else { Kind::Dataset },
         format_version: m.version,
-        checksums: if m.has_checksums() { "verified" } else { "none (format version 1)" },
-        compression: if m.is_compressed() {
+        checksums: if ds.is_copc() {
+            "none in COPC (every chunk decoded)"
+        } else if m.has_checksums() {
+            "verified"
+        } else {
+            "none (format version 1)"
+        },
+        compression: if ds.is_copc() {
+            "LAZ, one chunk per node (COPC 1.0)"
+        } else if m.is_compressed() {
             "bit-packed position deltas, zstd for the other attributes"
         } else {
             "none"

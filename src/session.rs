@@ -367,7 +367,7 @@ impl Session {
                 let children = std::array::from_fn(|d| index.get(&k.child(d as u8)).copied().unwrap_or(NO_CHILD));
                 let (min, max) = grid.node_bounds(k);
                 let centre = (DVec3::from(min) + DVec3::from(max)) * 0.5;
-                let spacing = grid.spacing(k.level).min(r.spacing);
+                let spacing = self.dataset.metadata.spacing(k.level).min(r.spacing);
                 DrawItem::new(&r.gpu, r.origin, eye, spacing).with_children(centre, eye, spacing, children)
             })
             .collect();
@@ -484,13 +484,12 @@ impl Session {
             height,
         };
         let keys: HashSet<NodeKey> = select(&self.hierarchy, camera, &p).iter().map(|s| s.key).collect();
-        let grid = &self.dataset.metadata.grid;
         let mut points = Vec::new();
         for k in &keys {
             if let Some(node) = self.dataset.lookup(*k) {
                 points.extend(self.dataset.world_positions(&node)?.into_iter().map(|p| {
                     let p = DVec3::from(p);
-                    (p, spacing_at(grid, &keys, *k, p))
+                    (p, spacing_at(&self.dataset.metadata, &keys, *k, p))
                 }));
             }
         }
@@ -506,7 +505,8 @@ impl Session {
 /// The spacing of the deepest of `keys` that holds `p`: from `key` down
 /// through the children in `keys` whose octant holds it, the CPU twin of
 /// `spacing_at` in shaders/splat_lod.wgsl (the size rule of both splat paths).
-fn spacing_at(grid: &crate::dataset::Grid, keys: &HashSet<NodeKey>, key: NodeKey, p: DVec3) -> f64 {
+fn spacing_at(m: &crate::dataset::Metadata, keys: &HashSet<NodeKey>, key: NodeKey, p: DVec3) -> f64 {
+    let grid = &m.grid;
     let mut k = key;
     loop {
         let (min, max) = grid.node_bounds(k);
@@ -514,7 +514,7 @@ fn spacing_at(grid: &crate::dataset::Grid, keys: &HashSet<NodeKey>, key: NodeKey
         let digit = (u8::from(p.x > c.x) << 2) | (u8::from(p.y > c.y) << 1) | u8::from(p.z > c.z);
         let child = k.child(digit);
         if !keys.contains(&child) {
-            return grid.spacing(k.level);
+            return m.spacing(k.level);
         }
         k = child;
     }

@@ -1,4 +1,4 @@
-//! `pointao export`: a dataset's points back out to LAS/LAZ.
+//! `pointao export`: a dataset's points back out to LAS/LAZ, or to COPC.
 
 use super::args::parse_bbox;
 use anyhow::Result;
@@ -9,9 +9,9 @@ use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct ExportArgs {
-    /// Dataset folder (written by `pointao convert`).
+    /// Dataset folder (written by `pointao convert`), or a COPC file.
     dataset: PathBuf,
-    /// Output file; `.laz` compresses.
+    /// Output file; `.laz` compresses; `.copc.laz` writes COPC 1.0 (one LAZ chunk per octree node).
     #[arg(short, long)]
     output: PathBuf,
     /// Keep points inside MINX,MINY,MINZ,MAXX,MAXY,MAXZ (world coordinates, inclusive; negatives allowed).
@@ -32,6 +32,9 @@ pub fn run(a: &ExportArgs) -> Result<()> {
     let ds = Dataset::open(&a.dataset)?;
     let filter = ExportFilter { bbox: a.bbox, max_level: a.max_level };
     let s = pointao::dataset::export(&ds, &a.output, &filter, a.force)?;
+    for w in &s.warnings {
+        eprintln!("warning: {w}");
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&s)?);
     } else {

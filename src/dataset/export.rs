@@ -1,4 +1,5 @@
-//! Writing a dataset's points back to LAS/LAZ.
+//! Writing a dataset's points back to LAS/LAZ (COPC: [`super::copc`], which
+//! shares the header and the record assembly here).
 //!
 //! Each point's LAS record is reassembled from the stored attribute blocks
 //! (attributes not stored are written as zero) at the dataset's point format,
@@ -11,7 +12,7 @@
 //! regular file that is not one of the source dataset's own files.
 
 use super::check::Corruption;
-use super::{Dataset, DatasetError, NodeKey, METADATA_FILE};
+use super::{Dataset, DatasetError, NodeData, NodeKey, METADATA_FILE};
 use crate::staging::{kind_name, Kind, Refusal, Staging, StagingError};
 use las::feature::{FileSourceId, GpsStandardTime, SyntheticReturnNumbers};
 use las::{point::Format, Builder, GpsTimeType, PointDataBuilder, Transform, Vector, Version, Vlr, Writer};
@@ -52,6 +53,9 @@ pub struct ExportFilter {
 pub struct ExportSummary {
     pub points: u64,
     pub nodes: u64,
+    /// What the output could not keep as the dataset had it, one line each.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 /// What `export --force` may replace: a regular file that is none of the
@@ -59,9 +63,10 @@ pub struct ExportSummary {
 /// or link gets around it).
 fn replaceable_file(ds: &Dataset) -> impl Fn(&Path) -> Result<(), Refusal> + Send + Sync + 'static {
     let dataset = ds.path.clone();
-    let sources: Vec<(&'static str, (u64, u64))> = [super::METADATA_FILE, super::HIERARCHY_FILE, super::OCTREE_FILE]
+    let sources: Vec<(&'static str, (u64, u64))> = ds
+        .files()
         .into_iter()
-        .filter_map(|f| std::fs::metadata(dataset.join(f)).ok().map(|m| (f, (m.dev(), m.ino()))))
+        .filter_map(|(name, f)| std::fs::metadata(f).ok().map(|m| (name, (m.dev(), m.ino()))))
         .collect();
     move |path: &Path| {
         let meta = std::fs::symlink_metadata(path).map_err(|_| Refusal::NotAFile { kind: "missing file" })?;
@@ -75,13 +80,76 @@ fn replaceable_file(ds: &Dataset) -> impl Fn(&Path) -> Result<(), Refusal> + Sen
     }
 }
 
+/// Exports the points of `ds` that pass `filter` to `out`: LAS or LAZ by its
+/// suffix, COPC for `.copc.laz` ([`super::copc::write`]).
 pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> Result<ExportSummary, ExportError> {
     let staging = Staging::prepare(out, Kind::File, force, Box::new(replaceable_file(ds)))?;
+    let summary = if super::copc::is_copc_path(out) {
+        super::copc::write(ds, out, staging.path(), filter)?
+    } else {
+        write_las(ds, out, staging.path(), filter)?
+    };
+    let summary = full_total(ds, filter, out, summary)?;
+    staging.commit()?;
+    Ok(summary)
+}
+
+/// The LAS/LAZ export: the dataset's LAS version (1.4 where returns need it) and point format.
+fn write_las(ds: &Dataset, out: &Path, staged: &Path, filter: &ExportFilter) -> Result<ExportSummary, ExportError> {
+    let m = &ds.metadata;
+    let las_err = |source| ExportError::Las { path: out.to_path_buf(), source };
+    let (mut major, mut minor) =
+        m.las_version.split_once('.').and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?))).unwrap_or((1, 4));
+    // LAS before 1.4 counts returns 1–5 only in its header; files that hold
+    // higher return numbers (3 bits allow 7) are written as LAS 1.4.
+    if (major, minor) < (1, 4) && max_legacy_return(ds)? > 5 {
+        (major, minor) = (1, 4);
+    }
+    let (mut builder, shift) = header_builder(ds, Version::new(major, minor))?;
+    let mut format = Format::new(m.point_format).map_err(las_err)?;
+    format.extra_bytes = m.extra_bytes as u16;
+    format.is_compressed = crate::las::is_laz_path(out);
+    builder.point_format = format;
+    for vlr in stored_vlrs(ds)? {
+        if vlr.1 && (major, minor) >= (1, 4) {
+            builder.evlrs.push(vlr.0);
+        } else {
+            builder.vlrs.push(vlr.0);
+        }
+    }
+    let header = builder.into_header().map_err(las_err)?;
+
+    let file = File::create(staged).map_err(|source| ExportError::Io { path: out.to_path_buf(), source })?;
+    let mut writer = Writer::new(BufWriter::with_capacity(1 << 20, file), header).map_err(las_err)?;
+    let placements = Placement::same_format(m);
+    let record_len = usize::from(writer.header().point_format().len());
+    let written = for_each_node(ds, filter, shift, &placements, record_len, |_, bytes| {
+        if !bytes.is_empty() {
+            let data = PointDataBuilder::new()
+                .for_header(writer.header())
+                .build_from_bytes(bytes.to_vec())
+                .map_err(las_err)?;
+            writer.write_points(&data).map_err(las_err)?;
+        }
+        Ok(())
+    })
+    .and_then(|s| writer.close().map(|()| s).map_err(las_err));
+    match written {
+        Ok(s) => Ok(s),
+        Err(e) => {
+            // las's Writer closes again on drop and panics if that fails too (a full disk): skip its drop.
+            std::mem::forget(writer);
+            Err(e)
+        }
+    }
+}
+
+/// A header builder for `ds` at `version`: the dataset's scale, with its
+/// offset where every point fits an i32 there (else the points centred, by
+/// the returned shift in lattice units), and the sources' header fields.
+pub(super) fn header_builder(ds: &Dataset, version: Version) -> Result<(Builder, [i64; 3]), ExportError> {
     let m = &ds.metadata;
     let g = &m.grid;
-    let las_err = |source| ExportError::Las { path: out.to_path_buf(), source };
-
-    // Keep the dataset's offset when every point fits an i32 there; else centre the points.
     let tight = m.bounds.map(|b| {
         let u =
             |v: [f64; 3]| -> [i64; 3] { std::array::from_fn(|a| ((v[a] - g.offset[a]) / g.scale[a]).round() as i64) };
@@ -91,26 +159,12 @@ pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> R
         Some((lo, hi)) if lo[a] < i64::from(i32::MIN) || hi[a] > i64::from(i32::MAX) => lo[a] / 2 + hi[a] / 2,
         _ => 0,
     });
-    let transforms = Vector {
+    let mut builder = Builder::from(version);
+    builder.transforms = Vector {
         x: Transform { scale: g.scale[0], offset: g.offset[0] + shift[0] as f64 * g.scale[0] },
         y: Transform { scale: g.scale[1], offset: g.offset[1] + shift[1] as f64 * g.scale[1] },
         z: Transform { scale: g.scale[2], offset: g.offset[2] + shift[2] as f64 * g.scale[2] },
     };
-
-    let (mut major, mut minor) =
-        m.las_version.split_once('.').and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?))).unwrap_or((1, 4));
-    // LAS before 1.4 counts returns 1–5 only in its header; files that hold
-    // higher return numbers (3 bits allow 7) are written as LAS 1.4.
-    if (major, minor) < (1, 4) && max_legacy_return(ds)? > 5 {
-        (major, minor) = (1, 4);
-    }
-    let version = Version::new(major, minor);
-    let mut builder = Builder::from(version);
-    let mut format = Format::new(m.point_format).map_err(las_err)?;
-    format.extra_bytes = m.extra_bytes as u16;
-    format.is_compressed = crate::las::is_laz_path(out);
-    builder.point_format = format;
-    builder.transforms = transforms;
     builder.generating_software = concat!("pointao ", env!("CARGO_PKG_VERSION")).into();
     builder.system_identifier = "pointao".into();
     if let Some(h) = &m.header {
@@ -120,7 +174,7 @@ pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> R
         }
         builder.has_synthetic_return_numbers =
             h.global_encoding & 8 != 0 && version.supports::<SyntheticReturnNumbers>();
-        builder.has_wkt_crs = h.global_encoding & 16 != 0 && (major, minor) >= (1, 4);
+        builder.has_wkt_crs = h.global_encoding & 16 != 0 && (version.major, version.minor) >= (1, 4);
         if version.supports::<FileSourceId>() {
             builder.file_source_id = h.file_source_id;
         }
@@ -128,36 +182,24 @@ pub fn export(ds: &Dataset, out: &Path, filter: &ExportFilter, force: bool) -> R
         builder.system_identifier = las_text(&h.system_identifier);
     }
     builder.date = m.header.as_ref().and_then(|h| h.date()).or_else(|| Some(chrono::Utc::now().date_naive()));
-    for v in &m.vlrs {
-        let data = v.data().ok_or_else(|| DatasetError::Corrupt {
-            path: ds.path.join(METADATA_FILE),
-            problem: Corruption::VlrData { user_id: v.user_id.clone(), record_id: v.record_id },
-        })?;
-        let vlr = Vlr { user_id: v.user_id.clone(), record_id: v.record_id, description: v.description.clone(), data };
-        if v.extended && (major, minor) >= (1, 4) {
-            builder.evlrs.push(vlr);
-        } else {
-            builder.vlrs.push(vlr);
-        }
-    }
-    let header = builder.into_header().map_err(las_err)?;
+    Ok((builder, shift))
+}
 
-    let file = File::create(staging.path()).map_err(|source| ExportError::Io { path: out.to_path_buf(), source })?;
-    let mut writer = Writer::new(BufWriter::with_capacity(1 << 20, file), header).map_err(las_err)?;
-    let written = write_points(ds, filter, shift, out, &mut writer)
-        .and_then(|s| writer.close().map(|()| s).map_err(las_err))
-        .and_then(|s| full_total(ds, filter, out, s));
-    let summary = match written {
-        Ok(s) => s,
-        Err(e) => {
-            // las's Writer closes again on drop and panics if that fails too (a full disk): skip its drop.
-            std::mem::forget(writer);
-            return Err(e);
-        }
-    };
-    drop(writer);
-    staging.commit()?;
-    Ok(summary)
+/// The dataset's (E)VLRs as LAS records, each with whether it was extended.
+pub(super) fn stored_vlrs(ds: &Dataset) -> Result<Vec<(Vlr, bool)>, ExportError> {
+    let m = &ds.metadata;
+    m.vlrs
+        .iter()
+        .map(|v| {
+            let data = v.data().ok_or_else(|| DatasetError::Corrupt {
+                path: ds.path.join(METADATA_FILE),
+                problem: Corruption::VlrData { user_id: v.user_id.clone(), record_id: v.record_id },
+            })?;
+            let vlr =
+                Vlr { user_id: v.user_id.clone(), record_id: v.record_id, description: v.description.clone(), data };
+            Ok((vlr, v.extended))
+        })
+        .collect()
 }
 
 /// A LAS header string: at most 32 bytes, cut at a character boundary.
@@ -184,22 +226,83 @@ fn full_total(
     Ok(summary)
 }
 
-/// Reassembles the records of every node that passes `filter` and writes them.
-fn write_points<W: std::io::Write + std::io::Seek + Send + Sync + 'static>(
+/// How one stored attribute is written into an output record: copied, or
+/// turned from its LAS 1.0–1.3 form (point formats 0–5) into the LAS 1.4
+/// one (formats 6–10), as LAS 1.4 writers do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Conversion {
+    Copy,
+    /// Return number and number of returns (3 bits each) to 4 bits each;
+    /// scan direction and edge of flight line move to the flags byte.
+    LegacyReturns,
+    /// Class (5 bits) to a byte; synthetic, key-point, withheld to the flags byte.
+    LegacyClassification,
+    /// Scan angle rank (i8, whole degrees) to i16 steps of 0.006° (rank / 0.006, rounded).
+    LegacyScanAngle,
+}
+
+/// Where one stored attribute goes in an output record: the attribute's
+/// index in the metadata, the output field's offset, and how it gets there.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Placement {
+    pub attribute: usize,
+    pub offset: usize,
+    pub conversion: Conversion,
+}
+
+impl Placement {
+    /// Every stored attribute, copied to where it sits in the dataset's own point format.
+    fn same_format(m: &super::Metadata) -> Vec<Placement> {
+        let copy = |(attribute, a): (usize, &super::StoredAttribute)| Placement {
+            attribute,
+            offset: a.record_offset,
+            conversion: Conversion::Copy,
+        };
+        m.attributes.iter().enumerate().skip(1).map(copy).collect()
+    }
+
+    /// Writes `src` (one point's value of the attribute) into `rec`.
+    fn apply(&self, src: &[u8], rec: &mut [u8]) {
+        let o = self.offset;
+        match self.conversion {
+            Conversion::Copy => rec[o..o + src.len()].copy_from_slice(src),
+            Conversion::LegacyReturns => {
+                let b = src[0];
+                rec[o] = (b & 7) | ((b >> 3) & 7) << 4;
+                rec[o + 1] |= b & 0xc0;
+            }
+            Conversion::LegacyClassification => {
+                // The class byte sits one past the flags byte in formats 6–10.
+                rec[o] = src[0] & 0x1f;
+                rec[o - 1] |= src[0] >> 5 & 7;
+            }
+            Conversion::LegacyScanAngle => {
+                let scaled = (f64::from(src[0] as i8) / 0.006).round() as i16;
+                rec[o..o + 2].copy_from_slice(&scaled.to_le_bytes());
+            }
+        }
+    }
+}
+
+/// Reassembles the records (`record_len` bytes each, attributes placed by
+/// `placements`, attributes not placed zero) of every node that passes
+/// `filter`, breadth first, and hands each node's records to `write`, empty
+/// where the box leaves none; each node is read once ([`Dataset::read_node`]).
+pub(super) fn for_each_node(
     ds: &Dataset,
     filter: &ExportFilter,
     shift: [i64; 3],
-    out: &Path,
-    writer: &mut Writer<W>,
+    placements: &[Placement],
+    record_len: usize,
+    mut write: impl FnMut(NodeKey, &[u8]) -> Result<(), ExportError>,
 ) -> Result<ExportSummary, ExportError> {
-    let las_err = |source| ExportError::Las { path: out.to_path_buf(), source };
     let m = &ds.metadata;
     let g = &m.grid;
-    let record_len = usize::from(writer.header().point_format().len());
-    let mut summary = ExportSummary { points: 0, nodes: 0 };
+    let mut summary = ExportSummary { points: 0, nodes: 0, warnings: Vec::new() };
     let mut queue: VecDeque<NodeKey> = ds.root().map(|r| r.key).into_iter().collect();
     let mut bytes = Vec::new();
-    let mut blocks: Vec<Vec<u8>> = vec![Vec::new(); m.attributes.len()];
+    let attributes: Vec<usize> = placements.iter().map(|p| p.attribute).collect();
+    let mut node_data = NodeData::default();
     while let Some(key) = queue.pop_front() {
         let Some(node) = ds.node(key) else { continue };
         if filter.max_level.is_some_and(|l| key.level > l) {
@@ -214,12 +317,13 @@ fn write_points<W: std::io::Write + std::io::Seek + Send + Sync + 'static>(
         }
         queue.extend(Dataset::children(node));
         summary.nodes += 1;
-        let units = ds.units(node)?;
-        for (i, block) in blocks.iter_mut().enumerate().skip(1) {
-            ds.read_block_into(node, i, block)?;
-        }
+        ds.read_node(node, &attributes, &mut node_data)?;
+        let base: [i64; 3] = std::array::from_fn(|a| g.min_units[a] + node_data.base[a]);
         bytes.clear();
-        for (i, u) in units.iter().enumerate() {
+        for (i, p) in node_data.positions.chunks_exact(12).enumerate() {
+            let u: [i64; 3] = std::array::from_fn(|a| {
+                base[a] + i64::from(u32::from_le_bytes(p[a * 4..a * 4 + 4].try_into().unwrap()))
+            });
             if let Some((bmin, bmax)) = filter.bbox {
                 let w: [f64; 3] = std::array::from_fn(|a| u[a] as f64 * g.scale[a] + g.offset[a]);
                 if (0..3).any(|a| w[a] < bmin[a] || w[a] > bmax[a]) {
@@ -232,19 +336,13 @@ fn write_points<W: std::io::Write + std::io::Seek + Send + Sync + 'static>(
             for a in 0..3 {
                 rec[a * 4..a * 4 + 4].copy_from_slice(&((u[a] - shift[a]) as i32).to_le_bytes());
             }
-            for (attr, block) in m.attributes.iter().zip(&blocks).skip(1) {
-                let src = &block[i * attr.size..(i + 1) * attr.size];
-                rec[attr.record_offset..attr.record_offset + attr.size].copy_from_slice(src);
+            for (place, block) in placements.iter().zip(&node_data.blocks) {
+                let size = m.attributes[place.attribute].size;
+                place.apply(&block[i * size..(i + 1) * size], rec);
             }
             summary.points += 1;
         }
-        if !bytes.is_empty() {
-            let data = PointDataBuilder::new()
-                .for_header(writer.header())
-                .build_from_bytes(std::mem::take(&mut bytes))
-                .map_err(las_err)?;
-            writer.write_points(&data).map_err(las_err)?;
-        }
+        write(key, &bytes)?;
     }
     Ok(summary)
 }

@@ -254,6 +254,11 @@ impl Metadata {
         self.version >= 4
     }
 
+    /// Minimum point distance (world units) at `level`: the root spacing halved per level.
+    pub fn spacing(&self, level: u8) -> f64 {
+        self.root_spacing / f64::from(1u32 << level)
+    }
+
     /// Index of an attribute in the node records, if stored.
     pub fn attribute_index(&self, kind: AttributeKind) -> Option<usize> {
         self.attributes.iter().position(|a| a.name == kind)

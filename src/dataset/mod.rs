@@ -19,10 +19,15 @@
 //! hierarchy (all pages), for commands that need every node;
 //! [`Dataset::open_paged`] reads the root page only, and a viewer loads the
 //! other pages as it reaches them ([`Dataset::load_page`]).
+//!
+//! A COPC file opens as a dataset too ([`copc`]): the same nodes, read from
+//! its LAZ chunks ([`Dataset::read_node`]), and `export -o OUT.copc.laz`
+//! writes one.
 
 mod attributes;
 pub mod check;
 pub mod codec;
+pub mod copc;
 mod export;
 pub mod grid;
 mod hierarchy;
@@ -42,7 +47,7 @@ pub use metadata::{
     StoredAttribute, StoredVlr, FLAT_FORMAT_VERSION, FORMAT_NAME, FORMAT_VERSION, GLOBAL_ENCODING_KEPT,
     OLDEST_FORMAT_VERSION, UNCOMPRESSED_FORMAT_VERSION,
 };
-pub use reader::{Dataset, DatasetError, HierarchyLoaded, Node};
+pub use reader::{Dataset, DatasetError, HierarchyLoaded, Node, NodeData};
 
 /// File names inside a dataset folder.
 pub const METADATA_FILE: &str = "metadata.json";

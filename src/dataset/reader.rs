@@ -17,6 +17,7 @@
 
 use super::check::{self, Corruption, Part};
 use super::codec;
+use super::copc::{self, CopcSource};
 use super::{
     read_page, AttributeKind, Metadata, NodeKey, NodeRecord, Page, PageRef, FORMAT_NAME, FORMAT_VERSION,
     HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE, OLDEST_FORMAT_VERSION,
@@ -48,6 +49,10 @@ pub enum DatasetError {
     UnknownNode { path: PathBuf, key: NodeKey },
     #[error("{}: no unloaded page of {key}", path.display())]
     UnknownPage { path: PathBuf, key: NodeKey },
+    #[error("{}: not a valid COPC file: {problem}", path.display())]
+    Copc { path: PathBuf, problem: String },
+    #[error(transparent)]
+    Input(#[from] crate::las::InputError),
 }
 
 /// A node of an opened dataset.
@@ -77,7 +82,31 @@ struct Paging {
     loaded: HierarchyLoaded,
 }
 
-/// An opened dataset.
+/// Where an opened dataset's points come from.
+enum Source {
+    /// A pointao dataset folder: node blocks in `octree.bin`, hierarchy pages in `hierarchy.bin`.
+    Octree { octree: File, hierarchy: File },
+    /// A COPC file: one LAZ chunk per node ([`CopcSource`]).
+    Copc(CopcSource),
+}
+
+/// One node's points as the view and the export read them, from one read of
+/// the node (one decoded chunk of a COPC file, whatever the attributes).
+#[derive(Debug, Default)]
+pub struct NodeData {
+    /// Lattice coordinate, relative to the cube's minimum corner, that
+    /// `positions` count from: the node's minimum corner, or below it on an
+    /// axis where a COPC writer put points below their node (never dropped).
+    pub base: [i64; 3],
+    /// 3 × u32 a point: lattice steps from `base`.
+    pub positions: Vec<u8>,
+    /// The blocks of the attributes asked for, in the order asked.
+    pub blocks: Vec<Vec<u8>>,
+    /// Bytes read from the dataset (as stored: compressed).
+    pub bytes_read: u64,
+}
+
+/// An opened dataset: a pointao dataset folder or a COPC file.
 pub struct Dataset {
     pub path: PathBuf,
     pub metadata: Metadata,
@@ -85,8 +114,7 @@ pub struct Dataset {
     /// page ([`Dataset::open_paged`] of a version 4 dataset).
     pub nodes: Vec<Node>,
     index: HashMap<NodeKey, usize>,
-    octree: File,
-    hierarchy: File,
+    source: Source,
     paging: Mutex<Paging>,
 }
 
@@ -96,6 +124,9 @@ impl Dataset {
     /// `octree.bin` is read yet. For commands that need every node (info,
     /// export, check); a viewer opens with [`Dataset::open_paged`].
     pub fn open(path: &Path) -> Result<Dataset, DatasetError> {
+        if copc::is_copc(path) {
+            return Dataset::open_copc(path);
+        }
         let files = Files::open(path)?;
         let (m, hier_path) = (&files.metadata, path.join(HIERARCHY_FILE));
         let corrupt = |problem| DatasetError::Corrupt { path: hier_path.clone(), problem };
@@ -160,6 +191,9 @@ impl Dataset {
     /// need every node (point total, blocks tiling `octree.bin`) are
     /// [`Dataset::open`]'s.
     pub fn open_paged(path: &Path) -> Result<Dataset, DatasetError> {
+        if copc::is_copc(path) {
+            return Dataset::open_copc(path);
+        }
         let files = Files::open(path)?;
         let Some(p) = files.metadata.hierarchy_pages else { return Dataset::open(path) };
         let hier_path = path.join(HIERARCHY_FILE);
@@ -190,7 +224,10 @@ impl Dataset {
         let Some(at) = at else {
             return Err(DatasetError::UnknownPage { path: self.path.join(HIERARCHY_FILE), key });
         };
-        let files = FilesRef { path: &self.path, metadata: &self.metadata, hierarchy: &self.hierarchy };
+        let Source::Octree { hierarchy, .. } = &self.source else {
+            return Err(DatasetError::UnknownPage { path: self.path.clone(), key });
+        };
+        let files = FilesRef { path: &self.path, metadata: &self.metadata, hierarchy };
         let page = files.read_page(key, &at)?;
         let mut paging = self.paging();
         if paging.unloaded.remove(&key).is_some() {
@@ -255,6 +292,16 @@ impl Dataset {
     /// compressed dataset, decodes them (to exactly the node's points);
     /// returns how many bytes were read from `octree.bin`.
     pub fn read_block_into(&self, node: &Node, attribute: usize, buf: &mut Vec<u8>) -> Result<u64, DatasetError> {
+        if let Source::Copc(c) = &self.source {
+            let mut data = NodeData::default();
+            c.read_node(&self.path, &self.metadata, node, &[attribute], &mut data)?;
+            if attribute == 0 {
+                *buf = self.node_relative(node, &data)?;
+            } else {
+                *buf = data.blocks.pop().unwrap_or_default();
+            }
+            return Ok(data.bytes_read);
+        }
         if !self.metadata.is_compressed() {
             self.read_stored(node, attribute, buf)?;
             return Ok(buf.len() as u64);
@@ -278,7 +325,8 @@ impl Dataset {
         let (key, end) = (node.key, offset + size);
         buf.clear();
         buf.resize(size as usize, 0);
-        self.octree.read_exact_at(buf, offset).map_err(|source| match source.kind() {
+        let Source::Octree { octree, .. } = &self.source else { unreachable!("COPC nodes are read by read_node") };
+        octree.read_exact_at(buf, offset).map_err(|source| match source.kind() {
             std::io::ErrorKind::UnexpectedEof => {
                 self.octree_error(Corruption::Truncated { key, attribute: name, offset, end })
             }
@@ -329,8 +377,95 @@ impl Dataset {
         Ok(read)
     }
 
-    /// Reads every block of every node, in file order, checking checksums and positions.
+    /// Reads what a view or an export needs of one node in one go: its
+    /// positions and the blocks of `attributes` (indices into the metadata's
+    /// attributes, position excluded), checked as [`Dataset::read_block_into`]
+    /// and [`Dataset::read_positions_into`] check them; a COPC node's chunk is
+    /// decoded once for all of them.
+    pub fn read_node(&self, node: &Node, attributes: &[usize], out: &mut NodeData) -> Result<(), DatasetError> {
+        if let Source::Copc(c) = &self.source {
+            return c.read_node(&self.path, &self.metadata, node, attributes, out);
+        }
+        let base = self.metadata.grid.node_min_rel3(node.key);
+        out.base = base.map(|b| b as i64);
+        out.bytes_read = self.read_positions_into(node, &mut out.positions)?;
+        out.blocks.resize_with(attributes.len(), Vec::new);
+        for (&a, block) in attributes.iter().zip(&mut out.blocks) {
+            out.bytes_read += self.read_block_into(node, a, block)?;
+        }
+        Ok(())
+    }
+
+    /// The positions of `data` as offsets from the node's minimum corner, or
+    /// an error naming the first point outside the node.
+    fn node_relative(&self, node: &Node, data: &NodeData) -> Result<Vec<u8>, DatasetError> {
+        let g = &self.metadata.grid;
+        let min = g.node_min_rel3(node.key);
+        let idx = [node.key.x, node.key.y, node.key.z];
+        let mut out = Vec::with_capacity(data.positions.len());
+        for (index, p) in data.positions.chunks_exact(12).enumerate() {
+            for a in 0..3 {
+                let rel = data.base[a] + i64::from(u32_at(p, 4 * a)) - min[a] as i64;
+                let extent = g.node_min_rel(a, idx[a] + 1, node.key.level) - min[a];
+                if rel < 0 || rel as u64 >= extent {
+                    let (key, axis) = (node.key, ['x', 'y', 'z'][a]);
+                    let value = rel.clamp(i64::from(i32::MIN), i64::from(u32::MAX)) as u32;
+                    let problem = Corruption::PointOutsideNode { key, index, axis, value, extent };
+                    return Err(DatasetError::Corrupt { path: self.path.clone(), problem });
+                }
+                out.extend_from_slice(&(rel as u32).to_le_bytes());
+            }
+        }
+        Ok(out)
+    }
+
+    /// The files the dataset is read from, each with what it is to the dataset.
+    pub fn files(&self) -> Vec<(&'static str, PathBuf)> {
+        match &self.source {
+            Source::Octree { .. } => {
+                [METADATA_FILE, HIERARCHY_FILE, OCTREE_FILE].into_iter().map(|f| (f, self.path.join(f))).collect()
+            }
+            Source::Copc(_) => vec![("COPC file", self.path.clone())],
+        }
+    }
+
+    /// Whether the dataset is a COPC file rather than a pointao dataset folder.
+    pub fn is_copc(&self) -> bool {
+        matches!(self.source, Source::Copc(_))
+    }
+
+    /// Opens a COPC file as a dataset: its whole hierarchy (all pages) now.
+    fn open_copc(path: &Path) -> Result<Dataset, DatasetError> {
+        let (metadata, nodes, source, hierarchy_bytes, pages) = CopcSource::open(path)?;
+        let index = index_of(&nodes)
+            .map_err(|problem| DatasetError::Copc { path: path.to_path_buf(), problem: problem.to_string() })?;
+        let loaded = HierarchyLoaded {
+            hierarchy_bytes_loaded: hierarchy_bytes,
+            hierarchy_bytes,
+            hierarchy_pages_loaded: pages,
+            hierarchy_pages: pages,
+        };
+        Ok(Dataset {
+            path: path.to_path_buf(),
+            metadata,
+            nodes,
+            index,
+            source: Source::Copc(source),
+            paging: Mutex::new(Paging { loaded, ..Paging::default() }),
+        })
+    }
+
+    /// Reads every block of every node, in file order, checking checksums and
+    /// positions (a COPC file: decodes every chunk).
     pub fn verify(&self) -> Result<(), DatasetError> {
+        if self.is_copc() {
+            let all: Vec<usize> = (1..self.metadata.attributes.len()).collect();
+            let mut data = NodeData::default();
+            for n in &self.nodes {
+                self.read_node(n, &all, &mut data)?;
+            }
+            return Ok(());
+        }
         let mut order: Vec<(u64, usize, usize)> = (0..self.nodes.len())
             .flat_map(|n| (0..self.metadata.attributes.len()).map(move |a| (n, a)))
             .map(|(n, a)| (self.nodes[n].blocks[a].0, n, a))
@@ -356,9 +491,13 @@ impl Dataset {
 
     /// Absolute lattice coordinates (`world = units × scale + offset`) of a node's points.
     pub fn units(&self, node: &Node) -> Result<Vec<[i64; 3]>, DatasetError> {
+        let mut data = NodeData::default();
+        self.read_node(node, &[], &mut data)?;
         let min = self.metadata.grid.min_units;
-        let rel = self.cube_relative_units(node)?;
-        Ok(rel.into_iter().map(|r| std::array::from_fn(|a| min[a] + r[a] as i64)).collect())
+        let base: [i64; 3] = std::array::from_fn(|a| min[a] + data.base[a]);
+        let units =
+            data.positions.chunks_exact(12).map(|p| std::array::from_fn(|a| base[a] + i64::from(u32_at(p, 4 * a))));
+        Ok(units.collect())
     }
 
     /// World positions (f64) of a node's points.
@@ -431,8 +570,7 @@ impl Files {
             metadata: self.metadata,
             nodes,
             index,
-            octree: self.octree,
-            hierarchy: self.hierarchy,
+            source: Source::Octree { octree: self.octree, hierarchy: self.hierarchy },
             paging: Mutex::new(paging),
         }
     }

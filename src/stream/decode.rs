@@ -1,7 +1,8 @@
 //! Decoding one node for a view: positions plus the one attribute its colour
 //! mode needs, read with positioned reads, checked against their checksums
-//! and decompressed ([`Dataset::read_block_into`]) here, on the loader
-//! threads, so a damaged or truncated `octree.bin` is an error for that node.
+//! and decompressed ([`Dataset::read_node`]: blocks of a pointao dataset,
+//! the LAZ chunk of a COPC file) here, on the loader threads, so a damaged or
+//! truncated file is an error for that node.
 //!
 //! Positions become f32 offsets from the node's origin (its minimum corner,
 //! kept in f64): at most the node's edge, so f32 is exact to well under a
@@ -9,7 +10,7 @@
 //! here, on the loader threads, so the GPU sees one 16-byte vertex format
 //! whatever the mode, and a view coloured by intensity never reads RGB.
 
-use crate::dataset::{AttributeKind, Dataset, DatasetError, NodeKey};
+use crate::dataset::{AttributeKind, Dataset, DatasetError, NodeData, NodeKey};
 use glam::DVec3;
 
 /// How points are coloured.
@@ -127,16 +128,20 @@ pub fn class_color(class: u8) -> u32 {
     }
 }
 
-/// Decodes `key` for `mode` (already resolved for the dataset).
+/// Decodes `key` for `mode` (already resolved for the dataset), from one
+/// read of the node ([`Dataset::read_node`]: a COPC chunk is decoded once).
 pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -> Result<DecodedNode, DatasetError> {
     let node = &ds.require_loaded(key)?;
-    let g = &ds.metadata.grid;
-    let base = g.node_min_rel3(key);
+    let m = &ds.metadata;
+    let g = &m.grid;
+    let index = mode.attribute().and_then(|a| m.attribute_index(a));
+    let mut data = NodeData::default();
+    ds.read_node(node, index.as_slice(), &mut data)?;
+    // The node's corner, or below it where a COPC writer put points outside the node.
     let origin =
-        DVec3::from_array(std::array::from_fn(|a| (g.min_units[a] + base[a] as i64) as f64 * g.scale[a] + g.offset[a]));
-    let mut pos_block = Vec::new();
-    let mut bytes_read = ds.read_positions_into(node, &mut pos_block)?;
-    let positions: Vec<[f32; 3]> = pos_block
+        DVec3::from_array(std::array::from_fn(|a| (g.min_units[a] + data.base[a]) as f64 * g.scale[a] + g.offset[a]));
+    let positions: Vec<[f32; 3]> = data
+        .positions
         .chunks_exact(12)
         .map(|p| {
             std::array::from_fn(|a| {
@@ -145,40 +150,37 @@ pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -
             })
         })
         .collect();
-    let colors: Vec<u32> = match mode.attribute().and_then(|a| ds.metadata.attribute_index(a)) {
-        Some(index) => {
-            let mut block = Vec::new();
-            bytes_read += ds.read_block_into(node, index, &mut block)?;
-            match mode {
-                ColorMode::Rgb => block
-                    .chunks_exact(6)
-                    .map(|c| {
-                        let ch = |i: usize| (u16::from_le_bytes([c[i], c[i + 1]]) >> scale.rgb_shift).min(255) as u8;
-                        rgba(ch(0), ch(2), ch(4))
-                    })
-                    .collect(),
-                ColorMode::Intensity => block
-                    .chunks_exact(2)
-                    .map(|c| {
-                        let v = (f32::from(u16::from_le_bytes([c[0], c[1]])) / scale.intensity_max).min(1.0).sqrt();
-                        let l = (v * 255.0) as u8;
-                        rgba(l, l, l)
-                    })
-                    .collect(),
-                _ => {
-                    // Formats 0–5 keep classification flags in the top 3 bits.
-                    let mask = if ds.metadata.point_format < 6 { 0x1f } else { 0xff };
-                    block.iter().map(|&c| class_color(c & mask)).collect()
-                }
+    let colors: Vec<u32> = match data.blocks.pop() {
+        Some(block) => match mode {
+            ColorMode::Rgb => block
+                .chunks_exact(6)
+                .map(|c| {
+                    let ch = |i: usize| (u16::from_le_bytes([c[i], c[i + 1]]) >> scale.rgb_shift).min(255) as u8;
+                    rgba(ch(0), ch(2), ch(4))
+                })
+                .collect(),
+            ColorMode::Intensity => block
+                .chunks_exact(2)
+                .map(|c| {
+                    let v = (f32::from(u16::from_le_bytes([c[0], c[1]])) / scale.intensity_max).min(1.0).sqrt();
+                    let l = (v * 255.0) as u8;
+                    rgba(l, l, l)
+                })
+                .collect(),
+            _ => {
+                // Formats 0–5 keep classification flags in the top 3 bits.
+                let mask = if m.point_format < 6 { 0x1f } else { 0xff };
+                block.iter().map(|&c| class_color(c & mask)).collect()
             }
-        }
+        },
         None => {
             let span = (scale.z_max - scale.z_min) as f32;
             let dz = (origin.z - scale.z_min) as f32;
             positions.iter().map(|p| ramp((dz + p[2]) / span)).collect()
         }
     };
-    Ok(DecodedNode { key, mode, origin, spacing: g.spacing(key.level), positions, colors, bytes_read })
+    let bytes_read = data.bytes_read;
+    Ok(DecodedNode { key, mode, origin, spacing: m.spacing(key.level), positions, colors, bytes_read })
 }
 
 #[cfg(test)]
