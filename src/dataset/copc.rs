@@ -561,9 +561,11 @@ fn copc_grid(input: &InputFile, info: &Info, deepest: u8) -> Result<Grid, String
     let t = input.transforms();
     let (scale, offset) = ([t.x.scale, t.y.scale, t.z.scale], [t.x.offset, t.y.offset, t.z.offset]);
     let size = 2.0 * info.halfsize;
+    // A cube written from a lattice (pointao's own) gets that lattice back, not one step off.
+    let snap = |v: f64| if (v - v.round()).abs() < (v.abs() * 1e-12).max(1e-6) { v.round() } else { v };
     let min_units: [i64; 3] =
-        std::array::from_fn(|a| ((info.center[a] - info.halfsize - offset[a]) / scale[a]).floor() as i64);
-    let size_units: [u64; 3] = std::array::from_fn(|a| ((size / scale[a]).ceil() as u64).max(1));
+        std::array::from_fn(|a| snap((info.center[a] - info.halfsize - offset[a]) / scale[a]).floor() as i64);
+    let size_units: [u64; 3] = std::array::from_fn(|a| (snap(size / scale[a]).ceil() as u64).max(1));
     if size_units.iter().any(|&s| s > MAX_CUBE_UNITS) {
         return Err(format!("its cube is {size_units:?} steps of its scale wide, more than {MAX_CUBE_UNITS}"));
     }

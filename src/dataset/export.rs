@@ -235,7 +235,8 @@ pub(super) enum Conversion {
     /// Return number and number of returns (3 bits each) to 4 bits each;
     /// scan direction and edge of flight line move to the flags byte.
     LegacyReturns,
-    /// Class (5 bits) to a byte; synthetic, key-point, withheld to the flags byte.
+    /// Class (5 bits) to a byte; synthetic, key-point, withheld to the flags
+    /// byte; class 12 (overlap) to the overlap flag and class 1, as LAS 1.4 asks.
     LegacyClassification,
     /// Scan angle rank (i8, whole degrees) to i16 steps of 0.006° (rank / 0.006, rounded).
     LegacyScanAngle,
@@ -273,8 +274,12 @@ impl Placement {
             }
             Conversion::LegacyClassification => {
                 // The class byte sits one past the flags byte in formats 6–10.
-                rec[o] = src[0] & 0x1f;
-                rec[o - 1] |= src[0] >> 5 & 7;
+                let (class, overlap) = match src[0] & 0x1f {
+                    12 => (1, 8),
+                    c => (c, 0),
+                };
+                rec[o] = class;
+                rec[o - 1] |= (src[0] >> 5 & 7) | overlap;
             }
             Conversion::LegacyScanAngle => {
                 let scaled = (f64::from(src[0] as i8) / 0.006).round() as i16;
