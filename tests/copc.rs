@@ -79,7 +79,7 @@ fn assert_copc_holds(ds: &Dataset, input: &Path, copc: &Path) {
     };
     assert_eq!(pf, want_pf, "{what}: point format");
     assert!(header.point_format().is_compressed);
-    assert_eq!(header.laz_vlr().unwrap().uses_variable_size_chunks(), true, "{what}");
+    assert!(header.laz_vlr().unwrap().uses_variable_size_chunks(), "{what}: variable-size chunks");
 
     // The hierarchy: one entry per node, with its point count.
     let entries: HashMap<VoxelKey, i32> = reader.hierarchy_entries().map(|e| (e.key, e.point_count)).collect();

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 pub enum BenchCommand {
     /// Point budget against accuracy: per budget, the converged frame's time and its error against the full-detail image.
     Lod {
-        /// Dataset folder (written by `pointao convert`).
+        /// Dataset folder (written by `pointao convert`), or a COPC file (`.copc.laz`).
         dataset: PathBuf,
         #[command(flatten)]
         camera: CameraArgs,
@@ -37,7 +37,7 @@ pub enum BenchCommand {
     /// Shading cost against accuracy: every PointAO/SSAO/EDL setting of a grid on one converged view, timed, and
     /// compared with a ray-traced ground truth and with a converged PointAO (S_h = 1024).
     Ao {
-        /// Dataset folder (written by `pointao convert`).
+        /// Dataset folder (written by `pointao convert`), or a COPC file (`.copc.laz`).
         dataset: PathBuf,
         #[command(flatten)]
         camera: CameraArgs,
@@ -134,7 +134,7 @@ pub enum BenchCommand {
     },
     /// Fly a camera path through a dataset from a cold start: per frame ms, points, nodes, bytes uploaded; median and p95 per splat path.
     Render {
-        /// Dataset folder (written by `pointao convert`).
+        /// Dataset folder (written by `pointao convert`), or a COPC file (`.copc.laz`).
         dataset: PathBuf,
         /// Camera path JSON (default: a fly-through across the scan).
         #[arg(long)]

@@ -29,7 +29,7 @@ enum Command {
     Synth(synth::SynthArgs),
     /// Convert LAS/LAZ tiles (files or folders) into an octree dataset.
     Convert(convert::ConvertArgs),
-    /// Describe a LAS/LAZ file or a dataset folder.
+    /// Describe a LAS/LAZ file, a dataset folder or a COPC file.
     Info {
         path: PathBuf,
         /// Print one JSON object instead of text.

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args)]
 pub struct RenderArgs {
-    /// Dataset folder (written by `pointao convert`).
+    /// Dataset folder (written by `pointao convert`), or a COPC file (`.copc.laz`).
     dataset: PathBuf,
     /// Output PNG, or a folder for `--path` frames.
     #[arg(short, long)]

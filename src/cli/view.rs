@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct ViewCmdArgs {
-    /// Dataset folder (written by `pointao convert`).
+    /// Dataset folder (written by `pointao convert`), or a COPC file (`.copc.laz`).
     dataset: PathBuf,
     /// Scripted run (tests): render N frames along `--path` (default: a fly-through), save the last, exit.
     #[arg(long)]
