@@ -190,7 +190,7 @@ fn a_synth_scene_round_trips_and_its_copc_renders_like_its_dataset() {
     let opts = SessionOptions { min_node_px: 0.0, point_budget: 10_000_000, ..SessionOptions::default() };
     let mut images = Vec::new();
     for d in [Arc::new(ds), Arc::new(c)] {
-        let mut session = Session::new(d, opts.clone());
+        let mut session = Session::new(d, opts);
         let mut r = Renderer::new(ctx, 160, 100);
         let cam = session.framing_camera(60.0, 1.6);
         let stats = session.converge(ctx, &mut r, &cam, &FrameParams::new(&cam, 160, 100)).unwrap();

@@ -361,10 +361,8 @@ impl Stats {
         if self.points == 0 {
             (self.min, self.max, self.gpstime) = (xyz, xyz, [gps, gps]);
         }
-        for a in 0..3 {
-            self.min[a] = self.min[a].min(xyz[a]);
-            self.max[a] = self.max[a].max(xyz[a]);
-        }
+        self.min = std::array::from_fn(|a| self.min[a].min(xyz[a]));
+        self.max = std::array::from_fn(|a| self.max[a].max(xyz[a]));
         self.gpstime = [self.gpstime[0].min(gps), self.gpstime[1].max(gps)];
         let r = usize::from(rec[14] & 0x0f);
         if (1..=15).contains(&r) {
