@@ -167,6 +167,20 @@ fn synth_copc(dir: &Path, points: u64) -> (PathBuf, PathBuf, PathBuf) {
     (las, ds, copc)
 }
 
+/// A converged 160×100 frame of `ds` from its framing camera at full budget
+/// (no node too small), after checking that it drew all `points`.
+fn render_all(ds: Arc<Dataset>, points: u64) -> image::RgbaImage {
+    let ctx = gpu_context();
+    let opts = SessionOptions { min_node_px: 0.0, point_budget: 10_000_000, ..SessionOptions::default() };
+    let mut session = Session::new(ds, opts);
+    let mut r = Renderer::new(ctx, 160, 100);
+    let cam = session.framing_camera(60.0, 1.6);
+    let stats = session.converge(ctx, &mut r, &cam, &FrameParams::new(&cam, 160, 100)).unwrap();
+    assert!(stats.complete && stats.failed_nodes.is_empty(), "{:?}", stats.failed_nodes);
+    assert_eq!(stats.points_drawn, points);
+    r.read_color(ctx).unwrap()
+}
+
 #[test]
 fn a_synth_scene_round_trips_and_its_copc_renders_like_its_dataset() {
     let dir = tmp();
@@ -186,18 +200,7 @@ fn a_synth_scene_round_trips_and_its_copc_renders_like_its_dataset() {
     c.verify().unwrap();
 
     // Rendered at full budget: every point drawn, the same picture as the dataset's.
-    let ctx = gpu_context();
-    let opts = SessionOptions { min_node_px: 0.0, point_budget: 10_000_000, ..SessionOptions::default() };
-    let mut images = Vec::new();
-    for d in [Arc::new(ds), Arc::new(c)] {
-        let mut session = Session::new(d, opts);
-        let mut r = Renderer::new(ctx, 160, 100);
-        let cam = session.framing_camera(60.0, 1.6);
-        let stats = session.converge(ctx, &mut r, &cam, &FrameParams::new(&cam, 160, 100)).unwrap();
-        assert!(stats.complete && stats.failed_nodes.is_empty());
-        assert_eq!(stats.points_drawn, 60_000);
-        images.push(r.read_color(ctx).unwrap());
-    }
+    let images = [render_all(Arc::new(ds), 60_000), render_all(Arc::new(c), 60_000)];
     assert!(images[0] == images[1], "the COPC file renders as its dataset does");
 }
 
@@ -238,15 +241,7 @@ fn the_shared_copc_file_opens_renders_every_point_and_reports_info() {
     theirs.sort();
     assert!(mine == theirs, "points differ from the file's");
 
-    let ctx = gpu_context();
-    let opts = SessionOptions { min_node_px: 0.0, point_budget: 10_000_000, ..SessionOptions::default() };
-    let mut session = Session::new(ds, opts);
-    let mut r = Renderer::new(ctx, 160, 100);
-    let cam = session.framing_camera(60.0, 1.6);
-    let stats = session.converge(ctx, &mut r, &cam, &FrameParams::new(&cam, 160, 100)).unwrap();
-    assert!(stats.complete && stats.failed_nodes.is_empty());
-    assert_eq!(stats.points_drawn, 1065);
-    let lit = r.read_color(ctx).unwrap().pixels().filter(|p| p.0[..3] != [0, 0, 0]).count();
+    let lit = render_all(ds, 1065).pixels().filter(|p| p.0[..3] != [0, 0, 0]).count();
     assert!(lit > 100, "{lit} pixels lit");
 
     let o = pointao(&["info", "--json"], &[&path]);

@@ -26,8 +26,8 @@ use super::export::{
 };
 use super::grid::MAX_CUBE_UNITS;
 use super::{
-    hex, record_layout, type_name, AttributeKind, Bounds, Crs, Dataset, DatasetError, Grid, HeaderFields, Metadata,
-    Node, NodeData, NodeKey, NodeRecord, Settings, SourceFile, StoredAttribute, StoredVlr,
+    hex, record_layout, AttributeKind, Bounds, Crs, Dataset, DatasetError, Grid, HeaderFields, Metadata, Node,
+    NodeData, NodeKey, NodeRecord, Settings, SourceFile, StoredAttribute, StoredVlr,
 };
 use crate::las::InputFile;
 use laz::laszip::{ChunkTable, ChunkTableEntry, LazVlrBuilder};
@@ -606,15 +606,7 @@ fn copc_metadata(
         point_format: input.format_id,
         las_version: h.version().to_string(),
         extra_bytes: extra,
-        attributes: record_layout(input.format_id, extra)
-            .into_iter()
-            .map(|f| StoredAttribute {
-                name: f.kind,
-                size: f.size,
-                r#type: type_name(f.kind, f.size).into(),
-                record_offset: f.offset,
-            })
-            .collect(),
+        attributes: record_layout(input.format_id, extra).into_iter().map(StoredAttribute::from).collect(),
         nodes: nodes.len() as u64,
         levels: u32::from(grid.max_level) + 1,
         hierarchy_record_size: ENTRY_SIZE,

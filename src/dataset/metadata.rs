@@ -1,6 +1,6 @@
 //! `metadata.json`: everything needed to interpret the binary files.
 
-use super::{AttributeKind, Grid, PageRef};
+use super::{AttributeKind, FieldLayout, Grid, PageRef};
 use serde::{Deserialize, Serialize};
 
 pub const FORMAT_NAME: &str = "pointao-octree";
@@ -34,6 +34,18 @@ pub struct StoredAttribute {
     pub r#type: String,
     /// Byte offset of the field in a LAS record of `point_format`.
     pub record_offset: usize,
+}
+
+impl From<FieldLayout> for StoredAttribute {
+    /// The attribute of one field of a LAS record, stored whole.
+    fn from(f: FieldLayout) -> StoredAttribute {
+        StoredAttribute {
+            name: f.kind,
+            size: f.size,
+            r#type: type_name(f.kind, f.size).into(),
+            record_offset: f.offset,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
