@@ -392,6 +392,7 @@ impl CopcSource {
     /// valid nodes with chunks inside the file that add up to its points.
     pub fn open(path: &Path) -> Result<Opened, DatasetError> {
         let bad = |problem: String| DatasetError::Copc { path: path.to_path_buf(), problem };
+        truncated(path).map_err(bad)?;
         let input = InputFile::open(path)?;
         let h = &input.header;
         if !(6..=8).contains(&input.format_id) || !input.compressed {
@@ -518,6 +519,23 @@ impl CopcSource {
             }
         }
         Ok(())
+    }
+}
+
+/// Whether the file ends before its EVLRs begin (where COPC keeps its
+/// hierarchy): said as such, not as the short read it would cause.
+fn truncated(path: &Path) -> Result<(), String> {
+    let Ok(mut f) = File::open(path) else { return Ok(()) };
+    let len = f.metadata().map(|m| m.len()).unwrap_or(0);
+    let Ok(raw) = las::raw::Header::read_from(&mut f) else { return Ok(()) };
+    match raw.evlr {
+        Some(e) if e.number_of_evlrs > 0 && e.start_of_first_evlr.saturating_add(EVLR_HEADER_SIZE) > len => {
+            Err(format!(
+                "truncated: the file ends at byte {len}, before its EVLRs (the hierarchy) at byte {}",
+                e.start_of_first_evlr
+            ))
+        }
+        _ => Ok(()),
     }
 }
 
