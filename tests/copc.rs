@@ -205,6 +205,31 @@ fn a_synth_scene_round_trips_and_its_copc_renders_like_its_dataset() {
 }
 
 #[test]
+fn a_cube_off_the_lattice_keeps_every_point_even_outside_its_node() {
+    let dir = tmp();
+    let (_, octree, copc) = synth_copc(dir.path(), 20_000);
+    let ds = Dataset::open(&octree).unwrap();
+    // Move the COPC cube 3.7 lattice steps along x: node faces now cut
+    // through the points, and some lie below their node's corner.
+    let mut bytes = std::fs::read(&copc).unwrap();
+    let at = 375 + 54;
+    let cx = f64::from_le_bytes(bytes[at..at + 8].try_into().unwrap()) + 3.7 * ds.metadata.grid.scale[0];
+    bytes[at..at + 8].copy_from_slice(&cx.to_le_bytes());
+    let moved = dir.path().join("moved.copc.laz");
+    std::fs::write(&moved, bytes).unwrap();
+    let c = Dataset::open(&moved).unwrap();
+    assert_eq!(c.metadata.grid.min_units[0], ds.metadata.grid.min_units[0] + 3, "the corner rounded down");
+    let mut outside = 0;
+    for (a, b) in ds.nodes.iter().zip(&c.nodes) {
+        assert_eq!(ds.units(a).unwrap(), c.units(b).unwrap(), "{}: every point, where it was", a.key);
+        outside += usize::from(c.read_positions_into(b, &mut Vec::new()).is_err());
+    }
+    assert!(outside > 0, "some node holds points outside it");
+    c.verify().unwrap();
+    render_all(Arc::new(c), 20_000);
+}
+
+#[test]
 fn the_shared_copc_file_opens_renders_every_point_and_reports_info() {
     let path = data("simple.copc.laz");
     let ds = Arc::new(Dataset::open_paged(&path).unwrap());

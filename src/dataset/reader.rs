@@ -14,6 +14,10 @@
 //! GB/s), so random bytes in `octree.bin` are an error naming the node,
 //! never wrong points; version 3 blocks are then decoded ([`codec`]) into
 //! exactly the node's points, or refused with what is wrong.
+//!
+//! A COPC file opens as the same type ([`super::copc`]): its nodes are its
+//! LAZ chunks, and [`Dataset::read_node`], what the view and the export
+//! read with, decodes a chunk once for all the attributes asked.
 
 use super::check::{self, Corruption, Part};
 use super::codec;
