@@ -149,6 +149,14 @@ fn every_shared_file_exports_to_copc_that_las_reads_back_point_for_point() {
         let s = pointao::dataset::export(&ds, &copc, &Default::default(), false)
             .unwrap_or_else(|e| panic!("{}: {e}", input.display()));
         assert_eq!(s.points, ds.metadata.points);
+        let waveform = matches!(ds.metadata.point_format, 4 | 5 | 9 | 10);
+        assert_eq!(
+            s.warnings.iter().any(|w| w.contains("wave packet")),
+            waveform,
+            "{}: {:?}",
+            input.display(),
+            s.warnings
+        );
         assert_copc_holds(&ds, input, &copc);
     }
 }

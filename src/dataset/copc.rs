@@ -674,6 +674,36 @@ mod tests {
         assert_eq!((b.len(), Entry::parse(&b)), (ENTRY_SIZE, e));
     }
 
+    /// A root page that names a child page: both are read, the reference is no node.
+    #[test]
+    fn hierarchy_pages_are_followed_and_a_page_past_the_end_is_refused() {
+        let mut bytes = vec![0u8; 100];
+        let child = [Entry { key: [1, 1, 0, 1], offset: 5000, byte_size: 40, point_count: 7 }];
+        let child_at = bytes.len() as u64;
+        child.iter().for_each(|e| e.write_to(&mut bytes));
+        let root_at = bytes.len() as u64;
+        let root = [
+            Entry { key: [0, 0, 0, 0], offset: 4000, byte_size: 50, point_count: 3 },
+            Entry { key: [1, 1, 0, 1], offset: child_at, byte_size: ENTRY_SIZE as i32, point_count: -1 },
+        ];
+        root.iter().for_each(|e| e.write_to(&mut bytes));
+        let file = tempfile::tempfile().unwrap();
+        file.write_all_at(&bytes, 0).unwrap();
+        let mut info = Info {
+            center: [0.0; 3],
+            halfsize: 1.0,
+            spacing: 1.0,
+            root_hier_offset: root_at,
+            root_hier_size: 2 * ENTRY_SIZE as u64,
+            gpstime: [0.0; 2],
+        };
+        let (entries, read, pages) = read_hierarchy(&file, bytes.len() as u64, &info).unwrap();
+        assert_eq!((entries, read, pages), (vec![root[0], child[0]], 3 * ENTRY_SIZE as u64, 2));
+        info.root_hier_size += ENTRY_SIZE as u64;
+        let e = read_hierarchy(&file, bytes.len() as u64, &info).unwrap_err();
+        assert!(e.contains("inside the file"), "{e}");
+    }
+
     #[test]
     fn copc_format_keeps_colour_and_nir() {
         let formats: Vec<u8> = (0..=10).map(copc_format).collect();
