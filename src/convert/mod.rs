@@ -35,10 +35,9 @@ mod writer;
 pub use sampler::Sampling;
 
 use crate::dataset::{
-    block_checksum, grid::MAX_CUBE_UNITS, hex, type_name, write_pages, AttributeKind, Bounds, Grid, HeaderFields,
-    HierarchyPages, Metadata, NodeKey, NodeRecord, Settings, SourceFile, StoredAttribute, StoredVlr,
-    FLAT_FORMAT_VERSION, FORMAT_NAME, FORMAT_VERSION, HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE, PAGE_LEVELS,
-    UNCOMPRESSED_FORMAT_VERSION,
+    block_checksum, grid::MAX_CUBE_UNITS, hex, write_pages, AttributeKind, Bounds, Grid, HeaderFields, HierarchyPages,
+    Metadata, NodeKey, NodeRecord, Settings, SourceFile, StoredAttribute, StoredVlr, FLAT_FORMAT_VERSION, FORMAT_NAME,
+    FORMAT_VERSION, HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE, PAGE_LEVELS, UNCOMPRESSED_FORMAT_VERSION,
 };
 use crate::las::{InputError, InputFile};
 use crate::progress::Progress;
@@ -628,16 +627,7 @@ fn build_metadata(
         point_format: schema.format_id,
         las_version: format!("{}.{}", schema.las_version.0, schema.las_version.1),
         extra_bytes: schema.extra_bytes,
-        attributes: schema
-            .stored
-            .iter()
-            .map(|f| StoredAttribute {
-                name: f.kind,
-                size: f.size,
-                r#type: type_name(f.kind, f.size).into(),
-                record_offset: f.offset,
-            })
-            .collect(),
+        attributes: schema.stored.iter().map(|&f| StoredAttribute::from(f)).collect(),
         nodes,
         levels,
         hierarchy_record_size: NodeRecord::record_size(schema.stored.len(), true),
