@@ -41,6 +41,11 @@ impl Progress {
         self.bar.inc(n);
     }
 
+    /// Sets the units done so far (for work that reports running totals).
+    pub fn set(&self, done: u64) {
+        self.bar.set_position(done);
+    }
+
     /// Clears the bar and prints a line above where it was.
     pub fn println(&self, line: &str) {
         self.bar.println(line);

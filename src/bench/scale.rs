@@ -45,6 +45,8 @@ pub enum ScaleError {
     Scratch { path: PathBuf, source: std::io::Error },
     #[error("--points: give at least one size, each at least 1000 points")]
     Sizes,
+    #[error("{}: the converted dataset has no points", path.display())]
+    Empty { path: PathBuf },
 }
 
 /// How to run the scale benchmark.
@@ -104,11 +106,7 @@ fn scene_input(scratch: &Path, points: u64, progress: bool) -> Result<(PathBuf, 
     let bar = crate::progress::Progress::new(progress);
     bar.phase(&format!("synthesising {}", crate::progress::count(points)), points);
     let started = Instant::now();
-    let mut last = 0;
-    write_scene(&path, &SynthConfig { points, ..Default::default() }, &mut |n| {
-        bar.inc(n - last);
-        last = n;
-    })?;
+    write_scene(&path, &SynthConfig { points, ..Default::default() }, &mut |n| bar.set(n))?;
     bar.finish();
     Ok((path, Some(started.elapsed().as_secs_f64())))
 }
@@ -141,7 +139,7 @@ pub fn bench_scale(
     let mut rows = Vec::new();
     for (points, input, synth_seconds, dataset, convert) in converted {
         let open = || -> Result<_, ScaleError> { Ok(Arc::new(Dataset::open_paged(&dataset)?)) };
-        let bounds = open()?.metadata.bounds.ok_or(ScaleError::Sizes)?;
+        let bounds = open()?.metadata.bounds.ok_or_else(|| ScaleError::Empty { path: dataset.clone() })?;
         let path = CameraPath::flythrough(bounds.min.into(), bounds.max.into());
         let render = bench_render(
             &ctx,

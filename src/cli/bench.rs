@@ -316,11 +316,7 @@ pub fn run(b: BenchCommand) -> Result<()> {
                 println!("{}", serde_json::to_string_pretty(&b)?);
             } else {
                 let adapter = b.rows.first().map_or("", |r| r.render.adapter.as_str());
-                println!(
-                    "machine: {}
-adapter: {adapter}",
-                    b.machine
-                );
+                println!("machine: {}\nadapter: {adapter}", b.machine);
                 print!("{}", b.table());
             }
             Ok(())

@@ -100,12 +100,8 @@ pub fn run(a: &SynthArgs) -> Result<()> {
             pointao::synth::analytic::AnalyticScene::new(scene).cell_count(config.spacing) as u64,
         );
     }
-    let mut last = 0;
     let t = std::time::Instant::now();
-    let s = pointao::synth::write_analytic(&a.output, &config, &mut |n| {
-        progress.inc(n - last);
-        last = n;
-    })?;
+    let s = pointao::synth::write_analytic(&a.output, &config, &mut |n| progress.set(n))?;
     progress.finish();
     report(
         &a.output,
@@ -121,12 +117,8 @@ pub fn run(a: &SynthArgs) -> Result<()> {
 pub fn write(path: &Path, config: &SynthConfig, show: bool, json: bool) -> Result<()> {
     let progress = Progress::new(show);
     progress.phase("synthesising", config.points);
-    let mut last = 0;
     let t = std::time::Instant::now();
-    let s = pointao::synth::write_scene(path, config, &mut |n| {
-        progress.inc(n - last);
-        last = n;
-    })?;
+    let s = pointao::synth::write_scene(path, config, &mut |n| progress.set(n))?;
     progress.finish();
     report(path, &s, config.seed, t.elapsed().as_secs_f64(), json, None)
 }

@@ -14,10 +14,10 @@ use super::{count, upper, ConvertError, ConvertOptions};
 /// and peak lower), and the result does not depend on the chunk size.
 const MAX_CHUNK_POINTS: f64 = 1e6;
 
-/// What one worker's distribution buffers take together at most: enough that
-/// each write is tens of KiB or more up to ~1000 chunks (150M points: 73 KiB a
-/// write, as fast as the old 1 MiB buffers in `bench convert`), small beside
-/// the batches and the chunks being indexed.
+/// What one worker's distribution buffers take together at most: each write
+/// stays tens of KiB up to ~1000 chunks (150M points, 458 chunks: 73 KiB a
+/// write), and the whole is small beside the batches and the chunks being
+/// indexed.
 const DISTRIBUTION_BYTES_PER_WORKER: f64 = 32.0 * 1024.0 * 1024.0;
 
 /// Memory the process needs whatever the settings: code, stacks, allocator

@@ -234,22 +234,22 @@ pub struct Phase {
 pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<ConvertReport, ConvertError> {
     let started = Instant::now();
     let mut phases = Vec::new();
-    // What an earlier conversion in the same process freed is handed back
-    // first (`bench scale` converts several inputs in one process).
-    crate::memory::release_free();
-    if opts.phase_memory {
-        crate::memory::reset_peak();
-    }
-    let start_rss_bytes = crate::memory::rss_bytes();
-    let mut phase = |name: &str, t: Instant| {
-        // With `phase_memory`, each phase's peak is measured from its own
-        // start, so `bench convert` can say which phase memory comes from.
-        let peak_rss_bytes = opts.phase_memory.then(crate::memory::peak_rss_bytes).flatten();
-        phases.push(Phase { name: name.to_string(), seconds: t.elapsed().as_secs_f64(), peak_rss_bytes });
+    // Before the first phase and after each: hand freed heap back (what an
+    // earlier conversion in the same process left too: `bench scale`), and
+    // with `phase_memory` restart the peak, so each phase's peak is its own
+    // and `bench convert` can say which phase memory comes from.
+    let next_phase = || {
         crate::memory::release_free();
         if opts.phase_memory {
             crate::memory::reset_peak();
         }
+    };
+    next_phase();
+    let start_rss_bytes = crate::memory::rss_bytes();
+    let mut phase = |name: &str, t: Instant| {
+        let peak_rss_bytes = opts.phase_memory.then(crate::memory::peak_rss_bytes).flatten();
+        phases.push(Phase { name: name.to_string(), seconds: t.elapsed().as_secs_f64(), peak_rss_bytes });
+        next_phase();
     };
     let progress = Progress::new(opts.progress);
 

@@ -86,14 +86,11 @@ pub fn page_group(key: NodeKey) -> NodeKey {
 /// machine that computes it gets the same plan.
 pub fn assign(chunks: &[Chunk], count: u32) -> Vec<PlannedChunk> {
     let count = count.max(1);
-    let mut groups: Vec<(NodeKey, u64)> = Vec::new();
+    let mut sizes = std::collections::BTreeMap::new();
     for c in chunks {
-        let g = page_group(c.key);
-        match groups.iter_mut().find(|(k, _)| *k == g) {
-            Some((_, points)) => *points += c.points,
-            None => groups.push((g, c.points)),
-        }
+        *sizes.entry(page_group(c.key)).or_insert(0u64) += c.points;
     }
+    let mut groups: Vec<(NodeKey, u64)> = sizes.into_iter().collect();
     groups.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
     let mut load = vec![0u64; count as usize];
     let mut owner = std::collections::HashMap::new();
