@@ -1,7 +1,7 @@
 // Screen-space hole filling on the splatted G-buffer (src/render/fill.rs says
-// why this rule). Reads the unfilled colour and linear depth bits, writes the
-// filled ones to separate targets (the renderer copies them back), so every
-// invocation sees the unfilled input.
+// why this rule). Reads copies of the unfilled colour and linear depth bits,
+// so every invocation sees the unfilled input, and writes the pixels it fills
+// into the G-buffer; every other pixel is left as it is.
 //
 // A background pixel (no point) is filled when covered pixels of its
 // (2 RADIUS + 1)² window enclose it: of the 8 sectors of 45° around it, no two
@@ -54,47 +54,50 @@ fn sector(d: vec2<i32>) -> u32 {
     return select(7u, 6u, -d.y > d.x);
 }
 
-// The workgroup's 8×8 pixels and their RADIUS margin: each invocation loads
-// 4 depths once instead of 81.
-const SIDE: i32 = 16;
-var<workgroup> tile: array<f32, 256>;
-// How many invocations loaded a covered pixel: none (open sky) ends the group
-// early. One atomic an invocation at most, not one a pixel (atomics are what
-// a CPU adapter pays for).
+// The workgroup's 16×16 pixels and their RADIUS margin: each invocation
+// loads about 2 depths once instead of 81.
+const GROUP: i32 = 16;
+const SIDE: i32 = GROUP + 2 * RADIUS;
+var<workgroup> tile: array<f32, SIDE * SIDE>;
+// How many invocations loaded a covered pixel, and how many a background
+// pixel of the group's own: a group with none of either (open sky, or no
+// hole) has nothing to fill. One atomic an invocation at most, not one a
+// pixel (atomics are what a CPU adapter pays for).
 var<workgroup> covered: atomic<u32>;
+var<workgroup> background: atomic<u32>;
 
-@compute @workgroup_size(8, 8)
+@compute @workgroup_size(16, 16)
 fn main(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocation_index) li: u32,
         @builtin(workgroup_id) group: vec3<u32>) {
-    let origin = vec2<i32>(group.xy) * 8 - vec2<i32>(RADIUS);
-    var any_mine = false;
-    for (var k = li; k < 256u; k += 64u) {
-        let d = depth_at(origin + vec2<i32>(i32(k % 16u), i32(k / 16u)));
+    let origin = vec2<i32>(group.xy) * GROUP - vec2<i32>(RADIUS);
+    var any_covered = false;
+    var any_background = false;
+    for (var k = li; k < u32(SIDE * SIDE); k += u32(GROUP * GROUP)) {
+        let p = vec2<i32>(i32(k) % SIDE, i32(k) / SIDE);
+        let d = depth_at(origin + p);
         tile[k] = d;
-        any_mine = any_mine || d > 0.0;
+        any_covered = any_covered || d > 0.0;
+        let own = all(p >= vec2<i32>(RADIUS)) && all(p < vec2<i32>(RADIUS + GROUP));
+        any_background = any_background || (own && d <= 0.0);
     }
-    if any_mine {
+    if any_covered {
         atomicAdd(&covered, 1u);
     }
+    if any_background {
+        atomicAdd(&background, 1u);
+    }
     workgroupBarrier();
-    // No barrier follows, so a plain atomic load (not a uniform one, which
-    // costs a second barrier) will do.
-    let any_covered = atomicLoad(&covered) > 0u;
-    if id.x >= frame.width || id.y >= frame.height {
+    // No barrier follows, so plain atomic loads (not uniform ones, which
+    // cost a second barrier) will do.
+    if atomicLoad(&covered) == 0u || atomicLoad(&background) == 0u {
         return;
     }
-    if !any_covered {
-        textureStore(color_out, vec2<i32>(id.xy), textureLoad(color_in, vec2<i32>(id.xy), 0));
-        textureStore(depth_bits_out, vec2<i32>(id.xy), vec4<u32>(0u));
+    if id.x >= frame.width || id.y >= frame.height {
         return;
     }
     let c = vec2<i32>(id.xy);
     let local = c - origin;
-    let dc = tile[local.y * SIDE + local.x];
-    let colour = textureLoad(color_in, c, 0);
-    if dc > 0.0 {
-        textureStore(color_out, c, colour);
-        textureStore(depth_bits_out, c, vec4<u32>(bitcast<u32>(dc), 0u, 0u, 0u));
+    if tile[local.y * SIDE + local.x] > 0.0 {
         return;
     }
     // Which sectors hold a covered pixel, and the farthest depth among them.
@@ -112,8 +115,6 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocation_
     let empty = ~sectors & 0xffu;
     let enclosed = (empty & ((empty >> 1u) | (empty << 7u)) & 0xffu) == 0u;
     if !enclosed {
-        textureStore(color_out, c, colour);
-        textureStore(depth_bits_out, c, vec4<u32>(0u));
         return;
     }
     // The farthest surface, weighted by 1 / distance².

@@ -64,11 +64,33 @@ fn view_position(p: vec2<i32>, scale: f32) -> vec3<f32> {
     return vec3<f32>(ndc.x * frame.tan_half_fov * frame.aspect, ndc.y * frame.tan_half_fov, -1.0) * scale;
 }
 
-// The least-squares fit w = A + B·dx + C·dy over the usable taps around c
-// (dx, dy in taps); with `first.w` > 0 only taps within OUTLIER of that fit
-// count. Returns (A, B, C, taps), taps = 0 when the fit is degenerate.
-fn fit(c: vec2<i32>, dc: f32, first: vec4<f32>) -> vec4<f32> {
-    // Sums of 1, dx, dy, dx², dx·dy, dy², w, w·dx, w·dy.
+// The workgroup's 16×16 pixels and their RADIUS margin, loaded once: each
+// invocation reads about 2 depths from the texture instead of 49 twice (a
+// CPU adapter pays for every texture access with a per-lane address).
+const GROUP: i32 = 16;
+const SIDE: i32 = GROUP + 2 * RADIUS * STRIDE;
+// 1 / view distance (0 for no point): a tap's w = dc / d is then one
+// product, and the discontinuity test a range of w.
+var<workgroup> tile: array<f32, SIDE * SIDE>;
+// |d − dc| ≤ DISCONTINUITY · dc as a range of w = dc / d.
+const W_MIN: f32 = 1.0 / (1.0 + DISCONTINUITY);
+const W_MAX: f32 = 1.0 / (1.0 - DISCONTINUITY);
+
+// The least-squares fit w = A + B·dx + C·dy over the usable taps around the
+// tile position `t` (dx, dy in taps); with `first.n` > 0 only taps within
+// OUTLIER of that fit count. n = 0 when the fit is degenerate; `ssr` is the
+// sum of squared residuals, so a caller can tell when no tap can be an outlier.
+struct Fit {
+    a: f32,
+    b: f32,
+    c: f32,
+    n: f32,
+    ssr: f32,
+};
+
+fn fit(t: vec2<i32>, dc: f32, first: Fit) -> Fit {
+    let none = Fit(0.0, 0.0, 0.0, 0.0, 0.0);
+    // Sums of 1, dx, dy, dx², dx·dy, dy², w, w·dx, w·dy, w².
     var n = 0.0;
     var sx = 0.0;
     var sy = 0.0;
@@ -78,16 +100,16 @@ fn fit(c: vec2<i32>, dc: f32, first: vec4<f32>) -> vec4<f32> {
     var sw = 0.0;
     var swx = 0.0;
     var swy = 0.0;
+    var sww = 0.0;
     for (var j = -RADIUS; j <= RADIUS; j++) {
         for (var i = -RADIUS; i <= RADIUS; i++) {
-            let d = depth_at(c + vec2<i32>(i, j) * STRIDE);
-            if d <= 0.0 || abs(d - dc) > DISCONTINUITY * dc {
+            let w = dc * tile[(t.y + j * STRIDE) * SIDE + t.x + i * STRIDE];
+            if !(w >= W_MIN && w <= W_MAX) {
                 continue;
             }
             let x = f32(i);
             let y = f32(j);
-            let w = dc / d;
-            if first.w > 0.0 && abs(w - (first.x + first.y * x + first.z * y)) > OUTLIER {
+            if first.n > 0.0 && abs(w - (first.a + first.b * x + first.c * y)) > OUTLIER {
                 continue;
             }
             n += 1.0;
@@ -99,52 +121,67 @@ fn fit(c: vec2<i32>, dc: f32, first: vec4<f32>) -> vec4<f32> {
             sw += w;
             swx += w * x;
             swy += w * y;
+            sww += w * w;
         }
     }
     if n < MIN_TAPS {
-        return vec4<f32>(0.0);
+        return none;
     }
     // Cramer's rule on the 3×3 normal equations.
     let det = n * (sxx * syy - sxy * sxy) - sx * (sx * syy - sxy * sy) + sy * (sx * sxy - sxx * sy);
     if abs(det) < 1e-3 * n * n * n {
-        return vec4<f32>(0.0);
+        return none;
     }
-    let a = sw * (sxx * syy - sxy * sxy) - sx * (swx * syy - sxy * swy) + sy * (swx * sxy - sxx * swy);
-    let b = n * (swx * syy - swy * sxy) - sw * (sx * syy - sxy * sy) + sy * (sx * swy - swx * sy);
-    let cc = n * (sxx * swy - sxy * swx) - sx * (sx * swy - swx * sy) + sw * (sx * sxy - sxx * sy);
-    return vec4<f32>(a / det, b / det, cc / det, n);
+    let a = (sw * (sxx * syy - sxy * sxy) - sx * (swx * syy - sxy * swy) + sy * (swx * sxy - sxx * swy)) / det;
+    let b = (n * (swx * syy - swy * sxy) - sw * (sx * syy - sxy * sy) + sy * (sx * swy - swx * sy)) / det;
+    let c = (n * (sxx * swy - sxy * swx) - sx * (sx * swy - swx * sy) + sw * (sx * sxy - sxx * sy)) / det;
+    // At the least-squares solution Σr² = Σw² − A·Σw − B·Σw·dx − C·Σw·dy.
+    return Fit(a, b, c, n, max(sww - a * sw - b * swx - c * swy, 0.0));
 }
 
-@compute @workgroup_size(8, 8)
-fn main(@builtin(global_invocation_id) id: vec3<u32>) {
+@compute @workgroup_size(16, 16)
+fn main(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocation_index) li: u32,
+        @builtin(workgroup_id) group: vec3<u32>) {
+    let origin = vec2<i32>(group.xy) * GROUP - vec2<i32>(RADIUS * STRIDE);
+    for (var k = li; k < u32(SIDE * SIDE); k += u32(GROUP * GROUP)) {
+        let d = depth_at(origin + vec2<i32>(i32(k) % SIDE, i32(k) / SIDE));
+        tile[k] = select(0.0, 1.0 / d, d > 0.0);
+    }
+    workgroupBarrier();
     if id.x >= frame.width || id.y >= frame.height {
         return;
     }
     let c = vec2<i32>(id.xy);
+    let t = c - origin;
+    // From the texture, not the tile: the published depth stays the splat's bits.
     let dc = depth_at(c);
     var n = vec3<f32>(0.0);
     // The published depth: the fitted plane's at the pixel where there is a
     // fit (the surface the splats sample, without their terraces), else the splat's.
     var depth = dc;
     if dc > 0.0 {
-        var f = fit(c, dc, vec4<f32>(0.0));
-        if f.w > 0.0 {
-            f = fit(c, dc, f);
+        var f = fit(t, dc, Fit(0.0, 0.0, 0.0, 0.0, 0.0));
+        // Refit without the outliers, unless there can be none: every
+        // residual is at most √Σr², so under half of OUTLIER (a margin for
+        // f32's rounding of Σr²) the refit would take the same taps and
+        // give the same plane.
+        if f.n > 0.0 && f.ssr >= 0.25 * OUTLIER * OUTLIER {
+            f = fit(t, dc, f);
         }
-        if f.w > 0.0 {
+        if f.n > 0.0 {
             // w = A + B·dx + C·dy with dx = STRIDE px; in ndc, x_ndc grows by
             // 2/width a pixel and y_ndc falls by 2/height: w = α + β·x_ndc + γ·y_ndc.
-            let beta = f.y * f32(frame.width) / (2.0 * f32(STRIDE));
-            let gamma = -f.z * f32(frame.height) / (2.0 * f32(STRIDE));
+            let beta = f.b * f32(frame.width) / (2.0 * f32(STRIDE));
+            let gamma = -f.c * f32(frame.height) / (2.0 * f32(STRIDE));
             let centre = view_position(c, 1.0);
             let ndc = vec2<f32>(centre.x / (frame.tan_half_fov * frame.aspect), centre.y / frame.tan_half_fov);
-            let alpha = f.x - beta * ndc.x - gamma * ndc.y;
+            let alpha = f.a - beta * ndc.x - gamma * ndc.y;
             // n·p = k with p = (x_ndc·t·a, y_ndc·t, −1)·z gives k/z = n·ray:
             // n ∝ (β / (t·a), γ / t, −α).
             let m = vec3<f32>(beta / (frame.tan_half_fov * frame.aspect), gamma / frame.tan_half_fov, -alpha);
             let len2 = dot(m, m);
-            if f.x > 1.0 - DISCONTINUITY && f.x < 1.0 + DISCONTINUITY {
-                depth = dc / f.x;
+            if f.a > 1.0 - DISCONTINUITY && f.a < 1.0 + DISCONTINUITY {
+                depth = dc / f.a;
             }
             if len2 > 0.0 {
                 n = m * inverseSqrt(len2);

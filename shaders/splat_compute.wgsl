@@ -27,7 +27,8 @@
 //                pixel whose nearest depth z0 it reaches,
 //                - blend on: adds r, g, b and 1 to the pixel's sums, if its
 //                  view distance is at most (1 + blend_epsilon) × the
-//                  nearest's (z × (1 + ε) ≥ z0, since distance = near / z);
+//                  nearest's (z × (1 + ε) ≥ z0, since distance = near / z),
+//                  in two words (see `blend_add`);
 //                - blend off: atomicMax of its colour, if its depth is the
 //                  nearest (within 4 ulps: two pipelines may round the same
 //                  expression apart), so ties are deterministic.
@@ -105,8 +106,28 @@ const TIE_ULPS: u32 = 4u;
 // only reads the winners): a plain load, where an atomic one costs more.
 @group(2) @binding(2) var<storage, read> depth_winners: array<u32>;
 // Colour pass, blend on: per pixel the sums of r, g, b (0–255 each) and the
-// number of points added, 4 words a pixel.
+// number of points added, in two words: r | g << 16 and count | b << 16.
 @group(2) @binding(3) var<storage, read_write> sums: array<atomic<u32>>;
+
+// At most this many points blend into a pixel: 256 × 255 fits a 16-bit sum.
+// More reach a pixel only where a far, dense node packs hundreds of points
+// within 1 % of one depth into it; the first BLEND_MAX to arrive are averaged.
+const BLEND_MAX: u32 = 256u;
+
+// Adds one point's colour to a pixel's sums with two atomics (a CPU adapter
+// pays for each). The count word's add returns how many came before: only
+// the first BLEND_MAX add to the r | g word, and a later one takes its b back
+// out of the count word, whose b field (above the count, so its carries
+// leave the word and never touch the count) then holds exactly the first
+// BLEND_MAX points' sum again. The count itself is exact below 65536.
+fn blend_add(pixel: u32, rgb: vec3<u32>) {
+    let before = atomicAdd(&sums[2u * pixel + 1u], 1u | (rgb.z << 16u)) & 0xffffu;
+    if before < BLEND_MAX {
+        atomicAdd(&sums[2u * pixel], rgb.x | (rgb.y << 16u));
+    } else {
+        atomicSub(&sums[2u * pixel + 1u], rgb.z << 16u);
+    }
+}
 
 // A workgroup's task: the node range's eye_from_node and LOD node and the
 // points [first, end) it covers, TASK_STEPS × 256 at most (this thread takes
@@ -231,10 +252,7 @@ fn color_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_in
                     continue;
                 }
                 if blend {
-                    atomicAdd(&sums[4u * pixel], rgb.x);
-                    atomicAdd(&sums[4u * pixel + 1u], rgb.y);
-                    atomicAdd(&sums[4u * pixel + 2u], rgb.z);
-                    atomicAdd(&sums[4u * pixel + 3u], 1u);
+                    blend_add(pixel, rgb);
                 } else {
                     atomicMax(&colors[pixel], point.color);
                 }

@@ -11,8 +11,11 @@
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<storage, read> depth_bits: array<u32>;
 @group(0) @binding(2) var<storage, read> colors: array<u32>;
-// Blend on: r, g, b sums and the count of points added, 4 words a pixel.
+// Blend on: r | g << 16 and count | b << 16 a pixel (splat_compute.wgsl's
+// `blend_add`: the sums are of the first BLEND_MAX points of the count).
 @group(0) @binding(3) var<storage, read> sums: array<u32>;
+// splat_compute.wgsl's BLEND_MAX.
+const BLEND_MAX: u32 = 256u;
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
@@ -41,8 +44,10 @@ fn fs_main(@builtin(position) position: vec4<f32>) -> GBufferOut {
     var out: GBufferOut;
     if frame.blend != 0u {
         // The nearest point always adds itself, so n ≥ 1 where bits ≠ 0.
-        let n = f32(max(sums[4u * index + 3u], 1u));
-        let rgb = vec3<f32>(f32(sums[4u * index]), f32(sums[4u * index + 1u]), f32(sums[4u * index + 2u]));
+        let rg = sums[2u * index];
+        let nb = sums[2u * index + 1u];
+        let n = f32(clamp(nb & 0xffffu, 1u, BLEND_MAX));
+        let rgb = vec3<f32>(f32(rg & 0xffffu), f32(rg >> 16u), f32(nb >> 16u));
         out.color = vec4<f32>(rgb / (255.0 * n), 1.0);
     } else {
         out.color = unpack4x8unorm(colors[index]);

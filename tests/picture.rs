@@ -170,6 +170,21 @@ fn blend_averages_coplanar_points_and_leaves_out_a_point_beyond_epsilon() {
 }
 
 #[test]
+fn blend_of_more_points_than_its_sums_hold_keeps_their_colour() {
+    // 1,000 points on one ray within 0.1 % of one depth: 1,000 × 255 would
+    // overflow the 16-bit sums, so only the first 256 blend (and the count
+    // word's blue field must take the rest back out).
+    let camera = Camera::new(UTM - DVec3::new(0.0, 50.0, 0.0), UTM, 40.0);
+    let size = (32, 24);
+    let at = UTM + DVec3::new(0.25, 0.0, -0.25);
+    let (px, _, _) = camera.project(at, size.0, size.1).unwrap();
+    let on_ray = |d: f64| camera.eye + (at - camera.eye) * (1.0 + d);
+    let many: Vec<_> = (0..1000).map(|i| (on_ray(1e-6 * f64::from(i)), [250, 128, 255, 255])).collect();
+    let frame = render(&camera, size, &many, 0.3, params(&camera, size, SplatMode::Compute));
+    assert_eq!(frame.rgb(px[0] as u32, px[1] as u32), [250, 128, 255]);
+}
+
+#[test]
 fn the_footprint_clamp_holds_for_a_point_at_the_near_plane() {
     let camera = Camera::new(UTM - DVec3::new(0.0, 30.0, 0.0), UTM, 60.0);
     let size = (160, 120);

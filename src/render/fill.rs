@@ -16,10 +16,13 @@
 //!   every foreground object by the fill radius. A nearer surface still
 //!   counts towards enclosing the pixel.
 //!
-//! The pass reads the splatted colour and depth bits and writes its own
-//! targets (no invocation reads a filled neighbour, so the result does not
-//! depend on the order of the invocations); the renderer's encoder then copies
-//! them back into the G-buffer.
+//! The encoder first copies the splatted colour and depth bits to the pass's
+//! own textures, which it reads (no invocation reads a filled neighbour, so
+//! the result does not depend on the order of the invocations), and the pass
+//! writes only the pixels it fills, in place into the G-buffer. Every other
+//! pixel costs its share of the workgroup's tile load and nothing more: on a
+//! CPU adapter texture accesses are what the pass pays for, and a frame has
+//! a few percent of pixels to fill.
 
 use super::gbuffer::GBuffer;
 use super::gpu::FrameUniform;
@@ -28,10 +31,11 @@ use super::wgpu_util::{compute_pipeline, storage_texture_entry, texture_2d, text
 pub(crate) const SHADER: &str =
     concat!(include_str!("../../shaders/frame.wgsl"), include_str!("../../shaders/fill.wgsl"));
 
-/// `@workgroup_size(8, 8)` in fill.wgsl.
-const TILE: u32 = 8;
+/// `@workgroup_size(16, 16)` in fill.wgsl.
+const TILE: u32 = 16;
 
-/// The filled targets of one size and the bind group that reads the G-buffer.
+/// The copies of the unfilled G-buffer the pass reads, of one size, and the
+/// bind group that writes the G-buffer.
 struct Targets {
     color: wgpu::Texture,
     depth_bits: wgpu::Texture,
@@ -70,19 +74,19 @@ impl FillPass {
         gbuffer: &GBuffer,
     ) -> Targets {
         let size = (gbuffer.width, gbuffer.height);
-        let usage = wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC;
-        let (color, color_view) = texture_2d(device, "filled colour", GBuffer::COLOR_FORMAT, size, usage);
+        let usage = wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST;
+        let (color, color_view) = texture_2d(device, "unfilled colour", GBuffer::COLOR_FORMAT, size, usage);
         let (depth_bits, depth_bits_view) =
-            texture_2d(device, "filled linear depth bits", GBuffer::LINEAR_DEPTH_BITS_FORMAT, size, usage);
+            texture_2d(device, "unfilled linear depth bits", GBuffer::LINEAR_DEPTH_BITS_FORMAT, size, usage);
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("fill"),
             layout,
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: frame_buffer.as_entire_binding() },
-                view_entry(1, &gbuffer.color_view),
-                view_entry(2, &gbuffer.linear_depth_bits_view),
-                view_entry(3, &color_view),
-                view_entry(4, &depth_bits_view),
+                view_entry(1, &color_view),
+                view_entry(2, &depth_bits_view),
+                view_entry(3, &gbuffer.color_view),
+                view_entry(4, &gbuffer.linear_depth_bits_view),
             ],
         });
         Targets { color, depth_bits, bind_group, size }
@@ -92,8 +96,8 @@ impl FillPass {
         self.targets = Self::targets(device, &self.layout, frame_buffer, gbuffer);
     }
 
-    /// Fills the G-buffer's colour and linear depth bits in place (through the
-    /// pass's own targets and a copy back).
+    /// Fills the G-buffer's colour and linear depth bits in place (reading
+    /// copies of them, so no pixel sees a filled neighbour).
     pub fn encode(
         &self,
         encoder: &mut wgpu::CommandEncoder,
@@ -101,18 +105,16 @@ impl FillPass {
         timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
         let (width, height) = self.targets.size;
-        {
-            let mut pass =
-                encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("fill"), timestamp_writes });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &self.targets.bind_group, &[]);
-            pass.dispatch_workgroups(width.div_ceil(TILE), height.div_ceil(TILE), 1);
-        }
         let extent = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
         for (from, to) in
-            [(&self.targets.color, &gbuffer.color), (&self.targets.depth_bits, &gbuffer.linear_depth_bits)]
+            [(&gbuffer.color, &self.targets.color), (&gbuffer.linear_depth_bits, &self.targets.depth_bits)]
         {
             encoder.copy_texture_to_texture(from.as_image_copy(), to.as_image_copy(), extent);
         }
+        let mut pass =
+            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("fill"), timestamp_writes });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &self.targets.bind_group, &[]);
+        pass.dispatch_workgroups(width.div_ceil(TILE), height.div_ceil(TILE), 1);
     }
 }

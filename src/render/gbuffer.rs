@@ -53,7 +53,8 @@ impl GBuffer {
         let (color, color_view) = target(
             "gbuffer colour",
             Self::COLOR_FORMAT,
-            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC | U::COPY_DST,
+            // STORAGE_BINDING: the fill pass writes its filled pixels in place.
+            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::STORAGE_BINDING | U::COPY_SRC | U::COPY_DST,
         );
         let (linear_depth, linear_depth_view) = target(
             "gbuffer linear depth",
@@ -63,7 +64,7 @@ impl GBuffer {
         let (linear_depth_bits, linear_depth_bits_view) = target(
             "gbuffer linear depth bits",
             Self::LINEAR_DEPTH_BITS_FORMAT,
-            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC | U::COPY_DST,
+            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::STORAGE_BINDING | U::COPY_SRC | U::COPY_DST,
         );
         let (normal, normal_view) =
             target("gbuffer normal", Self::NORMAL_FORMAT, U::STORAGE_BINDING | U::TEXTURE_BINDING | U::COPY_SRC);

@@ -20,8 +20,8 @@ use super::wgpu_util::{compute_pipeline, storage_texture_entry, texture_entry, u
 pub(crate) const SHADER: &str =
     concat!(include_str!("../../shaders/frame.wgsl"), include_str!("../../shaders/normals.wgsl"));
 
-/// `@workgroup_size(8, 8)` in normals.wgsl.
-const TILE: u32 = 8;
+/// `@workgroup_size(16, 16)` in normals.wgsl.
+const TILE: u32 = 16;
 
 pub(crate) struct NormalPass {
     pipeline: wgpu::ComputePipeline,

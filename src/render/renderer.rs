@@ -394,7 +394,7 @@ impl Renderer {
     }
 
     /// GPU bytes of the compute path's per-pixel buffers (depth, nearest
-    /// colour, blend sums: 24 bytes a pixel, kept between frames; 0 until that
+    /// colour, blend sums: 16 bytes a pixel, kept between frames; 0 until that
     /// path draws). Not part of the node budget.
     pub fn compute_bytes(&self) -> u64 {
         self.compute.target_bytes()

@@ -21,8 +21,10 @@
 //!    into `depth_bits[w × h]`;
 //! 2. `color_main`: per point again, the same projection and footprint; at
 //!    each pixel whose nearest depth it reaches it adds r, g, b and 1 to
-//!    `sums[4 × w × h]` (blend on: every point within 1% of the nearest
-//!    distance, the high-quality shading of Schütz et al.), or takes the
+//!    `sums[2 × w × h]` (blend on: every point within 1% of the nearest
+//!    distance, the high-quality shading of Schütz et al.; two words a pixel,
+//!    r | g << 16 and count | b << 16, so two atomics a covered pixel, not
+//!    four; see splat_compute.wgsl for why no sum overflows), or takes the
 //!    `atomicMax` of its colour into `colors[w × h]` (blend off: the nearest,
 //!    ties to the largest colour, so frames do not flicker). It binds
 //!    `depth_bits` read-only. Projecting twice costs a second read of the
@@ -32,7 +34,7 @@
 //!    nearest colour), linear depth (near / depth) and `frag_depth` into the
 //!    G-buffer, exactly the targets the quad path writes.
 //!
-//! The per-pixel buffers (24 bytes a pixel) are allocated the first time this
+//! The per-pixel buffers (16 bytes a pixel) are allocated the first time this
 //! path draws at a size; a frame clears the depth and the one colour buffer
 //! its blend setting uses.
 //!
@@ -85,8 +87,8 @@ pub(crate) struct ComputeSplatPass {
 }
 
 /// Bytes a pixel of the per-pixel buffers: depth bits, nearest colour, and
-/// the blend's four sums.
-const PIXEL_BYTES: u64 = 4 + 4 + 16;
+/// the blend's two packed sums.
+const PIXEL_BYTES: u64 = 4 + 4 + 8;
 
 /// The per-frame task list, node table and per-dispatch uniforms, grown as needed.
 struct FrameTables {
@@ -286,8 +288,8 @@ impl ComputeSplatPass {
             return;
         }
         let pixels = u64::from(width) * u64::from(height);
-        // The blend's sums are the largest binding: 16 bytes a pixel.
-        let bytes = pixels * 16;
+        // The blend's sums are the largest binding: 8 bytes a pixel.
+        let bytes = pixels * 8;
         let limit = device.limits().max_storage_buffer_binding_size;
         assert!(
             bytes <= limit,
@@ -304,7 +306,7 @@ impl ComputeSplatPass {
         };
         let depth_bits = buffer("splat compute depth bits", pixels * 4);
         let colors = buffer("splat compute colours", pixels * 4);
-        let sums = buffer("splat compute colour sums", pixels * 16);
+        let sums = buffer("splat compute colour sums", pixels * 8);
         let raster_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("splat compute depth"),
             layout: &self.raster_layout,
