@@ -2,14 +2,16 @@
 //! G-buffer (no points, no GPU), scored against the exact AO cast at the
 //! scene's boxes, per region (all, crease, open ground, behind nearer objects).
 
+use super::ao::{self, AoRow, AoSetting, Source};
 use super::plot::{
     draw_axes, draw_text, linear_ticks, method_colours, text_width, tick, y_label_area, Axes, Canvas, PlotError, INK,
 };
 use crate::camera::Camera;
+use crate::render::{RenderContext, RenderError};
 use crate::shading::analytic_truth::{self, AnalyticTruth, Region};
 use crate::shading::metrics::{self, RegionScore, TruthComparison};
 use crate::shading::truth::TruthParams;
-use crate::shading::Shading;
+use crate::shading::{Shading, ShadingInputs, ShadingPass};
 use crate::synth::AnalyticConfig;
 use plotters::element::DashedPathElement;
 use plotters::prelude::{ChartBuilder, Color, PathElement, RGBColor, Rectangle};
@@ -297,4 +299,131 @@ pub fn plot(benches: &[AnalyticBench], (w, h): (u32, u32)) -> Result<image::Rgba
         Ok(())
     })?;
     canvas.into_image()
+}
+
+/// Every setting of `bench ao`'s grid timed on the GPU over an analytic
+/// scene's exact G-buffer and scored against its exact AO: the error-against-ms
+/// front of each method on this scene, and whether PointAO's lies below
+/// SSAO's and EDL's (the target, asked of every scene).
+pub struct AnalyticFront {
+    pub scene: &'static str,
+    pub adapter: String,
+    pub rows: Vec<AoRow>,
+    /// PointAO's front against each other method's.
+    pub checks: Vec<FrontCheck>,
+}
+
+/// Whether PointAO's front (every `pointao*` setting) lies below another
+/// method's: every setting of the other is matched by a PointAO setting at
+/// most as slow and with at most its error.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FrontCheck {
+    /// The other method's family (`ssao`: every `ssao*` setting; `edl`).
+    pub other: &'static str,
+    pub below: bool,
+    /// The other's settings no PointAO setting matches: (settings, ms, RMSE).
+    pub unmatched: Vec<(String, f64, f64)>,
+}
+
+/// The method families the fronts compare, by the prefix of a row's method.
+pub const FRONT_FAMILIES: [&str; 3] = ["pointao", "ssao", "edl"];
+
+/// Times and scores `grid` on `bench`'s exact G-buffer (its truth's depth and
+/// normals, grey colour), uploaded as shading inputs, `repeats` runs a setting.
+pub fn front(
+    ctx: &RenderContext,
+    bench: &AnalyticBench,
+    grid: &[AoSetting],
+    repeats: u32,
+) -> Result<AnalyticFront, RenderError> {
+    let t = &bench.truth.image;
+    let normals = bench.truth.view_normals(&bench.camera);
+    let grey = image::RgbaImage::from_pixel(t.width, t.height, image::Rgba([180, 180, 180, 255]));
+    let inputs = ShadingInputs::upload(ctx, &grey, &t.depth, &normals);
+    let mut pass = ShadingPass::new(ctx, t.width, t.height);
+    let fov = bench.camera.fov_y as f32;
+    let rows =
+        ao::bench_ao(ctx, &mut pass, Source::Inputs(&inputs), &t.depth, Some((&t.ao, &t.depth)), grid, repeats, fov)?;
+    let checks = FRONT_FAMILIES[1..].iter().map(|&other| front_check(&rows, other)).collect();
+    Ok(AnalyticFront { scene: bench.scene, adapter: ctx.info.name.clone(), rows, checks })
+}
+
+/// PointAO's front against `other`'s on `rows` (rows without a truth error take no part).
+pub fn front_check(rows: &[AoRow], other: &'static str) -> FrontCheck {
+    let scored = |family: &'static str| {
+        rows.iter().filter(move |r| r.method.starts_with(family)).filter_map(|r| r.rmse_truth.map(|e| (r, e)))
+    };
+    let unmatched: Vec<_> = scored(other)
+        .filter(|&(o, oe)| !scored("pointao").any(|(p, pe)| p.ms <= o.ms && pe <= oe))
+        .map(|(o, oe)| (format!("{} {}", o.method, o.settings), o.ms, oe))
+        .collect();
+    FrontCheck { other, below: unmatched.is_empty(), unmatched }
+}
+
+impl AnalyticFront {
+    /// Each family's Pareto front (fastest first), then the checks, as Markdown.
+    pub fn table(&self) -> String {
+        let mut s = format!("{} scene: error against ms on the exact G-buffer ({})\n", self.scene, self.adapter);
+        s += "| method | front: settings, ms, RMSE after fit |\n| --- | --- |\n";
+        for family in FRONT_FAMILIES {
+            let mut front: Vec<&AoRow> = Vec::new();
+            let mut members: Vec<&AoRow> =
+                self.rows.iter().filter(|r| r.method.starts_with(family) && r.rmse_truth.is_some()).collect();
+            members.sort_by(|a, b| a.ms.total_cmp(&b.ms));
+            for r in members {
+                if front.last().is_none_or(|f| r.rmse_truth < f.rmse_truth) {
+                    front.push(r);
+                }
+            }
+            let cells: Vec<String> = front
+                .iter()
+                .map(|r| format!("{} {} {:.1} ms {:.4}", r.method, r.settings, r.ms, r.rmse_truth.unwrap_or_default()))
+                .collect();
+            s += &format!("| {family} | {} |\n", cells.join("; "));
+        }
+        for c in &self.checks {
+            let verdict = if c.below { "yes".to_string() } else { format!("no: {} unmatched", c.unmatched.len()) };
+            s += &format!("PointAO's front below {}'s: {verdict}\n", c.other);
+            for (settings, ms, e) in &c.unmatched {
+                s += &format!("  unmatched: {settings} at {ms:.1} ms, RMSE {e:.4}\n");
+            }
+        }
+        s
+    }
+
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::json!({"scene": self.scene, "adapter": self.adapter, "rows": self.rows, "checks": self.checks})
+    }
+}
+
+#[cfg(test)]
+mod front_tests {
+    use super::*;
+
+    fn row(method: &str, ms: f64, e: f64) -> AoRow {
+        AoRow {
+            method: method.into(),
+            settings: String::new(),
+            ms,
+            timing: "wall",
+            rmse_truth: Some(e),
+            ssim_truth: None,
+            rmse_converged: 0.0,
+            ssim_converged: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_front_is_below_only_where_every_other_setting_is_matched_at_no_more_ms() {
+        let rows = [row("pointao", 10.0, 0.10), row("pointao+blur", 30.0, 0.05), row("ssao", 12.0, 0.12)];
+        assert!(front_check(&rows, "ssao").below);
+        // SSAO cheaper than any PointAO: unmatched, whatever its error.
+        let rows = [row("pointao", 10.0, 0.01), row("ssao", 5.0, 0.30), row("edl", 40.0, 0.04)];
+        let c = front_check(&rows, "ssao");
+        assert!(!c.below && c.unmatched.len() == 1 && c.unmatched[0].1 == 5.0);
+        assert!(front_check(&rows, "edl").below);
+        // Slower and worse PointAO settings do not match a better SSAO one.
+        let rows = [row("pointao-cost", 20.0, 0.2), row("ssao+blur", 25.0, 0.1)];
+        assert!(!front_check(&rows, "ssao").below);
+    }
 }

@@ -18,7 +18,7 @@ use super::plot::{
     Canvas, PlotError, INK,
 };
 use crate::render::{RenderContext, RenderError, Renderer};
-use crate::shading::{AoParams, ShadeParams, Shading, ShadingInputs, ShadingPass, SsaoParams};
+use crate::shading::{AoCost, AoParams, AoResolution, ShadeParams, Shading, ShadingInputs, ShadingPass, SsaoParams};
 use crate::stats::median;
 use plotters::element::DashedPathElement;
 use plotters::prelude::{ChartBuilder, Circle, Color, IntoLogRange, PathElement, RGBColor};
@@ -100,6 +100,44 @@ pub fn default_grid(fov_y: f32) -> Vec<AoSetting> {
     });
     let cost = crate::bench::ao_cost::cost_grid(fov_y);
     grid.extend(cost.into_iter().map(|(method, settings, params)| AoSetting { method, settings, params }));
+    grid.extend(cheap_grid(fov_y));
+    grid
+}
+
+/// Both methods' cheap corner with the same cost knobs (half resolution,
+/// interleaving, both): few hemispheres and samples, so that the low end of
+/// each front compares like with like, down to EDL's cost.
+fn cheap_grid(fov_y: f32) -> Vec<AoSetting> {
+    let half = AoCost { resolution: AoResolution::Half, ..AoCost::default() };
+    let knobs = [
+        ("half", half),
+        ("interleave 4", AoCost { interleave: 4, ..AoCost::default() }),
+        ("half interleave 2", AoCost { interleave: 2, ..half }),
+    ];
+    let mut grid = Vec::new();
+    for (label, cost) in knobs {
+        for s_r in [1, 2, 3] {
+            for s_h in [4, 8] {
+                let mut params = ShadeParams { cost, ..ShadeParams::new(Shading::PointAo, fov_y) };
+                params.ao.hemispheres = s_r;
+                params.ao.samples = s_h;
+                grid.push(AoSetting {
+                    method: "pointao-cheap".into(),
+                    settings: format!("S_r={s_r} S_h={s_h} {label}"),
+                    params,
+                });
+            }
+        }
+        for samples in [8, 16] {
+            let mut params = ShadeParams { cost, ..ShadeParams::new(Shading::Ssao, fov_y) };
+            params.ssao.samples = samples;
+            grid.push(AoSetting {
+                method: "ssao-cheap".into(),
+                settings: format!("samples={samples} {label}"),
+                params,
+            });
+        }
+    }
     grid
 }
 

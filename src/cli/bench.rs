@@ -96,6 +96,14 @@ pub enum BenchCommand {
         /// Write a bar plot of each method's Pearson r per region (all, crease, behind), a panel per scene (PNG).
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Also time every setting of `bench ao`'s grid on the GPU over each scene's exact G-buffer and write its
+        /// error against ms (PNG; with several scenes, one NAME_SCENE.png each); the report gives each method's
+        /// front and whether PointAO's lies below SSAO's and EDL's.
+        #[arg(long)]
+        front: Option<PathBuf>,
+        /// Timed runs a setting with --front (the median counts).
+        #[arg(long, default_value_t = 3)]
+        repeats: u32,
         /// Size of the plot, WIDTHxHEIGHT (at least 420x280; default 900x520, 450 wider a scene past two).
         #[arg(long, value_parser = super::args::parse_size)]
         plot_size: Option<(u32, u32)>,
@@ -249,6 +257,8 @@ pub fn run(b: BenchCommand) -> Result<()> {
             truth_png,
             sheet,
             plot,
+            front,
+            repeats,
             plot_size,
             json,
         } => {
@@ -281,6 +291,7 @@ pub fn run(b: BenchCommand) -> Result<()> {
                 truth_png: truth_png.as_deref(),
                 sheet: sheet.as_deref(),
                 plot: plot.as_deref().map(|p| (p, plot_size)),
+                front: front.as_deref().map(|p| (p, repeats)),
             };
             analytic(&views, size, &truth, &outputs, json)
         }
@@ -555,6 +566,8 @@ struct AnalyticOutputs<'a> {
     truth_png: Option<&'a Path>,
     sheet: Option<&'a Path>,
     plot: Option<(&'a Path, (u32, u32))>,
+    /// The error-against-ms plot and the timed runs a setting.
+    front: Option<(&'a Path, u32)>,
 }
 
 fn analytic(
@@ -591,11 +604,51 @@ fn analytic(
             save_png(b.truth_image(), &path)?;
         }
     }
+    let fronts = match outputs.front {
+        Some((p, repeats)) => {
+            let ctx = RenderContext::headless()?;
+            let mut fronts = Vec::new();
+            for b in &benches {
+                let grid = pointao::bench::ao::default_grid(b.camera.fov_y as f32);
+                let f = analytic::front(&ctx, b, &grid, repeats)?;
+                let t = &b.truth.image;
+                let baseline = pointao::bench::ao::truth_baseline(&t.ao, &t.depth, &t.depth, b.truth.rays);
+                let references =
+                    [("a constant (no AO)", baseline.constant_rmse), ("truth's noise floor", baseline.noise_rmse)];
+                let title = format!("{} scene: error against the exact AO, by shading time", b.scene);
+                let error_plot = pointao::bench::ao::ErrorPlot {
+                    title: &title,
+                    error_label: "RMSE after the a·AO + b fit",
+                    references: &references,
+                    size: pointao::bench::ao::PLOT_SIZE,
+                };
+                let figure = pointao::bench::ao::plot(&f.rows, &error_plot, |r| r.rmse_truth)
+                    .map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", p.display()))?;
+                let path = if benches.len() == 1 { p.to_path_buf() } else { sibling_png(p, b.scene) };
+                fronts.push((f, figure, path));
+            }
+            fronts
+        }
+        None => Vec::new(),
+    };
     if let Some((p, figure)) = figure {
         save_png(figure, p)?;
     }
+    for (_, figure, path) in &fronts {
+        save_png(figure.clone(), path)?;
+    }
     if json {
-        let reports: Vec<_> = benches.iter().map(analytic::AnalyticBench::json).collect();
+        let reports: Vec<_> = benches
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let mut v = b.json();
+                if let Some((f, _, _)) = fronts.get(i) {
+                    v["front"] = f.json();
+                }
+                v
+            })
+            .collect();
         let v = match <[_; 1]>::try_from(reports) {
             Ok([one]) => one,
             Err(all) => serde_json::Value::Array(all),
@@ -604,6 +657,9 @@ fn analytic(
     } else {
         for b in &benches {
             print!("{}", b.table());
+        }
+        for (f, _, _) in &fronts {
+            print!("{}", f.table());
         }
     }
     Ok(())
