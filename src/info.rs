@@ -7,6 +7,7 @@
 
 use crate::dataset::{Bounds, Crs, Dataset, DatasetError, HeaderFields, Settings, SourceFile, METADATA_FILE};
 use crate::las::{InputError, InputFile};
+use crate::remote::RemoteOptions;
 use serde::Serialize;
 use std::path::Path;
 
@@ -135,8 +136,14 @@ pub struct LevelInfo {
 
 /// The report for `path`: a dataset folder or a LAS/LAZ file.
 pub fn info(path: &Path) -> Result<Info, InfoError> {
-    if path.is_dir() || path.join(METADATA_FILE).exists() || crate::dataset::copc::is_copc(path) {
-        let ds = Dataset::open(path)?;
+    info_with(path, &RemoteOptions::default())
+}
+
+/// [`info`] of a local path or a URL (a dataset folder or a COPC file), read remotely as `remote` says.
+pub fn info_with(path: &Path, remote: &RemoteOptions) -> Result<Info, InfoError> {
+    let url = crate::remote::is_url(path);
+    if url || path.is_dir() || path.join(METADATA_FILE).exists() || crate::dataset::copc::is_copc(path) {
+        let ds = Dataset::open_with(path, remote)?;
         ds.verify()?;
         Ok(Info::Dataset(dataset_info(&ds)))
     } else {

@@ -28,6 +28,7 @@
 
 use crate::camera::Camera;
 use crate::dataset::{Dataset, DatasetError, HierarchyLoaded, NodeKey};
+use crate::remote::{RemoteOptions, RemoteTotals};
 use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, RenderError, Renderer, NO_CHILD};
 use crate::shading::{term_to_grey, ShadeParams, Shading, ShadingPass};
 use crate::stream::loader::{Done, LoadKey};
@@ -131,6 +132,10 @@ pub struct FrameStats {
     /// How much of the hierarchy is in memory.
     #[serde(flatten)]
     pub hierarchy: HierarchyLoaded,
+    /// What the network reads did so far (bytes fetched and from the cache,
+    /// requests, retries, failures); absent for a local dataset.
+    #[serde(flatten)]
+    pub remote: Option<RemoteTotals>,
     /// Selected nodes that could not be loaded, and hierarchy pages the view
     /// reached that could not be read (named by their root node), with why.
     pub failed_nodes: Vec<FailedNode>,
@@ -183,7 +188,12 @@ pub struct Session {
 
 impl Session {
     pub fn open(path: &Path, options: SessionOptions) -> Result<Session, DatasetError> {
-        Ok(Session::new(Arc::new(Dataset::open_paged(path)?), options))
+        Session::open_with(path, options, &RemoteOptions::default())
+    }
+
+    /// [`Session::open`] of a local path or a URL, read remotely as `remote` says.
+    pub fn open_with(path: &Path, options: SessionOptions, remote: &RemoteOptions) -> Result<Session, DatasetError> {
+        Ok(Session::new(Arc::new(Dataset::open_paged_with(path, remote)?), options))
     }
 
     pub fn new(dataset: Arc<Dataset>, options: SessionOptions) -> Session {
@@ -399,6 +409,8 @@ impl Session {
             && stats.loads_in_flight == 0
             && stats.pages_arrived == 0
             && pages_settled;
+        // After the frame's loads: what the network did up to this frame.
+        stats.remote = self.dataset.remote_totals();
         stats.frame_ms = started.elapsed().as_secs_f64() * 1e3;
         Ok(stats)
     }

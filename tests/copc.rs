@@ -161,20 +161,6 @@ fn every_shared_file_exports_to_copc_that_las_reads_back_point_for_point() {
     }
 }
 
-/// A synthetic scan, converted; its COPC export.
-fn synth_copc(dir: &Path, points: u64) -> (PathBuf, PathBuf, PathBuf) {
-    let las = dir.join("scene.las");
-    let config = pointao::synth::SynthConfig { points, seed: 3, ..Default::default() };
-    pointao::synth::write_scene(&las, &config, &mut |_| {}).unwrap();
-    let ds = dir.join("scene.octree");
-    let opts = pointao::convert::ConvertOptions { max_leaf_points: 2_000, ..Default::default() };
-    convert_to(std::slice::from_ref(&las), &ds, &opts);
-    let copc = dir.join("scene.copc.laz");
-    let o = pointao(&["export", "-o"], &[&copc, &ds]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    (las, ds, copc)
-}
-
 /// A converged 160×100 frame of `ds` from its framing camera at full budget
 /// (no node too small), after checking that it drew all `points`.
 fn render_all(ds: Arc<Dataset>, points: u64) -> image::RgbaImage {

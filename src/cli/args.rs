@@ -5,9 +5,11 @@
 use anyhow::Result;
 use clap::Args;
 use pointao::camera::Camera;
+use pointao::remote::RemoteOptions;
 use pointao::render::{FrameParams, DEFAULT_BLEND, DEFAULT_FILL, DEFAULT_POINT_SIZE};
 use pointao::session::SessionOptions;
 use pointao::shading::{AoCost, AoParams, ShadeParams, SsaoParams};
+use std::path::PathBuf;
 
 /// A CLI mirror of a library enum: the library stays free of clap, and the
 /// variants' help texts live beside the flag that offers them.
@@ -419,5 +421,31 @@ mod tests {
         assert_eq!(parse_bbox("-1,-2,-3,4,5,6"), Ok(([-1.0, -2.0, -3.0], [4.0, 5.0, 6.0])));
         assert!(parse_bbox("1,2,3,0,5,6").unwrap_err().contains("MINX"));
         assert!(parse_bbox("1,2,3").is_err());
+    }
+}
+
+/// How a `DATASET` given as a URL (`http(s)://`, `s3://`) is read; local paths ignore these.
+#[derive(Args, Clone)]
+pub struct RemoteArgs {
+    /// Folder of the on-disk cache of byte ranges fetched from URLs, or `off`
+    /// (default: $XDG_CACHE_HOME/pointao, else ~/.cache/pointao).
+    #[arg(long, value_name = "DIR|off")]
+    pub cache_dir: Option<PathBuf>,
+    /// Most bytes the range cache keeps (least recently used ranges go first).
+    #[arg(long, default_value = "1G", value_parser = parse_bytes)]
+    pub cache_size: u64,
+    /// Retries of a failed HTTP request (5xx, dropped connection) before it is an error.
+    #[arg(long, default_value_t = RemoteOptions::default().max_retries)]
+    pub retries: usize,
+}
+
+impl RemoteArgs {
+    pub fn options(&self) -> RemoteOptions {
+        let cache_dir = match &self.cache_dir {
+            Some(d) if d.as_os_str() == "off" => None,
+            Some(d) => Some(d.clone()),
+            None => RemoteOptions::default_cache_dir(),
+        };
+        RemoteOptions { cache_dir, cache_bytes: self.cache_size, max_retries: self.retries, ..RemoteOptions::default() }
     }
 }

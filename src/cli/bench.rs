@@ -1,6 +1,6 @@
 //! `pointao bench …`: convert, render, LOD and AO benchmarks, each a table or `--json`.
 
-use super::args::{CameraArgs, SplatArg, ViewArgs};
+use super::args::{CameraArgs, RemoteArgs, SplatArg, ViewArgs};
 use super::convert::ConvertSettings;
 use super::synth::SceneArg;
 use super::{save_png, sibling_png};
@@ -9,6 +9,7 @@ use clap::Subcommand;
 use pointao::camera::{Camera, CameraPath};
 use pointao::dataset::Dataset;
 use pointao::progress::{count, Progress};
+use pointao::remote::RemoteOptions;
 use pointao::render::{RenderContext, Renderer};
 use pointao::session::Session;
 use pointao::shading::ShadingPass;
@@ -134,7 +135,7 @@ pub enum BenchCommand {
     },
     /// Fly a camera path through a dataset from a cold start: per frame ms, points, nodes, bytes uploaded; median and p95 per splat path.
     Render {
-        /// Dataset folder (written by `pointao convert`), or a COPC file (`.copc.laz`).
+        /// Dataset folder (written by `pointao convert`), a COPC file (`.copc.laz`), or either at a URL.
         dataset: PathBuf,
         /// Camera path JSON (default: a fly-through across the scan).
         #[arg(long)]
@@ -147,6 +148,8 @@ pub enum BenchCommand {
         splats: Vec<SplatArg>,
         #[command(flatten)]
         view: ViewArgs,
+        #[command(flatten)]
+        remote: RemoteArgs,
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
@@ -218,9 +221,9 @@ pub enum MethodArg {
 
 pub fn run(b: BenchCommand) -> Result<()> {
     match b {
-        BenchCommand::Render { dataset, path, frames, splats, view, json } => {
+        BenchCommand::Render { dataset, path, frames, splats, view, remote, json } => {
             view.validate()?;
-            render(&dataset, path.as_deref(), frames, &splats, &view, json)
+            render(&dataset, path.as_deref(), frames, &splats, &view, &remote.options(), json)
         }
         BenchCommand::Lod { dataset, camera, budgets, repeats, view, json } => {
             view.validate()?;
@@ -343,10 +346,11 @@ fn render(
     frames: usize,
     splats: &[SplatArg],
     view: &ViewArgs,
+    remote: &RemoteOptions,
     json: bool,
 ) -> Result<()> {
     // Paged: each splat path opens the dataset anew and reads only the pages its view reaches.
-    let open = || -> Result<_> { Ok(std::sync::Arc::new(Dataset::open_paged(dataset)?)) };
+    let open = || -> Result<_> { Ok(std::sync::Arc::new(Dataset::open_paged_with(dataset, remote)?)) };
     let path = match path {
         Some(p) => CameraPath::load(p)?,
         None => {

@@ -1,6 +1,6 @@
 //! `pointao export`: a dataset's points back out to LAS/LAZ, or to COPC.
 
-use super::args::parse_bbox;
+use super::args::{parse_bbox, RemoteArgs};
 use anyhow::Result;
 use clap::Args;
 use pointao::dataset::{Dataset, ExportFilter};
@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct ExportArgs {
-    /// Dataset folder (written by `pointao convert`), or a COPC file.
+    /// Dataset folder (written by `pointao convert`), a COPC file, or either at a URL.
     dataset: PathBuf,
     /// Output file; `.laz` compresses; `.copc.laz` writes COPC 1.0 (one LAZ chunk per octree node).
     #[arg(short, long)]
@@ -26,10 +26,12 @@ pub struct ExportArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    remote: RemoteArgs,
 }
 
 pub fn run(a: &ExportArgs) -> Result<()> {
-    let ds = Dataset::open(&a.dataset)?;
+    let ds = Dataset::open_with(&a.dataset, &a.remote.options())?;
     let filter = ExportFilter { bbox: a.bbox, max_level: a.max_level };
     let s = pointao::dataset::export(&ds, &a.output, &filter, a.force)?;
     for w in &s.warnings {

@@ -31,10 +31,13 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// Describe a LAS/LAZ file, a dataset folder or a COPC file.
     Info {
+        /// A LAS/LAZ file, a dataset folder, a COPC file, or a dataset or COPC file at a URL.
         path: PathBuf,
         /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        remote: args::RemoteArgs,
     },
     /// Write a dataset's points back to LAS/LAZ, optionally only a box or the top levels.
     Export(export::ExportArgs),
@@ -47,14 +50,22 @@ enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Serve a folder over HTTP with byte ranges (what opening a dataset or a COPC file by URL needs), until killed.
+    Serve {
+        /// The folder to serve: `http://ADDR/NAME` is `DIR/NAME`.
+        dir: PathBuf,
+        /// Address and port to listen on.
+        #[arg(long, default_value = "127.0.0.1:8000")]
+        bind: String,
+    },
 }
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Synth(a) => synth::run(&a),
         Command::Convert(a) => convert::run(&a),
-        Command::Info { path, json } => {
-            let v = pointao::info::info(&path)?;
+        Command::Info { path, json, remote } => {
+            let v = pointao::info::info_with(&path, &remote.options())?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&v)?);
             } else {
@@ -67,6 +78,16 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::View(a) => view::run(&a),
         Command::Demo(a) => demo::run(&a),
         Command::Bench(b) => bench::run(b),
+        Command::Serve { dir, bind } => {
+            if !dir.is_dir() {
+                anyhow::bail!("{}: not a folder", dir.display());
+            }
+            let server = pointao::serve::Server::start(&dir, &bind, pointao::serve::Fault::None)
+                .with_context(|| format!("cannot listen on {bind}"))?;
+            println!("serving {} at {}/ (Ctrl-C stops)", dir.display(), server.url());
+            server.wait();
+            Ok(())
+        }
     }
 }
 

@@ -1,6 +1,6 @@
 //! `pointao render`: one converged headless frame (or a camera path) to PNG.
 
-use super::args::{AovArg, CameraArgs, ViewArgs};
+use super::args::{AovArg, CameraArgs, RemoteArgs, ViewArgs};
 use super::save_png;
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -11,10 +11,11 @@ use pointao::render::{RenderContext, Renderer};
 use pointao::session::{output_image, output_image_timed, Aov, Session};
 use pointao::shading::ShadingPass;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 #[derive(Args)]
 pub struct RenderArgs {
-    /// Dataset folder (written by `pointao convert`), or a COPC file (`.copc.laz`).
+    /// Dataset folder (written by `pointao convert`), a COPC file (`.copc.laz`), or either at a URL.
     dataset: PathBuf,
     /// Output PNG, or a folder for `--path` frames.
     #[arg(short, long)]
@@ -32,14 +33,22 @@ pub struct RenderArgs {
     aov: AovArg,
     #[command(flatten)]
     view: ViewArgs,
+    #[command(flatten)]
+    remote: RemoteArgs,
     /// Print the frame's statistics as JSON.
     #[arg(long)]
     json: bool,
+    /// Before the final frame, draw frames as the viewer does (never waiting
+    /// for a load) until the view is complete, and report `first_frame_ms`
+    /// (the first frame with points) and `settled_ms` (every selected node drawn).
+    #[arg(long)]
+    streamed: bool,
 }
 
 pub fn run(a: &RenderArgs) -> Result<()> {
+    let started = Instant::now();
     a.view.validate()?;
-    let mut session = Session::open(&a.dataset, a.view.session())?;
+    let mut session = Session::open_with(&a.dataset, a.view.session(), &a.remote.options())?;
     let ctx = RenderContext::headless()?;
     let (w, h) = a.view.size;
     let mut renderer = Renderer::new(&ctx, w, h);
@@ -55,6 +64,11 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         None => session.framing_camera(a.view.fov, aspect),
     };
     let params = a.view.frame_params(&camera);
+    let timing = if a.streamed {
+        Some(stream_until_settled(&mut session, &ctx, &mut renderer, &camera, &params, started)?)
+    } else {
+        None
+    };
     let stats = session.converge(&ctx, &mut renderer, &camera, &params)?;
     // A node that cannot be loaded leaves the frame incomplete: no image, a non-zero exit naming it.
     let failed = stats.load_error();
@@ -72,6 +86,11 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         v["holes"] = serde_json::json!(holes.holes);
         // The shading pass alone (null when no shading ran or the adapter has no timestamps).
         v["shading_gpu_ms"] = serde_json::json!(shading_gpu_ms);
+        if let Some(t) = timing {
+            v["first_frame_ms"] = serde_json::json!(t.first_frame_ms);
+            v["settled_ms"] = serde_json::json!(t.settled_ms);
+            v["streamed_frames"] = serde_json::json!(t.frames);
+        }
         v["adapter"] = serde_json::json!(ctx.describe());
         v["output"] = serde_json::json!(a.output.display().to_string());
         v["eye"] = serde_json::json!(camera.eye.to_array());
@@ -97,6 +116,43 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         ctx.describe()
     );
     Ok(())
+}
+
+/// How long a streamed view took to show points and to settle, from the command's start.
+#[derive(Clone, Copy)]
+struct StreamTiming {
+    /// The first frame that drew points; `None` if none did.
+    first_frame_ms: Option<f64>,
+    /// Every selected node drawn (or the failed ones known and nothing in flight).
+    settled_ms: f64,
+    frames: u64,
+}
+
+/// Most frames a streamed view may take to settle: a view that never does is an error, not a hang.
+const MAX_STREAMED_FRAMES: u64 = 100_000;
+
+/// Draws frames without waiting for loads, as the viewer's loop does, until the view settles.
+fn stream_until_settled(
+    session: &mut Session,
+    ctx: &RenderContext,
+    renderer: &mut Renderer,
+    camera: &Camera,
+    params: &pointao::render::FrameParams,
+    started: Instant,
+) -> Result<StreamTiming> {
+    let ms = || started.elapsed().as_secs_f64() * 1e3;
+    let mut first_frame_ms = None;
+    for frames in 1..=MAX_STREAMED_FRAMES {
+        let s = session.frame(ctx, renderer, camera, params, false)?;
+        if s.points_drawn > 0 && first_frame_ms.is_none() {
+            first_frame_ms = Some(ms());
+        }
+        let idle = s.loads_in_flight == 0 && s.pages_arrived == 0;
+        if s.complete || (!s.failed_nodes.is_empty() && idle) {
+            return Ok(StreamTiming { first_frame_ms, settled_ms: ms(), frames });
+        }
+    }
+    bail!("the view did not settle in {MAX_STREAMED_FRAMES} frames")
 }
 
 /// Renders `frames` converged frames along `path` as `DIR/frame_NNNN.png`.

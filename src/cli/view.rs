@@ -1,6 +1,6 @@
 //! `pointao view`: the interactive viewer, or a scripted flight that saves its last frame.
 
-use super::args::ViewArgs;
+use super::args::{RemoteArgs, ViewArgs};
 use anyhow::Result;
 use clap::Args;
 use pointao::camera::CameraPath;
@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct ViewCmdArgs {
-    /// Dataset folder (written by `pointao convert`), or a COPC file (`.copc.laz`).
+    /// Dataset folder (written by `pointao convert`), a COPC file (`.copc.laz`), or either at a URL.
     dataset: PathBuf,
     /// Scripted run (tests): render N frames along `--path` (default: a fly-through), save the last, exit.
     #[arg(long)]
@@ -21,6 +21,8 @@ pub struct ViewCmdArgs {
     path: Option<PathBuf>,
     #[command(flatten)]
     view: ViewArgs,
+    #[command(flatten)]
+    remote: RemoteArgs,
 }
 
 pub fn run(a: &ViewCmdArgs) -> Result<()> {
@@ -37,6 +39,7 @@ pub fn run(a: &ViewCmdArgs) -> Result<()> {
         path,
         screenshot: a.screenshot.clone(),
         shading: a.view.shading.params(a.view.fov.to_radians() as f32),
+        remote: a.remote.options(),
     };
     Ok(pointao::view::run_viewer(&a.dataset, options)?)
 }

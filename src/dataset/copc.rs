@@ -25,19 +25,21 @@ use super::export::{
     for_each_node, header_builder, stored_vlrs, Conversion, ExportError, ExportFilter, ExportSummary, Placement,
 };
 use super::grid::MAX_CUBE_UNITS;
+use super::source::{ByteSource, SourceError, SourceReader};
 use super::{
     hex, record_layout, AttributeKind, Bounds, Crs, Dataset, DatasetError, Grid, HeaderFields, Metadata, Node,
     NodeData, NodeKey, NodeRecord, Settings, SourceFile, StoredAttribute, StoredVlr,
 };
-use crate::las::InputFile;
+use crate::las::{InputError, InputFile};
+use crate::remote::{self, RemoteError, RemoteStore};
 use laz::laszip::{ChunkTable, ChunkTableEntry, LazVlrBuilder};
 use laz::record::{LayeredPointRecordDecompressor, RecordDecompressor};
 use laz::LasZipCompressor;
 use std::collections::{HashMap, HashSet};
 use std::fs::File;
 use std::io::{BufWriter, Cursor, Read, Seek, SeekFrom, Write};
-use std::os::unix::fs::FileExt;
 use std::path::Path;
+use std::sync::Arc;
 
 /// User ID of the COPC (E)VLRs.
 const USER_ID: &str = "copc";
@@ -63,6 +65,10 @@ pub fn is_copc_path(path: &Path) -> bool {
 /// `.copc.laz` (so a damaged one gets the COPC reader's error, not "no
 /// metadata.json").
 pub fn is_copc(path: &Path) -> bool {
+    // A URL is named for what it holds: reading it to find out costs a round trip.
+    if remote::is_url(path) {
+        return is_copc_path(path);
+    }
     if !path.is_file() {
         return false;
     }
@@ -374,7 +380,7 @@ impl Stats {
 
 /// A COPC file opened as a dataset's source of nodes.
 pub struct CopcSource {
-    file: File,
+    file: ByteSource,
     laz_items: Vec<laz::LazItem>,
     record_len: usize,
     /// Each node with points: its chunk's file offset and byte size.
@@ -390,10 +396,21 @@ impl CopcSource {
     /// checks its header and chunk table) of point format 6 to 8 whose first
     /// VLR is the COPC info and whose hierarchy pages, read whole, name
     /// valid nodes with chunks inside the file that add up to its points.
-    pub fn open(path: &Path) -> Result<Opened, DatasetError> {
+    pub fn open(path: &Path, remote: Option<&Arc<RemoteStore>>) -> Result<Opened, DatasetError> {
         let bad = |problem: String| DatasetError::Copc { path: path.to_path_buf(), problem };
-        truncated(path).map_err(bad)?;
-        let input = InputFile::open(path)?;
+        let file = match remote {
+            Some(store) => ByteSource::remote(store, &path.to_string_lossy())?,
+            None => ByteSource::local(path).map_err(|source| DatasetError::Io { path: path.to_path_buf(), source })?,
+        };
+        truncated(&file).map_err(bad)?;
+        let input = InputFile::open_from(path, || Ok(SourceReader::new(&file))).map_err(|e| match e {
+            // A remote read that failed inside the header parser: its own line, not "cannot open" around it.
+            InputError::Open { source, .. } if source.get_ref().is_some_and(|e| e.is::<RemoteError>()) => {
+                let remote = source.into_inner().and_then(|e| e.downcast::<RemoteError>().ok());
+                remote.map_or_else(|| bad("unreadable".into()), |e| DatasetError::Remote(*e))
+            }
+            e => e.into(),
+        })?;
         let h = &input.header;
         if !(6..=8).contains(&input.format_id) || !input.compressed {
             let kind = if input.compressed { "LAZ" } else { "LAS" };
@@ -403,9 +420,11 @@ impl CopcSource {
         let info = Info::parse(&first.ok_or_else(|| bad("its first VLR is not the COPC info VLR".into()))?.data)
             .map_err(bad)?;
         let laz_vlr = h.laz_vlr().map_err(|e| bad(format!("its laszip VLR: {e}")))?;
-        let file = File::open(path).map_err(|source| DatasetError::Io { path: path.to_path_buf(), source })?;
-        let file_len = file.metadata().map_err(|source| DatasetError::Io { path: path.to_path_buf(), source })?.len();
-        let (entries, hierarchy_bytes, pages) = read_hierarchy(&file, file_len, &info).map_err(bad)?;
+        let file_len = file.len();
+        let (entries, hierarchy_bytes, pages) = read_hierarchy(&file, file_len, &info).map_err(|e| match e {
+            SourceError::Remote(e) => DatasetError::Remote(e),
+            SourceError::Io(e) => bad(e.to_string()),
+        })?;
 
         // Nodes, with the parents a sparse hierarchy leaves out (as empty nodes, so selection reaches their children).
         let point_data_at = 8 + u64::from(h.clone().into_raw().map(|r| r.offset_to_point_data).unwrap_or(0));
@@ -484,8 +503,11 @@ impl CopcSource {
         let Some(&(offset, size)) = self.chunks.get(&node.key) else { return Ok(()) };
         let bad = |problem: String| DatasetError::Copc { path: path.to_path_buf(), problem };
         let mut compressed = vec![0; size as usize];
-        self.file.read_exact_at(&mut compressed, offset).map_err(|e| {
-            bad(format!("the chunk of {} (bytes {offset} to {}) cannot be read: {e}", node.key, offset + size))
+        self.file.read_exact_at(&mut compressed, offset).map_err(|e| match e {
+            SourceError::Remote(e) => DatasetError::Remote(e),
+            SourceError::Io(e) => {
+                bad(format!("the chunk of {} (bytes {offset} to {}) cannot be read: {e}", node.key, offset + size))
+            }
         })?;
         let n = node.points as usize;
         let mut records = vec![0u8; n * self.record_len];
@@ -524,10 +546,9 @@ impl CopcSource {
 
 /// Whether the file ends before its EVLRs begin (where COPC keeps its
 /// hierarchy): said as such, not as the short read it would cause.
-fn truncated(path: &Path) -> Result<(), String> {
-    let Ok(mut f) = File::open(path) else { return Ok(()) };
-    let len = f.metadata().map(|m| m.len()).unwrap_or(0);
-    let Ok(raw) = las::raw::Header::read_from(&mut f) else { return Ok(()) };
+fn truncated(file: &ByteSource) -> Result<(), String> {
+    let len = file.len();
+    let Ok(raw) = las::raw::Header::read_from(SourceReader::new(file)) else { return Ok(()) };
     match raw.evlr {
         Some(e) if e.number_of_evlrs > 0 && e.start_of_first_evlr.saturating_add(EVLR_HEADER_SIZE) > len => {
             Err(format!(
@@ -541,28 +562,32 @@ fn truncated(path: &Path) -> Result<(), String> {
 
 /// Reads every hierarchy page from the root the info VLR names; returns the
 /// node entries, the pages' bytes and their number.
-fn read_hierarchy(file: &File, file_len: u64, info: &Info) -> Result<(Vec<Entry>, u64, u64), String> {
+fn read_hierarchy(file: &ByteSource, file_len: u64, info: &Info) -> Result<(Vec<Entry>, u64, u64), SourceError> {
+    let bad = |problem: String| SourceError::Io(std::io::Error::other(problem));
     let mut entries = Vec::new();
     let mut queue = vec![(info.root_hier_offset, info.root_hier_size)];
     let mut seen = HashSet::new();
     let (mut bytes, mut pages) = (0u64, 0u64);
     while let Some((offset, size)) = queue.pop() {
         if !seen.insert(offset) {
-            return Err(format!("hierarchy page at byte {offset} is named twice"));
+            return Err(bad(format!("hierarchy page at byte {offset} is named twice")));
         }
         if size % ENTRY_SIZE as u64 != 0 || offset.checked_add(size).is_none_or(|end| end > file_len) {
-            return Err(format!(
+            return Err(bad(format!(
                 "hierarchy page at bytes {offset} to {} is not whole entries inside the file ({file_len} bytes)",
                 offset.saturating_add(size)
-            ));
+            )));
         }
         let mut page = vec![0; size as usize];
-        file.read_exact_at(&mut page, offset).map_err(|e| format!("hierarchy page at byte {offset}: {e}"))?;
+        file.read_exact_at(&mut page, offset).map_err(|e| match e {
+            SourceError::Io(e) => bad(format!("hierarchy page at byte {offset}: {e}")),
+            remote => remote,
+        })?;
         for e in page.chunks_exact(ENTRY_SIZE).map(Entry::parse) {
             match e.point_count {
                 -1 => queue.push((e.offset, e.byte_size.max(0) as u64)),
                 c if c >= 0 => entries.push(e),
-                c => return Err(format!("hierarchy entry {:?} has point count {c}", e.key)),
+                c => return Err(bad(format!("hierarchy entry {:?} has point count {c}", e.key))),
             }
         }
         bytes += size;
@@ -687,8 +712,9 @@ mod tests {
             Entry { key: [1, 1, 0, 1], offset: child_at, byte_size: ENTRY_SIZE as i32, point_count: -1 },
         ];
         root.iter().for_each(|e| e.write_to(&mut bytes));
-        let file = tempfile::tempfile().unwrap();
-        file.write_all_at(&bytes, 0).unwrap();
+        let tmp = tempfile::NamedTempFile::new().unwrap();
+        std::fs::write(tmp.path(), &bytes).unwrap();
+        let file = ByteSource::local(tmp.path()).unwrap();
         let mut info = Info {
             center: [0.0; 3],
             halfsize: 1.0,
@@ -700,7 +726,7 @@ mod tests {
         let (entries, read, pages) = read_hierarchy(&file, bytes.len() as u64, &info).unwrap();
         assert_eq!((entries, read, pages), (vec![root[0], child[0]], 3 * ENTRY_SIZE as u64, 2));
         info.root_hier_size += ENTRY_SIZE as u64;
-        let e = read_hierarchy(&file, bytes.len() as u64, &info).unwrap_err();
+        let e = read_hierarchy(&file, bytes.len() as u64, &info).unwrap_err().to_string();
         assert!(e.contains("inside the file"), "{e}");
     }
 

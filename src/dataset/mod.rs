@@ -33,6 +33,7 @@ pub mod grid;
 mod hierarchy;
 mod metadata;
 mod reader;
+pub mod source;
 
 pub use attributes::{record_layout, record_len, AttributeKind, FieldLayout};
 pub use check::Corruption;

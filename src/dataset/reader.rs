@@ -22,15 +22,15 @@
 use super::check::{self, Corruption, Part};
 use super::codec;
 use super::copc::{self, CopcSource};
+use super::source::{ByteSource, SourceError};
 use super::{
     read_page, AttributeKind, Metadata, NodeKey, NodeRecord, Page, PageRef, FORMAT_NAME, FORMAT_VERSION,
     HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE, OLDEST_FORMAT_VERSION,
 };
+use crate::remote::{self, RemoteError, RemoteOptions, RemoteStore, RemoteTotals};
 use std::collections::HashMap;
-use std::fs::File;
-use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -57,6 +57,29 @@ pub enum DatasetError {
     Copc { path: PathBuf, problem: String },
     #[error(transparent)]
     Input(#[from] crate::las::InputError),
+    /// A remote object that cannot be read: the message names its URL.
+    #[error(transparent)]
+    Remote(#[from] RemoteError),
+}
+
+impl DatasetError {
+    /// A failed read of `path`: the remote error as it is, a local one as
+    /// `Io`, or what `eof` says when the file ends before the bytes asked for.
+    fn of_read(path: PathBuf, e: SourceError, eof: impl FnOnce() -> DatasetError) -> DatasetError {
+        match e {
+            SourceError::Remote(e) => DatasetError::Remote(e),
+            SourceError::Io(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => eof(),
+            SourceError::Io(source) => DatasetError::Io { path, source },
+        }
+    }
+
+    /// A failed read of `path`, remote or local, as it is.
+    fn of_source(path: PathBuf, e: SourceError) -> DatasetError {
+        match e {
+            SourceError::Remote(e) => DatasetError::Remote(e),
+            SourceError::Io(source) => DatasetError::Io { path, source },
+        }
+    }
 }
 
 /// A node of an opened dataset.
@@ -89,7 +112,7 @@ struct Paging {
 /// Where an opened dataset's points come from.
 enum Source {
     /// A pointao dataset folder: node blocks in `octree.bin`, hierarchy pages in `hierarchy.bin`.
-    Octree { octree: File, hierarchy: File },
+    Octree { octree: ByteSource, hierarchy: ByteSource },
     /// A COPC file: one LAZ chunk per node ([`CopcSource`]).
     Copc(CopcSource),
 }
@@ -120,6 +143,8 @@ pub struct Dataset {
     index: HashMap<NodeKey, usize>,
     source: Source,
     paging: Mutex<Paging>,
+    /// The client of a dataset at a URL (its counters); `None` for a local one.
+    remote: Option<Arc<RemoteStore>>,
 }
 
 impl Dataset {
@@ -128,13 +153,20 @@ impl Dataset {
     /// `octree.bin` is read yet. For commands that need every node (info,
     /// export, check); a viewer opens with [`Dataset::open_paged`].
     pub fn open(path: &Path) -> Result<Dataset, DatasetError> {
+        Dataset::open_with(path, &RemoteOptions::default())
+    }
+
+    /// [`Dataset::open`] of a local path or a URL (`http(s)://`, `s3://`:
+    /// a dataset folder, or a COPC file named `.copc.laz`), read remotely as `remote` says.
+    pub fn open_with(path: &Path, remote: &RemoteOptions) -> Result<Dataset, DatasetError> {
+        let store = connect(path, remote)?;
         if copc::is_copc(path) {
-            return Dataset::open_copc(path);
+            return Dataset::open_copc(path, store);
         }
-        let files = Files::open(path)?;
+        let files = Files::open(path, store)?;
         let (m, hier_path) = (&files.metadata, path.join(HIERARCHY_FILE));
         let corrupt = |problem| DatasetError::Corrupt { path: hier_path.clone(), problem };
-        let hier = std::fs::read(&hier_path).map_err(|source| DatasetError::Io { path: hier_path.clone(), source })?;
+        let hier = files.hierarchy.read_all().map_err(|e| DatasetError::of_source(hier_path.clone(), e))?;
         let attrs = m.attributes.len();
         let (nodes, pages) = match m.hierarchy_pages {
             Some(p) => {
@@ -195,15 +227,21 @@ impl Dataset {
     /// need every node (point total, blocks tiling `octree.bin`) are
     /// [`Dataset::open`]'s.
     pub fn open_paged(path: &Path) -> Result<Dataset, DatasetError> {
+        Dataset::open_paged_with(path, &RemoteOptions::default())
+    }
+
+    /// [`Dataset::open_paged`] of a local path or a URL, as [`Dataset::open_with`] opens them.
+    pub fn open_paged_with(path: &Path, remote: &RemoteOptions) -> Result<Dataset, DatasetError> {
+        let store = connect(path, remote)?;
         if copc::is_copc(path) {
-            return Dataset::open_copc(path);
+            return Dataset::open_copc(path, store);
         }
-        let files = Files::open(path)?;
-        let Some(p) = files.metadata.hierarchy_pages else { return Dataset::open(path) };
+        let files = Files::open(path, store)?;
+        let Some(p) = files.metadata.hierarchy_pages else { return Dataset::open_with(path, remote) };
         let hier_path = path.join(HIERARCHY_FILE);
-        let stat = files.hierarchy.metadata().map_err(|source| DatasetError::Io { path: hier_path.clone(), source })?;
-        if stat.len() != p.bytes {
-            let problem = format!("{} bytes, but metadata.json says {}", stat.len(), p.bytes);
+        let len = files.hierarchy.len();
+        if len != p.bytes {
+            let problem = format!("{len} bytes, but metadata.json says {}", p.bytes);
             return Err(DatasetError::Corrupt { path: hier_path, problem: Corruption::PageLayout { problem } });
         }
         let page = files.read_page(NodeKey::ROOT, &p.root)?;
@@ -312,13 +350,24 @@ impl Dataset {
         }
         STORED.with_borrow_mut(|stored| {
             self.read_stored(node, attribute, stored)?;
-            let (offset, size) = node.blocks[attribute];
-            let at = &self.metadata.attributes[attribute];
-            codec::decode_block(stored, node.points as usize, at.size, buf).map_err(|problem| {
-                let (key, attribute, end) = (node.key, at.name.name(), offset + size);
-                self.octree_error(Corruption::Decode { key, attribute, offset, end, problem })
-            })?;
-            Ok(size)
+            self.decode_stored(node, attribute, stored, buf)?;
+            Ok(node.blocks[attribute].1)
+        })
+    }
+
+    /// Decodes a compressed block's checked stored bytes into `buf` (exactly the node's points).
+    fn decode_stored(
+        &self,
+        node: &Node,
+        attribute: usize,
+        stored: &[u8],
+        buf: &mut Vec<u8>,
+    ) -> Result<(), DatasetError> {
+        let (offset, size) = node.blocks[attribute];
+        let at = &self.metadata.attributes[attribute];
+        codec::decode_block(stored, node.points as usize, at.size, buf).map_err(|problem| {
+            let (key, attribute, end) = (node.key, at.name.name(), offset + size);
+            self.octree_error(Corruption::Decode { key, attribute, offset, end, problem })
         })
     }
 
@@ -330,12 +379,18 @@ impl Dataset {
         buf.clear();
         buf.resize(size as usize, 0);
         let Source::Octree { octree, .. } = &self.source else { unreachable!("COPC nodes are read by read_node") };
-        octree.read_exact_at(buf, offset).map_err(|source| match source.kind() {
-            std::io::ErrorKind::UnexpectedEof => {
-                self.octree_error(Corruption::Truncated { key, attribute: name, offset, end })
-            }
-            _ => DatasetError::Io { path: self.path.join(OCTREE_FILE), source },
+        octree.read_exact_at(buf, offset).map_err(|e| {
+            let truncated = || self.octree_error(Corruption::Truncated { key, attribute: name, offset, end });
+            DatasetError::of_read(self.path.join(OCTREE_FILE), e, truncated)
         })?;
+        self.check_stored(node, attribute, buf)
+    }
+
+    /// Checks a block's stored bytes against their checksum (versions 2 and up).
+    fn check_stored(&self, node: &Node, attribute: usize, buf: &[u8]) -> Result<(), DatasetError> {
+        let (offset, size) = node.blocks[attribute];
+        let name = self.metadata.attributes[attribute].name.name();
+        let (key, end) = (node.key, offset + size);
         if let Some(&stored) = node.checksums.get(attribute) {
             let computed = super::block_checksum(buf);
             if computed != stored {
@@ -363,6 +418,12 @@ impl Dataset {
     /// returns the bytes read from `octree.bin`.
     pub fn read_positions_into(&self, node: &Node, buf: &mut Vec<u8>) -> Result<u64, DatasetError> {
         let read = self.read_block_into(node, 0, buf)?;
+        self.check_positions(node, buf)?;
+        Ok(read)
+    }
+
+    /// Checks that every position of a node's block lies inside the node.
+    fn check_positions(&self, node: &Node, buf: &[u8]) -> Result<(), DatasetError> {
         let g = &self.metadata.grid;
         let idx = [node.key.x, node.key.y, node.key.z];
         let extent: [u64; 3] = std::array::from_fn(|a| {
@@ -378,7 +439,7 @@ impl Dataset {
                 }
             }
         }
-        Ok(read)
+        Ok(())
     }
 
     /// Reads what a view or an export needs of one node in one go: its
@@ -387,17 +448,52 @@ impl Dataset {
     /// and [`Dataset::read_positions_into`] check them; a COPC node's chunk is
     /// decoded once for all of them.
     pub fn read_node(&self, node: &Node, attributes: &[usize], out: &mut NodeData) -> Result<(), DatasetError> {
-        if let Source::Copc(c) = &self.source {
-            return c.read_node(&self.path, &self.metadata, node, attributes, out);
-        }
+        let octree = match &self.source {
+            Source::Copc(c) => return c.read_node(&self.path, &self.metadata, node, attributes, out),
+            Source::Octree { octree, .. } => octree,
+        };
         let base = self.metadata.grid.node_min_rel3(node.key);
         out.base = base.map(|b| b as i64);
+        if octree.remote_object().is_some() {
+            return self.read_remote_node(octree, node, attributes, out);
+        }
         out.bytes_read = self.read_positions_into(node, &mut out.positions)?;
         out.blocks.resize_with(attributes.len(), Vec::new);
         for (&a, block) in attributes.iter().zip(&mut out.blocks) {
             out.bytes_read += self.read_block_into(node, a, block)?;
         }
         Ok(())
+    }
+
+    /// [`Dataset::read_node`] from a remote `octree.bin`: the node's blocks
+    /// in one request (they are neighbours), then checked and decoded as a
+    /// local read checks them.
+    fn read_remote_node(
+        &self,
+        octree: &ByteSource,
+        node: &Node,
+        attributes: &[usize],
+        out: &mut NodeData,
+    ) -> Result<(), DatasetError> {
+        let wanted: Vec<usize> = std::iter::once(0).chain(attributes.iter().copied()).collect();
+        let ranges: Vec<_> = wanted.iter().map(|&a| node.blocks[a].0..node.blocks[a].0 + node.blocks[a].1).collect();
+        let stored = octree.read_ranges(&ranges).map_err(|e| {
+            let (key, offset, end) = (node.key, ranges[0].start, ranges[0].end);
+            let truncated = || self.octree_error(Corruption::Truncated { key, attribute: "position", offset, end });
+            DatasetError::of_read(self.path.join(OCTREE_FILE), e, truncated)
+        })?;
+        out.blocks.resize_with(attributes.len(), Vec::new);
+        out.bytes_read = ranges.iter().map(|r| r.end - r.start).sum();
+        let targets = std::iter::once(&mut out.positions).chain(out.blocks.iter_mut());
+        for ((&a, bytes), target) in wanted.iter().zip(stored).zip(targets) {
+            self.check_stored(node, a, &bytes)?;
+            if self.metadata.is_compressed() {
+                self.decode_stored(node, a, &bytes, target)?;
+            } else {
+                *target = bytes;
+            }
+        }
+        self.check_positions(node, &out.positions)
     }
 
     /// The positions of `data` as offsets from the node's minimum corner, or
@@ -433,14 +529,19 @@ impl Dataset {
         }
     }
 
+    /// What the remote reads did so far; `None` for a local dataset.
+    pub fn remote_totals(&self) -> Option<RemoteTotals> {
+        self.remote.as_ref().map(|r| r.totals())
+    }
+
     /// Whether the dataset is a COPC file rather than a pointao dataset folder.
     pub fn is_copc(&self) -> bool {
         matches!(self.source, Source::Copc(_))
     }
 
     /// Opens a COPC file as a dataset: its whole hierarchy (all pages) now.
-    fn open_copc(path: &Path) -> Result<Dataset, DatasetError> {
-        let (metadata, nodes, source, hierarchy_bytes, pages) = CopcSource::open(path)?;
+    fn open_copc(path: &Path, remote: Option<Arc<RemoteStore>>) -> Result<Dataset, DatasetError> {
+        let (metadata, nodes, source, hierarchy_bytes, pages) = CopcSource::open(path, remote.as_ref())?;
         let index = index_of(&nodes)
             .map_err(|problem| DatasetError::Copc { path: path.to_path_buf(), problem: problem.to_string() })?;
         let loaded = HierarchyLoaded {
@@ -456,6 +557,7 @@ impl Dataset {
             index,
             source: Source::Copc(source),
             paging: Mutex::new(Paging { loaded, ..Paging::default() }),
+            remote,
         })
     }
 
@@ -522,38 +624,51 @@ impl Dataset {
 struct Files {
     path: PathBuf,
     metadata: Metadata,
-    octree: File,
+    octree: ByteSource,
     octree_len: u64,
-    hierarchy: File,
+    hierarchy: ByteSource,
+    remote: Option<Arc<RemoteStore>>,
 }
 
 impl Files {
-    fn open(path: &Path) -> Result<Files, DatasetError> {
+    /// Opens the dataset folder at `path`, through `remote` when it is a URL.
+    fn open(path: &Path, remote: Option<Arc<RemoteStore>>) -> Result<Files, DatasetError> {
         let meta_path = path.join(METADATA_FILE);
-        if !meta_path.is_file() {
-            return Err(DatasetError::NotADataset { path: path.to_path_buf() });
-        }
         let io = |f: &Path| {
             let f = f.to_path_buf();
             move |source| DatasetError::Io { path: f, source }
         };
-        let text = std::fs::read_to_string(&meta_path).map_err(io(&meta_path))?;
+        let open = |name: &str| -> Result<ByteSource, DatasetError> {
+            let file = path.join(name);
+            match &remote {
+                Some(store) => Ok(ByteSource::remote(store, &remote::join(&path.to_string_lossy(), name))?),
+                None => ByteSource::local(&file).map_err(io(&file)),
+            }
+        };
+        let text = match &remote {
+            Some(_) => {
+                let bytes =
+                    open(METADATA_FILE)?.read_all().map_err(|e| DatasetError::of_source(meta_path.clone(), e))?;
+                String::from_utf8(bytes)
+                    .map_err(|e| DatasetError::Metadata { path: meta_path.clone(), reason: e.to_string() })?
+            }
+            None if !meta_path.is_file() => return Err(DatasetError::NotADataset { path: path.to_path_buf() }),
+            None => std::fs::read_to_string(&meta_path).map_err(io(&meta_path))?,
+        };
         let metadata: Metadata = serde_json::from_str(&text)
             .map_err(|e| DatasetError::Metadata { path: meta_path.clone(), reason: e.to_string() })?;
         if metadata.format != FORMAT_NAME || !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&metadata.version) {
             return Err(DatasetError::Version { path: meta_path, format: metadata.format, version: metadata.version });
         }
         check::metadata(&metadata).map_err(|problem| DatasetError::Corrupt { path: meta_path.clone(), problem })?;
-        let hier_path = path.join(HIERARCHY_FILE);
-        let hierarchy = File::open(&hier_path).map_err(io(&hier_path))?;
-        let oct_path = path.join(OCTREE_FILE);
-        let octree = File::open(&oct_path).map_err(io(&oct_path))?;
-        let octree_len = octree.metadata().map_err(io(&oct_path))?.len();
+        let hierarchy = open(HIERARCHY_FILE)?;
+        let octree = open(OCTREE_FILE)?;
+        let octree_len = octree.len();
         if octree_len != metadata.octree_bytes {
             let problem = Corruption::OctreeLength { found: octree_len, expected: metadata.octree_bytes };
-            return Err(DatasetError::Corrupt { path: oct_path, problem });
+            return Err(DatasetError::Corrupt { path: path.join(OCTREE_FILE), problem });
         }
-        Ok(Files { path: path.to_path_buf(), metadata, octree, octree_len, hierarchy })
+        Ok(Files { path: path.to_path_buf(), metadata, octree, octree_len, hierarchy, remote })
     }
 
     fn corrupt(&self, part: Part, problem: Corruption) -> DatasetError {
@@ -576,6 +691,7 @@ impl Files {
             index,
             source: Source::Octree { octree: self.octree, hierarchy: self.hierarchy },
             paging: Mutex::new(paging),
+            remote: self.remote,
         }
     }
 }
@@ -584,7 +700,7 @@ impl Files {
 struct FilesRef<'a> {
     path: &'a Path,
     metadata: &'a Metadata,
-    hierarchy: &'a File,
+    hierarchy: &'a ByteSource,
 }
 
 impl FilesRef<'_> {
@@ -599,10 +715,9 @@ impl FilesRef<'_> {
             return Err(past_end(at));
         }
         let mut bytes = vec![0; at.size as usize];
-        self.hierarchy.read_exact_at(&mut bytes, at.offset).map_err(|source| match source.kind() {
-            std::io::ErrorKind::UnexpectedEof => past_end(at),
-            _ => DatasetError::Io { path: hier_path.clone(), source },
-        })?;
+        self.hierarchy
+            .read_exact_at(&mut bytes, at.offset)
+            .map_err(|e| DatasetError::of_read(hier_path.clone(), e, || past_end(at)))?;
         let page = read_page(&bytes, at, key, self.metadata.attributes.len())
             .map_err(|problem| corrupt(page_problem(key, at, problem)))?;
         for n in &page.nodes {
@@ -616,6 +731,14 @@ impl FilesRef<'_> {
         }
         Ok(page)
     }
+}
+
+/// The client for `path` when it is a URL; `None` for a local path.
+fn connect(path: &Path, options: &RemoteOptions) -> Result<Option<Arc<RemoteStore>>, DatasetError> {
+    if !remote::is_url(path) {
+        return Ok(None);
+    }
+    Ok(Some(RemoteStore::connect(&path.to_string_lossy(), options)?))
 }
 
 /// A page's problem, naming the page.

@@ -98,11 +98,24 @@ impl InputFile {
     /// Opens and validates `path`. Nothing is read past the headers and VLRs,
     /// except for LAZ, where the chunk table is checked against the point count.
     pub fn open(path: &Path) -> Result<InputFile, InputError> {
+        InputFile::open_from(path, || File::open(path))
+    }
+
+    /// [`InputFile::open`] of the bytes `open` reads (a remote COPC file's),
+    /// `path` naming them in errors; `open` is called once for each pass over the headers.
+    pub fn open_from<R: Read + Seek>(path: &Path, open: impl Fn() -> io::Result<R>) -> Result<InputFile, InputError> {
         let p = || path.to_path_buf();
-        let mut file = File::open(path).map_err(|source| InputError::Open { path: p(), source })?;
-        let file_len = file.metadata().map(|m| m.len()).map_err(|source| InputError::Open { path: p(), source })?;
+        let mut file = open().map_err(|source| InputError::Open { path: p(), source })?;
+        let file_len = file.seek(SeekFrom::End(0)).map_err(|source| InputError::Open { path: p(), source })?;
+        file.seek(SeekFrom::Start(0)).map_err(|source| InputError::Open { path: p(), source })?;
         let mut sig = [0u8; 4];
-        if file.read_exact(&mut sig).is_err() || &sig != b"LASF" {
+        let short = match file.read_exact(&mut sig) {
+            Ok(()) => false,
+            Err(e) if e.kind() == io::ErrorKind::UnexpectedEof => true,
+            // A read that failed (a remote object's server) is no wrong signature.
+            Err(source) => return Err(InputError::Open { path: p(), source }),
+        };
+        if short || &sig != b"LASF" {
             let signature = String::from_utf8_lossy(&sig[..(file_len.min(4) as usize)]).into_owned();
             return Err(InputError::NotLas { path: p(), signature });
         }
@@ -208,7 +221,8 @@ impl InputFile {
         let header = las::Header::new(CountPatch::new(BufReader::new(&mut file), override_legacy_count))
             .map_err(|source| InputError::Las { path: p(), source })?;
         if compressed {
-            check_laz(path, &header, file_len, start, points)?;
+            let table = open().map_err(|source| InputError::Open { path: p(), source })?;
+            check_laz(path, table, &header, file_len, start, points)?;
         }
         Ok(InputFile {
             path: path.to_path_buf(),
@@ -361,7 +375,14 @@ fn is_laszip_vlr(v: &Vlr) -> bool {
 
 /// Checks the LASzip VLR and, for fixed-size chunks, that the chunk table
 /// agrees with the header's point count.
-fn check_laz(path: &Path, header: &las::Header, file_len: u64, start: u64, points: u64) -> Result<(), InputError> {
+fn check_laz(
+    path: &Path,
+    mut file: impl Read + Seek,
+    header: &las::Header,
+    file_len: u64,
+    start: u64,
+    points: u64,
+) -> Result<(), InputError> {
     let p = || path.to_path_buf();
     let vlr =
         header.vlrs().iter().find(|v| is_laszip_vlr(v)).ok_or_else(|| InputError::MissingLaszipVlr { path: p() })?;
@@ -385,7 +406,6 @@ fn check_laz(path: &Path, header: &las::Header, file_len: u64, start: u64, point
             have: file_len.saturating_sub(start),
         });
     }
-    let mut file = File::open(path).map_err(|source| InputError::Open { path: p(), source })?;
     file.seek(SeekFrom::Start(start)).map_err(|source| InputError::Open { path: p(), source })?;
     let table = match laz::laszip::ChunkTable::read_from(BufReader::new(&mut file), &laz_vlr) {
         Ok(t) => t,

@@ -118,6 +118,16 @@ fn hud(ui: &mut egui::Ui, info: &HudInfo<'_>) {
                 h.hierarchy_pages
             ),
         );
+        if let Some(r) = &s.remote {
+            let (fetched, cached) = (mib(r.remote_bytes_fetched), mib(r.remote_bytes_cached));
+            let (n, retries, failed) = (r.remote_requests, r.remote_retries, r.remote_failures);
+            row(
+                "network",
+                format!(
+                    "{fetched:.1} MiB fetched, {cached:.1} cached, {n} requests, {retries} retries, {failed} failed"
+                ),
+            );
+        }
         if info.compute_bytes > 0 {
             row("compute buffers", format!("{:.0} MiB", mib(info.compute_bytes)));
         }

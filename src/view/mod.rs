@@ -88,6 +88,8 @@ pub struct ViewerOptions {
     pub screenshot: Option<PathBuf>,
     /// Shading at start (switchable live in the panel).
     pub shading: crate::shading::ShadeParams,
+    /// How a dataset at a URL is read.
+    pub remote: crate::remote::RemoteOptions,
 }
 
 impl Default for ViewerOptions {
@@ -104,6 +106,7 @@ impl Default for ViewerOptions {
             path: None,
             screenshot: None,
             shading: crate::shading::ShadeParams::new(crate::shading::Shading::PointAo, 1.0),
+            remote: crate::remote::RemoteOptions::default(),
         }
     }
 }
@@ -164,10 +167,10 @@ pub fn display_available() -> bool {
 /// Errors come back as [`ViewError`]; nothing panics on bad input.
 pub fn run_viewer(dataset: &Path, options: ViewerOptions) -> Result<(), ViewError> {
     validate(&options)?;
-    if !dataset.exists() {
+    if !dataset.exists() && !crate::remote::is_url(dataset) {
         return Err(ViewError::NoSuchDataset { path: dataset.to_path_buf() });
     }
-    let session = Session::open(dataset, options.session)?;
+    let session = Session::open_with(dataset, options.session, &options.remote)?;
     if !display_available() {
         return Err(ViewError::NoDisplay);
     }

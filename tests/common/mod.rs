@@ -235,3 +235,17 @@ pub fn gpu_context() -> &'static pointao::render::RenderContext {
         ctx
     })
 }
+
+/// A synthetic scan, converted; its COPC export.
+pub fn synth_copc(dir: &Path, points: u64) -> (PathBuf, PathBuf, PathBuf) {
+    let las = dir.join("scene.las");
+    let config = pointao::synth::SynthConfig { points, seed: 3, ..Default::default() };
+    pointao::synth::write_scene(&las, &config, &mut |_| {}).unwrap();
+    let ds = dir.join("scene.octree");
+    let opts = pointao::convert::ConvertOptions { max_leaf_points: 2_000, ..Default::default() };
+    convert_to(std::slice::from_ref(&las), &ds, &opts);
+    let copc = dir.join("scene.copc.laz");
+    let o = pointao(&["export", "-o"], &[&copc, &ds]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    (las, ds, copc)
+}

@@ -1,0 +1,167 @@
+//! Datasets and COPC files over HTTP, against a real server started in the
+//! test (`pointao::serve`, the one `pointao serve` runs): the same image as
+//! from disk, dropped connections retried and reported, a 404, a 500 and a
+//! server without `Range` refused in one line, the range cache serving a
+//! second view and never a changed file.
+
+mod common;
+use common::*;
+use pointao::serve::{Fault, Server};
+use std::path::{Path, PathBuf};
+
+/// A synthetic scan as a dataset and a COPC file in one served folder.
+struct Served {
+    dir: tempfile::TempDir,
+    octree: PathBuf,
+    copc: PathBuf,
+    server: Server,
+}
+
+fn served(points: u64) -> Served {
+    let dir = tmp();
+    let (_, octree, copc) = synth_copc(dir.path(), points);
+    let server = Server::start(dir.path(), "127.0.0.1:0", Fault::None).unwrap();
+    Served { dir, octree, copc, server }
+}
+
+impl Served {
+    /// The URL of `file` (a path under the served folder).
+    fn url(&self, file: &Path) -> String {
+        format!("{}/{}", self.server.url(), file.strip_prefix(self.dir.path()).unwrap().display())
+    }
+}
+
+/// `pointao render` of `dataset` to `png` at full detail, with `extra` flags; its JSON on success.
+fn render(dataset: &str, png: &Path, extra: &[&str]) -> Result<serde_json::Value, std::process::Output> {
+    let mut args = vec!["render", dataset, "--size", "160x100", "--min-node-px", "0", "--json", "-o"];
+    args.push(png.to_str().unwrap());
+    args.extend_from_slice(extra);
+    let o = pointao(&args, &[]);
+    if !o.status.success() {
+        return Err(o);
+    }
+    Ok(serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout))))
+}
+
+fn ok(r: Result<serde_json::Value, std::process::Output>) -> serde_json::Value {
+    r.unwrap_or_else(|o| panic!("render failed: {}", String::from_utf8_lossy(&o.stderr)))
+}
+
+fn counter(v: &serde_json::Value, name: &str) -> u64 {
+    v[name].as_u64().unwrap_or_else(|| panic!("no {name} in {v}"))
+}
+
+#[test]
+fn a_dataset_and_a_copc_file_render_over_http_as_they_do_from_disk() {
+    let s = served(20_000);
+    let out = tmp();
+    for (what, local) in [("dataset", &s.octree), ("COPC file", &s.copc)] {
+        let (from_disk, over_http) = (out.path().join("disk.png"), out.path().join("http.png"));
+        let local_json = ok(render(local.to_str().unwrap(), &from_disk, &[]));
+        assert!(local_json.get("remote_requests").is_none(), "a local {what} reports no network: {local_json}");
+        let url = s.url(local);
+        let remote_json = ok(render(&url, &over_http, &["--cache-dir", "off"]));
+        assert_eq!(remote_json["points_drawn"], local_json["points_drawn"], "{what}");
+        assert_eq!(counter(&remote_json, "points_drawn"), 20_000, "{what}: every point drawn");
+        assert!(counter(&remote_json, "remote_bytes_fetched") > 0, "{what}: {remote_json}");
+        assert_eq!(counter(&remote_json, "remote_bytes_cached"), 0, "{what}: the cache is off");
+        assert_eq!((counter(&remote_json, "remote_retries"), counter(&remote_json, "remote_failures")), (0, 0));
+        let (a, b) = (std::fs::read(&from_disk).unwrap(), std::fs::read(&over_http).unwrap());
+        assert!(a == b, "the {what} over HTTP renders the same PNG as from disk");
+    }
+}
+
+#[test]
+fn info_reads_a_dataset_at_a_url_as_it_reads_it_from_disk() {
+    let s = served(5_000);
+    let info = |target: &str| {
+        let o = pointao(&["info", "--json", "--cache-dir", "off", target], &[]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let points = v["points"].take();
+        (points, v["levels"].take())
+    };
+    assert_eq!(info(&s.url(&s.octree)), info(s.octree.to_str().unwrap()));
+    assert_eq!(info(&s.url(&s.copc)), info(s.copc.to_str().unwrap()));
+}
+
+#[test]
+fn connections_dropped_mid_body_are_retried_and_reported() {
+    let s = served(5_000);
+    let out = tmp();
+    let from_disk = out.path().join("disk.png");
+    ok(render(s.octree.to_str().unwrap(), &from_disk, &[]));
+    let over_http = out.path().join("http.png");
+    s.server.set_fault(Fault::DropMidBody(3));
+    let v = ok(render(&s.url(&s.octree), &over_http, &["--cache-dir", "off"]));
+    assert!(counter(&v, "remote_retries") >= 3, "each dropped body is one retry: {v}");
+    assert_eq!(counter(&v, "remote_failures"), 0, "{v}");
+    assert!(std::fs::read(&from_disk).unwrap() == std::fs::read(&over_http).unwrap(), "the same image after retries");
+
+    // A server that keeps dropping: retried, then the read fails with one line and no image.
+    s.server.set_fault(Fault::DropMidBody(usize::MAX));
+    let failed = out.path().join("failed.png");
+    let o = render(&s.url(&s.copc), &failed, &["--cache-dir", "off", "--retries", "1"]).unwrap_err();
+    let line = one_line_failure(&o);
+    assert!(line.contains(&s.url(&s.copc)), "{line}");
+    assert!(line.contains("after 1 retries"), "{line}");
+    assert!(!failed.exists());
+}
+
+#[test]
+fn a_missing_file_a_server_error_and_a_server_without_range_are_one_line_errors() {
+    let s = served(2_000);
+    let out = tmp();
+    let png = out.path().join("x.png");
+    let refused = |target: &str, extra: &[&str]| -> String {
+        let line = one_line_failure(&render(target, &png, extra).unwrap_err());
+        assert!(!png.exists(), "no image for a failed read: {line}");
+        line
+    };
+
+    let missing = format!("{}/nothing.copc.laz", s.server.url());
+    assert_eq!(refused(&missing, &[]), format!("pointao: {missing}: not found (HTTP 404)"));
+    let line = refused(&format!("{}/nothing.octree/", s.server.url()), &[]);
+    assert!(line.ends_with("/nothing.octree/metadata.json: not found (HTTP 404)"), "{line}");
+
+    s.server.set_fault(Fault::ServerError);
+    let url = s.url(&s.copc);
+    assert_eq!(refused(&url, &["--retries", "2"]), format!("pointao: {url}: server error (HTTP 500) after 2 retries"));
+
+    s.server.set_fault(Fault::NoRange);
+    for target in [s.url(&s.copc), s.url(&s.octree)] {
+        let line = refused(&target, &["--cache-dir", "off"]);
+        assert!(line.contains("the server ignores Range requests"), "{line}");
+        assert!(line.contains(&target), "{line}");
+    }
+    let info = pointao(&["info", &s.url(&s.copc)], &[]);
+    assert!(one_line_failure(&info).contains("ignores Range requests"));
+}
+
+#[test]
+fn the_range_cache_serves_a_second_view_and_never_a_changed_file() {
+    let s = served(5_000);
+    let out = tmp();
+    let cache = out.path().join("cache");
+    let url = s.url(&s.copc);
+    let flags = ["--cache-dir", cache.to_str().unwrap()];
+    let first = ok(render(&url, &out.path().join("1.png"), &flags));
+    let second = ok(render(&url, &out.path().join("2.png"), &flags));
+    assert!(counter(&first, "remote_bytes_fetched") > 0, "{first}");
+    assert_eq!(counter(&second, "remote_bytes_fetched"), 0, "the second view reads the cache only: {second}");
+    let first_read = counter(&first, "remote_bytes_fetched") + counter(&first, "remote_bytes_cached");
+    assert_eq!(counter(&second, "remote_bytes_cached"), first_read, "the same reads: {second}");
+    assert!(std::fs::read(out.path().join("1.png")).unwrap() == std::fs::read(out.path().join("2.png")).unwrap());
+
+    // The file changes on the server (its top levels only): its new ETag misses every cached range.
+    let changed = out.path().join("changed.copc.laz");
+    let o = pointao(&["export", "--max-level", "0", "-o"], &[&changed, &s.octree]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::rename(&changed, &s.copc).unwrap();
+    let third = ok(render(&url, &out.path().join("3.png"), &flags));
+    assert!(counter(&third, "remote_bytes_fetched") > 0, "{third}");
+    assert!(counter(&third, "points_drawn") < 5_000, "the changed file's points, not the cached ones: {third}");
+    let local = ok(render(s.copc.to_str().unwrap(), &out.path().join("local.png"), &[]));
+    assert_eq!(third["points_drawn"], local["points_drawn"]);
+    assert!(std::fs::read(out.path().join("3.png")).unwrap() == std::fs::read(out.path().join("local.png")).unwrap());
+}
