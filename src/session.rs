@@ -97,6 +97,10 @@ pub fn check_view(
     Ok(())
 }
 
+/// Loader threads for a dataset at a URL (at most the loads in flight):
+/// requests in flight, not cores, are what bound its loading.
+pub const REMOTE_LOADER_THREADS: usize = 8;
+
 /// Points [`Session::framing_camera`] reads at least (where the dataset has
 /// them) to frame the scan: a few coarse nodes, a few ms.
 pub const FRAMING_SAMPLE_POINTS: usize = 50_000;
@@ -198,7 +202,13 @@ impl Session {
 
     pub fn new(dataset: Arc<Dataset>, options: SessionOptions) -> Session {
         let scale = ColorScale::for_dataset(&dataset);
-        let loader = Loader::new(dataset.clone(), scale, options.loader_threads, options.max_in_flight);
+        // A remote dataset's loaders mostly wait on the network: more of them keep more requests in flight.
+        let threads = if dataset.is_remote() {
+            options.loader_threads.max(REMOTE_LOADER_THREADS).min(options.max_in_flight)
+        } else {
+            options.loader_threads
+        };
+        let loader = Loader::new(dataset.clone(), scale, threads, options.max_in_flight);
         let budget = if options.gpu_budget_bytes > 0 {
             options.gpu_budget_bytes
         } else {

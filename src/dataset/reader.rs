@@ -18,6 +18,10 @@
 //! A COPC file opens as the same type ([`super::copc`]): its nodes are its
 //! LAZ chunks, and [`Dataset::read_node`], what the view and the export
 //! read with, decodes a chunk once for all the attributes asked.
+//!
+//! Either may be at a URL ([`Dataset::open_with`]): every file is then a
+//! remote [`ByteSource`], read by range requests with the same checks, and
+//! a node's blocks, neighbours in `octree.bin`, arrive in one request.
 
 use super::check::{self, Corruption, Part};
 use super::codec;
@@ -532,6 +536,11 @@ impl Dataset {
     /// What the remote reads did so far; `None` for a local dataset.
     pub fn remote_totals(&self) -> Option<RemoteTotals> {
         self.remote.as_ref().map(|r| r.totals())
+    }
+
+    /// Whether the dataset is read from a URL.
+    pub fn is_remote(&self) -> bool {
+        self.remote.is_some()
     }
 
     /// Whether the dataset is a COPC file rather than a pointao dataset folder.
