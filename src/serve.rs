@@ -29,6 +29,8 @@ pub enum Fault {
     NoRange,
     /// The next this many bodies of 2 bytes or more go half-way, then the connection closes.
     DropMidBody(usize),
+    /// Every answer waits this long before its first byte (a slow or distant server).
+    Slow(std::time::Duration),
 }
 
 /// A running server; stops when dropped.
@@ -136,6 +138,9 @@ impl Shared {
     /// Writes the answer to `req`; returns whether the connection stays open.
     fn answer(&self, req: &Request, out: &mut TcpStream) -> io::Result<bool> {
         let fault = *self.fault.lock().unwrap_or_else(|e| e.into_inner());
+        if let Fault::Slow(wait) = fault {
+            std::thread::sleep(wait);
+        }
         if fault == Fault::ServerError {
             return status(out, "500 Internal Server Error", "injected failure\n");
         }

@@ -2,12 +2,18 @@
 //! test (`pointao::serve`, the one `pointao serve` runs): the same image as
 //! from disk, dropped connections retried and reported, a 404, a 500 and a
 //! server without `Range` refused in one line, the range cache serving a
-//! second view and never a changed file.
+//! second view and never a changed file, a slow server never holding up a frame.
 
 mod common;
 use common::*;
+use pointao::dataset::Dataset;
+use pointao::remote::RemoteOptions;
+use pointao::render::{FrameParams, Renderer};
 use pointao::serve::{Fault, Server};
+use pointao::session::{Session, SessionOptions};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 /// A synthetic scan as a dataset and a COPC file in one served folder.
 struct Served {
@@ -164,4 +170,33 @@ fn the_range_cache_serves_a_second_view_and_never_a_changed_file() {
     let local = ok(render(s.copc.to_str().unwrap(), &out.path().join("local.png"), &[]));
     assert_eq!(third["points_drawn"], local["points_drawn"]);
     assert!(std::fs::read(out.path().join("3.png")).unwrap() == std::fs::read(out.path().join("local.png")).unwrap());
+}
+
+#[test]
+fn a_slow_server_never_holds_up_a_frame() {
+    let s = served(5_000);
+    let url = s.url(&s.octree);
+    let ds = Dataset::open_paged_with(Path::new(&url), &RemoteOptions::default()).unwrap();
+    let opts = SessionOptions { min_node_px: 0.0, ..SessionOptions::default() };
+    let mut session = Session::new(Arc::new(ds), opts);
+    let cam = session.framing_camera(60.0, 1.6);
+    // From here every answer waits a second; no cache: every node comes from the server.
+    let wait = Duration::from_secs(1);
+    s.server.set_fault(Fault::Slow(wait));
+    let ctx = gpu_context();
+    let mut r = Renderer::new(ctx, 160, 100);
+    let params = FrameParams::new(&cam, 160, 100);
+    let started = Instant::now();
+    let (mut frames, mut slowest) = (0, 0.0f64);
+    loop {
+        let stats = session.frame(ctx, &mut r, &cam, &params, false).unwrap();
+        (frames, slowest) = (frames + 1, slowest.max(stats.frame_ms));
+        if stats.complete {
+            assert_eq!(stats.points_drawn, 5_000);
+            break;
+        }
+        assert!(started.elapsed() < Duration::from_secs(60), "the view never settled");
+    }
+    assert!(started.elapsed() >= wait, "the nodes came from the slow server");
+    assert!(frames > 1 && slowest < wait.as_secs_f64() * 1e3, "{frames} frames, the slowest {slowest:.0} ms");
 }

@@ -62,7 +62,10 @@ impl RangeCache {
         }
         let key = key(url, version, range);
         let path = self.file(&key);
-        let tmp = path.with_extension(format!("{}.tmp", std::process::id()));
+        // A name of its own per write: two threads caching one range never write one file.
+        static WRITES: AtomicU64 = AtomicU64::new(0);
+        let n = WRITES.fetch_add(1, Ordering::Relaxed);
+        let tmp = path.with_extension(format!("{}.{n}.tmp", std::process::id()));
         let written = fs::create_dir_all(&self.dir)
             .and_then(|()| fs::File::create(&tmp))
             .and_then(|mut f| {
