@@ -424,7 +424,7 @@ mod tests {
     }
 }
 
-/// How a `DATASET` given as a URL (`http(s)://`, `s3://`) is read; local paths ignore these.
+/// How a `DATASET` given as a URL (`http(s)://`, `s3://`, `gs://`, `az://`) is read; local paths ignore these.
 #[derive(Args, Clone)]
 pub struct RemoteArgs {
     /// Folder of the on-disk cache of byte ranges fetched from URLs, or `off`

@@ -33,7 +33,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 /// URL schemes a dataset may be opened from.
-pub const SCHEMES: [&str; 3] = ["http", "https", "s3"];
+pub const SCHEMES: [&str; 5] = ["http", "https", "s3", "gs", "az"];
 
 /// Whether `path` names a remote object (`scheme://…`) rather than a local file.
 pub fn is_url(path: &Path) -> bool {
@@ -216,6 +216,23 @@ impl RemoteStore {
         let store: Box<dyn ObjectStore> = match parsed.scheme() {
             "s3" => Box::new(
                 object_store::aws::AmazonS3Builder::from_env()
+                    .with_url(url)
+                    .with_retry(retry)
+                    .with_http_connector(connector)
+                    .build()
+                    .map_err(client_err)?,
+            ),
+            // Credentials from GOOGLE_* (GOOGLE_SERVICE_ACCOUNT, …) and AZURE_* variables, as for S3.
+            "gs" => Box::new(
+                object_store::gcp::GoogleCloudStorageBuilder::from_env()
+                    .with_url(url)
+                    .with_retry(retry)
+                    .with_http_connector(connector)
+                    .build()
+                    .map_err(client_err)?,
+            ),
+            "az" => Box::new(
+                object_store::azure::MicrosoftAzureBuilder::from_env()
                     .with_url(url)
                     .with_retry(retry)
                     .with_http_connector(connector)
@@ -479,10 +496,24 @@ mod tests {
 
     #[test]
     fn unsupported_schemes_are_one_line() {
-        let e = RemoteStore::connect("gs://bucket/scan.copc.laz", &RemoteOptions::default()).err().unwrap();
+        let e = RemoteStore::connect("ftp://host/scan.copc.laz", &RemoteOptions::default()).err().unwrap();
         assert_eq!(
             e.to_string(),
-            "gs://bucket/scan.copc.laz: not a URL pointao reads (scheme gs:// is not one of http, https, s3)"
+            "ftp://host/scan.copc.laz: not a URL pointao reads (scheme ftp:// is not one of http, https, s3, gs, az)"
         );
+    }
+
+    #[test]
+    fn cloud_schemes_build_a_client_or_say_in_one_line_what_is_missing() {
+        for url in ["s3://bucket/scan.copc.laz", "gs://bucket/scan.copc.laz", "az://container/scan.copc.laz"] {
+            match RemoteStore::connect(url, &RemoteOptions::default()) {
+                Ok(_) => {}
+                Err(e) => {
+                    let line = e.to_string();
+                    assert!(line.starts_with(url) && !line.contains('\n'), "{line}");
+                    assert!(!line.contains("not a URL pointao reads"), "{line}");
+                }
+            }
+        }
     }
 }
