@@ -213,32 +213,24 @@ impl RemoteStore {
             retry_timeout: options.timeout,
         };
         let client_err = |e: object_store::Error| RemoteError::Client { url: url.to_string(), reason: one_line(&e) };
+        // The cloud stores' builders share no trait: one macro builds each the same way,
+        // credentials from their own variables (AWS_*, GOOGLE_*, AZURE_*).
+        macro_rules! cloud {
+            ($builder:ty) => {
+                Box::new(
+                    <$builder>::from_env()
+                        .with_url(url)
+                        .with_retry(retry)
+                        .with_http_connector(connector)
+                        .build()
+                        .map_err(client_err)?,
+                )
+            };
+        }
         let store: Box<dyn ObjectStore> = match parsed.scheme() {
-            "s3" => Box::new(
-                object_store::aws::AmazonS3Builder::from_env()
-                    .with_url(url)
-                    .with_retry(retry)
-                    .with_http_connector(connector)
-                    .build()
-                    .map_err(client_err)?,
-            ),
-            // Credentials from GOOGLE_* (GOOGLE_SERVICE_ACCOUNT, …) and AZURE_* variables, as for S3.
-            "gs" => Box::new(
-                object_store::gcp::GoogleCloudStorageBuilder::from_env()
-                    .with_url(url)
-                    .with_retry(retry)
-                    .with_http_connector(connector)
-                    .build()
-                    .map_err(client_err)?,
-            ),
-            "az" => Box::new(
-                object_store::azure::MicrosoftAzureBuilder::from_env()
-                    .with_url(url)
-                    .with_retry(retry)
-                    .with_http_connector(connector)
-                    .build()
-                    .map_err(client_err)?,
-            ),
+            "s3" => cloud!(object_store::aws::AmazonS3Builder),
+            "gs" => cloud!(object_store::gcp::GoogleCloudStorageBuilder),
+            "az" => cloud!(object_store::azure::MicrosoftAzureBuilder),
             _ => {
                 let base =
                     format!("{}://{}", parsed.scheme(), &parsed[url::Position::BeforeHost..url::Position::AfterPort]);
