@@ -366,18 +366,15 @@ impl AnalyticFront {
         let mut s = format!("{} scene: error against ms on the exact G-buffer ({})\n", self.scene, self.adapter);
         s += "| method | front: settings, ms, RMSE after fit |\n| --- | --- |\n";
         for family in FRONT_FAMILIES {
-            let mut front: Vec<&AoRow> = Vec::new();
-            let mut members: Vec<&AoRow> =
-                self.rows.iter().filter(|r| r.method.starts_with(family) && r.rmse_truth.is_some()).collect();
-            members.sort_by(|a, b| a.ms.total_cmp(&b.ms));
-            for r in members {
-                if front.last().is_none_or(|f| r.rmse_truth < f.rmse_truth) {
-                    front.push(r);
-                }
-            }
-            let cells: Vec<String> = front
+            let mut members: Vec<(&AoRow, f64)> = self
+                .rows
                 .iter()
-                .map(|r| format!("{} {} {:.1} ms {:.4}", r.method, r.settings, r.ms, r.rmse_truth.unwrap_or_default()))
+                .filter(|r| r.method.starts_with(family))
+                .filter_map(|r| r.rmse_truth.map(|e| (r, e)))
+                .collect();
+            members.sort_by(|a, b| a.0.ms.total_cmp(&b.0.ms).then(a.1.total_cmp(&b.1)));
+            let cells: Vec<String> = ao::pareto_front(&members, |(_, e)| *e)
+                .map(|(r, e)| format!("{} {} {:.1} ms {e:.4}", r.method, r.settings, r.ms))
                 .collect();
             s += &format!("| {family} | {} |\n", cells.join("; "));
         }

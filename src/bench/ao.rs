@@ -373,6 +373,18 @@ pub struct ErrorPlot<'a> {
     pub size: (u32, u32),
 }
 
+/// The Pareto front of `sorted` (by ms, ties by error): each item whose
+/// `error` beats every cheaper one's.
+pub fn pareto_front<T>(sorted: &[T], error: impl Fn(&T) -> f64) -> impl Iterator<Item = &T> {
+    let mut best = f64::INFINITY;
+    sorted.iter().filter(move |item| {
+        let e = error(item);
+        let on_front = e < best;
+        best = best.min(e);
+        on_front
+    })
+}
+
 /// Error (`error(row)`, e.g. RMSE against the truth) against ms on a log
 /// axis, one curve per method through its Pareto front (the settings that no
 /// cheaper one of the method beats: filled markers), every other setting a
@@ -463,12 +475,7 @@ pub fn plot(
             let mut series: Vec<(f64, f64)> =
                 points.iter().filter(|(r, _)| r.method == *method).map(|(r, e)| (ms(r), *e)).collect();
             series.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-            let mut front: Vec<(f64, f64)> = Vec::new();
-            for &(x, e) in &series {
-                if front.last().is_none_or(|&(_, best)| e < best) {
-                    front.push((x, e));
-                }
-            }
+            let front: Vec<(f64, f64)> = pareto_front(&series, |p| p.1).copied().collect();
             let line = colour.stroke_width((2.0 * k).max(1.0) as u32);
             chart.draw_series(std::iter::once(PathElement::new(front.clone(), line))).map_err(PlotError::of(title))?;
             let hollow = colour.stroke_width((1.5 * k).max(1.0) as u32);
