@@ -3,7 +3,7 @@
 //! Each is `#[repr(C)]` + bytemuck, with a size assertion and a comment naming
 //! the WGSL struct it mirrors. `Frame` is written once, in shaders/frame.wgsl,
 //! a prelude prepended to every shader that binds it (WGSL has no includes);
-//! the others live in the one shader that uses them. `tests/render.rs` checks
+//! the others live in the one shader that uses them. `tests/suite/render.rs` checks
 //! with naga that every WGSL struct has the size of its mirror and each field
 //! its offset, so the two sides cannot drift apart.
 

@@ -7,7 +7,7 @@
 //! bumps and holes), at several settings including the extremes. Targets are
 //! small (≤ 160 × 120).
 
-mod common;
+use crate::common;
 use common::gbuffer::*;
 use common::gpu_context;
 

@@ -2,7 +2,7 @@
 //! where it was, and what is legal but suspicious is said (issue 12, items 4, 5,
 //! 6, 12, 13, 19).
 
-mod common;
+use crate::common;
 use common::*;
 use pointao::convert::ConvertOptions;
 use pointao::dataset::Dataset;

@@ -2,7 +2,7 @@
 //! alone on hard inputs, damaged blocks refused without a panic, and
 //! lossless round trips of real files through compressed datasets.
 
-mod common;
+use crate::common;
 use common::*;
 use pointao::dataset::codec::{decode_block, encode_as, encode_block, Codec, CodecError, Content, Filter};
 use pointao::dataset::{AttributeKind, Dataset, HIERARCHY_FILE, OCTREE_FILE};

@@ -1,6 +1,6 @@
 //! Bad input: one line naming the file and the problem, a non-zero exit, no panic, no partial output.
 
-mod common;
+use crate::common;
 use common::*;
 use std::path::{Path, PathBuf};
 use std::process::Command;

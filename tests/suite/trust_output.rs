@@ -1,7 +1,7 @@
 //! What `convert` and `export` may replace, and what killed or raced runs
 //! leave behind (issue 12, items 1, 2, 3, 7 and 11).
 
-mod common;
+use crate::common;
 use common::*;
 use pointao::staging::{Kind, Refusal, Staging, StagingError};
 use std::os::unix::fs::FileTypeExt;

@@ -2,7 +2,7 @@
 //! number, flags take what their help promises (negative coordinates, `1e12`),
 //! `render` refuses the views `view` refuses, and every error says each cause once.
 
-mod common;
+use crate::common;
 use common::*;
 use std::path::Path;
 use std::process::Output;

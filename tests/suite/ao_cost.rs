@@ -5,7 +5,7 @@
 //! G-buffers (analytic planes, bumps, holes, odd sizes), the upsample at a
 //! depth edge, skipping where it must change nothing, and no NaN/Inf.
 
-mod common;
+use crate::common;
 use common::gbuffer::*;
 use common::*;
 

@@ -1,7 +1,7 @@
 //! Analytic scenes (`synth --scene box|stairs|trench|tower`), their exact AO
 //! truth, the region masks and the metrics that compare a term with it.
 
-mod common;
+use crate::common;
 use common::*;
 
 use glam::DVec3;

@@ -5,7 +5,7 @@
 //! Needs `xvfb-run` (Debian: `apt-get install xvfb mesa-vulkan-drivers
 //! libvulkan1 xauth`); without it the test fails and says so, it never skips.
 
-mod common;
+use crate::common;
 use common::*;
 use pointao::convert::ConvertOptions;
 use std::ffi::OsStr;

@@ -2,7 +2,7 @@
 //! export, and nothing panics, dies of SIGBUS or waits forever on a node that
 //! cannot be read (issue 12, items 8, 9, 14, 15).
 
-mod common;
+use crate::common;
 use common::*;
 use pointao::dataset::{Dataset, DatasetError, ExportError, HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE};
 use pointao::stream::{ColorMode, ColorScale, Loader};

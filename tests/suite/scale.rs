@@ -3,7 +3,7 @@
 //! phase and the frame time, the plot written, the inputs kept for the next
 //! run and the datasets removed.
 
-mod common;
+use crate::common;
 use common::*;
 
 fn scale(scratch: &std::path::Path, plot: &std::path::Path) -> serde_json::Value {

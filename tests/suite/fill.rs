@@ -3,7 +3,7 @@
 //! fills a gap beside a nearer edge with the nearer surface. Small targets on
 //! whatever adapter `RenderContext::headless()` finds (lavapipe without a GPU).
 
-mod common;
+use crate::common;
 
 use common::gpu_context;
 use glam::DVec3;

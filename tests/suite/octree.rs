@@ -1,6 +1,6 @@
 //! Octree invariants and extreme inputs.
 
-mod common;
+use crate::common;
 use common::*;
 use pointao::convert::{ConvertOptions, Sampling};
 use pointao::dataset::{Dataset, NodeKey};

@@ -1,7 +1,7 @@
 //! Streaming: selection under a point budget, loader and cache behaviour, and
 //! precision at UTM-sized and larger coordinates, on the CPU adapter.
 
-mod common;
+use crate::common;
 use common::*;
 use glam::DVec3;
 use pointao::camera::{Camera, CameraPath};

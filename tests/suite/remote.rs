@@ -4,7 +4,7 @@
 //! server without `Range` refused in one line, the range cache serving a
 //! second view and never a changed file, a slow server never holding up a frame.
 
-mod common;
+use crate::common;
 use common::*;
 use pointao::dataset::Dataset;
 use pointao::remote::RemoteOptions;

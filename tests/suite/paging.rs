@@ -3,7 +3,7 @@
 //! of the hierarchy than the whole scene, and a damaged or truncated page is
 //! an error for its subtree while the rest of the view draws.
 
-mod common;
+use crate::common;
 use common::*;
 use glam::DVec3;
 use pointao::camera::Camera;

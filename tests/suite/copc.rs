@@ -4,7 +4,7 @@
 //! (`info`, framing, rendering every point, an export rendering like the
 //! dataset it came from, damaged files refused in one line).
 
-mod common;
+use crate::common;
 use common::*;
 use las::copc::VoxelKey;
 use las::{BoundsSelection, CopcReader, LodSelection};

@@ -6,7 +6,7 @@
 //! runs in seconds on a CPU adapter. Images of different backends differ
 //! slightly, so every comparison has a tolerance, stated beside it.
 
-mod common;
+use crate::common;
 use common::gpu_context;
 
 use glam::{DVec3, Vec3};

@@ -3,7 +3,7 @@
 //! (lavapipe on a machine without a GPU). Small targets and few points, so
 //! the file runs in seconds on a CPU adapter.
 
-mod common;
+use crate::common;
 use common::gpu_context;
 
 use glam::DVec3;

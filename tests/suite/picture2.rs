@@ -3,7 +3,7 @@
 //! (item 4). On whatever adapter `RenderContext::headless()` finds
 //! (lavapipe on a machine without a GPU).
 
-mod common;
+use crate::common;
 use common::*;
 
 use glam::DVec3;

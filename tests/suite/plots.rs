@@ -1,7 +1,7 @@
 //! The bench figures as a user gets them: PNGs of the size asked for, with
 //! their curves or bars, and text drawn with the built-in font.
 
-mod common;
+use crate::common;
 use common::*;
 use pointao::bench::ao::{self, AoRow, ErrorPlot};
 use pointao::bench::sheet::contact_sheet;

@@ -2,7 +2,7 @@
 //! renderer splats from the box scene's points (issue 9's held-out scene),
 //! and `bench tune`, the measurement that chose them.
 
-mod common;
+use crate::common;
 use common::*;
 
 use pointao::bench::tune::{self, r_of, Splatting, TuneView};

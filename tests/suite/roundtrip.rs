@@ -1,6 +1,6 @@
 //! Real LAS/LAZ files: convert, export, and compare every point with the input.
 
-mod common;
+use crate::common;
 use common::*;
 use pointao::dataset::Dataset;
 

@@ -1,6 +1,6 @@
 //! Errors reported as their cause: what failed, in which file, once.
 
-mod common;
+use crate::common;
 use common::*;
 use std::os::unix::process::ExitStatusExt;
 use std::process::Command;
