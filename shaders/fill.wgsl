@@ -40,7 +40,9 @@ fn depth_at(p: vec2<i32>) -> f32 {
 }
 
 // Which of the 8 sectors of 45° the offset d (not 0) points into: the
-// half-open octants counted around from +x (integer compares, no atan2).
+// half-open octants counted around from +x (integer compares, no atan2; the
+// window loops give every invocation the same offset, so the branches are
+// uniform).
 fn sector(d: vec2<i32>) -> u32 {
     if d.x > 0 && d.y >= 0 {
         return select(1u, 0u, d.x > d.y);
@@ -58,48 +60,50 @@ fn sector(d: vec2<i32>) -> u32 {
 // loads about 2 depths once instead of 81.
 const GROUP: i32 = 16;
 const SIDE: i32 = GROUP + 2 * RADIUS;
+const PIXELS: u32 = u32(GROUP * GROUP);
 var<workgroup> tile: array<f32, SIDE * SIDE>;
-// How many invocations loaded a covered pixel, and how many a background
-// pixel of the group's own: a group with none of either (open sky, or no
-// hole) has nothing to fill. One atomic an invocation at most, not one a
-// pixel (atomics are what a CPU adapter pays for).
+// How many invocations loaded a covered pixel: a group with none (open sky)
+// has nothing to fill. One atomic an invocation at most, not one a pixel
+// (atomics are what a CPU adapter pays for).
 var<workgroup> covered: atomic<u32>;
-var<workgroup> background: atomic<u32>;
+// The group's background pixels (local indices), packed: the window loops
+// below then run on as many invocations as there are holes to look at, the
+// first ones, instead of on every SIMD batch that holds one (a CPU adapter
+// runs a loop for a batch as long as any of its lanes needs it).
+var<workgroup> background: array<u32, PIXELS>;
+var<workgroup> background_count: atomic<u32>;
 
 @compute @workgroup_size(16, 16)
-fn main(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocation_index) li: u32,
-        @builtin(workgroup_id) group: vec3<u32>) {
+fn main(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) group: vec3<u32>) {
     let origin = vec2<i32>(group.xy) * GROUP - vec2<i32>(RADIUS);
     var any_covered = false;
-    var any_background = false;
-    for (var k = li; k < u32(SIDE * SIDE); k += u32(GROUP * GROUP)) {
-        let p = vec2<i32>(i32(k) % SIDE, i32(k) / SIDE);
-        let d = depth_at(origin + p);
+    for (var k = li; k < u32(SIDE * SIDE); k += PIXELS) {
+        let d = depth_at(origin + vec2<i32>(i32(k) % SIDE, i32(k) / SIDE));
         tile[k] = d;
         any_covered = any_covered || d > 0.0;
-        let own = all(p >= vec2<i32>(RADIUS)) && all(p < vec2<i32>(RADIUS + GROUP));
-        any_background = any_background || (own && d <= 0.0);
     }
     if any_covered {
         atomicAdd(&covered, 1u);
     }
-    if any_background {
-        atomicAdd(&background, 1u);
-    }
-    workgroupBarrier();
-    // No barrier follows, so plain atomic loads (not uniform ones, which
-    // cost a second barrier) will do.
-    if atomicLoad(&covered) == 0u || atomicLoad(&background) == 0u {
+    // A uniform load waits for the whole tile (its barrier) and gives every
+    // invocation the group's total.
+    if workgroupUniformLoad(&covered) == 0u {
         return;
     }
-    if id.x >= frame.width || id.y >= frame.height {
+    // This invocation's own pixel (row-major in the group) joins the list if it is background.
+    let own = vec2<i32>(i32(li) % GROUP, i32(li) / GROUP);
+    let own_pixel = origin + vec2<i32>(RADIUS) + own;
+    let on_target = own_pixel.x < i32(frame.width) && own_pixel.y < i32(frame.height);
+    if on_target && tile[(own.y + RADIUS) * SIDE + own.x + RADIUS] <= 0.0 {
+        background[atomicAdd(&background_count, 1u)] = li;
+    }
+    let holes = workgroupUniformLoad(&background_count);
+    if li >= holes {
         return;
     }
-    let c = vec2<i32>(id.xy);
-    let local = c - origin;
-    if tile[local.y * SIDE + local.x] > 0.0 {
-        return;
-    }
+    let at = background[li];
+    let local = vec2<i32>(i32(at) % GROUP, i32(at) / GROUP) + vec2<i32>(RADIUS);
+    let c = origin + local;
     // Which sectors hold a covered pixel, and the farthest depth among them.
     var sectors = 0u;
     var farthest = 0.0;

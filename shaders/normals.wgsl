@@ -30,15 +30,19 @@
 
 // A depth step larger than this fraction of the depth is an edge, not a slope.
 const DISCONTINUITY: f32 = 0.1;
-// Taps every STRIDE pixels, RADIUS taps each way: a 7×7-pixel window. Every
-// pixel, not every other: a stride of 2 aliases with terraces two pixels tall
-// (even rows would fit the terraces' tops, odd rows their feet).
+// Taps every STRIDE pixels, RADIUS taps each way: a 7×7-pixel window, of
+// which the fit takes the checkerboard (i + j even: 25 of the 49). Every row
+// and every column of the window has taps, so unlike a stride of 2 (which
+// aliases with terraces two pixels tall: even rows would fit the terraces'
+// tops, odd rows their feet) no row parity is left out; and on a CPU adapter
+// each tap is a gather over the SIMD lanes, whatever memory it reads
+// (workgroup memory included), so the taps are what the pass costs.
 const STRIDE: i32 = 1;
 const RADIUS: i32 = 3;
 // A tap further than this from the first fit (in w, relative inverse depth) is another surface.
 const OUTLIER: f32 = 0.05;
 // A fit needs at least this many taps (the centre counts).
-const MIN_TAPS: f32 = 8.0;
+const MIN_TAPS: f32 = 6.0;
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var linear_depth_bits: texture_2d<u32>;
@@ -102,7 +106,8 @@ fn fit(t: vec2<i32>, dc: f32, first: Fit) -> Fit {
     var swy = 0.0;
     var sww = 0.0;
     for (var j = -RADIUS; j <= RADIUS; j++) {
-        for (var i = -RADIUS; i <= RADIUS; i++) {
+        // The window's checkerboard: (i + j) even.
+        for (var i = -RADIUS + ((RADIUS + j) & 1); i <= RADIUS; i += 2) {
             let w = dc * tile[(t.y + j * STRIDE) * SIDE + t.x + i * STRIDE];
             if !(w >= W_MIN && w <= W_MAX) {
                 continue;

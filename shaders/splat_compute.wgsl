@@ -220,7 +220,12 @@ fn depth_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_in
             let xs = row_span(s, y);
             let row = u32(y) * frame.width;
             for (var x = xs.x; x <= xs.y; x++) {
-                atomicMax(&depth_bits[row + u32(x)], bits);
+                // A load first: where a nearer point is already in (most of
+                // an overdrawn footprint), no locked read-modify-write.
+                let pixel = row + u32(x);
+                if atomicLoad(&depth_bits[pixel]) < bits {
+                    atomicMax(&depth_bits[pixel], bits);
+                }
             }
         }
     }

@@ -4,8 +4,8 @@
 //! counts × blur, EDL) the frame is shaded `repeats` times after one warm-up
 //! and the median time kept: GPU ms from timestamp queries when the device
 //! has them, else (and always on CPU adapters such as lavapipe, whose
-//! timestamps do not follow the work) the wall-clock ms of a
-//! submitted-and-waited run ("adapter ms"; the row says which). The term is then compared, on foreground pixels
+//! timestamps do not follow the work) the wall-clock ms a frame of a few
+//! runs submitted back to back ("adapter ms"; the row says which, [`time`] how). The term is then compared, on foreground pixels
 //! only, with the ground truth ([`crate::shading::truth`]) and with a converged
 //! PointAO (the default S_r, S_h = 1024, no blur), each after a least-squares
 //! fit a·term + b (none of these is calibrated to physical AO): RMSE and a
@@ -104,38 +104,37 @@ pub fn default_grid(fov_y: f32) -> Vec<AoSetting> {
     grid
 }
 
-/// Both methods' cheap corner with the same cost knobs (half resolution,
-/// interleaving, both): few hemispheres and samples, so that the low end of
-/// each front compares like with like, down to EDL's cost.
+/// Both methods' cheap corner: few hemispheres and samples, at full
+/// resolution and with the same cost knobs (half resolution, interleaving,
+/// both), so that the low end of each front compares like with like, down
+/// to EDL's cost. At full resolution only what the main grid lacks: PointAO
+/// with 2 samples a hemisphere, SSAO with 4.
 fn cheap_grid(fov_y: f32) -> Vec<AoSetting> {
     let half = AoCost { resolution: AoResolution::Half, ..AoCost::default() };
     let knobs = [
-        ("half", half),
-        ("interleave 4", AoCost { interleave: 4, ..AoCost::default() }),
-        ("half interleave 2", AoCost { interleave: 2, ..half }),
+        ("", AoCost::default(), &[2][..], &[4][..]),
+        (" half", half, &[2, 4, 8][..], &[4, 8, 16][..]),
+        (" interleave 4", AoCost { interleave: 4, ..AoCost::default() }, &[2, 4, 8][..], &[4, 8, 16][..]),
+        (" half interleave 2", AoCost { interleave: 2, ..half }, &[2, 4, 8][..], &[4, 8, 16][..]),
     ];
     let mut grid = Vec::new();
-    for (label, cost) in knobs {
+    for (label, cost, pointao_samples, ssao_samples) in knobs {
         for s_r in [1, 2, 3] {
-            for s_h in [4, 8] {
+            for &s_h in pointao_samples {
                 let mut params = ShadeParams { cost, ..ShadeParams::new(Shading::PointAo, fov_y) };
                 params.ao.hemispheres = s_r;
                 params.ao.samples = s_h;
                 grid.push(AoSetting {
                     method: "pointao-cheap".into(),
-                    settings: format!("S_r={s_r} S_h={s_h} {label}"),
+                    settings: format!("S_r={s_r} S_h={s_h}{label}"),
                     params,
                 });
             }
         }
-        for samples in [8, 16] {
+        for &samples in ssao_samples {
             let mut params = ShadeParams { cost, ..ShadeParams::new(Shading::Ssao, fov_y) };
             params.ssao.samples = samples;
-            grid.push(AoSetting {
-                method: "ssao-cheap".into(),
-                settings: format!("samples={samples} {label}"),
-                params,
-            });
+            grid.push(AoSetting { method: "ssao-cheap".into(), settings: format!("samples={samples}{label}"), params });
         }
     }
     grid
@@ -242,7 +241,18 @@ fn source_size(source: Source<'_>) -> (u32, u32) {
     }
 }
 
+/// Frames a CPU adapter's timing submits back to back before it waits.
+pub const CPU_FRAMES: u32 = 4;
+
 /// Median ms of `repeats` runs after a warm-up, and where it came from.
+///
+/// A GPU with timestamps reports the shading's own GPU ms. A CPU adapter
+/// (lavapipe, llvmpipe) reports timestamps that do not follow the work, so
+/// its figure is the wall clock of [`CPU_FRAMES`] runs submitted back to back
+/// and waited for once, over their number: a frame loop's cost per frame. A
+/// run waited for alone also pays the submit's and the wake-up's latency
+/// (about 10 ms here), which would swamp the difference between two cheap
+/// settings at a small size.
 pub fn time(
     ctx: &RenderContext,
     pass: &mut ShadingPass,
@@ -250,23 +260,32 @@ pub fn time(
     params: &ShadeParams,
     repeats: u32,
 ) -> Result<(f64, &'static str), RenderError> {
+    let cpu_adapter = ctx.info.device_type == wgpu::DeviceType::Cpu;
+    let wait = || ctx.device.poll(wgpu::PollType::wait_indefinitely()).map(|_| ());
     source.run(ctx, pass, params)?;
-    let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+    let _ = wait();
     let mut gpu = Vec::new();
     let mut wall = Vec::new();
-    for _ in 0..repeats.max(1) {
-        let start = std::time::Instant::now();
-        let ms = source.run(ctx, pass, params)?;
-        let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
-        wall.push(start.elapsed().as_secs_f64() * 1e3);
-        if let Some(ms) = ms {
-            gpu.push(ms);
+    // Timestamps read back wait for their own run, so a CPU adapter's runs go untimed.
+    let timing = pass.gpu_timing();
+    pass.set_gpu_timing(timing && !cpu_adapter);
+    let frames = if cpu_adapter { CPU_FRAMES } else { 1 };
+    let timed = (|| {
+        // At least one repeat, so the wall clock has a median.
+        for _ in 0..repeats.max(1) {
+            let start = std::time::Instant::now();
+            for _ in 0..frames {
+                if let Some(ms) = source.run(ctx, pass, params)? {
+                    gpu.push(ms);
+                }
+            }
+            let _ = wait();
+            wall.push(start.elapsed().as_secs_f64() * 1e3 / f64::from(frames));
         }
-    }
-    // CPU adapters (lavapipe, llvmpipe) report timestamps that do not follow
-    // the work done; their rows use the wall clock of a submitted-and-waited run.
-    let cpu_adapter = ctx.info.device_type == wgpu::DeviceType::Cpu;
-    // At least one repeat, so the wall clock has a median.
+        Ok::<_, RenderError>(())
+    })();
+    pass.set_gpu_timing(timing);
+    timed?;
     Ok(match median(&gpu) {
         Some(ms) if gpu.len() == wall.len() && !cpu_adapter => (ms, "gpu"),
         _ => (median(&wall).unwrap_or_default(), "wall"),

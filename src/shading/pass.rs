@@ -269,6 +269,11 @@ impl ShadingPass {
         self.timing = on;
     }
 
+    /// Whether [`ShadingPass::run`] measures GPU time (see [`Self::set_gpu_timing`]).
+    pub fn gpu_timing(&self) -> bool {
+        self.timing
+    }
+
     /// With `true`, [`ShadingPass::run`] never waits for its timestamps and
     /// returns an earlier frame's once they arrive (`crate::render::timer`).
     pub fn set_gpu_timing_deferred(&mut self, deferred: bool) {
