@@ -1,8 +1,8 @@
 //! `bench ao`: the speed/accuracy trade of every shading setting on one frame.
 //!
 //! For each setting of a grid (PointAO S_r × S_h × blur, SSAO at its sample
-//! counts × blur, EDL) the frame is shaded `repeats` times after one warm-up
-//! and the median time kept: GPU ms from timestamp queries when the device
+//! counts × blur, EDL) the frame is shaded in `repeats` rounds over the whole
+//! grid (each a warm-up and a timed run) and the median time kept: GPU ms from timestamp queries when the device
 //! has them, else (and always on CPU adapters such as lavapipe, whose
 //! timestamps do not follow the work) the wall-clock ms a frame of a few
 //! runs submitted back to back ("adapter ms"; the row says which, [`time`] how). The term is then compared, on foreground pixels
@@ -174,9 +174,18 @@ pub fn bench_ao(
     converged.ao.samples = 1024;
     source.run(ctx, pass, &converged)?;
     let reference = pass.read_ao(ctx)?;
-    grid.iter()
-        .map(|setting| {
-            let (ms, timing) = time(ctx, pass, source, &setting.params, repeats)?;
+    // Timed in rounds, every setting once a round, so that a slow spell of a
+    // shared machine falls on all of them alike; each keeps its median. The
+    // first round also reads each term back and scores it.
+    let mut rows = Vec::with_capacity(grid.len());
+    let mut samples = vec![Vec::new(); grid.len()];
+    for round in 0..repeats.max(1) {
+        for (setting, samples) in grid.iter().zip(&mut samples) {
+            let (ms, timing) = time(ctx, pass, source, &setting.params, 1)?;
+            samples.push(ms);
+            if round > 0 {
+                continue;
+            }
             let term = pass.read_ao(ctx)?;
             let (rmse_converged, ssim_converged) = compare(&term, &reference, &mask, w, h);
             let (rmse_truth, ssim_truth) = match truth {
@@ -186,7 +195,7 @@ pub fn bench_ao(
                 }
                 None => (None, None),
             };
-            Ok(AoRow {
+            rows.push(AoRow {
                 method: setting.method.clone(),
                 settings: setting.settings.clone(),
                 ms,
@@ -195,9 +204,13 @@ pub fn bench_ao(
                 ssim_truth,
                 rmse_converged,
                 ssim_converged,
-            })
-        })
-        .collect()
+            });
+        }
+    }
+    for (row, samples) in rows.iter_mut().zip(&samples) {
+        row.ms = median(samples).unwrap_or(row.ms);
+    }
+    Ok(rows)
 }
 
 /// Pixels compared: where the G-buffer has depth (and the truth, if any, a hit).

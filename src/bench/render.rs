@@ -55,6 +55,8 @@ pub struct RenderBench {
     pub blend: bool,
     /// Whether the hole fill ran (`--fill`).
     pub fill: bool,
+    /// Whether the frames fitted normals (the view's `--shading` reads them).
+    pub normals: bool,
     pub paths: Vec<PathSummary>,
 }
 
@@ -63,6 +65,29 @@ pub fn p95(values: &[f64]) -> f64 {
     let mut v = values.to_vec();
     v.sort_by(|a, b| a.total_cmp(b));
     v.get(((v.len() as f64 * 0.95).ceil() as usize).saturating_sub(1)).copied().unwrap_or(f64::NAN)
+}
+
+/// What a bench keeps of [`FrameParams`] along its path (the camera and the
+/// splat path vary): the view's `--point-size`, `--blend`, `--fill`, and
+/// whether its `--shading` reads normals.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FrameSettings {
+    pub point_size: f32,
+    pub blend: bool,
+    pub fill: bool,
+    pub normals: bool,
+}
+
+impl FrameSettings {
+    fn params(&self, camera: &crate::camera::Camera, size: (u32, u32), splat: SplatMode) -> FrameParams {
+        FrameParams {
+            point_size: self.point_size,
+            blend: self.blend,
+            fill: self.fill,
+            normals: self.normals,
+            ..FrameParams::new(camera, size.0, size.1).with_splat(splat)
+        }
+    }
 }
 
 /// Flies `path` once per splat path, each on the dataset `open` returns
@@ -76,9 +101,7 @@ pub fn bench_render<E: From<RenderError>>(
     size: (u32, u32),
     splats: &[SplatMode],
     options: SessionOptions,
-    point_size: f32,
-    blend: bool,
-    fill: bool,
+    settings: FrameSettings,
 ) -> Result<RenderBench, E> {
     let mut paths = Vec::new();
     let mut dataset = String::new();
@@ -92,8 +115,7 @@ pub fn bench_render<E: From<RenderError>>(
         for i in 0..frames.max(1) {
             let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
             let camera = path.sample(t);
-            let params =
-                FrameParams { point_size, blend, fill, ..FrameParams::new(&camera, size.0, size.1).with_splat(splat) };
+            let params = settings.params(&camera, size, splat);
             let started = Instant::now();
             let mut s = session.frame(ctx, &mut renderer, &camera, &params, false)?;
             let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
@@ -140,8 +162,9 @@ pub fn bench_render<E: From<RenderError>>(
         width: size.0,
         height: size.1,
         point_budget: options.point_budget,
-        blend,
-        fill,
+        blend: settings.blend,
+        fill: settings.fill,
+        normals: settings.normals,
         paths,
     })
 }

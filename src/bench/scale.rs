@@ -14,7 +14,7 @@ use super::convert::{bench_convert, ConvertBench};
 use super::plot::{
     draw_axes, draw_text, linear_ticks, log_ticks, x_label_area, y_label_area, Area, Axes, Canvas, PlotError, INK,
 };
-use super::render::{bench_render, RenderBench};
+use super::render::{bench_render, FrameSettings, RenderBench};
 use crate::camera::CameraPath;
 use crate::convert::{ConvertError, ConvertOptions};
 use crate::dataset::{Dataset, DatasetError};
@@ -65,9 +65,7 @@ pub struct ScaleOptions {
     pub image: (u32, u32),
     pub splat: SplatMode,
     pub session: SessionOptions,
-    pub point_size: f32,
-    pub blend: bool,
-    pub fill: bool,
+    pub frame: FrameSettings,
     /// Remove each size's dataset once measured (the LAS input is kept for the next run).
     pub remove_datasets: bool,
     pub progress: bool,
@@ -141,18 +139,7 @@ pub fn bench_scale(
         let open = || -> Result<_, ScaleError> { Ok(Arc::new(Dataset::open_paged(&dataset)?)) };
         let bounds = open()?.metadata.bounds.ok_or_else(|| ScaleError::Empty { path: dataset.clone() })?;
         let path = CameraPath::flythrough(bounds.min.into(), bounds.max.into());
-        let render = bench_render(
-            &ctx,
-            open,
-            &path,
-            opts.frames,
-            opts.image,
-            &[opts.splat],
-            opts.session,
-            opts.point_size,
-            opts.blend,
-            opts.fill,
-        )?;
+        let render = bench_render(&ctx, open, &path, opts.frames, opts.image, &[opts.splat], opts.session, opts.frame)?;
         if opts.remove_datasets {
             std::fs::remove_dir_all(&dataset)
                 .map_err(|source| ScaleError::Scratch { path: dataset.clone(), source })?;

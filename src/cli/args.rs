@@ -318,11 +318,27 @@ impl ViewArgs {
         pointao::session::check_view(self.size, self.fov, self.point_size, &self.session()).map_err(anyhow::Error::msg)
     }
 
+    /// Whether the chosen shading reads normals (the frame skips their fit otherwise).
+    pub fn needs_normals(&self) -> bool {
+        pointao::shading::Shading::from(self.shading.shading).needs_normals()
+    }
+
+    /// What a bench keeps of [`Self::frame_params`] along its path.
+    pub fn frame_settings(&self) -> pointao::bench::render::FrameSettings {
+        pointao::bench::render::FrameSettings {
+            point_size: self.point_size,
+            blend: self.blend.on(),
+            fill: self.fill.on(),
+            normals: self.needs_normals(),
+        }
+    }
+
     pub fn frame_params(&self, camera: &Camera) -> FrameParams {
         FrameParams {
             point_size: self.point_size,
             blend: self.blend.on(),
             fill: self.fill.on(),
+            normals: self.needs_normals(),
             ..FrameParams::new(camera, self.size.0, self.size.1).with_splat(self.splat.into())
         }
     }

@@ -49,7 +49,7 @@ pub enum BenchCommand {
         /// Unset: any occluder counts (global AO). A few metres measures local detail only.
         #[arg(long)]
         truth_distance: Option<f64>,
-        /// Timed repeats per setting (the median is kept).
+        /// Timed rounds over the grid, every setting once a round (each keeps its median).
         #[arg(long, default_value_t = 3)]
         repeats: u32,
         /// Write the error-against-ms plot here (PNG), beside it NAME_converged.png against the converged PointAO,
@@ -102,8 +102,8 @@ pub enum BenchCommand {
         /// front and whether PointAO's lies below SSAO's and EDL's.
         #[arg(long)]
         front: Option<PathBuf>,
-        /// Timed runs a setting with --front (the median counts).
-        #[arg(long, default_value_t = 3)]
+        /// Timed rounds over the grid with --front, every setting once a round (each keeps its median).
+        #[arg(long, default_value_t = 5)]
         repeats: u32,
         /// Size of the plot, WIDTHxHEIGHT (at least 420x280; default 900x520, 450 wider a scene past two).
         #[arg(long, value_parser = super::args::parse_size)]
@@ -316,9 +316,7 @@ pub fn run(b: BenchCommand) -> Result<()> {
                 image: view.size,
                 splat: view.splat.into(),
                 session: view.session(),
-                point_size: view.point_size,
-                blend: view.blend.on(),
-                fill: view.fill.on(),
+                frame: view.frame_settings(),
                 remove_datasets: !keep_datasets,
                 progress: !json,
             };
@@ -379,22 +377,21 @@ fn render(
         view.size,
         &splats,
         view.session(),
-        view.point_size,
-        view.blend.on(),
-        view.fill.on(),
+        view.frame_settings(),
     )?;
     if json {
         println!("{}", serde_json::to_string_pretty(&b)?);
     } else {
         println!(
-            "adapter: {}\nmachine: {}\n{}x{}, point budget {}, blend {}, fill {}",
+            "adapter: {}\nmachine: {}\n{}x{}, point budget {}, blend {}, fill {}, normals {}",
             b.adapter,
             b.machine,
             b.width,
             b.height,
             count(b.point_budget),
             if b.blend { "on" } else { "off" },
-            if b.fill { "on" } else { "off" }
+            if b.fill { "on" } else { "off" },
+            if b.normals { "fitted" } else { "skipped (the shading reads none)" }
         );
         print!("{}", b.table());
     }

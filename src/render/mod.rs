@@ -223,6 +223,11 @@ pub struct FrameParams {
     /// Fill background pixels that surface encloses, from the farthest
     /// surface around them (both paths; before the normals).
     pub fill: bool,
+    /// Fit normals in the normal pass. Off, the pass only publishes the linear
+    /// depth and every normal is 0: for shading that reads no normals
+    /// ([`crate::shading::Shading::needs_normals`]: none and EDL), which then
+    /// does not pay the fit, the frame's largest fixed cost on a CPU adapter.
+    pub normals: bool,
     /// Clear colour of the colour target (linear depth, normal, depth clear to 0).
     pub background: [f32; 4],
 }
@@ -244,6 +249,7 @@ impl FrameParams {
             blend: DEFAULT_BLEND,
             blend_epsilon: DEFAULT_BLEND_EPSILON,
             fill: DEFAULT_FILL,
+            normals: true,
             background: [0.0, 0.0, 0.0, 1.0],
         }
     }

@@ -131,7 +131,7 @@ fn frame_uniform(frame: &FrameParams, width: u32, height: u32) -> FrameUniform {
         height,
         blend: u32::from(frame.blend),
         blend_epsilon: sane(frame.blend_epsilon),
-        _pad: 0,
+        normals: u32::from(frame.normals),
     }
 }
 

@@ -75,6 +75,14 @@ pub enum Shading {
 impl Shading {
     pub const ALL: [Shading; 5] = [Shading::None, Shading::Phong, Shading::Ssao, Shading::Edl, Shading::PointAo];
 
+    /// Whether its pass reads the G-buffer's normals (Phong's facing, SSAO's
+    /// hemisphere, PointAO's plane and light term); none and EDL read colour
+    /// and depth only, so their frames skip the normal fit
+    /// ([`crate::render::FrameParams::normals`]).
+    pub fn needs_normals(self) -> bool {
+        matches!(self, Shading::Phong | Shading::Ssao | Shading::PointAo)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Shading::None => "none",

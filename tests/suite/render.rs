@@ -144,6 +144,7 @@ fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
                 height,
                 blend,
                 blend_epsilon,
+                normals,
             ]
         ),
         mirror!("Draw", DrawUniform, [eye_from_node, lod]),
@@ -430,6 +431,29 @@ fn a_plane_facing_the_camera_has_view_normal_z() {
         assert!(checked > 500, "{checked}");
         // Background has normal 0.
         assert_eq!(frame.normal_at(0, 0), Vec3::ZERO, "{mode:?}");
+    }
+}
+
+#[test]
+fn a_frame_for_shading_without_normals_skips_the_fit_and_keeps_the_splat_depth() {
+    use pointao::shading::Shading;
+    let reads_normals: Vec<Shading> = Shading::ALL.into_iter().filter(|s| s.needs_normals()).collect();
+    assert_eq!(reads_normals, [Shading::Phong, Shading::Ssao, Shading::PointAo]);
+    let eye = UTM + DVec3::new(5.0, -3.0, 2.0);
+    let centre = eye + DVec3::new(0.0, 20.0, 0.0);
+    let camera = Camera::new(eye, centre, 60.0);
+    let size = (96, 96);
+    let points = plane(UTM, centre, DVec3::X, DVec3::Z, 5.0, 0.1);
+    for mode in MODES {
+        let fitted = render(&camera, size, UTM, &points, 0.1, mode);
+        let params = FrameParams { normals: false, ..FrameParams::new(&camera, size.0, size.1).with_splat(mode) };
+        let frame = render_with(&camera, size, UTM, &points, 0.1, params);
+        assert_finite(&frame, "no normals");
+        assert!(frame.normals.iter().all(|n| *n == [0.0; 3]), "{mode:?}: a normal without the fit");
+        assert_eq!(frame.depth, frame.splat_depth, "{mode:?}: the published depth is the splat's");
+        assert!(frame.covered().count() > 500, "{mode:?}");
+        assert_eq!(frame.covered().count(), fitted.covered().count(), "{mode:?}: the same pixels have depth");
+        assert_eq!(frame.color, fitted.color, "{mode:?}: the colour does not depend on the normals");
     }
 }
 
