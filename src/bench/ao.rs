@@ -447,9 +447,9 @@ pub fn plot(
     let top = points.iter().map(|p| p.1).chain(references.iter().map(|r| r.1)).fold(0.0, f64::max);
     let top = if top > 0.0 { top * 1.12 } else { 1.0 };
     let timing = match (rows.iter().all(|r| r.timing == "gpu"), rows.iter().all(|r| r.timing == "wall")) {
-        (true, _) => "GPU timestamps",
-        (_, true) => "wall clock of a waited submit",
-        _ => "GPU timestamps or wall clock",
+        (true, _) => "GPU timestamps".to_string(),
+        (_, true) => format!("wall clock of {CPU_FRAMES} frames submitted together"),
+        _ => "GPU timestamps or wall clock".to_string(),
     };
     let x_title = format!("shading time per frame, ms ({timing}; log scale)");
     let (title_size, label_size, axis_size) = (20.0 * k, 13.0 * k, 14.0 * k);
