@@ -181,7 +181,7 @@ pub fn bench_ao(
     let mut samples = vec![Vec::new(); grid.len()];
     for round in 0..repeats.max(1) {
         for (setting, samples) in grid.iter().zip(&mut samples) {
-            let (ms, timing) = time(ctx, pass, source, &setting.params, 1)?;
+            let (ms, timing) = time(ctx, pass, source, &setting.params)?;
             samples.push(ms);
             if round > 0 {
                 continue;
@@ -257,7 +257,8 @@ fn source_size(source: Source<'_>) -> (u32, u32) {
 /// Frames a CPU adapter's timing submits back to back before it waits.
 pub const CPU_FRAMES: u32 = 4;
 
-/// Median ms of `repeats` runs after a warm-up, and where it came from.
+/// The ms of one timed run of a setting after a warm-up, and where the
+/// figure came from ([`bench_ao`] takes the median over its rounds).
 ///
 /// A GPU with timestamps reports the shading's own GPU ms. A CPU adapter
 /// (lavapipe, llvmpipe) reports timestamps that do not follow the work, so
@@ -271,37 +272,28 @@ pub fn time(
     pass: &mut ShadingPass,
     source: Source<'_>,
     params: &ShadeParams,
-    repeats: u32,
 ) -> Result<(f64, &'static str), RenderError> {
     let cpu_adapter = ctx.info.device_type == wgpu::DeviceType::Cpu;
     let wait = || ctx.device.poll(wgpu::PollType::wait_indefinitely()).map(|_| ());
     source.run(ctx, pass, params)?;
     let _ = wait();
-    let mut gpu = Vec::new();
-    let mut wall = Vec::new();
     // Timestamps read back wait for their own run, so a CPU adapter's runs go untimed.
     let timing = pass.gpu_timing();
     pass.set_gpu_timing(timing && !cpu_adapter);
     let frames = if cpu_adapter { CPU_FRAMES } else { 1 };
-    let timed = (|| {
-        // At least one repeat, so the wall clock has a median.
-        for _ in 0..repeats.max(1) {
-            let start = std::time::Instant::now();
-            for _ in 0..frames {
-                if let Some(ms) = source.run(ctx, pass, params)? {
-                    gpu.push(ms);
-                }
-            }
-            let _ = wait();
-            wall.push(start.elapsed().as_secs_f64() * 1e3 / f64::from(frames));
-        }
+    let start = std::time::Instant::now();
+    let mut gpu = None;
+    let timed = (0..frames).try_for_each(|_| {
+        gpu = source.run(ctx, pass, params)?;
         Ok::<_, RenderError>(())
-    })();
+    });
+    let _ = wait();
+    let wall = start.elapsed().as_secs_f64() * 1e3 / f64::from(frames);
     pass.set_gpu_timing(timing);
     timed?;
-    Ok(match median(&gpu) {
-        Some(ms) if gpu.len() == wall.len() && !cpu_adapter => (ms, "gpu"),
-        _ => (median(&wall).unwrap_or_default(), "wall"),
+    Ok(match gpu {
+        Some(ms) if !cpu_adapter => (ms, "gpu"),
+        _ => (wall, "wall"),
     })
 }
 

@@ -10,7 +10,7 @@ use super::median;
 use crate::camera::CameraPath;
 use crate::dataset::{Dataset, HierarchyLoaded};
 use crate::render::holes::{depth_hole_stats, HoleStats};
-use crate::render::{FrameParams, RenderContext, RenderError, Renderer, SplatMode};
+use crate::render::{FrameSettings, RenderContext, RenderError, Renderer, SplatMode};
 use crate::session::{FrameStats, Session, SessionOptions};
 use serde::Serialize;
 use std::sync::Arc;
@@ -65,29 +65,6 @@ pub fn p95(values: &[f64]) -> f64 {
     let mut v = values.to_vec();
     v.sort_by(|a, b| a.total_cmp(b));
     v.get(((v.len() as f64 * 0.95).ceil() as usize).saturating_sub(1)).copied().unwrap_or(f64::NAN)
-}
-
-/// What a bench keeps of [`FrameParams`] along its path (the camera and the
-/// splat path vary): the view's `--point-size`, `--blend`, `--fill`, and
-/// whether its `--shading` reads normals.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct FrameSettings {
-    pub point_size: f32,
-    pub blend: bool,
-    pub fill: bool,
-    pub normals: bool,
-}
-
-impl FrameSettings {
-    fn params(&self, camera: &crate::camera::Camera, size: (u32, u32), splat: SplatMode) -> FrameParams {
-        FrameParams {
-            point_size: self.point_size,
-            blend: self.blend,
-            fill: self.fill,
-            normals: self.normals,
-            ..FrameParams::new(camera, size.0, size.1).with_splat(splat)
-        }
-    }
 }
 
 /// Flies `path` once per splat path, each on the dataset `open` returns

@@ -14,11 +14,11 @@ use super::convert::{bench_convert, ConvertBench};
 use super::plot::{
     draw_axes, draw_text, linear_ticks, log_ticks, x_label_area, y_label_area, Area, Axes, Canvas, PlotError, INK,
 };
-use super::render::{bench_render, FrameSettings, RenderBench};
+use super::render::{bench_render, RenderBench};
 use crate::camera::CameraPath;
 use crate::convert::{ConvertError, ConvertOptions};
 use crate::dataset::{Dataset, DatasetError};
-use crate::render::{RenderContext, RenderError, SplatMode};
+use crate::render::{FrameSettings, RenderContext, RenderError, SplatMode};
 use crate::session::SessionOptions;
 use crate::synth::{write_scene, SynthConfig, SynthError};
 use plotters::element::DashedPathElement;

@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::Args;
 use pointao::camera::Camera;
 use pointao::remote::RemoteOptions;
-use pointao::render::{FrameParams, DEFAULT_BLEND, DEFAULT_FILL, DEFAULT_POINT_SIZE};
+use pointao::render::{FrameParams, FrameSettings, DEFAULT_BLEND, DEFAULT_FILL, DEFAULT_POINT_SIZE};
 use pointao::session::SessionOptions;
 use pointao::shading::{AoCost, AoParams, ShadeParams, SsaoParams};
 use std::path::PathBuf;
@@ -323,9 +323,9 @@ impl ViewArgs {
         pointao::shading::Shading::from(self.shading.shading).needs_normals()
     }
 
-    /// What a bench keeps of [`Self::frame_params`] along its path.
-    pub fn frame_settings(&self) -> pointao::bench::render::FrameSettings {
-        pointao::bench::render::FrameSettings {
+    /// The frame settings these options choose (the benches keep them along their paths).
+    pub fn frame_settings(&self) -> FrameSettings {
+        FrameSettings {
             point_size: self.point_size,
             blend: self.blend.on(),
             fill: self.fill.on(),
@@ -334,13 +334,7 @@ impl ViewArgs {
     }
 
     pub fn frame_params(&self, camera: &Camera) -> FrameParams {
-        FrameParams {
-            point_size: self.point_size,
-            blend: self.blend.on(),
-            fill: self.fill.on(),
-            normals: self.needs_normals(),
-            ..FrameParams::new(camera, self.size.0, self.size.1).with_splat(self.splat.into())
-        }
+        self.frame_settings().params(camera, self.size, self.splat.into())
     }
 }
 

@@ -226,10 +226,35 @@ pub struct FrameParams {
     /// Fit normals in the normal pass. Off, the pass only publishes the linear
     /// depth and every normal is 0: for shading that reads no normals
     /// ([`crate::shading::Shading::needs_normals`]: none and EDL), which then
-    /// does not pay the fit, the frame's largest fixed cost on a CPU adapter.
+    /// does not pay the fit (a fixed cost of every frame: 25 taps a pixel).
     pub normals: bool,
     /// Clear colour of the colour target (linear depth, normal, depth clear to 0).
     pub background: [f32; 4],
+}
+
+/// The frame settings a user chooses, apart from the camera, the target size
+/// and the splat path: `--point-size`, `--blend`, `--fill`, and whether the
+/// chosen shading reads normals. What `render`, `demo` and the benches keep
+/// from frame to frame (the viewer's own settings fill [`FrameParams`] directly).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameSettings {
+    pub point_size: f32,
+    pub blend: bool,
+    pub fill: bool,
+    pub normals: bool,
+}
+
+impl FrameSettings {
+    /// The frame for `camera` at `width × height` on `splat`, with these settings.
+    pub fn params(&self, camera: &Camera, (width, height): (u32, u32), splat: SplatMode) -> FrameParams {
+        FrameParams {
+            point_size: self.point_size,
+            blend: self.blend,
+            fill: self.fill,
+            normals: self.normals,
+            ..FrameParams::new(camera, width, height).with_splat(splat)
+        }
+    }
 }
 
 impl FrameParams {

@@ -327,7 +327,6 @@ impl Viewer {
         let renderer = &mut gpu.renderer;
         let mut params = FrameParams::new(&self.camera, renderer.width(), renderer.height());
         self.settings.apply(&mut self.session.options, &mut params);
-        params.normals = self.settings.shade.shading.needs_normals();
         let stats = if last {
             self.session.converge(&gpu.ctx, renderer, &self.camera, &params)
         } else {

@@ -4,7 +4,8 @@
 //! One struct is the single source of truth: the egui panel edits it, the
 //! keys edit it, and each frame [`Settings::apply`] copies it into
 //! [`SessionOptions`] (colour mode, point budget: the session allows changing
-//! both between frames) and [`FrameParams`] (splat path, point size, blend).
+//! both between frames) and [`FrameParams`] (splat path, point size, blend,
+//! fill, and whether the shading reads normals).
 
 use crate::render::{FrameParams, SplatMode, DEFAULT_BLEND, DEFAULT_FILL};
 use crate::session::SessionOptions;
@@ -113,6 +114,7 @@ impl Settings {
         params.point_size = self.point_size;
         params.blend = self.blend;
         params.fill = self.fill;
+        params.normals = self.shade.shading.needs_normals();
     }
 }
 
