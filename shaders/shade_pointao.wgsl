@@ -10,6 +10,9 @@
 @group(0) @binding(4) var<storage, read> table: array<vec4<f32>>;
 @group(0) @binding(5) var term_out: texture_storage_2d<r32float, write>;
 
+// Cap of z(sample) / z(P) in the plane reference (src/shading/pointao.rs).
+const MAX_DEPTH_RATIO: f32 = 1.0e6;
+
 fn depth_weight(dd: f32, delta0: f32, delta_l: f32) -> f32 {
     if dd > delta_l {
         return 0.0;
@@ -63,7 +66,7 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     let has_normal = dot(n, n) > 0.0;
     // Relative lateral distance (world distance / z) of one pixel on screen.
     let pixel = 2.0 * shade.tan_half_fov / f32(shade.height);
-    let n_p = dot_n(n, ray(p)) * zp;
+    let ray_p = ray(p);
     let rotation = (id.x & 3u) + 4u * (id.y & 3u);
     let s_r = shade.rings;
     let s_h = shade.samples;
@@ -93,16 +96,22 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
             if zq <= 0.0 {
                 continue;
             }
-            var zr = zp;
-            var bias = 0.0;
+            // Plane reference: how far the sample rises above the tangent
+            // plane beyond the angle bias' cone, over z(P) (the offset from P
+            // taken over z(P) first, its depth ratio capped, so that no depth
+            // overflows); without a normal, how much nearer it is than the
+            // pixel beyond the bias at its screen distance.
+            var dd = (zp - zq) / zp;
             if plane {
-                let n_q = dot_n(n, ray(q));
-                if n_q < -1e-3 {
-                    zr = n_p / n_q;
+                if has_normal {
+                    let d = min(zq / zp, MAX_DEPTH_RATIO) * ray(q) - ray_p;
+                    let height = dot_n(n, d);
+                    dd = height - shade.slope_bias * length(d - height * n);
+                } else {
+                    dd -= shade.slope_bias * pixel * sqrt(a.x * a.x + a.y * a.y);
                 }
-                bias = shade.slope_bias * pixel * sqrt(a.x * a.x + a.y * a.y);
             }
-            let dd = clamp((zr - zq) / zp - bias, -1.0, 1.0);
+            dd = clamp(dd, -1.0, 1.0);
             if dd <= 0.0 {
                 continue;
             }

@@ -10,8 +10,12 @@
 //! Two G-buffers ([`Pipeline`]): the exact one (the truth's own depth and
 //! normals: the methods' error alone) and the real one, each scene written
 //! as points, converted, streamed and splatted by the renderer with its
-//! default settings (the error a user sees). The shading terms are the CPU
-//! references, which the tests hold to the GPU passes within 1e-3.
+//! default settings (the error a user sees). The defaults are ranked on
+//! both (the mean of their r): the splatted G-buffer alone leaves a plateau
+//! (its top 20 PointAO settings within 0.007 of each other, led by a 15°
+//! angle bias under which the trench's walls are lighter than its floor on
+//! the exact G-buffer), and the exact one separates them. The shading terms
+//! are the CPU references, which the tests hold to the GPU passes within 1e-3.
 
 use crate::camera::Camera;
 use crate::shading::analytic_truth::{self, AnalyticTruth, Region};
@@ -165,6 +169,8 @@ pub fn r_of(c: &TruthComparison, region: Region) -> Option<f64> {
 
 /// The views settings are ranked on, and the held-out box's.
 pub struct TuneSet {
+    /// Which G-buffer its views hold.
+    pub pipeline: Pipeline,
     pub tuning: Vec<TuneView>,
     pub held_out: Vec<TuneView>,
 }
@@ -186,17 +192,17 @@ impl TuneSet {
                 tuning.extend(v);
             }
         }
-        Ok(TuneSet { tuning, held_out })
+        let pipeline = if splatting.is_some() { Pipeline::Splatted } else { Pipeline::Exact };
+        Ok(TuneSet { pipeline, tuning, held_out })
     }
 }
 
-/// One setting's scores: means over the views of r per region (undefined r counts as 0).
+/// One setting's scores on one G-buffer: means over the views of r per
+/// region (undefined r counts as 0).
 #[derive(Debug, Clone, serde::Serialize)]
-pub struct Candidate {
-    pub label: String,
-    #[serde(skip)]
-    pub params: ShadeParams,
-    /// Mean r (all pixels) over the tuning views: the rank.
+pub struct Scores {
+    pub pipeline: Pipeline,
+    /// Mean r (all pixels) over the tuning views.
     pub tuning_r: f64,
     pub tuning_crease_r: f64,
     pub tuning_behind_r: f64,
@@ -212,17 +218,35 @@ pub struct Candidate {
     pub fit_offset: f64,
 }
 
+/// One setting, scored on each G-buffer it was asked for.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Candidate {
+    pub label: String,
+    #[serde(skip)]
+    pub params: ShadeParams,
+    /// The rank: the mean over the G-buffers of [`Scores::tuning_r`].
+    pub tuning_r: f64,
+    /// One per G-buffer, in the order the sets were given.
+    pub scores: Vec<Scores>,
+}
+
+impl Candidate {
+    /// The scores on `pipeline`'s G-buffer, if it was scored there.
+    pub fn on(&self, pipeline: Pipeline) -> Option<&Scores> {
+        self.scores.iter().find(|s| s.pipeline == pipeline)
+    }
+}
+
 fn mean_r(views: &[TuneView], scores: &[TruthComparison], region: Region) -> f64 {
     scores.iter().map(|c| r_of(c, region).unwrap_or(0.0)).sum::<f64>() / views.len().max(1) as f64
 }
 
 /// Scores one setting on every view of `set`.
-pub fn evaluate(set: &TuneSet, label: String, params: ShadeParams) -> Candidate {
-    let tuning: Vec<_> = set.tuning.iter().map(|v| v.score(&params)).collect();
-    let held: Vec<_> = set.held_out.iter().map(|v| v.score(&params)).collect();
-    Candidate {
-        label,
-        params,
+pub fn score_on(set: &TuneSet, params: &ShadeParams) -> Scores {
+    let tuning: Vec<_> = set.tuning.iter().map(|v| v.score(params)).collect();
+    let held: Vec<_> = set.held_out.iter().map(|v| v.score(params)).collect();
+    Scores {
+        pipeline: set.pipeline,
         tuning_r: mean_r(&set.tuning, &tuning, Region::All),
         tuning_crease_r: mean_r(&set.tuning, &tuning, Region::Crease),
         tuning_behind_r: mean_r(&set.tuning, &tuning, Region::Behind),
@@ -235,6 +259,13 @@ pub fn evaluate(set: &TuneSet, label: String, params: ShadeParams) -> Candidate 
     }
 }
 
+/// Scores one setting on every view of each of `sets`.
+pub fn evaluate(sets: &[TuneSet], label: String, params: ShadeParams) -> Candidate {
+    let scores: Vec<Scores> = sets.iter().map(|set| score_on(set, &params)).collect();
+    let tuning_r = scores.iter().map(|s| s.tuning_r).sum::<f64>() / scores.len().max(1) as f64;
+    Candidate { label, params, tuning_r, scores }
+}
+
 /// The PointAO settings swept (S_r = 3, S_h = 32, the cost the issue fixes):
 /// depth reference × light term × radius × r0 × δ0 × angle bias (plane only).
 pub fn pointao_grid() -> Vec<(String, ShadeParams)> {
@@ -244,7 +275,7 @@ pub fn pointao_grid() -> Vec<(String, ShadeParams)> {
             for radius in [0.02f32, 0.03, 0.045, 0.06] {
                 for r0 in [1.0f32, 2.0, 3.0] {
                     for delta0 in [0.001f32, 0.01] {
-                        let biases: &[f32] = if plane { &[0.0, 15.0, 30.0] } else { &[0.0] };
+                        let biases: &[f32] = if plane { &[0.0, 15.0, 30.0, 40.0] } else { &[0.0] };
                         for &angle_bias in biases {
                             let mut p = ShadeParams::new(crate::shading::Shading::PointAo, 1.0);
                             p.ao = crate::shading::AoParams {
@@ -290,16 +321,16 @@ pub fn ssao_grid() -> Vec<(String, ShadeParams)> {
     grid
 }
 
-/// Every setting of `grid` scored on `set`, best first (by the tuning views'
-/// mean r), and the library default of the same method scored beside them.
-pub fn rank(set: &TuneSet, grid: Vec<(String, ShadeParams)>, progress: &dyn Fn(usize, usize)) -> Vec<Candidate> {
+/// Every setting of `grid` scored on each of `sets`, best first (by the
+/// tuning views' mean r, averaged over the sets).
+pub fn rank(sets: &[TuneSet], grid: Vec<(String, ShadeParams)>, progress: &dyn Fn(usize, usize)) -> Vec<Candidate> {
     let total = grid.len();
     let mut ranked: Vec<Candidate> = grid
         .into_iter()
         .enumerate()
         .map(|(i, (label, params))| {
             progress(i, total);
-            evaluate(set, label, params)
+            evaluate(sets, label, params)
         })
         .collect();
     ranked.sort_by(|a, b| b.tuning_r.total_cmp(&a.tuning_r));

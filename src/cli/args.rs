@@ -153,7 +153,7 @@ pub struct ShadingArgs {
     /// PointAO: δ0, the relative depth difference up to which an occluder weighs fully.
     #[arg(long, default_value_t = AoParams::default().delta0)]
     pub ao_delta0: f32,
-    /// PointAO: compare a sample's depth with the pixel's tangent plane (on: slopes do not occlude themselves) or with the pixel's own depth (off: the slides' form).
+    /// PointAO: measure a sample by its height above the pixel's tangent plane (on: slopes do not occlude themselves) or by how much nearer it is than the pixel (off: the slides' form).
     #[arg(long, value_enum, default_value_t = if AoParams::default().plane_reference { Toggle::On } else { Toggle::Off })]
     pub ao_plane_reference: Toggle,
     /// PointAO: weight of a sample by its direction's angle to the normal.

@@ -114,10 +114,11 @@ pub enum BenchCommand {
     },
     /// Choose the shading defaults by measurement: PointAO and SSAO settings over a grid, each scored against the exact
     /// AO of the stairs, trench and tower from five views (the box held out and reported beside), on the G-buffer the
-    /// renderer splats from the scenes' points (or their exact one). Prints the best settings and the defaults' rank.
+    /// renderer splats from the scenes' points and on their exact one. Prints the best settings and the defaults' rank.
     Tune {
-        /// Which G-buffer the terms read: the renderer's, splatted from points (what a user sees), or the exact one.
-        #[arg(long, value_enum, default_value_t = PipelineArg::Splatted)]
+        /// Which G-buffers the terms read: the renderer's, splatted from points (what a user sees), the exact one (the
+        /// methods' own error), or both, ranked by the mean of their r.
+        #[arg(long, value_enum, default_value_t = PipelineArg::Both)]
         pipeline: PipelineArg,
         /// Which methods' grids to run.
         #[arg(long, value_enum, value_delimiter = ',', default_values_t = [MethodArg::Pointao, MethodArg::Ssao])]
@@ -214,6 +215,8 @@ pub enum BenchCommand {
 /// `bench tune --pipeline`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum PipelineArg {
+    /// Both, ranked by the mean of their r (how the defaults were chosen).
+    Both,
     /// The renderer's G-buffer, splatted from the scenes written as points.
     Splatted,
     /// The truth's own depth and normals (the methods' error alone).
@@ -684,11 +687,18 @@ fn tune(
     progress.println("casting the truth and drawing the G-buffers of 4 scenes × 5 views …");
     let temp = tempdir_for_tune(scratch)?;
     let ctx = match pipeline {
-        PipelineArg::Splatted => Some(RenderContext::headless()?),
+        PipelineArg::Both | PipelineArg::Splatted => Some(RenderContext::headless()?),
         PipelineArg::Exact => None,
     };
     let splatting = ctx.as_ref().map(|ctx| tune::Splatting { ctx, scratch: temp.path() });
-    let set = tune::TuneSet::new(size, pointao::camera::DEFAULT_FOV_DEGREES, &truth, splatting.as_ref())?;
+    let fov = pointao::camera::DEFAULT_FOV_DEGREES;
+    let mut sets = Vec::new();
+    if pipeline != PipelineArg::Exact {
+        sets.push(tune::TuneSet::new(size, fov, &truth, splatting.as_ref())?);
+    }
+    if pipeline != PipelineArg::Splatted {
+        sets.push(tune::TuneSet::new(size, fov, &truth, None)?);
+    }
     let mut reports = Vec::new();
     for &m in methods {
         let (shading, grid) = match m {
@@ -696,13 +706,13 @@ fn tune(
             MethodArg::Ssao => (Shading::Ssao, tune::ssao_grid()),
         };
         progress.phase(shading.name(), grid.len() as u64);
-        let ranked = tune::rank(&set, grid, &|_, _| progress.inc(1));
+        let ranked = tune::rank(&sets, grid, &|_, _| progress.inc(1));
         let default = ShadeParams::new(shading, 1.0);
         let label = match shading {
             Shading::PointAo => tune::pointao_label(&default.ao),
             _ => tune::ssao_label(&default.ssao),
         };
-        let default_row = tune::evaluate(&set, format!("{label} (default)"), default);
+        let default_row = tune::evaluate(&sets, format!("{label} (default)"), default);
         let rank = ranked.iter().position(|c| c.label == label).map(|i| i + 1);
         reports.push((shading, ranked, default_row, rank));
     }
@@ -718,24 +728,39 @@ fn tune(
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
+    let pipelines: Vec<&str> = sets.iter().map(|s| s.pipeline.name()).collect();
     println!(
         "{} G-buffer, {}x{}, truth {rays} rays (occluders within {truth_distance} m); r averaged over 15 tuning views \
-         (stairs, trench, tower) and the held-out box's 5 views\n",
-        format!("{pipeline:?}").to_lowercase(),
+         (stairs, trench, tower) and the held-out box's 5 views; ranked by the tuning r{}\n",
+        pipelines.join(" and the "),
         size.0,
-        size.1
+        size.1,
+        if sets.len() > 1 { " averaged over both" } else { "" }
     );
-    println!("| setting | r tuning | crease | behind | r box | lowest box view | fit slope |\n|---|---:|---:|---:|---:|---:|---:|");
+    println!(
+        "| setting | rank r | G-buffer | r tuning | crease | behind | r box | lowest box view | fit slope |\n\
+         |---|---:|---|---:|---:|---:|---:|---:|---:|"
+    );
     for (shading, ranked, default, rank) in &reports {
         for c in ranked.iter().take(top).chain(std::iter::once(default)) {
-            println!(
-                "| {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} |",
-                c.label, c.tuning_r, c.tuning_crease_r, c.tuning_behind_r, c.box_r, c.box_min_r, c.fit_slope
-            );
+            for (i, s) in c.scores.iter().enumerate() {
+                let (label, rank_r) =
+                    if i == 0 { (c.label.as_str(), format!("{:.3}", c.tuning_r)) } else { ("", String::new()) };
+                println!(
+                    "| {label} | {rank_r} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} |",
+                    s.pipeline.name(),
+                    s.tuning_r,
+                    s.tuning_crease_r,
+                    s.tuning_behind_r,
+                    s.box_r,
+                    s.box_min_r,
+                    s.fit_slope
+                );
+            }
         }
         match rank {
-            Some(r) => println!("| *{}: the default ranks {r} of {}* | | | | | | |", shading.name(), ranked.len()),
-            None => println!("| *{}: the default is not on the grid* | | | | | | |", shading.name()),
+            Some(r) => println!("| *{}: the default ranks {r} of {}* | | | | | | | | |", shading.name(), ranked.len()),
+            None => println!("| *{}: the default is not on the grid* | | | | | | | | |", shading.name()),
         }
     }
     Ok(())

@@ -113,7 +113,7 @@ pub struct AoParams {
     /// Edge-aware blur of the AO term.
     pub blur: bool,
     /// Off (the slides): Δd compares the sample's depth with the pixel's.
-    /// On: with the depth the pixel's tangent plane has at the sample, and
+    /// On: Δd is the sample's height above the pixel's tangent plane, and
     /// the weight rises smoothly from 0 at Δd = 0 to 1 at δ0, so slopes do
     /// not occlude themselves (see [`pointao`]).
     pub plane_reference: bool,
@@ -175,17 +175,17 @@ impl Default for AoParams {
     fn default() -> AoParams {
         // Chosen by `pointao bench tune` (src/bench/tune.rs): the best mean r
         // against the exact truth over 15 views of the stairs, trench and
-        // tower as the renderer splats them, the box held out; the strength
-        // is the mean slope of the fit truth ≈ a·term + b there, so
-        // 1 − strength × term reads as the truth's visibility. The slides'
-        // form is [`AoParams::slides`].
+        // tower, on the G-buffer the renderer splats and on the exact one,
+        // the box held out; the strength is the mean slope of the fit
+        // truth ≈ a·term + b on the splatted views, so 1 − strength × term
+        // reads as the truth's visibility. The slides' form is [`AoParams::slides`].
         AoParams {
             hemispheres: 3,
             samples: 32,
-            r0: 2.0,
+            r0: 1.0,
             radius: 0.045,
-            delta0: 0.01,
-            strength: 1.6,
+            delta0: 0.001,
+            strength: 1.7,
             blur: false,
             plane_reference: true,
             light: LightTerm::Uniform,
@@ -219,8 +219,9 @@ pub struct SsaoParams {
 
 impl Default for SsaoParams {
     fn default() -> SsaoParams {
-        // Chosen by the same measurement as PointAO's (`pointao bench tune`).
-        SsaoParams { samples: 32, radius: 0.6, bias: 0.01, strength: 1.0, blur: false }
+        // Chosen by the same measurement as PointAO's (`pointao bench tune`):
+        // the best mean r on both G-buffers, the strength the splatted fit's slope.
+        SsaoParams { samples: 32, radius: 0.6, bias: 0.03, strength: 1.1, blur: false }
     }
 }
 

@@ -56,16 +56,25 @@
 //!   depth, full weight below δ0), every surface that is not perpendicular to
 //!   the view axis sees the nearer half of itself as occluders: an open
 //!   tilted wall is grey. With `AoParams::plane_reference` (the default) Δd is
-//!   measured from the depth the pixel's tangent plane (from its normal) has
-//!   at the sample, z_ref = ⟨n, P⟩/⟨n, ray(q)⟩ (the pixel's own depth where
-//!   the plane is within 0.06° of grazing, or without a normal), and the
-//!   weight rises smoothly from 0 at Δd = 0 to 1 at δ0, so planes get no
-//!   occlusion at any angle.
-//! - **Angle bias** (plane reference only): a sample counts only when it lies
-//!   above the tangent plane by more than tan(`angle_bias`) × its lateral
-//!   distance, as horizon-based AO does. Normals fitted to splatted depth
+//!   the sample's height above the pixel's tangent plane (from its normal),
+//!   relative to the pixel's depth: Δd = ⟨n, Q − P⟩ / z(P), with P and Q the
+//!   view-space points of the pixel and the sample (the pixel's own depth
+//!   without a normal), and the weight rises smoothly from 0 at Δd = 0 to 1
+//!   at δ0, so planes get no occlusion at any angle.
+//! - **Height, not depth along the ray.** An earlier form measured Δd as the
+//!   depth the tangent plane has on the sample's ray minus the sample's depth.
+//!   That is the height divided by |⟨n, ray⟩|: on a wall seen at a grazing
+//!   angle it grows without bound, so the real occluders of the wall (the rim
+//!   of the trench's near side, standing in for the near wall the camera
+//!   cannot see) came out "far in front" and the δ(l) ramp dropped them. The
+//!   trench's walls were then lighter than its floor, the reverse of the
+//!   truth (crease r −0.67 on the exact G-buffer; with the height, +0.57).
+//! - **Angle bias** (plane reference only): Δd is reduced by
+//!   tan(`angle_bias`) × the sample's distance along the tangent plane, so
+//!   a sample counts only when it rises above the plane at more than that
+//!   elevation, as horizon-based AO does. Normals fitted to splatted depth
 //!   still wobble by a few degrees; without the bias a gently curved or noisy
-//!   floor occludes itself in stripes. The default 30° is the measurement's.
+//!   floor occludes itself in stripes. The default is the measurement's.
 //! - **g_light** = 1 − ⟨ω, n⟩ (`LightTerm::Slides`) with ω flipped into the
 //!   normal's hemisphere, so it lies in [0, 1] (clamped for the slightly
 //!   non-unit half-float normals); a pixel without a normal (0) gets
@@ -77,17 +86,18 @@
 //!
 //! **Defaults, by measurement, not the slides'.** `pointao bench tune`
 //! ([`crate::bench::tune`]) scores every setting of a grid against the exact
-//! AO of the analytic scenes as the renderer splats them (stairs, trench and
-//! tower from five views each; the box held out). Two of the slides' choices
-//! lose there and are not the default: measuring Δd from the pixel's own
-//! depth (slopes occlude themselves: mean r 0.44 on the tuning views with the
-//! exact G-buffer, against 0.77 with the tangent plane) and the light term
+//! AO of the analytic scenes (stairs, trench and tower from five views each;
+//! the box held out), on the G-buffer the renderer splats and on the exact
+//! one, and ranks by the mean of the two. Two of the slides' choices lose
+//! there and are not the default: measuring Δd from the pixel's own depth
+//! (slopes occlude themselves: mean r 0.45 on the tuning views with the
+//! exact G-buffer, against 0.80 with the tangent plane) and the light term
 //! 1 − ⟨ω, n⟩ (it weighs grazing directions most, which the truth's cosine
 //! weighs least; uniform ranks above it). The defaults are the plane
-//! reference, the uniform light term, radius 0.045, r0 = 2, δ0 = 0.01, a 30°
-//! angle bias and strength 1.6 (the fit's mean slope, so 1 − strength × AO
-//! reads as the truth's visibility); on the splatted box they reach r 0.87.
-//! The slides' form is one set of flags away:
+//! reference, the uniform light term, radius 0.045, r0 = 1, δ0 = 0.001, a
+//! 30° angle bias and strength 1.7 (the splatted fit's mean slope, so
+//! 1 − strength × AO reads as the truth's visibility); on the splatted box
+//! they reach r 0.91. The slides' form is one set of flags away:
 //! `--ao-plane-reference off --ao-light slides`.
 //!
 //! Where this differs from OpenWalnut's public implementation (which also
@@ -97,6 +107,12 @@
 //! publishes and it has no division by S_r − 1.
 
 use super::pattern::Sample;
+
+/// The plane reference's cap on z(sample) / z(P): far enough behind that the
+/// sample's side of the tangent plane is that of the uncapped ratio, near
+/// enough that (Q − P) / z(P) and its square stay finite in f32 at any
+/// depth and field of view (`shaders/shade_pointao.wgsl` has the same).
+pub const MAX_DEPTH_RATIO: f32 = 1.0e6;
 
 /// h(x) = 3x² − 2x³.
 pub fn smooth(x: f32) -> f32 {
@@ -197,7 +213,7 @@ pub fn occlusion_at(depth: &[f32], normals: &[[f32; 3]], x: u32, y: u32, c: &Con
     }
     let n = normals[(y * width + x) as usize];
     let has_normal = dot(n, n) > 0.0;
-    let n_p = dot(n, ray(i64::from(x), i64::from(y), c)) * zp;
+    let rp = ray(i64::from(x), i64::from(y), c);
     let rotation = super::pattern::rotation_of(x, y);
     let mut total = 0.0f32;
     for j in 0..s_r {
@@ -221,16 +237,21 @@ pub fn occlusion_at(depth: &[f32], normals: &[[f32; 3]], x: u32, y: u32, c: &Con
             if zq <= 0.0 {
                 continue;
             }
-            let mut zr = zp;
-            let mut bias = 0.0;
+            let mut dd = (zp - zq) / zp;
             if plane {
-                let n_q = dot(n, ray(qx, qy, c));
-                if n_q < -1e-3 {
-                    zr = n_p / n_q;
+                if has_normal {
+                    // (Q − P) / z(P), the ratio capped so that no depth overflows.
+                    let rq = ray(qx, qy, c);
+                    let t = (zq / zp).min(MAX_DEPTH_RATIO);
+                    let d = [t * rq[0] - rp[0], t * rq[1] - rp[1], t * rq[2] - rp[2]];
+                    let height = dot(n, d);
+                    let along = [d[0] - height * n[0], d[1] - height * n[1], d[2] - height * n[2]];
+                    dd = height - slope_bias * dot(along, along).sqrt();
+                } else {
+                    dd -= slope_bias * pixel * (s.offset[0] * s.offset[0] + s.offset[1] * s.offset[1]).sqrt();
                 }
-                bias = slope_bias * pixel * (s.offset[0] * s.offset[0] + s.offset[1] * s.offset[1]).sqrt();
             }
-            let dd = ((zr - zq) / zp - bias).clamp(-1.0, 1.0);
+            let dd = dd.clamp(-1.0, 1.0);
             if dd <= 0.0 {
                 continue;
             }

@@ -345,3 +345,36 @@ fn bench_analytic_draws_a_contact_sheet_a_row_per_scene() {
     let sd = (pointao.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / pointao.len() as f64).sqrt();
     assert!(sd > 5.0, "PointAO panel nearly flat: standard deviation {sd:.1} grey levels");
 }
+
+#[test]
+fn pointao_follows_the_truth_in_the_trench_crease_and_behind_its_rim() {
+    // The far wall is seen at a grazing angle, and its occluders (the rim of
+    // the near side, standing in for the near wall the camera cannot see)
+    // rise far above its tangent plane. Measured as depth along the sample's
+    // ray (the height over |⟨n, ray⟩|) instead of height above the plane they
+    // came out "far in front", the δ(l) ramp dropped them, and the term ran
+    // against the truth in the crease and behind the rim (r −0.67 and −0.48
+    // at 320×180).
+    let c = config(SceneKind::Trench, 0.05, 0.0, 1);
+    let (eye, target) = c.world_view();
+    let camera = Camera::new(eye, target, 60.0);
+    let (w, h) = (240, 135);
+    let params = TruthParams { rays: 64, max_distance: 2.0, seed: 1, ..Default::default() };
+    let scene = c.world_scene();
+    let truth = analytic_ao(&scene, &camera, w, h, &params);
+    let frame = FrameConsts::new(w, h, camera.fov_y as f32);
+    let normals = truth.view_normals(&camera);
+    let term = pointao::shading::cpu::term(
+        &truth.image.depth,
+        &normals,
+        &frame,
+        &ShadeParams::new(Shading::PointAo, frame.fov_y),
+    );
+    let masks = regions(&scene, &truth, &RegionParams::default());
+    let scores = compare_with_truth(&term, &truth.image.depth, &truth, &masks).regions;
+    println!("{scores:?}");
+    for region in [Region::Crease, Region::Behind] {
+        let s = scores.iter().find(|s| s.region == region).unwrap();
+        assert!(s.pixels > 200 && s.r.is_some_and(|r| r > 0.1), "{s:?}");
+    }
+}
