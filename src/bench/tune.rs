@@ -13,8 +13,8 @@
 //! default settings (the error a user sees). The defaults are ranked on
 //! both (the mean of their r): the splatted G-buffer alone leaves a plateau
 //! (its top 20 PointAO settings within 0.007 of each other, led by a 15°
-//! angle bias under which the trench's walls are lighter than its floor on
-//! the exact G-buffer), and the exact one separates them. The shading terms
+//! angle bias whose crease r on the exact G-buffer is 0.22 against 0.51 at
+//! 30°), and the exact one separates them. The shading terms
 //! are the CPU references, which the tests hold to the GPU passes within 1e-3.
 
 use crate::camera::Camera;
