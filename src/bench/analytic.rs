@@ -360,6 +360,18 @@ pub fn front_check(rows: &[AoRow], other: &'static str) -> FrontCheck {
     FrontCheck { other, below: unmatched.is_empty(), unmatched }
 }
 
+impl FrontCheck {
+    /// The verdict line, then a line per unmatched setting.
+    pub fn report(&self) -> String {
+        let verdict = if self.below { "yes".to_string() } else { format!("no: {} unmatched", self.unmatched.len()) };
+        let mut s = format!("PointAO's front below {}'s: {verdict}\n", self.other);
+        for (settings, ms, e) in &self.unmatched {
+            s += &format!("  unmatched: {settings} at {ms:.1} ms, RMSE {e:.4}\n");
+        }
+        s
+    }
+}
+
 impl AnalyticFront {
     /// Each family's Pareto front (fastest first), then the checks, as Markdown.
     pub fn table(&self) -> String {
@@ -379,11 +391,7 @@ impl AnalyticFront {
             s += &format!("| {family} | {} |\n", cells.join("; "));
         }
         for c in &self.checks {
-            let verdict = if c.below { "yes".to_string() } else { format!("no: {} unmatched", c.unmatched.len()) };
-            s += &format!("PointAO's front below {}'s: {verdict}\n", c.other);
-            for (settings, ms, e) in &c.unmatched {
-                s += &format!("  unmatched: {settings} at {ms:.1} ms, RMSE {e:.4}\n");
-            }
+            s += &c.report();
         }
         s
     }

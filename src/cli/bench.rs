@@ -487,6 +487,8 @@ fn ao(
     )?;
     progress.finish();
     let baseline = bench::truth_baseline(&t.ao, &t.depth, &depth, rays);
+    let checks: Vec<_> =
+        ["ssao", "edl"].into_iter().map(|other| pointao::bench::analytic::front_check(&rows, other)).collect();
     if let Some((p, plot_size)) = plot {
         let references = [("a constant (no AO)", baseline.constant_rmse), ("truth's noise floor", baseline.noise_rmse)];
         let truth_plot = bench::ErrorPlot {
@@ -544,6 +546,7 @@ fn ao(
                 "baseline": baseline,
             },
             "rows": rows,
+            "checks": checks,
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
@@ -553,6 +556,9 @@ fn ao(
             baseline.pixels, baseline.constant_rmse, baseline.noise_rmse
         );
         print!("{}", bench::markdown_table(&rows, &ctx.describe()));
+        for c in &checks {
+            print!("{}", c.report());
+        }
     }
     Ok(())
 }
