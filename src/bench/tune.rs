@@ -230,13 +230,6 @@ pub struct Candidate {
     pub scores: Vec<Scores>,
 }
 
-impl Candidate {
-    /// The scores on `pipeline`'s G-buffer, if it was scored there.
-    pub fn on(&self, pipeline: Pipeline) -> Option<&Scores> {
-        self.scores.iter().find(|s| s.pipeline == pipeline)
-    }
-}
-
 fn mean_r(views: &[TuneView], scores: &[TruthComparison], region: Region) -> f64 {
     scores.iter().map(|c| r_of(c, region).unwrap_or(0.0)).sum::<f64>() / views.len().max(1) as f64
 }
