@@ -26,6 +26,7 @@ use crate::synth::analytic::SceneKind;
 use glam::DVec3;
 
 /// One scene from one view, with its truth and G-buffer computed once.
+#[derive(Clone)]
 pub struct TuneView {
     pub scene: SceneKind,
     /// "default", "left 40°", … (how the view was made from the scene's own).
@@ -129,12 +130,17 @@ pub fn views(
                     session.converge(s.ctx, renderer, &camera, &params)?;
                     (renderer.read_linear_depth(s.ctx)?, renderer.read_normals(s.ctx)?)
                 }
-                _ => (t.image.depth.clone(), t.view_normals(&camera)),
+                _ => exact_gbuffer(&t, &camera),
             };
             let frame = FrameConsts::new(width, height, camera.fov_y as f32);
             Ok(TuneView { scene, label: label.to_string(), camera, truth: t, regions, depth, normals, frame })
         })
         .collect()
+}
+
+/// The truth's own depth and view normals: the exact G-buffer.
+fn exact_gbuffer(truth: &AnalyticTruth, camera: &Camera) -> (Vec<f32>, Vec<[f32; 3]>) {
+    (truth.image.depth.clone(), truth.view_normals(camera))
 }
 
 /// The scene written as LAS into `scratch`, converted there and opened with
@@ -194,6 +200,21 @@ impl TuneSet {
         }
         let pipeline = if splatting.is_some() { Pipeline::Splatted } else { Pipeline::Exact };
         Ok(TuneSet { pipeline, tuning, held_out })
+    }
+
+    /// The same views and truths on the exact G-buffer, without casting the
+    /// truths again (what [`TuneSet::new`] without splatting would make).
+    pub fn exact(&self) -> TuneSet {
+        let exact = |views: &[TuneView]| -> Vec<TuneView> {
+            views
+                .iter()
+                .map(|v| {
+                    let (depth, normals) = exact_gbuffer(&v.truth, &v.camera);
+                    TuneView { depth, normals, ..v.clone() }
+                })
+                .collect()
+        };
+        TuneSet { pipeline: Pipeline::Exact, tuning: exact(&self.tuning), held_out: exact(&self.held_out) }
     }
 }
 

@@ -698,13 +698,14 @@ fn tune(
     };
     let splatting = ctx.as_ref().map(|ctx| tune::Splatting { ctx, scratch: temp.path() });
     let fov = pointao::camera::DEFAULT_FOV_DEGREES;
-    let mut sets = Vec::new();
-    if pipeline != PipelineArg::Exact {
-        sets.push(tune::TuneSet::new(size, fov, &truth, splatting.as_ref())?);
-    }
-    if pipeline != PipelineArg::Splatted {
-        sets.push(tune::TuneSet::new(size, fov, &truth, None)?);
-    }
+    let first = tune::TuneSet::new(size, fov, &truth, splatting.as_ref())?;
+    let sets = match pipeline {
+        PipelineArg::Both => {
+            let exact = first.exact();
+            vec![first, exact]
+        }
+        PipelineArg::Splatted | PipelineArg::Exact => vec![first],
+    };
     let mut reports = Vec::new();
     for &m in methods {
         let (shading, grid) = match m {
