@@ -1,7 +1,15 @@
-// Screen-space hole filling on the splatted G-buffer (src/render/fill.rs says
-// why this rule). Reads copies of the unfilled colour and linear depth bits,
-// so every invocation sees the unfilled input, and writes the pixels it fills
-// into the G-buffer; every other pixel is left as it is.
+// Screen-space hole filling, the rule both splat paths share (src/render/fill.rs
+// says why this rule). A prelude: the quad path's fill pass
+// (fill_gbuffer.wgsl) and the compute path's resolve (splat_resolve.wgsl)
+// prepend it and call `fill_group` from their entry point, defining what it
+// reads and writes:
+//   fn depth_at(p: vec2<i32>) -> f32        the unfilled view distance at p;
+//                                           0 for no point and off the target
+//   fn color_at(p: vec2<i32>) -> vec4<f32>  the unfilled colour at a covered p
+//   fn write_filled(p: vec2<i32>, color: vec4<f32>, depth: f32)
+// Only filled pixels are written, each once. Every read is of the unfilled
+// input, never of what the pass writes, so the result does not depend on the
+// order of the workgroups.
 //
 // A background pixel (no point) is filled when covered pixels of its
 // (2 RADIUS + 1)² window enclose it: of the 8 sectors of 45° around it, no two
@@ -13,31 +21,22 @@
 // covered pixels whose depth lies within BAND (relative) of the window's
 // largest depth, averaged with weights 1 / distance². A hole beside a nearer
 // edge therefore gets the surface behind, never the nearer one's colour.
+//
+// Cost on a CPU adapter, where every access whose address differs per
+// invocation is a loop over the SIMD lanes: each invocation loads its own
+// pixel and about 1.25 of the tile's margin; only the group's background
+// pixels, packed into the first invocations, run the window loops; the loops
+// are flat (one counter over the window: nested loops cost twice as much).
 
 // `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
 
 // Half the window: 4 px is the 9×9 closing of the hole metric (render/holes.rs).
 const RADIUS: i32 = 4;
+const WINDOW: i32 = 2 * RADIUS + 1;
 // Depths within this fraction of the window's farthest are one surface: wider
 // than the depth change across the window of ground seen at ~15° (≈ 2 %),
 // narrower than most silhouettes.
 const BAND: f32 = 0.05;
-
-@group(0) @binding(0) var<uniform> frame: Frame;
-@group(0) @binding(1) var color_in: texture_2d<f32>;
-@group(0) @binding(2) var depth_bits_in: texture_2d<u32>;
-@group(0) @binding(3) var color_out: texture_storage_2d<rgba8unorm, write>;
-@group(0) @binding(4) var depth_bits_out: texture_storage_2d<r32uint, write>;
-
-// The view distance at p; 0 outside the target, for no point, and for
-// anything not a positive finite float (NaN fails both comparisons).
-fn depth_at(p: vec2<i32>) -> f32 {
-    if p.x < 0 || p.y < 0 || p.x >= i32(frame.width) || p.y >= i32(frame.height) {
-        return 0.0;
-    }
-    let d = bitcast<f32>(textureLoad(depth_bits_in, p, 0).x);
-    return select(0.0, d, d > 0.0 && d <= 3.0e38);
-}
 
 // Which of the 8 sectors of 45° the offset d (not 0) points into: the
 // half-open octants counted around from +x (integer compares, no atan2; the
@@ -56,11 +55,11 @@ fn sector(d: vec2<i32>) -> u32 {
     return select(7u, 6u, -d.y > d.x);
 }
 
-// The workgroup's 16×16 pixels and their RADIUS margin: each invocation
-// loads about 2 depths once instead of 81.
+// The workgroup's 16×16 pixels and their RADIUS margin, as view distances.
 const GROUP: i32 = 16;
 const SIDE: i32 = GROUP + 2 * RADIUS;
 const PIXELS: u32 = u32(GROUP * GROUP);
+const MARGIN: u32 = u32(SIDE * SIDE) - PIXELS;
 var<workgroup> tile: array<f32, SIDE * SIDE>;
 // How many invocations loaded a covered pixel: a group with none (open sky)
 // has nothing to fill. One atomic an invocation at most, not one a pixel
@@ -73,47 +72,62 @@ var<workgroup> covered: atomic<u32>;
 var<workgroup> background: array<u32, PIXELS>;
 var<workgroup> background_count: atomic<u32>;
 
-@compute @workgroup_size(16, 16)
-fn main(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) group: vec3<u32>) {
-    let origin = vec2<i32>(group.xy) * GROUP - vec2<i32>(RADIUS);
-    var any_covered = false;
-    for (var k = li; k < u32(SIDE * SIDE); k += PIXELS) {
-        let d = depth_at(origin + vec2<i32>(i32(k) % SIDE, i32(k) / SIDE));
-        tile[k] = d;
+// The tile position of margin entry m (0 ≤ m < MARGIN): the RADIUS rows above
+// the group, the RADIUS rows below, then the side columns of the rows between.
+fn margin_at(m: u32) -> vec2<i32> {
+    let band = u32(RADIUS * SIDE);
+    if m < band {
+        return vec2<i32>(i32(m % u32(SIDE)), i32(m / u32(SIDE)));
+    }
+    if m < 2u * band {
+        let k = m - band;
+        return vec2<i32>(i32(k % u32(SIDE)), GROUP + RADIUS + i32(k / u32(SIDE)));
+    }
+    let k = m - 2u * band;
+    let column = i32(k % u32(2 * RADIUS));
+    return vec2<i32>(select(column + GROUP, column, column < RADIUS), RADIUS + i32(k / u32(2 * RADIUS)));
+}
+
+// The workgroup `group` (16×16 pixels), invocation `li`: one pixel each.
+fn fill_group(li: u32, group: vec2<u32>) {
+    let origin = vec2<i32>(group) * GROUP - vec2<i32>(RADIUS);
+    let own = vec2<i32>(i32(li) % GROUP, i32(li) / GROUP) + vec2<i32>(RADIUS);
+    let own_pixel = origin + own;
+    let on_target = own_pixel.x < i32(frame.width) && own_pixel.y < i32(frame.height);
+    // This invocation's own pixel, then its share of the margin.
+    let own_depth = depth_at(own_pixel);
+    tile[own.y * SIDE + own.x] = own_depth;
+    var any_covered = own_depth > 0.0;
+    for (var m = li; m < MARGIN; m += PIXELS) {
+        let q = margin_at(m);
+        let d = depth_at(origin + q);
+        tile[q.y * SIDE + q.x] = d;
         any_covered = any_covered || d > 0.0;
     }
     if any_covered {
         atomicAdd(&covered, 1u);
     }
-    // A uniform load waits for the whole tile (its barrier) and gives every
-    // invocation the group's total.
-    if workgroupUniformLoad(&covered) == 0u {
-        return;
-    }
-    // This invocation's own pixel (row-major in the group) joins the list if it is background.
-    let own = vec2<i32>(i32(li) % GROUP, i32(li) / GROUP);
-    let own_pixel = origin + vec2<i32>(RADIUS) + own;
-    let on_target = own_pixel.x < i32(frame.width) && own_pixel.y < i32(frame.height);
-    if on_target && tile[(own.y + RADIUS) * SIDE + own.x + RADIUS] <= 0.0 {
+    if on_target && own_depth <= 0.0 {
         background[atomicAdd(&background_count, 1u)] = li;
     }
+    // A uniform load waits for the whole tile (its barrier) and gives every
+    // invocation the group's count.
     let holes = workgroupUniformLoad(&background_count);
-    if li >= holes {
+    if li >= holes || atomicLoad(&covered) == 0u {
         return;
     }
     let at = background[li];
     let local = vec2<i32>(i32(at) % GROUP, i32(at) / GROUP) + vec2<i32>(RADIUS);
     let c = origin + local;
     // Which sectors hold a covered pixel, and the farthest depth among them.
+    let corner = (local.y - RADIUS) * SIDE + local.x - RADIUS;
     var sectors = 0u;
     var farthest = 0.0;
-    for (var dy = -RADIUS; dy <= RADIUS; dy++) {
-        for (var dx = -RADIUS; dx <= RADIUS; dx++) {
-            let d = tile[(local.y + dy) * SIDE + local.x + dx];
-            if d > 0.0 {
-                sectors |= 1u << sector(vec2<i32>(dx, dy));
-                farthest = max(farthest, d);
-            }
+    for (var k = 0; k < WINDOW * WINDOW; k++) {
+        let d = tile[corner + (k / WINDOW) * SIDE + k % WINDOW];
+        if d > 0.0 {
+            sectors |= 1u << sector(vec2<i32>(k % WINDOW - RADIUS, k / WINDOW - RADIUS));
+            farthest = max(farthest, d);
         }
     }
     let empty = ~sectors & 0xffu;
@@ -126,20 +140,17 @@ fn main(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) group: 
     var weight = 0.0;
     var depth_sum = 0.0;
     var colour_sum = vec4<f32>(0.0);
-    for (var dy = -RADIUS; dy <= RADIUS; dy++) {
-        for (var dx = -RADIUS; dx <= RADIUS; dx++) {
-            let d = tile[(local.y + dy) * SIDE + local.x + dx];
-            if d > 0.0 && d >= floor_depth {
-                let w = 1.0 / f32(dx * dx + dy * dy);
-                weight += w;
-                // In units of the farthest depth, so no sum overflows near f32's maximum.
-                depth_sum += w * (d / farthest);
-                colour_sum += w * textureLoad(color_in, c + vec2<i32>(dx, dy), 0);
-            }
+    for (var k = 0; k < WINDOW * WINDOW; k++) {
+        let d = tile[corner + (k / WINDOW) * SIDE + k % WINDOW];
+        if d > 0.0 && d >= floor_depth {
+            let o = vec2<i32>(k % WINDOW - RADIUS, k / WINDOW - RADIUS);
+            let w = 1.0 / f32(o.x * o.x + o.y * o.y);
+            weight += w;
+            // In units of the farthest depth, so no sum overflows near f32's maximum.
+            depth_sum += w * (d / farthest);
+            colour_sum += w * color_at(c + o);
         }
     }
     // weight > 0: the farthest pixel itself is in the band.
-    let depth = min(depth_sum / weight, 1.0) * farthest;
-    textureStore(color_out, c, colour_sum / weight);
-    textureStore(depth_bits_out, c, vec4<u32>(bitcast<u32>(depth), 0u, 0u, 0u));
+    write_filled(c, colour_sum / weight, min(depth_sum / weight, 1.0) * farthest);
 }

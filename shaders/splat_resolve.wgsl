@@ -1,21 +1,12 @@
 // Resolve of the compute splat path: a full-screen triangle turns the
-// rasterizer's per-pixel results (depth bits; the blended colour sums, or the
-// nearest point's colour with blend off) into the same G-buffer
-// the quad path writes: colour, linear depth bits (near / depth: the view
-// distance, as u32 bits) and the Depth32Float target (frag_depth), so shading passes do
-// not know which path drew the frame. Pixels no point reached are
-// discarded and keep the render pass's clear values (background, 0, 0).
-
-// `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
-
-@group(0) @binding(0) var<uniform> frame: Frame;
-@group(0) @binding(1) var<storage, read> depth_bits: array<u32>;
-@group(0) @binding(2) var<storage, read> colors: array<u32>;
-// Blend on: r | g << 16 and count | b << 16 a pixel (splat_compute.wgsl's
-// `blend_add`: the sums are of the first BLEND_MAX points of the count).
-@group(0) @binding(3) var<storage, read> sums: array<u32>;
-// splat_compute.wgsl's BLEND_MAX.
-const BLEND_MAX: u32 = 256u;
+// rasterizer's per-pixel results (splat_winners.wgsl, prepended) into the
+// same G-buffer the quad path writes: colour, linear depth bits (near /
+// depth: the view distance, as u32 bits) and the Depth32Float target
+// (frag_depth), so shading passes do not know which path drew the frame.
+// Pixels no point reached are discarded and keep the render pass's clear
+// values (background, 0, 0). A fragment pass, not a compute one: a compute
+// resolve storing every pixel into storage textures made the 1280×720 frame
+// 50–70 ms slower on lavapipe.
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
@@ -39,20 +30,9 @@ fn fs_main(@builtin(position) position: vec4<f32>) -> GBufferOut {
     if bits == 0u {
         discard;
     }
-    // The rasterizer only stores depths in [1e-30, 1]: the quotient is finite.
-    let depth = bitcast<f32>(bits);
     var out: GBufferOut;
-    if frame.blend != 0u {
-        // The nearest point always adds itself, so n ≥ 1 where bits ≠ 0.
-        let rg = sums[2u * index];
-        let nb = sums[2u * index + 1u];
-        let n = f32(clamp(nb & 0xffffu, 1u, BLEND_MAX));
-        let rgb = vec3<f32>(f32(rg & 0xffffu), f32(rg >> 16u), f32(nb >> 16u));
-        out.color = vec4<f32>(rgb / (255.0 * n), 1.0);
-    } else {
-        out.color = unpack4x8unorm(colors[index]);
-    }
-    out.linear_depth_bits = bitcast<u32>(frame.near / depth);
-    out.depth = depth;
+    out.color = winner_color(index);
+    out.linear_depth_bits = bitcast<u32>(winner_distance(index));
+    out.depth = bitcast<f32>(bits);
     return out;
 }

@@ -1,6 +1,10 @@
-//! Screen-space hole filling on the G-buffer (shaders/fill.wgsl), after
-//! either splat path and before the normals pass, so the filled depth gets
-//! normals and every shading pass sees the filled frame.
+//! Screen-space hole filling on the G-buffer, after either splat path and
+//! before the normals pass, so the filled depth gets normals and every
+//! shading pass sees the filled frame. The rule is one WGSL prelude
+//! (shaders/fill.wgsl) that two passes run: this module's pass on the quad
+//! path (shaders/fill_gbuffer.wgsl), and the compute path's resolve
+//! (shaders/splat_resolve.wgsl, [`super::splat_compute`]), which fills as it
+//! resolves, reading the rasterizer's buffers.
 //!
 //! The rule, and why (after Pintus et al. 2011's screen-space operators):
 //! - **Only enclosed pixels**: a background pixel is filled when covered
@@ -16,22 +20,25 @@
 //!   every foreground object by the fill radius. A nearer surface still
 //!   counts towards enclosing the pixel.
 //!
-//! The encoder first copies the splatted colour and depth bits to the pass's
-//! own textures, which it reads (no invocation reads a filled neighbour, so
-//! the result does not depend on the order of the invocations), and the pass
-//! writes only the pixels it fills, in place into the G-buffer. Every other
-//! pixel costs its share of the workgroup's tile load and nothing more: on a
-//! CPU adapter texture accesses are what the pass pays for, and a frame has
-//! a few percent of pixels to fill.
+//! On the quad path the encoder first copies the splatted colour and depth
+//! bits to the pass's own textures, which it reads (no invocation reads a
+//! filled neighbour, so the result does not depend on the order of the
+//! workgroups), and the pass writes only the pixels it fills, in place into
+//! the G-buffer. Every other pixel costs its share of the workgroup's tile
+//! load and nothing more: on a CPU adapter memory accesses are what the pass
+//! pays for, and a frame has a few percent of pixels to fill.
 
 use super::gbuffer::GBuffer;
 use super::gpu::FrameUniform;
 use super::wgpu_util::{compute_pipeline, storage_texture_entry, texture_2d, texture_entry, uniform_entry, view_entry};
 
-pub(crate) const SHADER: &str =
-    concat!(include_str!("../../shaders/frame.wgsl"), include_str!("../../shaders/fill.wgsl"));
+pub(crate) const SHADER: &str = concat!(
+    include_str!("../../shaders/frame.wgsl"),
+    include_str!("../../shaders/fill.wgsl"),
+    include_str!("../../shaders/fill_gbuffer.wgsl")
+);
 
-/// `@workgroup_size(16, 16)` in fill.wgsl.
+/// `@workgroup_size(16, 16)` in fill_gbuffer.wgsl (`GROUP` in fill.wgsl).
 const TILE: u32 = 16;
 
 /// The copies of the unfilled G-buffer the pass reads, of one size, and the
@@ -62,7 +69,7 @@ impl FillPass {
                 storage_texture_entry(4, GBuffer::LINEAR_DEPTH_BITS_FORMAT),
             ],
         });
-        let pipeline = compute_pipeline(device, "fill.wgsl", SHADER, "main", &[&layout]);
+        let pipeline = compute_pipeline(device, "fill_gbuffer.wgsl", SHADER, "main", &[&layout]);
         let targets = Self::targets(device, &layout, frame_buffer, gbuffer);
         FillPass { pipeline, layout, targets }
     }

@@ -68,7 +68,8 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("splat_quad.wgsl", splat_quad::SHADER),
     ("splat_compute.wgsl", splat_compute::SHADER),
     ("splat_resolve.wgsl", splat_compute::RESOLVE_SHADER),
-    ("fill.wgsl", fill::SHADER),
+    ("fill_gbuffer.wgsl", fill::SHADER),
+    ("fill_splats.wgsl", splat_compute::FILL_SHADER),
     ("normals.wgsl", normals::SHADER),
     ("blit.wgsl", blit::SHADER),
 ];

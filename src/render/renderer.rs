@@ -356,7 +356,7 @@ impl Renderer {
                     &ctx.queue,
                     &mut encoder,
                     &self.frame_buffer,
-                    (width, height),
+                    &self.gbuffer,
                     frame.blend,
                     &pool,
                     &ranges,
@@ -376,7 +376,12 @@ impl Renderer {
         }
         drop(pool);
         if frame.fill {
-            self.fill.encode(&mut encoder, &self.gbuffer, timer.map(|t| t.compute_pass(None, FILL_END)));
+            let timestamps = timer.map(|t| t.compute_pass(None, FILL_END));
+            match frame.splat {
+                SplatMode::Quad => self.fill.encode(&mut encoder, &self.gbuffer, timestamps),
+                // From the rasterizer's winners, without copies.
+                SplatMode::Compute => self.compute.fill(&mut encoder, timestamps),
+            }
         }
         let normals_start = if frame.fill { None } else { FILL_END };
         self.normals.encode(&mut encoder, timer.map(|t| t.compute_pass(normals_start, FRAME_END)));

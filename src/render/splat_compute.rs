@@ -50,7 +50,7 @@
 use super::gbuffer::GBuffer;
 use super::gpu::{DispatchUniform, FrameUniform, LodNode, NodeDraw, SplatTask};
 use super::node::{NodeChunk, PoolState};
-use super::wgpu_util::{dynamic_uniform_entry, uniform_entry};
+use super::wgpu_util::{compute_pipeline, dynamic_uniform_entry, storage_texture_entry, uniform_entry, view_entry};
 use std::num::NonZeroU64;
 
 pub(crate) const SHADER: &str = concat!(
@@ -58,8 +58,20 @@ pub(crate) const SHADER: &str = concat!(
     include_str!("../../shaders/splat_lod.wgsl"),
     include_str!("../../shaders/splat_compute.wgsl")
 );
-pub(crate) const RESOLVE_SHADER: &str =
-    concat!(include_str!("../../shaders/frame.wgsl"), include_str!("../../shaders/splat_resolve.wgsl"));
+pub(crate) const RESOLVE_SHADER: &str = concat!(
+    include_str!("../../shaders/frame.wgsl"),
+    include_str!("../../shaders/splat_winners.wgsl"),
+    include_str!("../../shaders/splat_resolve.wgsl")
+);
+pub(crate) const FILL_SHADER: &str = concat!(
+    include_str!("../../shaders/frame.wgsl"),
+    include_str!("../../shaders/splat_winners.wgsl"),
+    include_str!("../../shaders/fill.wgsl"),
+    include_str!("../../shaders/fill_splats.wgsl")
+);
+
+/// `@workgroup_size(16, 16)` of fill_splats.wgsl (`GROUP` in fill.wgsl).
+const FILL_TILE: u32 = 16;
 
 /// Threads per workgroup, `WORKGROUP` in splat_compute.wgsl.
 pub(crate) const WORKGROUP: u32 = 256;
@@ -78,10 +90,12 @@ pub(crate) struct ComputeSplatPass {
     depth_pipeline: wgpu::ComputePipeline,
     color_pipeline: wgpu::ComputePipeline,
     resolve_pipeline: wgpu::RenderPipeline,
+    fill_pipeline: wgpu::ComputePipeline,
     tables_layout: wgpu::BindGroupLayout,
     raster_layout: wgpu::BindGroupLayout,
     color_layout: wgpu::BindGroupLayout,
     resolve_layout: wgpu::BindGroupLayout,
+    fill_layout: wgpu::BindGroupLayout,
     targets: Option<RasterTargets>,
     tables: Option<FrameTables>,
 }
@@ -162,6 +176,7 @@ struct RasterTargets {
     raster_bind_group: wgpu::BindGroup,
     color_bind_group: wgpu::BindGroup,
     resolve_bind_group: wgpu::BindGroup,
+    fill_bind_group: wgpu::BindGroup,
 }
 
 /// A storage buffer of any size.
@@ -203,6 +218,20 @@ impl ComputeSplatPass {
                 storage_entry(3, wgpu::ShaderStages::FRAGMENT, true),
             ],
         });
+
+        // The fill reads the resolve's bindings and writes the G-buffer's colour and depth bits.
+        let fill_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("splat fill"),
+            entries: &[
+                uniform_entry::<FrameUniform>(0, wgpu::ShaderStages::COMPUTE),
+                storage_entry(1, wgpu::ShaderStages::COMPUTE, true),
+                storage_entry(2, wgpu::ShaderStages::COMPUTE, true),
+                storage_entry(3, wgpu::ShaderStages::COMPUTE, true),
+                storage_texture_entry(4, GBuffer::COLOR_FORMAT),
+                storage_texture_entry(5, GBuffer::LINEAR_DEPTH_BITS_FORMAT),
+            ],
+        });
+        let fill_pipeline = compute_pipeline(device, "fill_splats.wgsl", FILL_SHADER, "main", &[&fill_layout]);
 
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("splat_compute.wgsl"),
@@ -268,10 +297,12 @@ impl ComputeSplatPass {
             depth_pipeline,
             color_pipeline,
             resolve_pipeline,
+            fill_pipeline,
             tables_layout,
             raster_layout,
             color_layout,
             resolve_layout,
+            fill_layout,
             targets: None,
             tables: None,
         }
@@ -282,8 +313,10 @@ impl ComputeSplatPass {
         self.targets = None;
     }
 
-    /// Makes sure the per-pixel buffers exist for this size.
-    fn ensure_targets(&mut self, device: &wgpu::Device, frame_buffer: &wgpu::Buffer, width: u32, height: u32) {
+    /// Makes sure the per-pixel buffers exist for the G-buffer's size (and
+    /// the fill's bind group for its targets).
+    fn ensure_targets(&mut self, device: &wgpu::Device, frame_buffer: &wgpu::Buffer, gbuffer: &GBuffer) {
+        let (width, height) = (gbuffer.width, gbuffer.height);
         if self.targets.as_ref().is_some_and(|t| t.size == (width, height)) {
             return;
         }
@@ -321,15 +354,22 @@ impl ComputeSplatPass {
                 wgpu::BindGroupEntry { binding: 3, resource: sums.as_entire_binding() },
             ],
         });
+        let winners = [
+            wgpu::BindGroupEntry { binding: 0, resource: frame_buffer.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: depth_bits.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 2, resource: colors.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 3, resource: sums.as_entire_binding() },
+        ];
         let resolve_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("splat resolve"),
             layout: &self.resolve_layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: frame_buffer.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: depth_bits.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: colors.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: sums.as_entire_binding() },
-            ],
+            entries: &winners,
+        });
+        let outputs = [view_entry(4, &gbuffer.color_view), view_entry(5, &gbuffer.linear_depth_bits_view)];
+        let fill_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("splat fill"),
+            layout: &self.fill_layout,
+            entries: &[&winners[..], &outputs[..]].concat(),
         });
         self.targets = Some(RasterTargets {
             size: (width, height),
@@ -339,6 +379,7 @@ impl ComputeSplatPass {
             raster_bind_group,
             color_bind_group,
             resolve_bind_group,
+            fill_bind_group,
         });
     }
 
@@ -446,7 +487,7 @@ impl ComputeSplatPass {
         queue: &wgpu::Queue,
         encoder: &mut wgpu::CommandEncoder,
         frame_buffer: &wgpu::Buffer,
-        size: (u32, u32),
+        gbuffer: &GBuffer,
         blend: bool,
         pool: &PoolState,
         ranges: &[(NodeChunk, [f32; 3], u32)],
@@ -454,7 +495,7 @@ impl ComputeSplatPass {
         max_groups_per_dimension: u32,
         timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
-        self.ensure_targets(device, frame_buffer, size.0, size.1);
+        self.ensure_targets(device, frame_buffer, gbuffer);
         let plan = plan(ranges, max_groups_per_dimension);
         self.write_tables(device, queue, frame_buffer, &plan, lods);
         let stride = dispatch_stride(device) as u32;
@@ -489,6 +530,23 @@ impl ComputeSplatPass {
         pass.set_pipeline(&self.resolve_pipeline);
         pass.set_bind_group(0, &targets.resolve_bind_group, &[]);
         pass.draw(0..3, 0..1);
+    }
+
+    /// Fills the G-buffer's enclosed holes after the resolve, reading the
+    /// winners rather than the G-buffer (fill.wgsl's rule; see
+    /// [`super::fill`]): nothing to copy first.
+    pub fn fill(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        let targets = self.targets.as_ref().expect("rasterize runs before the fill");
+        let mut pass =
+            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("splat fill"), timestamp_writes });
+        pass.set_pipeline(&self.fill_pipeline);
+        pass.set_bind_group(0, &targets.fill_bind_group, &[]);
+        let (width, height) = targets.size;
+        pass.dispatch_workgroups(width.div_ceil(FILL_TILE), height.div_ceil(FILL_TILE), 1);
     }
 }
 

@@ -119,7 +119,8 @@ fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
         .collect();
     on_disk.sort();
     // WGSL has no includes: these preludes are prepended to the passes that use them.
-    let preludes = ["frame.wgsl", "shade.wgsl", "shade_depth.wgsl", "splat_lod.wgsl"];
+    let preludes =
+        ["fill.wgsl", "frame.wgsl", "shade.wgsl", "shade_depth.wgsl", "splat_lod.wgsl", "splat_winners.wgsl"];
     let compiled_in =
         |name: &str| pointao::render::SHADERS.iter().chain(pointao::shading::SHADERS).any(|(n, _)| *n == name);
     for name in &on_disk {
