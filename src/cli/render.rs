@@ -4,6 +4,7 @@ use super::args::{AovArg, CameraArgs, RemoteArgs, ViewArgs};
 use super::save_png;
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use pointao::bench::ao::Source;
 use pointao::camera::{Camera, CameraPath};
 use pointao::progress::{count, Progress};
 use pointao::render::holes::depth_hole_stats;
@@ -72,20 +73,28 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     let stats = session.converge(&ctx, &mut renderer, &camera, &params)?;
     // A node that cannot be loaded leaves the frame incomplete: no image, a non-zero exit naming it.
     let failed = stats.load_error();
-    let mut shading_gpu_ms = None;
+    // The shading pass's cost a frame and its clock, when it ran and --json asks.
+    let mut shading_time = None;
     if failed.is_none() {
         let shade = a.view.shading.params(params.fov_y);
-        let (image, ms) = output_image_timed(&ctx, &renderer, &mut None, &shade, a.aov.into())?;
-        shading_gpu_ms = ms;
+        let mut pass = None;
+        let (image, _) = output_image_timed(&ctx, &renderer, &mut pass, &shade, a.aov.into())?;
         save_png(image, &a.output)?;
+        if let (true, Some(pass)) = (a.json, pass.as_mut()) {
+            shading_time = Some(pointao::bench::ao::time(&ctx, pass, Source::Renderer(&renderer), &shade)?);
+        }
     }
     let holes = depth_hole_stats(&renderer.read_linear_depth(&ctx)?, w as usize, h as usize);
     if a.json {
         let mut v = serde_json::to_value(&stats)?;
         v["coverage"] = serde_json::json!(holes.coverage);
         v["holes"] = serde_json::json!(holes.holes);
-        // The shading pass alone (null when no shading ran or the adapter has no timestamps).
-        v["shading_gpu_ms"] = serde_json::json!(shading_gpu_ms);
+        // The shading pass alone as `bench ao` times it (null when no
+        // shading ran): GPU timestamps, or on a CPU adapter, whose
+        // timestamps do not follow the work, the wall clock.
+        v["shading_ms"] = serde_json::json!(shading_time.map(|t| t.0));
+        v["shading_timing"] = serde_json::json!(shading_time.map(|t| t.1));
+        v["shading_gpu_ms"] = serde_json::json!(shading_time.filter(|t| t.1 == "gpu").map(|t| t.0));
         if let Some(t) = timing {
             v["first_frame_ms"] = serde_json::json!(t.first_frame_ms);
             v["settled_ms"] = serde_json::json!(t.settled_ms);

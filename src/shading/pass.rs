@@ -246,7 +246,14 @@ impl ShadingPass {
             half_uniform,
             empty_table,
             targets,
-            timer: GpuTimer::new(ctx, "reading back the shading timestamps", 2),
+            // A CPU adapter's timestamps do not bracket this pass's work: on
+            // lavapipe they read 13–17 ms whatever it does, where its wall
+            // clock runs from 0.2 s (S_h 4) to 2.2 s (S_h 64) at 640×360.
+            // There the pass reports no GPU time; `bench ao` and `render
+            // --json` time it by the wall clock instead (`bench::ao::time`).
+            timer: (ctx.info.device_type != wgpu::DeviceType::Cpu)
+                .then(|| GpuTimer::new(ctx, "reading back the shading timestamps", 2))
+                .flatten(),
             timing: true,
             last_term_is_blurred: false,
             blit,
@@ -292,7 +299,8 @@ impl ShadingPass {
 
     /// Shades the renderer's G-buffer (call after `Renderer::render`); the
     /// targets follow the G-buffer's size. Returns the GPU ms of the shading
-    /// alone when timestamp queries exist and timing is on; an error when
+    /// alone when timestamp queries exist, the adapter is not a CPU one and
+    /// timing is on; an error when
     /// reading them back fails (a lost device).
     pub fn run(
         &mut self,

@@ -82,19 +82,31 @@ fn render_json(dataset: &Path, out: &Path, extra: &[&str]) -> serde_json::Value 
 }
 
 #[test]
-fn render_json_reports_the_shading_passes_gpu_time() {
+fn render_json_reports_the_shading_passes_time_by_a_clock_that_follows_the_work() {
     let dir = tmp();
     let dataset = dir.path().join("autzen.octree");
     convert_to(&[data("autzen_trim.laz")], &dataset, &ConvertOptions::default());
     let png = dir.path().join("a.png");
-    let shaded = render_json(&dataset, &png, &["--shading", "pointao"]);
+    let pointao = |samples: &str| render_json(&dataset, &png, &["--shading", "pointao", "--ao-samples", samples]);
+    let (cheap, dear) = (pointao("4"), pointao("64"));
     let none = render_json(&dataset, &png, &["--shading", "none"]);
-    assert!(none["shading_gpu_ms"].is_null(), "no shading ran: {}", none["shading_gpu_ms"]);
-    if gpu_context().timestamps {
-        let ms = shaded["shading_gpu_ms"].as_f64().expect("a number when the adapter has timestamps");
-        assert!(ms >= 0.0 && ms.is_finite(), "shading_gpu_ms {ms}");
-    } else {
-        assert!(shaded["shading_gpu_ms"].is_null());
+    for key in ["shading_ms", "shading_timing", "shading_gpu_ms"] {
+        assert!(none[key].is_null(), "no shading ran: {key} {}", none[key]);
+    }
+    let ctx = gpu_context();
+    // A CPU adapter's timestamps do not follow the work: it is timed by the wall clock.
+    let expected = if ctx.timestamps && ctx.info.device_type != wgpu::DeviceType::Cpu { "gpu" } else { "wall" };
+    for json in [&cheap, &dear] {
+        assert_eq!(json["shading_timing"], expected);
+        let ms = json["shading_ms"].as_f64().expect("a number when shading ran");
+        assert!(ms > 0.0 && ms.is_finite(), "shading_ms {ms}");
+        assert_eq!(json["shading_gpu_ms"].as_f64(), (expected == "gpu").then_some(ms));
+    }
+    if expected == "wall" {
+        // 16 times the samples: a clock that follows the work tells them apart
+        // (the timestamps read the same for both on lavapipe).
+        let (c, d) = (cheap["shading_ms"].as_f64().unwrap(), dear["shading_ms"].as_f64().unwrap());
+        assert!(d > 2.0 * c, "S_h 64 took {d:.1} ms, S_h 4 {c:.1} ms");
     }
 }
 
