@@ -1,15 +1,15 @@
 // Screen-space hole filling, the rule both splat paths share (src/render/fill.rs
-// says why this rule). A prelude: the quad path's fill pass
-// (fill_gbuffer.wgsl) and the compute path's resolve (splat_resolve.wgsl)
-// prepend it and call `fill_group` from their entry point, defining what it
-// reads and writes:
+// says why this rule), the fill pass of both splat paths: this file holds
+// the rule, its outputs and its entry point; the file that follows it says
+// where the unfilled frame is read from (the quad path's copies of its
+// G-buffer, fill_gbuffer.wgsl; the compute path's per-pixel winners,
+// fill_splats.wgsl) by defining the `frame` binding and
 //   fn depth_at(p: vec2<i32>) -> f32        the unfilled view distance at p;
 //                                           0 for no point and off the target
 //   fn color_at(p: vec2<i32>) -> vec4<f32>  the unfilled colour at a covered p
-//   fn write_filled(p: vec2<i32>, color: vec4<f32>, depth: f32)
-// Only filled pixels are written, each once. Every read is of the unfilled
-// input, never of what the pass writes, so the result does not depend on the
-// order of the workgroups.
+// Only filled pixels are written, each once, into the G-buffer. Every read is
+// of the unfilled input, never of what the pass writes, so the result does
+// not depend on the order of the workgroups.
 //
 // A background pixel (no point) is filled when covered pixels of its
 // (2 RADIUS + 1)² window enclose it: of the 8 sectors of 45° around it, no two
@@ -29,6 +29,15 @@
 // are flat (one counter over the window: nested loops cost twice as much).
 
 // `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
+
+// The G-buffer's colour and linear depth bits, written where filled.
+@group(0) @binding(4) var color_out: texture_storage_2d<rgba8unorm, write>;
+@group(0) @binding(5) var depth_bits_out: texture_storage_2d<r32uint, write>;
+
+fn write_filled(p: vec2<i32>, color: vec4<f32>, depth: f32) {
+    textureStore(color_out, p, color);
+    textureStore(depth_bits_out, p, vec4<u32>(bitcast<u32>(depth), 0u, 0u, 0u));
+}
 
 // Half the window: 4 px is the 9×9 closing of the hole metric (render/holes.rs).
 const RADIUS: i32 = 4;
@@ -153,4 +162,9 @@ fn fill_group(li: u32, group: vec2<u32>) {
     }
     // weight > 0: the farthest pixel itself is in the band.
     write_filled(c, colour_sum / weight, min(depth_sum / weight, 1.0) * farthest);
+}
+
+@compute @workgroup_size(16, 16)
+fn main(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) group: vec3<u32>) {
+    fill_group(li, group.xy);
 }

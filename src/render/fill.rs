@@ -38,7 +38,7 @@ pub(crate) const SHADER: &str = concat!(
     include_str!("../../shaders/fill_gbuffer.wgsl")
 );
 
-/// `@workgroup_size(16, 16)` in fill_gbuffer.wgsl (`GROUP` in fill.wgsl).
+/// `@workgroup_size(16, 16)` in fill.wgsl (its `GROUP`).
 const TILE: u32 = 16;
 
 /// The copies of the unfilled G-buffer the pass reads, of one size, and the
@@ -65,8 +65,8 @@ impl FillPass {
                 uniform_entry::<FrameUniform>(0, compute),
                 texture_entry(1, compute, wgpu::TextureSampleType::Float { filterable: false }),
                 texture_entry(2, compute, wgpu::TextureSampleType::Uint),
-                storage_texture_entry(3, GBuffer::COLOR_FORMAT),
-                storage_texture_entry(4, GBuffer::LINEAR_DEPTH_BITS_FORMAT),
+                storage_texture_entry(4, GBuffer::COLOR_FORMAT),
+                storage_texture_entry(5, GBuffer::LINEAR_DEPTH_BITS_FORMAT),
             ],
         });
         let pipeline = compute_pipeline(device, "fill_gbuffer.wgsl", SHADER, "main", &[&layout]);
@@ -92,8 +92,8 @@ impl FillPass {
                 wgpu::BindGroupEntry { binding: 0, resource: frame_buffer.as_entire_binding() },
                 view_entry(1, &color_view),
                 view_entry(2, &depth_bits_view),
-                view_entry(3, &gbuffer.color_view),
-                view_entry(4, &gbuffer.linear_depth_bits_view),
+                view_entry(4, &gbuffer.color_view),
+                view_entry(5, &gbuffer.linear_depth_bits_view),
             ],
         });
         Targets { color, depth_bits, bind_group, size }

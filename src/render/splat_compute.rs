@@ -70,7 +70,7 @@ pub(crate) const FILL_SHADER: &str = concat!(
     include_str!("../../shaders/fill_splats.wgsl")
 );
 
-/// `@workgroup_size(16, 16)` of fill_splats.wgsl (`GROUP` in fill.wgsl).
+/// `@workgroup_size(16, 16)` in fill.wgsl (its `GROUP`).
 const FILL_TILE: u32 = 16;
 
 /// Threads per workgroup, `WORKGROUP` in splat_compute.wgsl.
