@@ -18,6 +18,5 @@ struct Frame {
     // of a pixel's nearest depth, 0 = the nearest point's colour.
     blend: u32,
     blend_epsilon: f32,
-    // 1 = the normal pass fits normals, 0 = it publishes the linear depth alone.
-    normals: u32,
+    _pad0: u32,
 };

@@ -144,19 +144,22 @@ fn fit(t: vec2<i32>, dc: f32, first: Fit) -> Fit {
     return Fit(a, b, c, n, max(sww - a * sw - b * swx - c * swy, 0.0));
 }
 
+// No shading reads normals: the splat's depth alone, normal 0, no fit. Its
+// own entry point, not a uniform branch of `main`: on lavapipe a shader with
+// a barrier pays for it even on a path that returns before it (the empty
+// 1280×720 frame took about 40 ms longer that way).
+@compute @workgroup_size(16, 16)
+fn publish_main(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x < frame.width && id.y < frame.height {
+        let c = vec2<i32>(id.xy);
+        textureStore(normals, c, vec4<f32>(0.0));
+        textureStore(linear_depth, c, vec4<f32>(depth_at(c), 0.0, 0.0, 0.0));
+    }
+}
+
 @compute @workgroup_size(16, 16)
 fn main(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocation_index) li: u32,
         @builtin(workgroup_id) group: vec3<u32>) {
-    // No shading reads normals: the splat's depth alone, normal 0, no fit
-    // (a uniform branch, so the barrier below stays in uniform control flow).
-    if frame.normals == 0u {
-        if id.x < frame.width && id.y < frame.height {
-            let c = vec2<i32>(id.xy);
-            textureStore(normals, c, vec4<f32>(0.0));
-            textureStore(linear_depth, c, vec4<f32>(depth_at(c), 0.0, 0.0, 0.0));
-        }
-        return;
-    }
     let origin = vec2<i32>(group.xy) * GROUP - vec2<i32>(RADIUS * STRIDE);
     for (var k = li; k < u32(SIDE * SIDE); k += u32(GROUP * GROUP)) {
         let d = depth_at(origin + vec2<i32>(i32(k) % SIDE, i32(k) / SIDE));

@@ -61,8 +61,7 @@ pub struct FrameUniform {
     pub blend: u32,
     /// Relative depth window of the blend (0.01: points up to 1% farther than the nearest).
     pub blend_epsilon: f32,
-    /// 1 = the normal pass fits normals, 0 = it publishes the linear depth alone ([`super::FrameParams::normals`]).
-    pub normals: u32,
+    pub _pad0: u32,
 }
 const _: () = assert!(std::mem::size_of::<FrameUniform>() == 128);
 

@@ -24,7 +24,10 @@ pub(crate) const SHADER: &str =
 const TILE: u32 = 16;
 
 pub(crate) struct NormalPass {
+    /// Fits normals and publishes the fitted depth.
     pipeline: wgpu::ComputePipeline,
+    /// Publishes the splat depth alone (normal 0), for frames whose shading reads no normals.
+    publish_pipeline: wgpu::ComputePipeline,
     layout: wgpu::BindGroupLayout,
     bind_group: wgpu::BindGroup,
     size: (u32, u32),
@@ -43,8 +46,9 @@ impl NormalPass {
             ],
         });
         let pipeline = compute_pipeline(device, "normals.wgsl", SHADER, "main", &[&layout]);
+        let publish_pipeline = compute_pipeline(device, "normals.wgsl", SHADER, "publish_main", &[&layout]);
         let bind_group = Self::bind_group(device, &layout, frame_buffer, gbuffer);
-        NormalPass { pipeline, layout, bind_group, size: (gbuffer.width, gbuffer.height) }
+        NormalPass { pipeline, publish_pipeline, layout, bind_group, size: (gbuffer.width, gbuffer.height) }
     }
 
     fn bind_group(
@@ -70,14 +74,16 @@ impl NormalPass {
         self.size = (gbuffer.width, gbuffer.height);
     }
 
+    /// Publishes the linear depth, and with `fit` fits the normals (else writes 0).
     pub fn encode(
         &self,
         encoder: &mut wgpu::CommandEncoder,
+        fit: bool,
         timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
         let mut pass =
             encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("normals"), timestamp_writes });
-        pass.set_pipeline(&self.pipeline);
+        pass.set_pipeline(if fit { &self.pipeline } else { &self.publish_pipeline });
         pass.set_bind_group(0, &self.bind_group, &[]);
         pass.dispatch_workgroups(self.size.0.div_ceil(TILE), self.size.1.div_ceil(TILE), 1);
     }

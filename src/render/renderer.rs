@@ -131,7 +131,7 @@ fn frame_uniform(frame: &FrameParams, width: u32, height: u32) -> FrameUniform {
         height,
         blend: u32::from(frame.blend),
         blend_epsilon: sane(frame.blend_epsilon),
-        normals: u32::from(frame.normals),
+        _pad0: 0,
     }
 }
 
@@ -384,7 +384,7 @@ impl Renderer {
             }
         }
         let normals_start = if frame.fill { None } else { FILL_END };
-        self.normals.encode(&mut encoder, timer.map(|t| t.compute_pass(normals_start, FRAME_END)));
+        self.normals.encode(&mut encoder, frame.normals, timer.map(|t| t.compute_pass(normals_start, FRAME_END)));
         if let Some(timer) = timer {
             timer.resolve(&mut encoder);
         }

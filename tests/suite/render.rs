@@ -145,7 +145,6 @@ fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
                 height,
                 blend,
                 blend_epsilon,
-                normals,
             ]
         ),
         mirror!("Draw", DrawUniform, [eye_from_node, lod]),
