@@ -26,7 +26,8 @@
 // invocation is a loop over the SIMD lanes: each invocation loads its own
 // pixel and about 1.25 of the tile's margin; only the group's background
 // pixels, packed into the first invocations, run the window loops; the loops
-// are flat (one counter over the window: nested loops cost twice as much).
+// are flat (one counter over the window: on these packed invocations, a
+// branch a tap, lavapipe ran nested loops at twice the cost).
 
 // `Frame` (FrameUniform) comes from frame.wgsl, prepended at compile time.
 

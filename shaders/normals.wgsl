@@ -145,9 +145,10 @@ fn fit(t: vec2<i32>, dc: f32, first: Fit) -> Fit {
 }
 
 // No shading reads normals: the splat's depth alone, normal 0, no fit. Its
-// own entry point, not a uniform branch of `main`: on lavapipe a shader with
-// a barrier pays for it even on a path that returns before it (the empty
-// 1280×720 frame took about 40 ms longer that way).
+// own entry point, not a uniform branch of `main`: as a branch that returned
+// before the fit, lavapipe took about 55 ms longer for the empty 1280×720
+// frame (a small shader returning before its barrier pays only about 4 ms,
+// tools/adapter_costs.rs; the rest is running this large shader at all).
 @compute @workgroup_size(16, 16)
 fn publish_main(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x < frame.width && id.y < frame.height {

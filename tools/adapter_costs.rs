@@ -23,6 +23,7 @@ const HEIGHT: u32 = 720;
 const HEADER: &str = r#"
 @group(0) @binding(0) var input: texture_2d<u32>;
 @group(0) @binding(1) var output: texture_storage_2d<r32float, write>;
+@group(0) @binding(4) var output_rgba16: texture_storage_2d<rgba16float, write>;
 @group(0) @binding(2) var<storage, read> input_buffer: array<u32>;
 @group(0) @binding(3) var<storage, read_write> output_buffer: array<f32>;
 const W: u32 = 1280u;
@@ -79,6 +80,26 @@ const KERNELS: &[(&str, u32, &str)] = &[
         16,
         "tile[li] = f32(li); workgroupBarrier(); var s = 0.0; for (var j = 0; j < 5; j++) { for (var i = 0; i < 5; i++) { s += tile[(i32(li) + j * 22 + i) % 576]; } } output_buffer[id.y * W + id.x] = s;",
     ),
+    (
+        "1 texture load, 1 rgba16float store",
+        16,
+        "textureStore(output_rgba16, vec2<i32>(id.xy), vec4<f32>(f32(textureLoad(input, vec2<i32>(id.xy), 0).x)));",
+    ),
+    (
+        "a barrier, 81 workgroup-memory loads in nested 9×9 loops",
+        16,
+        "tile[li] = f32(li); workgroupBarrier(); var s = 0.0; for (var j = 0; j < 9; j++) { for (var i = 0; i < 9; i++) { s += tile[(i32(li) + j * 24 + i) % 576]; } } output_buffer[id.y * W + id.x] = s;",
+    ),
+    (
+        "a barrier, 81 workgroup-memory loads in one flat loop",
+        16,
+        "tile[li] = f32(li); workgroupBarrier(); var s = 0.0; for (var k = 0; k < 81; k++) { s += tile[(i32(li) + (k / 9) * 24 + k % 9) % 576]; } output_buffer[id.y * W + id.x] = s;",
+    ),
+    (
+        "a barrier the invocations return before, 1 buffer store",
+        16,
+        "if id.x < W { output_buffer[id.y * W + id.x] = 1.0; return; } tile[li] = 1.0; workgroupBarrier(); output_buffer[0] = tile[255u - li];",
+    ),
 ];
 
 fn main() {
@@ -102,6 +123,7 @@ fn main() {
     };
     let input = texture(wgpu::TextureFormat::R32Uint, wgpu::TextureUsages::TEXTURE_BINDING);
     let output = texture(wgpu::TextureFormat::R32Float, wgpu::TextureUsages::STORAGE_BINDING);
+    let output_rgba16 = texture(wgpu::TextureFormat::Rgba16Float, wgpu::TextureUsages::STORAGE_BINDING);
     let buffer = || {
         device.create_buffer(&wgpu::BufferDescriptor {
             label: None,
@@ -135,8 +157,14 @@ fn main() {
         if uses("textureLoad(input") {
             entries.push(wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&input) });
         }
-        if uses("textureStore(output") {
+        if uses("textureStore(output,") {
             entries.push(wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&output) });
+        }
+        if uses("textureStore(output_rgba16") {
+            entries.push(wgpu::BindGroupEntry {
+                binding: 4,
+                resource: wgpu::BindingResource::TextureView(&output_rgba16),
+            });
         }
         if uses("input_buffer[") {
             entries.push(wgpu::BindGroupEntry { binding: 2, resource: input_buffer.as_entire_binding() });
