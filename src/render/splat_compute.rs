@@ -209,27 +209,27 @@ impl ComputeSplatPass {
                 storage_entry(3, wgpu::ShaderStages::COMPUTE, false),
             ],
         });
+        // splat_winners.wgsl's bindings, which the resolve and the fill read.
+        let winners = |stage| {
+            vec![
+                uniform_entry::<FrameUniform>(0, stage),
+                storage_entry(1, stage, true),
+                storage_entry(2, stage, true),
+                storage_entry(3, stage, true),
+            ]
+        };
         let resolve_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("splat resolve"),
-            entries: &[
-                uniform_entry::<FrameUniform>(0, wgpu::ShaderStages::FRAGMENT),
-                storage_entry(1, wgpu::ShaderStages::FRAGMENT, true),
-                storage_entry(2, wgpu::ShaderStages::FRAGMENT, true),
-                storage_entry(3, wgpu::ShaderStages::FRAGMENT, true),
-            ],
+            entries: &winners(wgpu::ShaderStages::FRAGMENT),
         });
-
-        // The fill reads the resolve's bindings and writes the G-buffer's colour and depth bits.
+        // The fill also writes the G-buffer's colour and depth bits.
+        let outputs = [
+            storage_texture_entry(4, GBuffer::COLOR_FORMAT),
+            storage_texture_entry(5, GBuffer::LINEAR_DEPTH_BITS_FORMAT),
+        ];
         let fill_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("splat fill"),
-            entries: &[
-                uniform_entry::<FrameUniform>(0, wgpu::ShaderStages::COMPUTE),
-                storage_entry(1, wgpu::ShaderStages::COMPUTE, true),
-                storage_entry(2, wgpu::ShaderStages::COMPUTE, true),
-                storage_entry(3, wgpu::ShaderStages::COMPUTE, true),
-                storage_texture_entry(4, GBuffer::COLOR_FORMAT),
-                storage_texture_entry(5, GBuffer::LINEAR_DEPTH_BITS_FORMAT),
-            ],
+            entries: &[winners(wgpu::ShaderStages::COMPUTE), outputs.to_vec()].concat(),
         });
         let fill_pipeline = compute_pipeline(device, "fill_splats.wgsl", FILL_SHADER, "main", &[&fill_layout]);
 
