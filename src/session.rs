@@ -569,7 +569,8 @@ pub fn output_image(
 }
 
 /// [`output_image`], and the shading pass's GPU ms when it ran and the
-/// device has timestamp queries (`render --json`'s `shading_gpu_ms`).
+/// device has timestamp queries that follow its work (not on a CPU
+/// adapter; `render --json` times the pass with `bench::ao::time` instead).
 pub fn output_image_timed(
     ctx: &RenderContext,
     renderer: &Renderer,

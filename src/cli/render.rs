@@ -36,7 +36,9 @@ pub struct RenderArgs {
     view: ViewArgs,
     #[command(flatten)]
     remote: RemoteArgs,
-    /// Print the frame's statistics as JSON.
+    /// Print the frame's statistics as JSON, with coverage, holes and the
+    /// shading pass's ms a frame (shading_ms: GPU timestamps, or on a CPU
+    /// adapter the wall clock of 4 more frames; shading_timing says which)
     #[arg(long)]
     json: bool,
     /// Before the final frame, draw frames as the viewer does (never waiting
