@@ -1,6 +1,6 @@
-// Screen-space hole filling, the rule both splat paths share (src/render/fill.rs
-// says why this rule), the fill pass of both splat paths: this file holds
-// the rule, its outputs and its entry point; the file that follows it says
+// Screen-space hole filling, the fill pass of both splat paths
+// (src/render/fill.rs says why this rule). This file holds the rule, its
+// outputs and its entry point; the file that follows it says
 // where the unfilled frame is read from (the quad path's copies of its
 // G-buffer, fill_gbuffer.wgsl; the compute path's per-pixel winners,
 // fill_splats.wgsl) by defining the `frame` binding and
@@ -34,6 +34,11 @@
 // The G-buffer's colour and linear depth bits, written where filled.
 @group(0) @binding(4) var color_out: texture_storage_2d<rgba8unorm, write>;
 @group(0) @binding(5) var depth_bits_out: texture_storage_2d<r32uint, write>;
+
+// Whether p is a pixel of the target (the margins of edge groups are not).
+fn on_frame(p: vec2<i32>) -> bool {
+    return p.x >= 0 && p.y >= 0 && p.x < i32(frame.width) && p.y < i32(frame.height);
+}
 
 fn write_filled(p: vec2<i32>, color: vec4<f32>, depth: f32) {
     textureStore(color_out, p, color);
@@ -103,7 +108,6 @@ fn fill_group(li: u32, group: vec2<u32>) {
     let origin = vec2<i32>(group) * GROUP - vec2<i32>(RADIUS);
     let own = vec2<i32>(i32(li) % GROUP, i32(li) / GROUP) + vec2<i32>(RADIUS);
     let own_pixel = origin + own;
-    let on_target = own_pixel.x < i32(frame.width) && own_pixel.y < i32(frame.height);
     // This invocation's own pixel, then its share of the margin.
     let own_depth = depth_at(own_pixel);
     tile[own.y * SIDE + own.x] = own_depth;
@@ -117,7 +121,7 @@ fn fill_group(li: u32, group: vec2<u32>) {
     if any_covered {
         atomicAdd(&covered, 1u);
     }
-    if on_target && own_depth <= 0.0 {
+    if on_frame(own_pixel) && own_depth <= 0.0 {
         background[atomicAdd(&background_count, 1u)] = li;
     }
     // A uniform load waits for the whole tile (its barrier) and gives every

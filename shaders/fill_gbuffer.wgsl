@@ -13,7 +13,7 @@
 // The view distance at p; 0 outside the target, for no point, and for
 // anything not a positive finite float (NaN fails both comparisons).
 fn depth_at(p: vec2<i32>) -> f32 {
-    if p.x < 0 || p.y < 0 || p.x >= i32(frame.width) || p.y >= i32(frame.height) {
+    if !on_frame(p) {
         return 0.0;
     }
     let d = bitcast<f32>(textureLoad(depth_bits_in, p, 0).x);

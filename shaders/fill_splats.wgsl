@@ -5,7 +5,7 @@
 // wrote.
 
 fn depth_at(p: vec2<i32>) -> f32 {
-    if p.x < 0 || p.y < 0 || p.x >= i32(frame.width) || p.y >= i32(frame.height) {
+    if !on_frame(p) {
         return 0.0;
     }
     return winner_distance(u32(p.y) * frame.width + u32(p.x));

@@ -2,9 +2,9 @@
 //! before the normals pass, so the filled depth gets normals and every
 //! shading pass sees the filled frame. The rule is one WGSL prelude
 //! (shaders/fill.wgsl) that two passes run: this module's pass on the quad
-//! path (shaders/fill_gbuffer.wgsl), and the compute path's resolve
-//! (shaders/splat_resolve.wgsl, [`super::splat_compute`]), which fills as it
-//! resolves, reading the rasterizer's buffers.
+//! path (shaders/fill_gbuffer.wgsl), and the compute path's fill pass
+//! (shaders/fill_splats.wgsl, [`super::splat_compute`]), which reads the
+//! rasterizer's per-pixel winners instead of the G-buffer.
 //!
 //! The rule, and why (after Pintus et al. 2011's screen-space operators):
 //! - **Only enclosed pixels**: a background pixel is filled when covered
@@ -38,8 +38,8 @@ pub(crate) const SHADER: &str = concat!(
     include_str!("../../shaders/fill_gbuffer.wgsl")
 );
 
-/// `@workgroup_size(16, 16)` in fill.wgsl (its `GROUP`).
-const TILE: u32 = 16;
+/// `@workgroup_size(16, 16)` in fill.wgsl (its `GROUP`), for both fill passes.
+pub(crate) const TILE: u32 = 16;
 
 /// The copies of the unfilled G-buffer the pass reads, of one size, and the
 /// bind group that writes the G-buffer.

@@ -47,6 +47,7 @@
 //! point, table index), so each workgroup knows its node without a search; a
 //! dispatch of more than 65535 tasks uses a 2-D grid of workgroups.
 
+use super::fill;
 use super::gbuffer::GBuffer;
 use super::gpu::{DispatchUniform, FrameUniform, LodNode, NodeDraw, SplatTask};
 use super::node::{NodeChunk, PoolState};
@@ -69,9 +70,6 @@ pub(crate) const FILL_SHADER: &str = concat!(
     include_str!("../../shaders/fill.wgsl"),
     include_str!("../../shaders/fill_splats.wgsl")
 );
-
-/// `@workgroup_size(16, 16)` in fill.wgsl (its `GROUP`).
-const FILL_TILE: u32 = 16;
 
 /// Threads per workgroup, `WORKGROUP` in splat_compute.wgsl.
 pub(crate) const WORKGROUP: u32 = 256;
@@ -546,7 +544,7 @@ impl ComputeSplatPass {
         pass.set_pipeline(&self.fill_pipeline);
         pass.set_bind_group(0, &targets.fill_bind_group, &[]);
         let (width, height) = targets.size;
-        pass.dispatch_workgroups(width.div_ceil(FILL_TILE), height.div_ceil(FILL_TILE), 1);
+        pass.dispatch_workgroups(width.div_ceil(fill::TILE), height.div_ceil(fill::TILE), 1);
     }
 }
 
