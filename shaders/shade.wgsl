@@ -20,6 +20,6 @@ struct Shade {
     slope_bias: f32,
     skip_rings: u32,
     skip_far: u32,
-    _pad1: u32,
+    solid: u32,
     _pad2: u32,
 };

@@ -6,12 +6,25 @@
 // `smooth_h` come from shade.wgsl and shade_depth.wgsl, prepended at compile time.
 
 @group(0) @binding(2) var normals: texture_2d<f32>;
-// Two vec4 a sample: (offset.xy, length, ring reach), (direction.xyz, 0); see src/shading/pattern.rs.
+// Two vec4 a sample: (offset.xy, length, ring reach), (direction.xyz, ring radius px); see src/shading/pattern.rs.
 @group(0) @binding(4) var<storage, read> table: array<vec4<f32>>;
 @group(0) @binding(5) var term_out: texture_storage_2d<r32float, write>;
 
 // Cap of z(sample) / z(P) in the plane reference (src/shading/pointao.rs).
 const MAX_DEPTH_RATIO: f32 = 1.0e6;
+// The solid test's constants: SOLID_BIAS, SOLID_REACH and SSAO_SOFTNESS in src/shading/.
+const SOLID_BIAS: f32 = 0.03;
+const SOLID_REACH: f32 = 0.5;
+const SOLID_SOFTNESS: f32 = 0.01;
+
+// `solid_weight` in src/shading/pointao.rs.
+fn solid_weight(hidden: f32, radius: f32, dist: f32) -> f32 {
+    if !(hidden > SOLID_BIAS) {
+        return 0.0;
+    }
+    let step = min((hidden - SOLID_BIAS) / SOLID_SOFTNESS, 1.0);
+    return step * smooth_h(min(SOLID_REACH * radius / max(dist, 1e-6), 1.0));
+}
 
 fn depth_weight(dd: f32, delta0: f32, delta_l: f32) -> f32 {
     if dd > delta_l {
@@ -84,7 +97,8 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
         var count = 0u;
         for (var i = 0u; i < s_h; i++) {
             let a = table[2u * (base + i)];
-            let dir = table[2u * (base + i) + 1u].xyz;
+            let b = table[2u * (base + i) + 1u];
+            let dir = b.xyz;
             let dotn = dir.x * n.x + dir.y * n.y + dir.z * n.z;
             let sign = select(1.0, -1.0, dotn < 0.0);
             let q = p + vec2<i32>(sign * a.xy);
@@ -101,10 +115,11 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
             // taken over z(P) first, its depth ratio capped, so that no depth
             // overflows); without a normal, how much nearer it is than the
             // pixel beyond the bias at its screen distance.
+            // (Q − P) / z(P), the depth ratio capped so that no depth overflows.
+            let d = min(zq / zp, MAX_DEPTH_RATIO) * ray(q) - ray_p;
             var dd = (zp - zq) / zp;
             if plane {
                 if has_normal {
-                    let d = min(zq / zp, MAX_DEPTH_RATIO) * ray(q) - ray_p;
                     let height = dot_n(n, d);
                     dd = height - shade.slope_bias * length(d - height * n);
                 } else {
@@ -112,10 +127,17 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
                 }
             }
             dd = clamp(dd, -1.0, 1.0);
-            if dd <= 0.0 {
+            var weight = select(0.0, depth_weight(dd, delta0, delta_l), dd > 0.0);
+            if shade.solid != 0u && has_normal {
+                // S = P + r ω at the ring's world radius r = k z(P): z(S) / z(P) = 1 − k ω.z (ω flipped).
+                let k = b.w * pixel;
+                let hidden = 1.0 - k * sign * dir.z - zq / zp;
+                weight = max(weight, solid_weight(hidden, k, length(d)));
+            }
+            if weight <= 0.0 {
                 continue;
             }
-            sum += depth_weight(dd, delta0, delta_l) * light_weight(abs(dotn), has_normal);
+            sum += weight * light_weight(abs(dotn), has_normal);
         }
         total += sum / f32(max(count, 1u));
     }

@@ -56,8 +56,9 @@ pub struct AoSetting {
 
 /// The grid: PointAO S_r ∈ {1, 2, 3, 4} × S_h ∈ {4, 8, 16, 32, 64} ×
 /// blur off/on, the same without blur in the slides' form
-/// ("pointao-slides", [`AoParams::slides`]), SSAO at 8 … 128 samples ×
-/// blur, and EDL.
+/// ("pointao-slides", [`AoParams::slides`]) and with the solid test
+/// ("pointao-solid", [`AoParams::solid`]), SSAO at 8 … 128 samples × blur,
+/// EDL, the cost knobs and both methods' cheap corner.
 pub fn default_grid(fov_y: f32) -> Vec<AoSetting> {
     let mut grid = Vec::new();
     for blur in [false, true] {
@@ -74,16 +75,19 @@ pub fn default_grid(fov_y: f32) -> Vec<AoSetting> {
             }
         }
         if !blur {
-            for s_r in [1, 2, 3, 4] {
-                for s_h in [4, 8, 16, 32, 64] {
-                    // The slides' form beside the measured defaults.
-                    let mut p = ShadeParams::new(Shading::PointAo, fov_y);
-                    p.ao = AoParams { hemispheres: s_r, samples: s_h, ..AoParams::slides() };
-                    grid.push(AoSetting {
-                        method: "pointao-slides".into(),
-                        settings: format!("S_r={s_r} S_h={s_h}"),
-                        params: p,
-                    });
+            // The slides' form and the solid test beside the measured defaults.
+            let solid = AoParams { solid: true, ..AoParams::default() };
+            for (method, ao) in [("pointao-slides", AoParams::slides()), ("pointao-solid", solid)] {
+                for s_r in [1, 2, 3, 4] {
+                    for s_h in [4, 8, 16, 32, 64] {
+                        let mut p = ShadeParams::new(Shading::PointAo, fov_y);
+                        p.ao = AoParams { hemispheres: s_r, samples: s_h, ..ao };
+                        grid.push(AoSetting {
+                            method: method.into(),
+                            settings: format!("S_r={s_r} S_h={s_h}"),
+                            params: p,
+                        });
+                    }
                 }
             }
         }
@@ -119,16 +123,17 @@ fn cheap_grid(fov_y: f32) -> Vec<AoSetting> {
     ];
     let mut grid = Vec::new();
     for (label, cost, pointao_samples, ssao_samples) in knobs {
-        for s_r in [1, 2, 3] {
-            for &s_h in pointao_samples {
-                let mut params = ShadeParams { cost, ..ShadeParams::new(Shading::PointAo, fov_y) };
-                params.ao.hemispheres = s_r;
-                params.ao.samples = s_h;
-                grid.push(AoSetting {
-                    method: "pointao-cheap".into(),
-                    settings: format!("S_r={s_r} S_h={s_h}{label}"),
-                    params,
-                });
+        for (method, solid) in [("pointao-cheap", false), ("pointao-solid-cheap", true)] {
+            for s_r in [1, 2, 3] {
+                for &s_h in pointao_samples {
+                    let mut params = ShadeParams { cost, ..ShadeParams::new(Shading::PointAo, fov_y) };
+                    params.ao = AoParams { hemispheres: s_r, samples: s_h, solid, ..params.ao };
+                    grid.push(AoSetting {
+                        method: method.into(),
+                        settings: format!("S_r={s_r} S_h={s_h}{label}"),
+                        params,
+                    });
+                }
             }
         }
         for &samples in ssao_samples {

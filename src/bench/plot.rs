@@ -308,7 +308,7 @@ const METHOD_COLOURS: [(&str, RGBColor); 5] = [
 ];
 
 /// Colours for other curves (variants such as `pointao+blur`), in turn.
-const OTHER_COLOURS: [RGBColor; 7] = [
+const OTHER_COLOURS: [RGBColor; 10] = [
     RGBColor(214, 39, 40),
     RGBColor(148, 103, 189),
     RGBColor(23, 190, 207),
@@ -316,6 +316,9 @@ const OTHER_COLOURS: [RGBColor; 7] = [
     RGBColor(227, 119, 194),
     RGBColor(188, 189, 34),
     RGBColor(174, 199, 232),
+    RGBColor(0, 0, 128),
+    RGBColor(255, 187, 120),
+    RGBColor(152, 223, 138),
 ];
 
 /// A colour for each of `methods` (in order, distinct): a method's own

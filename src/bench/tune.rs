@@ -21,7 +21,7 @@ use crate::camera::Camera;
 use crate::shading::analytic_truth::{self, AnalyticTruth, Region};
 use crate::shading::metrics::{self, TruthComparison};
 use crate::shading::truth::TruthParams;
-use crate::shading::{cpu, FrameConsts, ShadeParams};
+use crate::shading::{cpu, FrameConsts, LightTerm, ShadeParams};
 use crate::synth::analytic::SceneKind;
 use glam::DVec3;
 
@@ -281,16 +281,20 @@ pub fn evaluate(sets: &[TuneSet], label: String, params: ShadeParams) -> Candida
 }
 
 /// The PointAO settings swept (S_r = 3, S_h = 32, the cost the issue fixes):
-/// depth reference × light term × radius × r0 × δ0 × angle bias (plane only).
+/// depth reference × light term × radius × r0 × δ0 × angle bias (plane only)
+/// × the solid test (plane reference with the uniform light only).
 pub fn pointao_grid() -> Vec<(String, ShadeParams)> {
     let mut grid = Vec::new();
     for plane in [false, true] {
-        for light in crate::shading::LightTerm::ALL {
+        for light in LightTerm::ALL {
             for radius in [0.02f32, 0.03, 0.045, 0.06] {
                 for r0 in [1.0f32, 2.0, 3.0] {
                     for delta0 in [0.001f32, 0.01] {
                         let biases: &[f32] = if plane { &[0.0, 15.0, 30.0, 40.0] } else { &[0.0] };
-                        for &angle_bias in biases {
+                        // The solid test beside the plane reference's uniform light, the defaults' family.
+                        let solids: &[bool] =
+                            if plane && light == LightTerm::Uniform { &[false, true] } else { &[false] };
+                        for (&angle_bias, &solid) in biases.iter().flat_map(|b| solids.iter().map(move |s| (b, s))) {
                             let mut p = ShadeParams::new(crate::shading::Shading::PointAo, 1.0);
                             p.ao = crate::shading::AoParams {
                                 plane_reference: plane,
@@ -299,6 +303,7 @@ pub fn pointao_grid() -> Vec<(String, ShadeParams)> {
                                 r0,
                                 delta0,
                                 angle_bias,
+                                solid,
                                 ..p.ao
                             };
                             grid.push((pointao_label(&p.ao), p));
@@ -314,7 +319,8 @@ pub fn pointao_grid() -> Vec<(String, ShadeParams)> {
 /// A PointAO setting in the words of its flags.
 pub fn pointao_label(ao: &crate::shading::AoParams) -> String {
     let reference = if ao.plane_reference { format!("plane bias={}°", ao.angle_bias) } else { "pixel".into() };
-    format!("pointao {reference} light={} radius={} r0={} δ0={}", ao.light.name(), ao.radius, ao.r0, ao.delta0)
+    let solid = if ao.solid { " solid" } else { "" };
+    format!("pointao {reference}{solid} light={} radius={} r0={} δ0={}", ao.light.name(), ao.radius, ao.r0, ao.delta0)
 }
 
 /// An SSAO setting in the words of its flags.

@@ -162,6 +162,12 @@ pub struct ShadingArgs {
     /// PointAO with the plane reference: degrees an occluder must rise above the tangent plane before it counts.
     #[arg(long, default_value_t = AoParams::default().angle_bias)]
     pub ao_angle_bias: f32,
+    /// PointAO: treat seen surfaces as the fronts of solids, so that a sample
+    /// whose point lies behind the surface seen at its pixel (near the pixel)
+    /// occludes too: the near wall of a trench, hidden from the camera behind
+    /// its rim, darkens the far wall. Off: only what the G-buffer shows occludes.
+    #[arg(long, value_enum, default_value_t = if AoParams::default().solid { Toggle::On } else { Toggle::Off })]
+    pub ao_solid: Toggle,
     /// PointAO: darkening, colour × (1 − strength × AO).
     #[arg(long, default_value_t = AoParams::default().strength)]
     pub ao_strength: f32,
@@ -214,6 +220,7 @@ impl ShadingArgs {
             plane_reference: self.ao_plane_reference.on(),
             light: self.ao_light.into(),
             angle_bias: self.ao_angle_bias,
+            solid: self.ao_solid.on(),
         };
         p.ssao = SsaoParams {
             samples: self.ssao_samples,

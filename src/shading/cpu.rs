@@ -79,7 +79,7 @@ pub fn ssao_table(ssao: &SsaoParams, interleave: u32, frame: &FrameConsts) -> Ve
 pub fn edl_table(edl: &EdlParams) -> Vec<Sample> {
     pattern::edl_offsets(edl.radius)
         .iter()
-        .map(|&offset| Sample { offset, length: 1.0, dir: [0.0; 3], reach: 0.0 })
+        .map(|&offset| Sample { offset, length: 1.0, dir: [0.0; 3], reach: 0.0, radius: 0.0 })
         .collect()
 }
 
@@ -116,6 +116,7 @@ pub fn pointao(
     let consts = pointao::Consts {
         skip_rings: pointao_skipped_rings(ao, frame, sampling.skip),
         skip_far: sampling.skip,
+        solid: ao.solid,
         width: frame.width,
         height: frame.height,
         s_r,

@@ -36,7 +36,9 @@ pub struct ShadeUniform {
     pub skip_rings: u32,
     /// PointAO, SSAO: 1 when hemispheres with no sample on the target are left out.
     pub skip_far: u32,
-    pub _pad: [u32; 2],
+    /// PointAO: 1 when samples hidden behind the seen surface occlude too ([`super::AoParams::solid`]).
+    pub solid: u32,
+    pub _pad: u32,
 }
 
 const _: () = assert!(std::mem::size_of::<ShadeUniform>() == 80);

@@ -123,6 +123,12 @@ pub struct AoParams {
     /// must rise before it counts (its elevation seen from the pixel), so the
     /// small errors of normals fitted to splats do not grey open ground.
     pub angle_bias: f32,
+    /// Seen surfaces are the fronts of solids: a sample whose 3D point lies
+    /// behind the surface seen at its pixel occludes too, as long as that
+    /// surface is near the pixel (the near wall of a trench, which the camera
+    /// cannot see, behind the rim it can; see [`pointao`]).
+    #[serde(default)]
+    pub solid: bool,
 }
 
 /// PointAO's weight of an occluding sample by the angle of its direction ω
@@ -190,6 +196,7 @@ impl Default for AoParams {
             plane_reference: true,
             light: LightTerm::Uniform,
             angle_bias: 30.0,
+            solid: false,
         }
     }
 }

@@ -37,6 +37,9 @@ pub struct Sample {
     /// max(|offset.x|, |offset.y|) of the ring's samples (the same for each),
     /// for [`ring_off_target`].
     pub reach: f32,
+    /// The ring's pixel radius (before the length factor): how far the
+    /// sample's 3D point lies from the pixel's, for PointAO's solid test.
+    pub radius: f32,
 }
 
 /// Rotations of the interleaved pattern (a 4×4 block).
@@ -107,6 +110,7 @@ pub fn table(
                     length: len as f32,
                     dir: [x as f32, y as f32, z as f32],
                     reach: 0.0,
+                    radius: r as f32,
                 });
             }
             let ring_samples = &mut out[start..];
@@ -148,11 +152,11 @@ pub fn edl_offsets(radius: f32) -> [[f32; 2]; 8] {
     })
 }
 
-/// The table as the shaders read it: two vec4 a sample, (offset, length, reach), (dir, 0).
+/// The table as the shaders read it: two vec4 a sample, (offset, length, reach), (dir, radius).
 pub fn to_gpu(table: &[Sample]) -> Vec<[f32; 4]> {
     table
         .iter()
-        .flat_map(|s| [[s.offset[0], s.offset[1], s.length, s.reach], [s.dir[0], s.dir[1], s.dir[2], 0.0]])
+        .flat_map(|s| [[s.offset[0], s.offset[1], s.length, s.reach], [s.dir[0], s.dir[1], s.dir[2], s.radius]])
         .collect()
 }
 

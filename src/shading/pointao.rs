@@ -150,6 +150,29 @@ pub fn depth_weight(dd: f32, delta0: f32, delta_l: f32, plane: bool) -> f32 {
     }
 }
 
+/// The solid test's depth bias (relative depth): a sample counts as hidden
+/// only this far behind the seen surface, as SSAO's default bias, so that
+/// the rounding of its pixel does not hide samples above a grazing floor.
+pub const SOLID_BIAS: f32 = 0.03;
+
+/// A hidden sample counts fully while the surface hiding it lies within this
+/// fraction of the ring's radius of the pixel, fading (h) to 0 far beyond:
+/// a nearer object far in front hides samples but does not occlude.
+pub const SOLID_REACH: f32 = 0.5;
+
+/// The solid test's weight of a sample: `hidden` = (z(S) − z(Q)) / z(P),
+/// how far the sample's 3D point S lies behind the surface Q seen at its
+/// pixel; `radius` the ring's world radius and `dist` = |Q − P|, both over
+/// z(P). A soft step of SSAO's width past [`SOLID_BIAS`], times h of
+/// [`SOLID_REACH`] × radius / dist (1 up to it).
+pub fn solid_weight(hidden: f32, radius: f32, dist: f32) -> f32 {
+    if hidden.is_nan() || hidden <= SOLID_BIAS {
+        return 0.0;
+    }
+    let step = ((hidden - SOLID_BIAS) / super::cpu::SSAO_SOFTNESS).min(1.0);
+    step * smooth((SOLID_REACH * radius / dist.max(1e-6)).min(1.0))
+}
+
 /// tan of an angle bias in degrees, kept finite in [0, tan 80°].
 pub fn slope_bias(degrees: f32) -> f32 {
     if degrees.is_finite() {
@@ -189,6 +212,8 @@ pub struct Consts {
     pub skip_rings: u32,
     /// Leave out hemispheres no sample of which can land on the target.
     pub skip_far: bool,
+    /// [`super::AoParams::solid`]: samples hidden behind the seen surface occlude too.
+    pub solid: bool,
 }
 
 /// The view-space ray through the centre of pixel (x, y), at view distance 1.
@@ -237,13 +262,13 @@ pub fn occlusion_at(depth: &[f32], normals: &[[f32; 3]], x: u32, y: u32, c: &Con
             if zq <= 0.0 {
                 continue;
             }
+            // (Q − P) / z(P), the ratio capped so that no depth overflows.
+            let rq = ray(qx, qy, c);
+            let t = (zq / zp).min(MAX_DEPTH_RATIO);
+            let d = [t * rq[0] - rp[0], t * rq[1] - rp[1], t * rq[2] - rp[2]];
             let mut dd = (zp - zq) / zp;
             if plane {
                 if has_normal {
-                    // (Q − P) / z(P), the ratio capped so that no depth overflows.
-                    let rq = ray(qx, qy, c);
-                    let t = (zq / zp).min(MAX_DEPTH_RATIO);
-                    let d = [t * rq[0] - rp[0], t * rq[1] - rp[1], t * rq[2] - rp[2]];
                     let height = dot(n, d);
                     let along = [d[0] - height * n[0], d[1] - height * n[1], d[2] - height * n[2]];
                     dd = height - slope_bias * dot(along, along).sqrt();
@@ -252,11 +277,18 @@ pub fn occlusion_at(depth: &[f32], normals: &[[f32; 3]], x: u32, y: u32, c: &Con
                 }
             }
             let dd = dd.clamp(-1.0, 1.0);
-            if dd <= 0.0 {
+            let mut weight = if dd > 0.0 { depth_weight(dd, delta0, delta_l, plane) } else { 0.0 };
+            if c.solid && has_normal {
+                // S = P + r ω at the ring's world radius r = k z(P): z(S) / z(P) = 1 − k ω.z (ω flipped).
+                let k = s.radius * pixel;
+                let hidden = 1.0 - k * sign * s.dir[2] - zq / zp;
+                weight = weight.max(solid_weight(hidden, k, dot(d, d).sqrt()));
+            }
+            if weight <= 0.0 {
                 continue;
             }
             let g_light = if has_normal { light.weight(dotn.abs()) } else { 1.0 };
-            sum += depth_weight(dd, delta0, delta_l, plane) * g_light;
+            sum += weight * g_light;
         }
         total += sum / count.max(1) as f32;
     }

@@ -378,3 +378,34 @@ fn pointao_follows_the_truth_in_the_trench_crease_and_behind_its_rim() {
         assert!(s.pixels > 200 && s.r.is_some_and(|r| r > 0.1), "{s:?}");
     }
 }
+
+#[test]
+fn solid_surfaces_let_the_trench_near_wall_the_camera_cannot_see_occlude_the_far_wall() {
+    // The camera sees the far wall over the near side's rim; the near wall,
+    // the far wall's main occluder, is hidden. Without the solid test only
+    // the rim occludes; with it, samples whose points lie behind the near
+    // ground (inside the near side, or in the trench behind the rim) do
+    // too, and the term follows the truth more closely.
+    let c = config(SceneKind::Trench, 0.05, 0.0, 1);
+    let (eye, target) = c.world_view();
+    let camera = Camera::new(eye, target, 60.0);
+    let (w, h) = (240, 135);
+    let params = TruthParams { rays: 64, max_distance: 2.0, seed: 1, ..Default::default() };
+    let scene = c.world_scene();
+    let truth = analytic_ao(&scene, &camera, w, h, &params);
+    let frame = FrameConsts::new(w, h, camera.fov_y as f32);
+    let normals = truth.view_normals(&camera);
+    let masks = regions(&scene, &truth, &RegionParams::default());
+    let score = |solid: bool| {
+        let mut p = ShadeParams::new(Shading::PointAo, frame.fov_y);
+        p.ao.solid = solid;
+        let term = pointao::shading::cpu::term(&truth.image.depth, &normals, &frame, &p);
+        let all = compare_with_truth(&term, &truth.image.depth, &truth, &masks).regions;
+        all.into_iter().find(|s| s.region == Region::All).unwrap()
+    };
+    let (off, on) = (score(false), score(true));
+    println!("solid off {off:?}\nsolid on {on:?}");
+    let (e_off, e_on) = (off.rmse_fit.unwrap(), on.rmse_fit.unwrap());
+    assert!(e_on < 0.85 * e_off, "solid: RMSE {e_on:.4} against {e_off:.4} without");
+    assert!(on.r.unwrap() > off.r.unwrap(), "solid: r {:?} against {:?}", on.r, off.r);
+}

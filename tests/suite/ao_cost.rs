@@ -45,6 +45,7 @@ fn half_resolution_gpu_matches_cpu_for_pointao_and_ssao_at_even_and_odd_sizes() 
             ("blur", AoParams { blur: true, ..d }),
             ("plane reference", AoParams { plane_reference: true, ..d }),
             ("S_r = 5, radius 0.01", AoParams { hemispheres: 5, radius: 0.01, ..d }),
+            ("solid", AoParams { solid: true, ..d }),
         ] {
             let p = ShadeParams { ao, ..params(Shading::PointAo, HALF) };
             assert_matches(&scene, &p, &format!("{w}×{h} half, pointao {what}"));
@@ -98,6 +99,7 @@ fn every_interleave_gpu_matches_cpu_and_each_pixel_takes_its_share_of_the_direct
             ("S_h = 5", AoParams { samples: 5, ..d }),
             ("S_h = 1", AoParams { samples: 1, ..d }),
             ("plane reference", AoParams { plane_reference: true, ..d }),
+            ("solid", AoParams { solid: true, ..d }),
         ] {
             let p = ShadeParams { ao, ..params(Shading::PointAo, cost) };
             assert_eq!(p.blur(), n > 1, "the blur gathers an interleaved tile");
@@ -335,6 +337,8 @@ fn no_nan_or_inf_with_every_knob_for_extreme_depths_and_gpu_still_matches_cpu() 
                     if shading == Shading::PointAo {
                         p.ao.plane_reference = true;
                         assert_matches(&scene, &p, &format!("{w}×{h} {what}, plane reference, {cost:?}"));
+                        p.ao.solid = true;
+                        assert_matches(&scene, &p, &format!("{w}×{h} {what}, solid, {cost:?}"));
                     }
                 }
             }

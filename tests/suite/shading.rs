@@ -43,6 +43,10 @@ fn pointao_gpu_matches_cpu_at_every_setting() {
         ("plane reference, δ0 = 0", AoParams { plane_reference: true, delta0: 0.0, ..d }),
         ("plane reference, δ0 = 0.05, S_r = 1", AoParams { plane_reference: true, delta0: 0.05, hemispheres: 1, ..d }),
         ("plane reference, blur", AoParams { plane_reference: true, blur: true, ..d }),
+        ("solid", AoParams { solid: true, ..d }),
+        ("solid, the slides' form", AoParams { solid: true, ..AoParams::slides() }),
+        ("solid, huge radius", AoParams { solid: true, radius: 10.0, ..d }),
+        ("solid, S_r = 8, S_h = 12", AoParams { solid: true, hemispheres: 8, samples: 12, radius: 0.01, ..d }),
     ];
     for (what, ao) in cases {
         assert_matches(&scene, &with_ao(ao), &format!("pointao {what}"));
@@ -139,6 +143,8 @@ fn no_nan_or_inf_for_extreme_depths_and_gpu_still_matches_cpu() {
                 if shading == Shading::PointAo {
                     params.ao.plane_reference = true;
                     assert_matches(&scene, &params, &format!("{what}, PointAO plane reference, blur {blur}"));
+                    params.ao.solid = true;
+                    assert_matches(&scene, &params, &format!("{what}, PointAO solid, blur {blur}"));
                 }
             }
         }
@@ -296,7 +302,8 @@ fn every_shading_wgsl_file_validates_and_mirrors_the_uniform() {
             light,
             slope_bias,
             skip_rings,
-            skip_far
+            skip_far,
+            solid
         ]
     );
     common::validate_wgsl(pointao::shading::SHADERS, &[shade]);

@@ -41,6 +41,7 @@ impl TermPass for PointAoPass {
         uniform.slope_bias = pointao::slope_bias(ao.angle_bias);
         uniform.skip_rings = cpu::pointao_skipped_rings(ao, frame, params.skip());
         uniform.skip_far = u32::from(params.skip());
+        uniform.solid = u32::from(ao.solid);
         let key = TableKey {
             counts,
             interleave,
