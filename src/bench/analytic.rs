@@ -11,7 +11,7 @@ use crate::render::{RenderContext, RenderError};
 use crate::shading::analytic_truth::{self, AnalyticTruth, Region};
 use crate::shading::metrics::{self, RegionScore, TruthComparison};
 use crate::shading::truth::TruthParams;
-use crate::shading::{Shading, ShadingInputs, ShadingPass};
+use crate::shading::{ShadeParams, Shading, ShadingInputs, ShadingPass};
 use crate::synth::AnalyticConfig;
 use plotters::element::DashedPathElement;
 use plotters::prelude::{ChartBuilder, Color, PathElement, RGBColor, Rectangle};
@@ -65,9 +65,10 @@ impl AnalyticBench {
         image::DynamicImage::ImageLuma8(grey).to_rgba8()
     }
 
-    /// The truth beside each of [`super::sheet::compared_settings`]' terms on
-    /// the exact G-buffer, each after its a·term + b fit to the truth (the
-    /// calibration the scores allow it), all as grey visibility on the
+    /// The truth beside each of [`super::sheet::compared_settings`]' terms
+    /// (and PointAO with the solid test after the default's) on the exact
+    /// G-buffer, each after its a·term + b fit to the truth (the calibration
+    /// the scores allow it), all as grey visibility on the
     /// truth's scale: what the r and RMSE columns measure, to look at.
     pub fn sheet(&self) -> Result<image::RgbaImage, PlotError> {
         let t = &self.truth;
@@ -76,7 +77,12 @@ impl AnalyticBench {
         let frame = crate::shading::FrameConsts::new(w, h, self.camera.fov_y as f32);
         let covered: Vec<bool> = t.surface.iter().map(Option::is_some).collect();
         let mut panels = vec![(format!("{}: exact AO", self.scene), self.truth_image())];
-        for (label, params) in super::sheet::compared_settings(frame.fov_y) {
+        let mut settings = super::sheet::compared_settings(frame.fov_y);
+        // PointAO with the solid test beside the default: what `--ao-solid on` adds.
+        let mut solid = ShadeParams::new(Shading::PointAo, frame.fov_y);
+        solid.ao.solid = true;
+        settings.insert(1, ("pointao --ao-solid on".into(), solid));
+        for (label, params) in settings {
             let term = crate::shading::cpu::term(&t.image.depth, &normals, &frame, &params);
             let (a, b) = metrics::fit(&term, &t.image.ao, &covered).unwrap_or((0.0, 0.0));
             let fitted: Vec<f32> =

@@ -55,39 +55,30 @@ pub struct AoSetting {
 }
 
 /// The grid: PointAO S_r ∈ {1, 2, 3, 4} × S_h ∈ {4, 8, 16, 32, 64} ×
-/// blur off/on, the same without blur in the slides' form
-/// ("pointao-slides", [`AoParams::slides`]) and with the solid test
-/// ("pointao-solid", [`AoParams::solid`]), SSAO at 8 … 128 samples × blur,
-/// EDL, the cost knobs and both methods' cheap corner.
+/// blur off/on, the same with the solid test ("pointao-solid",
+/// [`AoParams::solid`]) and, without blur, in the slides' form
+/// ("pointao-slides", [`AoParams::slides`]), SSAO at 8 … 128 samples ×
+/// blur, EDL, the cost knobs and both methods' cheap corner.
 pub fn default_grid(fov_y: f32) -> Vec<AoSetting> {
     let mut grid = Vec::new();
     for blur in [false, true] {
         let suffix = if blur { "+blur" } else { "" };
-        for s_r in [1, 2, 3, 4] {
-            for s_h in [4, 8, 16, 32, 64] {
-                let mut p = ShadeParams::new(Shading::PointAo, fov_y);
-                p.ao = AoParams { hemispheres: s_r, samples: s_h, blur, ..p.ao };
-                grid.push(AoSetting {
-                    method: format!("pointao{suffix}"),
-                    settings: format!("S_r={s_r} S_h={s_h}"),
-                    params: p,
-                });
-            }
-        }
+        // The measured defaults, with the solid test, and (without blur) the slides' form.
+        let mut families =
+            vec![("pointao", AoParams::default()), ("pointao-solid", AoParams { solid: true, ..AoParams::default() })];
         if !blur {
-            // The slides' form and the solid test beside the measured defaults.
-            let solid = AoParams { solid: true, ..AoParams::default() };
-            for (method, ao) in [("pointao-slides", AoParams::slides()), ("pointao-solid", solid)] {
-                for s_r in [1, 2, 3, 4] {
-                    for s_h in [4, 8, 16, 32, 64] {
-                        let mut p = ShadeParams::new(Shading::PointAo, fov_y);
-                        p.ao = AoParams { hemispheres: s_r, samples: s_h, ..ao };
-                        grid.push(AoSetting {
-                            method: method.into(),
-                            settings: format!("S_r={s_r} S_h={s_h}"),
-                            params: p,
-                        });
-                    }
+            families.push(("pointao-slides", AoParams::slides()));
+        }
+        for (family, ao) in families {
+            for s_r in [1, 2, 3, 4] {
+                for s_h in [4, 8, 16, 32, 64] {
+                    let mut p = ShadeParams::new(Shading::PointAo, fov_y);
+                    p.ao = AoParams { hemispheres: s_r, samples: s_h, blur, ..ao };
+                    grid.push(AoSetting {
+                        method: format!("{family}{suffix}"),
+                        settings: format!("S_r={s_r} S_h={s_h}"),
+                        params: p,
+                    });
                 }
             }
         }

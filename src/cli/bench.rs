@@ -90,8 +90,9 @@ pub enum BenchCommand {
         /// with several scenes, one NAME_SCENE.png each.
         #[arg(long)]
         truth_png: Option<PathBuf>,
-        /// Write a contact sheet (PNG), a row per scene: the exact AO beside PointAO, SSAO with a small and a large
-        /// hemisphere, EDL and Phong, each term fitted to the truth (a·term + b) and drawn on its grey scale.
+        /// Write a contact sheet (PNG), a row per scene: the exact AO beside PointAO (default, then with
+        /// `--ao-solid on`), SSAO with a small and a large hemisphere, EDL and Phong, each term fitted to the
+        /// truth (a·term + b) and drawn on its grey scale.
         #[arg(long)]
         sheet: Option<PathBuf>,
         /// Write a bar plot of each method's Pearson r per region (all, crease, behind), a panel per scene (PNG).

@@ -75,6 +75,22 @@
 //!   elevation, as horizon-based AO does. Normals fitted to splatted depth
 //!   still wobble by a few degrees; without the bias a gently curved or noisy
 //!   floor occludes itself in stripes. The default is the measurement's.
+//! - **Occluders the G-buffer cannot hold** (`AoParams::solid`). A G-buffer
+//!   keeps the nearest surface of each pixel only, so an occluder hidden
+//!   from the camera never occludes: the far wall of a trench is lit by
+//!   its near wall, which stands behind the rim the camera sees. With the
+//!   solid test each sample also stands for its 3D point S = P + r_j ω (ω
+//!   flipped into the normal's hemisphere, r_j the ring's world radius,
+//!   z(S) = z(P)(1 − k_j ω_z) with k_j = r_j / z(P)); S lying behind the
+//!   surface Q seen at its pixel by more than [`SOLID_BIAS`] occludes, as in
+//!   SSAO, weighted by h([`SOLID_REACH`] k_j z(P) / |Q − P|) so that an
+//!   object far in front, which hides S without occluding P, casts no halo.
+//!   A sample occludes by the larger of its two weights. It assumes that
+//!   what the camera sees are the fronts of solids: right for ground and
+//!   buildings, wrong for a thin sheet or a canopy. On the trench's exact
+//!   G-buffer it cuts the error after the fit by a third (RMSE 0.061 → 0.042
+//!   at S_r 3, S_h 32); on the box, the stairs and the tower, which hide
+//!   nothing that occludes, it adds 7–20 % (`pointao bench analytic`).
 //! - **g_light** = 1 − ⟨ω, n⟩ (`LightTerm::Slides`) with ω flipped into the
 //!   normal's hemisphere, so it lies in [0, 1] (clamped for the slightly
 //!   non-unit half-float normals); a pixel without a normal (0) gets

@@ -329,10 +329,11 @@ fn bench_analytic_draws_a_contact_sheet_a_row_per_scene() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let sheet = image::open(&png).unwrap().to_luma8();
-    // Six panels (truth, PointAO, SSAO small and large, EDL, Phong) of 64 px
-    // with 6 px gaps; a row is the panel, a 10 px label in a 22 px band and a gap.
+    // Seven panels (truth, PointAO, PointAO solid, SSAO small and large, EDL,
+    // Phong) of 64 px with 6 px gaps; a row is the panel, a 10 px label in a
+    // 22 px band and a gap.
     let (gap, band) = (6, 22);
-    assert_eq!(sheet.dimensions(), (6 * (64 + gap) + gap, 2 * (40 + band + gap)));
+    assert_eq!(sheet.dimensions(), (7 * (64 + gap) + gap, 2 * (40 + band + gap)));
     // The box's PointAO panel is a picture, not a flat grey: its surface
     // pixels (the background is black) spread; a constant term fits to one grey.
     let pointao: Vec<f64> = (band..band + 40)
