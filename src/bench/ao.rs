@@ -99,23 +99,24 @@ pub fn default_grid(fov_y: f32) -> Vec<AoSetting> {
     grid
 }
 
-/// Both methods' cheap corner: few hemispheres and samples, at full
-/// resolution and with the same cost knobs (half resolution, interleaving,
-/// both), so that the low end of each front compares like with like, down
-/// to EDL's cost. At full resolution only what the main grid lacks: PointAO
-/// with 2 samples a hemisphere, SSAO with 4.
+/// Both methods' cheap corner: few samples, at full resolution and with the
+/// same cost knobs (half resolution, interleaving, both), so that the low
+/// end of each front compares like with like, down to EDL's cost. Both
+/// reach 32 samples a pixel in all: PointAO S_r 1–4 (every hemisphere count
+/// of the main grid) × S_h 2–8, SSAO 4–32. At full resolution only what the
+/// main grid lacks: PointAO with 2 samples a hemisphere, SSAO with 4.
 fn cheap_grid(fov_y: f32) -> Vec<AoSetting> {
     let half = AoCost { resolution: AoResolution::Half, ..AoCost::default() };
     let knobs = [
         ("", AoCost::default(), &[2][..], &[4][..]),
-        (" half", half, &[2, 4, 8][..], &[4, 8, 16][..]),
-        (" interleave 4", AoCost { interleave: 4, ..AoCost::default() }, &[2, 4, 8][..], &[4, 8, 16][..]),
-        (" half interleave 2", AoCost { interleave: 2, ..half }, &[2, 4, 8][..], &[4, 8, 16][..]),
+        (" half", half, &[2, 4, 8][..], &[4, 8, 16, 32][..]),
+        (" interleave 4", AoCost { interleave: 4, ..AoCost::default() }, &[2, 4, 8][..], &[4, 8, 16, 32][..]),
+        (" half interleave 2", AoCost { interleave: 2, ..half }, &[2, 4, 8][..], &[4, 8, 16, 32][..]),
     ];
     let mut grid = Vec::new();
     for (label, cost, pointao_samples, ssao_samples) in knobs {
         for (method, solid) in [("pointao-cheap", false), ("pointao-solid-cheap", true)] {
-            for s_r in [1, 2, 3] {
+            for s_r in [1, 2, 3, 4] {
                 for &s_h in pointao_samples {
                     let mut params = ShadeParams { cost, ..ShadeParams::new(Shading::PointAo, fov_y) };
                     params.ao = AoParams { hemispheres: s_r, samples: s_h, solid, ..params.ao };
