@@ -347,6 +347,25 @@ fn bench_analytic_draws_a_contact_sheet_a_row_per_scene() {
     assert!(sd > 5.0, "PointAO panel nearly flat: standard deviation {sd:.1} grey levels");
 }
 
+/// The CPU term of `params` (its fov replaced by the camera's) on the
+/// trench's exact G-buffer from the scene's own view at 240×135, scored per
+/// region against the exact AO (64 rays, occluders within 2 m).
+fn trench_scores(params: &ShadeParams) -> Vec<pointao::shading::metrics::RegionScore> {
+    let c = config(SceneKind::Trench, 0.05, 0.0, 1);
+    let (eye, target) = c.world_view();
+    let camera = Camera::new(eye, target, 60.0);
+    let (w, h) = (240, 135);
+    let truth_params = TruthParams { rays: 64, max_distance: 2.0, seed: 1, ..Default::default() };
+    let scene = c.world_scene();
+    let truth = analytic_ao(&scene, &camera, w, h, &truth_params);
+    let frame = FrameConsts::new(w, h, camera.fov_y as f32);
+    let normals = truth.view_normals(&camera);
+    let params = ShadeParams { fov_y: frame.fov_y, ..*params };
+    let term = pointao::shading::cpu::term(&truth.image.depth, &normals, &frame, &params);
+    let masks = regions(&scene, &truth, &RegionParams::default());
+    compare_with_truth(&term, &truth.image.depth, &truth, &masks).regions
+}
+
 #[test]
 fn pointao_follows_the_truth_in_the_trench_crease_and_behind_its_rim() {
     // The far wall is seen at a grazing angle, and its occluders (the rim of
@@ -356,23 +375,7 @@ fn pointao_follows_the_truth_in_the_trench_crease_and_behind_its_rim() {
     // came out "far in front", the δ(l) ramp dropped them, and the term ran
     // against the truth in the crease and behind the rim (r −0.67 and −0.48
     // at 320×180).
-    let c = config(SceneKind::Trench, 0.05, 0.0, 1);
-    let (eye, target) = c.world_view();
-    let camera = Camera::new(eye, target, 60.0);
-    let (w, h) = (240, 135);
-    let params = TruthParams { rays: 64, max_distance: 2.0, seed: 1, ..Default::default() };
-    let scene = c.world_scene();
-    let truth = analytic_ao(&scene, &camera, w, h, &params);
-    let frame = FrameConsts::new(w, h, camera.fov_y as f32);
-    let normals = truth.view_normals(&camera);
-    let term = pointao::shading::cpu::term(
-        &truth.image.depth,
-        &normals,
-        &frame,
-        &ShadeParams::new(Shading::PointAo, frame.fov_y),
-    );
-    let masks = regions(&scene, &truth, &RegionParams::default());
-    let scores = compare_with_truth(&term, &truth.image.depth, &truth, &masks).regions;
+    let scores = trench_scores(&ShadeParams::new(Shading::PointAo, 1.0));
     println!("{scores:?}");
     for region in [Region::Crease, Region::Behind] {
         let s = scores.iter().find(|s| s.region == region).unwrap();
@@ -387,22 +390,10 @@ fn solid_surfaces_let_the_trench_near_wall_the_camera_cannot_see_occlude_the_far
     // the rim occludes; with it, samples whose points lie behind the near
     // ground (inside the near side, or in the trench behind the rim) do
     // too, and the term follows the truth more closely.
-    let c = config(SceneKind::Trench, 0.05, 0.0, 1);
-    let (eye, target) = c.world_view();
-    let camera = Camera::new(eye, target, 60.0);
-    let (w, h) = (240, 135);
-    let params = TruthParams { rays: 64, max_distance: 2.0, seed: 1, ..Default::default() };
-    let scene = c.world_scene();
-    let truth = analytic_ao(&scene, &camera, w, h, &params);
-    let frame = FrameConsts::new(w, h, camera.fov_y as f32);
-    let normals = truth.view_normals(&camera);
-    let masks = regions(&scene, &truth, &RegionParams::default());
     let score = |solid: bool| {
-        let mut p = ShadeParams::new(Shading::PointAo, frame.fov_y);
+        let mut p = ShadeParams::new(Shading::PointAo, 1.0);
         p.ao.solid = solid;
-        let term = pointao::shading::cpu::term(&truth.image.depth, &normals, &frame, &p);
-        let all = compare_with_truth(&term, &truth.image.depth, &truth, &masks).regions;
-        all.into_iter().find(|s| s.region == Region::All).unwrap()
+        trench_scores(&p).into_iter().find(|s| s.region == Region::All).unwrap()
     };
     let (off, on) = (score(false), score(true));
     println!("solid off {off:?}\nsolid on {on:?}");
