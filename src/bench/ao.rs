@@ -102,9 +102,10 @@ pub fn default_grid(fov_y: f32) -> Vec<AoSetting> {
 /// Both methods' cheap corner: few samples, at full resolution and with the
 /// same cost knobs (half resolution, interleaving, both), so that the low
 /// end of each front compares like with like, down to EDL's cost. Both
-/// reach 32 samples a pixel in all: PointAO S_r 1–4 (every hemisphere count
-/// of the main grid) × S_h 2–8, SSAO 4–32. At full resolution only what the
-/// main grid lacks: PointAO with 2 samples a hemisphere, SSAO with 4.
+/// reach 32 samples in all: PointAO S_r 1–4 (every hemisphere count of the
+/// main grid) × S_h 2–8, SSAO 4–32 (interleaved, the tile's; each pixel
+/// takes ⌈S / N²⌉). At full resolution only what the main grid lacks:
+/// PointAO with 2 samples a hemisphere, SSAO with 4.
 fn cheap_grid(fov_y: f32) -> Vec<AoSetting> {
     let half = AoCost { resolution: AoResolution::Half, ..AoCost::default() };
     let knobs = [
