@@ -28,7 +28,10 @@ pub struct AnalyticBench {
     /// Occluders farther than this from the surface (metres) did not count; `None`: any did.
     pub max_distance: Option<f64>,
     /// (method, comparison) for every method but `none`, in [`Shading::ALL`]'s order.
-    pub scores: Vec<(Shading, TruthComparison)>,
+    /// (method, its scores): every method's default, then PointAO with the
+    /// solid test ("pointao-solid"), the knob for occluders the G-buffer
+    /// cannot hold.
+    pub scores: Vec<(String, TruthComparison)>,
 }
 
 /// Casts the exact AO of `config`'s scene seen by `camera` at `w`×`h` and
@@ -44,7 +47,13 @@ pub fn bench_analytic(
     let truth = analytic_truth::analytic_ao(&scene, camera, w, h, params);
     let truth_seconds = t.elapsed().as_secs_f64();
     let regions = analytic_truth::regions(&scene, &truth, &analytic_truth::RegionParams::default());
-    let scores = metrics::score_methods_on_exact_gbuffer(&truth, camera, &regions);
+    let mut scores: Vec<(String, TruthComparison)> = metrics::score_methods_on_exact_gbuffer(&truth, camera, &regions)
+        .into_iter()
+        .map(|(shading, c)| (shading.name().to_string(), c))
+        .collect();
+    let mut solid = ShadeParams::new(Shading::PointAo, camera.fov_y as f32);
+    solid.ao.solid = true;
+    scores.push(("pointao-solid".into(), metrics::score_on_exact_gbuffer(&truth, camera, &regions, &solid)));
     AnalyticBench {
         scene: config.scene.name(),
         camera: *camera,
@@ -99,7 +108,7 @@ impl AnalyticBench {
         let methods: Vec<_> = self
             .scores
             .iter()
-            .map(|(s, c)| serde_json::json!({"method": s.name(), "fit": c.fit, "regions": c.regions}))
+            .map(|(method, c)| serde_json::json!({"method": method, "fit": c.fit, "regions": c.regions}))
             .collect();
         serde_json::json!({
             "scene": self.scene,
@@ -126,11 +135,11 @@ impl AnalyticBench {
         );
         s += "| method | region | pixels | r | RMSE after fit | truth noise |\n| --- | --- | ---: | ---: | ---: | ---: |\n";
         let opt = |v: Option<f64>| v.map_or_else(|| "–".to_string(), |v| format!("{v:.4}"));
-        for (shading, c) in &self.scores {
+        for (method, c) in &self.scores {
             for r in &c.regions {
                 s += &format!(
                     "| {} | {} | {} | {} | {} | {:.4} |\n",
-                    shading.name(),
+                    method,
                     r.region.name(),
                     r.pixels,
                     opt(r.r),
@@ -167,7 +176,7 @@ pub fn plot(benches: &[AnalyticBench], (w, h): (u32, u32)) -> Result<image::Rgba
     let title = "Pearson r of each method's AO term with the exact AO";
     let k = (f64::from(w) / 900.0).min(f64::from(h) / 520.0).clamp(0.6, 3.0);
     let methods: Vec<&str> =
-        benches.first().map(|b| b.scores.iter().map(|(s, _)| s.name()).collect()).unwrap_or_default();
+        benches.first().map(|b| b.scores.iter().map(|(m, _)| m.as_str()).collect()).unwrap_or_default();
     let colours = method_colours(&methods);
     let lowest = benches
         .iter()

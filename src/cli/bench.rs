@@ -66,7 +66,8 @@ pub enum BenchCommand {
         json: bool,
     },
     /// The methods on an analytic scene's exact G-buffer (no points, no GPU): each default term's CPU reference
-    /// against the exact AO cast at the scene's boxes, per region (all, crease, open ground, behind nearer objects).
+    /// (and PointAO with --ao-solid on) against the exact AO cast at the scene's boxes, per region (all, crease,
+    /// open ground, behind nearer objects).
     Analytic {
         /// The scenes (as `synth --scene` writes them, at the default offset), comma-separated.
         #[arg(long, value_enum, value_delimiter = ',', default_values_t = [SceneArg::Box])]

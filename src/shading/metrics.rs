@@ -150,17 +150,28 @@ pub fn score_methods_on_exact_gbuffer(
     camera: &crate::camera::Camera,
     regions: &[(Region, Vec<bool>)],
 ) -> Vec<(Shading, TruthComparison)> {
-    let t = &truth.image;
-    let normals = truth.view_normals(camera);
-    let frame = FrameConsts::new(t.width, t.height, camera.fov_y as f32);
+    let fov_y = camera.fov_y as f32;
     Shading::ALL
         .iter()
         .filter(|&&s| s != Shading::None)
-        .map(|&shading| {
-            let term = super::cpu::term(&t.depth, &normals, &frame, &ShadeParams::new(shading, frame.fov_y));
-            (shading, compare_with_truth(&term, &t.depth, truth, regions))
-        })
+        .map(|&shading| (shading, score_on_exact_gbuffer(truth, camera, regions, &ShadeParams::new(shading, fov_y))))
         .collect()
+}
+
+/// One setting's CPU reference on the truth's exact G-buffer, scored
+/// against it (`params.fov_y` replaced by the camera's).
+pub fn score_on_exact_gbuffer(
+    truth: &AnalyticTruth,
+    camera: &crate::camera::Camera,
+    regions: &[(Region, Vec<bool>)],
+    params: &ShadeParams,
+) -> TruthComparison {
+    let t = &truth.image;
+    let normals = truth.view_normals(camera);
+    let frame = FrameConsts::new(t.width, t.height, camera.fov_y as f32);
+    let params = ShadeParams { fov_y: frame.fov_y, ..*params };
+    let term = super::cpu::term(&t.depth, &normals, &frame, &params);
+    compare_with_truth(&term, &t.depth, truth, regions)
 }
 
 #[cfg(test)]

@@ -286,7 +286,7 @@ fn bench_analytic_scores_every_method_per_region() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let methods: Vec<&str> = v["methods"].as_array().unwrap().iter().map(|m| m["method"].as_str().unwrap()).collect();
-    assert_eq!(methods, ["phong", "ssao", "edl", "pointao"]);
+    assert_eq!(methods, ["phong", "ssao", "edl", "pointao", "pointao-solid"]);
     for m in v["methods"].as_array().unwrap() {
         let regions: Vec<&str> =
             m["regions"].as_array().unwrap().iter().map(|r| r["region"].as_str().unwrap()).collect();

@@ -123,7 +123,7 @@ fn bench_analytic_draws_its_plot_and_keeps_its_json() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["scene"], "box", "one scene: the same object as before");
-    assert_eq!(v["methods"].as_array().unwrap().len(), 4);
+    assert_eq!(v["methods"].as_array().unwrap().len(), 5);
     let img = reopen(&png);
     assert_eq!(img.dimensions(), (600, 360));
     // Bars in the methods' colours, the dashed target line, and the title's text.
