@@ -27,11 +27,18 @@ pub struct AnalyticBench {
     pub truth_seconds: f64,
     /// Occluders farther than this from the surface (metres) did not count; `None`: any did.
     pub max_distance: Option<f64>,
-    /// (method, comparison) for every method but `none`, in [`Shading::ALL`]'s order.
-    /// (method, its scores): every method's default, then PointAO with the
-    /// solid test ("pointao-solid"), the knob for occluders the G-buffer
-    /// cannot hold.
+    /// (method, its scores): every method's default but `none`'s, in
+    /// [`Shading::ALL`]'s order, then PointAO with the solid test
+    /// ("pointao-solid"), the knob for occluders the G-buffer cannot hold.
     pub scores: Vec<(String, TruthComparison)>,
+}
+
+/// PointAO's defaults with the solid test on (`--ao-solid on`), scored and
+/// drawn beside the defaults.
+fn solid_pointao(fov_y: f32) -> ShadeParams {
+    let mut p = ShadeParams::new(Shading::PointAo, fov_y);
+    p.ao.solid = true;
+    p
 }
 
 /// Casts the exact AO of `config`'s scene seen by `camera` at `w`×`h` and
@@ -47,13 +54,16 @@ pub fn bench_analytic(
     let truth = analytic_truth::analytic_ao(&scene, camera, w, h, params);
     let truth_seconds = t.elapsed().as_secs_f64();
     let regions = analytic_truth::regions(&scene, &truth, &analytic_truth::RegionParams::default());
-    let mut scores: Vec<(String, TruthComparison)> = metrics::score_methods_on_exact_gbuffer(&truth, camera, &regions)
-        .into_iter()
-        .map(|(shading, c)| (shading.name().to_string(), c))
+    let fov_y = camera.fov_y as f32;
+    let mut methods: Vec<(String, ShadeParams)> = Shading::ALL
+        .iter()
+        .filter(|&&s| s != Shading::None)
+        .map(|&s| (s.name().to_string(), ShadeParams::new(s, fov_y)))
         .collect();
-    let mut solid = ShadeParams::new(Shading::PointAo, camera.fov_y as f32);
-    solid.ao.solid = true;
-    scores.push(("pointao-solid".into(), metrics::score_on_exact_gbuffer(&truth, camera, &regions, &solid)));
+    methods.push(("pointao-solid".into(), solid_pointao(fov_y)));
+    let settings: Vec<ShadeParams> = methods.iter().map(|(_, p)| *p).collect();
+    let comparisons = metrics::score_on_exact_gbuffer(&truth, camera, &regions, &settings);
+    let scores = methods.into_iter().map(|(name, _)| name).zip(comparisons).collect();
     AnalyticBench {
         scene: config.scene.name(),
         camera: *camera,
@@ -88,9 +98,7 @@ impl AnalyticBench {
         let mut panels = vec![(format!("{}: exact AO", self.scene), self.truth_image())];
         let mut settings = super::sheet::compared_settings(frame.fov_y);
         // PointAO with the solid test beside the default: what `--ao-solid on` adds.
-        let mut solid = ShadeParams::new(Shading::PointAo, frame.fov_y);
-        solid.ao.solid = true;
-        settings.insert(1, ("pointao --ao-solid on".into(), solid));
+        settings.insert(1, ("pointao --ao-solid on".into(), solid_pointao(frame.fov_y)));
         for (label, params) in settings {
             let term = crate::shading::cpu::term(&t.image.depth, &normals, &frame, &params);
             let (a, b) = metrics::fit(&term, &t.image.ao, &covered).unwrap_or((0.0, 0.0));

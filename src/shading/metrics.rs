@@ -8,7 +8,7 @@
 //! scores. Everything is computed in f64 with centred two-pass sums.
 
 use super::analytic_truth::{AnalyticTruth, Region};
-use super::{FrameConsts, ShadeParams, Shading};
+use super::{FrameConsts, ShadeParams};
 
 /// A variance at or below this share of the mean square is a constant image.
 const CONSTANT: f64 = 1e-12;
@@ -141,37 +141,27 @@ pub fn compare_with_truth(
     TruthComparison { fit, regions }
 }
 
-/// Every shading method's default CPU reference ([`super::cpu::term`]) on
-/// the truth's exact G-buffer (its depth and exact normals), scored against
-/// it: the methods' own error, without the splatting's. The field of view
-/// is the camera's. (method, comparison) for every method of [`Shading::ALL`] but `none`, in its order.
-pub fn score_methods_on_exact_gbuffer(
-    truth: &AnalyticTruth,
-    camera: &crate::camera::Camera,
-    regions: &[(Region, Vec<bool>)],
-) -> Vec<(Shading, TruthComparison)> {
-    let fov_y = camera.fov_y as f32;
-    Shading::ALL
-        .iter()
-        .filter(|&&s| s != Shading::None)
-        .map(|&shading| (shading, score_on_exact_gbuffer(truth, camera, regions, &ShadeParams::new(shading, fov_y))))
-        .collect()
-}
-
-/// One setting's CPU reference on the truth's exact G-buffer, scored
-/// against it (`params.fov_y` replaced by the camera's).
+/// Each setting's CPU reference ([`super::cpu::term`]) on the truth's exact
+/// G-buffer (its depth and exact normals, derived once for all settings),
+/// scored against it: the methods' own error, without the splatting's. Each
+/// setting's field of view is replaced by the camera's. One comparison per
+/// setting, in order.
 pub fn score_on_exact_gbuffer(
     truth: &AnalyticTruth,
     camera: &crate::camera::Camera,
     regions: &[(Region, Vec<bool>)],
-    params: &ShadeParams,
-) -> TruthComparison {
+    settings: &[ShadeParams],
+) -> Vec<TruthComparison> {
     let t = &truth.image;
     let normals = truth.view_normals(camera);
     let frame = FrameConsts::new(t.width, t.height, camera.fov_y as f32);
-    let params = ShadeParams { fov_y: frame.fov_y, ..*params };
-    let term = super::cpu::term(&t.depth, &normals, &frame, &params);
-    compare_with_truth(&term, &t.depth, truth, regions)
+    settings
+        .iter()
+        .map(|params| {
+            let term = super::cpu::term(&t.depth, &normals, &frame, &ShadeParams { fov_y: frame.fov_y, ..*params });
+            compare_with_truth(&term, &t.depth, truth, regions)
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -90,7 +90,8 @@
 //!   buildings, wrong for a thin sheet or a canopy. On the trench's exact
 //!   G-buffer it cuts the error after the fit by a third (RMSE 0.061 → 0.042
 //!   at S_r 3, S_h 32); on the box, the stairs and the tower, which hide
-//!   nothing that occludes, it adds 7–20 % (`pointao bench analytic`).
+//!   nothing that occludes, it adds 7–21 % at that setting (`pointao bench
+//!   analytic`), so it stays off by default.
 //! - **g_light** = 1 − ⟨ω, n⟩ (`LightTerm::Slides`) with ω flipped into the
 //!   normal's hemisphere, so it lies in [0, 1] (clamped for the slightly
 //!   non-unit half-float normals); a pixel without a normal (0) gets

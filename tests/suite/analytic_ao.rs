@@ -8,7 +8,7 @@ use glam::DVec3;
 use pointao::camera::Camera;
 use pointao::rng::SplitMix64;
 use pointao::shading::analytic_truth::{analytic_ao, ao_at, regions, AnalyticTruth, Region, RegionParams};
-use pointao::shading::metrics::{compare_with_truth, fitted_rmse, pearson};
+use pointao::shading::metrics::{compare_with_truth, fitted_rmse, pearson, score_on_exact_gbuffer};
 use pointao::shading::truth::TruthParams;
 use pointao::shading::{FrameConsts, ShadeParams, Shading};
 use pointao::synth::analytic::{AnalyticScene, SceneKind};
@@ -358,12 +358,8 @@ fn trench_scores(params: &ShadeParams) -> Vec<pointao::shading::metrics::RegionS
     let truth_params = TruthParams { rays: 64, max_distance: 2.0, seed: 1, ..Default::default() };
     let scene = c.world_scene();
     let truth = analytic_ao(&scene, &camera, w, h, &truth_params);
-    let frame = FrameConsts::new(w, h, camera.fov_y as f32);
-    let normals = truth.view_normals(&camera);
-    let params = ShadeParams { fov_y: frame.fov_y, ..*params };
-    let term = pointao::shading::cpu::term(&truth.image.depth, &normals, &frame, &params);
     let masks = regions(&scene, &truth, &RegionParams::default());
-    compare_with_truth(&term, &truth.image.depth, &truth, &masks).regions
+    score_on_exact_gbuffer(&truth, &camera, &masks, &[*params]).remove(0).regions
 }
 
 #[test]
