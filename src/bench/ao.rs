@@ -105,7 +105,11 @@ pub fn default_grid(fov_y: f32) -> Vec<AoSetting> {
 /// reach 32 samples in all: PointAO S_r 1–4 (every hemisphere count of the
 /// main grid) × S_h 2–8, SSAO 4–32 (interleaved, the tile's; each pixel
 /// takes ⌈S / N²⌉). At full resolution only what the main grid lacks:
-/// PointAO with 2 samples a hemisphere, SSAO with 4.
+/// PointAO with 2 samples a hemisphere, SSAO with 4. Each setting at its
+/// method's default radius and at twice it (PointAO's hemisphere radii all
+/// double), so that a cheap setting with few hemispheres can keep the reach
+/// of the default's outer one (S_r 2 at 2× radius reaches as far as S_r 3 at
+/// 1×), and SSAO is offered the same.
 fn cheap_grid(fov_y: f32) -> Vec<AoSetting> {
     let half = AoCost { resolution: AoResolution::Half, ..AoCost::default() };
     let knobs = [
@@ -116,23 +120,36 @@ fn cheap_grid(fov_y: f32) -> Vec<AoSetting> {
     ];
     let mut grid = Vec::new();
     for (label, cost, pointao_samples, ssao_samples) in knobs {
-        for (method, solid) in [("pointao-cheap", false), ("pointao-solid-cheap", true)] {
-            for s_r in [1, 2, 3, 4] {
-                for &s_h in pointao_samples {
-                    let mut params = ShadeParams { cost, ..ShadeParams::new(Shading::PointAo, fov_y) };
-                    params.ao = AoParams { hemispheres: s_r, samples: s_h, solid, ..params.ao };
-                    grid.push(AoSetting {
-                        method: method.into(),
-                        settings: format!("S_r={s_r} S_h={s_h}{label}"),
-                        params,
-                    });
+        for (radius_label, scale) in [("", 1.0), (" radius×2", 2.0)] {
+            for (method, solid) in [("pointao-cheap", false), ("pointao-solid-cheap", true)] {
+                for s_r in [1, 2, 3, 4] {
+                    for &s_h in pointao_samples {
+                        let mut params = ShadeParams { cost, ..ShadeParams::new(Shading::PointAo, fov_y) };
+                        params.ao = AoParams {
+                            hemispheres: s_r,
+                            samples: s_h,
+                            solid,
+                            radius: scale * params.ao.radius,
+                            ..params.ao
+                        };
+                        grid.push(AoSetting {
+                            method: method.into(),
+                            settings: format!("S_r={s_r} S_h={s_h}{label}{radius_label}"),
+                            params,
+                        });
+                    }
                 }
             }
-        }
-        for &samples in ssao_samples {
-            let mut params = ShadeParams { cost, ..ShadeParams::new(Shading::Ssao, fov_y) };
-            params.ssao.samples = samples;
-            grid.push(AoSetting { method: "ssao-cheap".into(), settings: format!("samples={samples}{label}"), params });
+            for &samples in ssao_samples {
+                let mut params = ShadeParams { cost, ..ShadeParams::new(Shading::Ssao, fov_y) };
+                params.ssao.samples = samples;
+                params.ssao.radius *= scale;
+                grid.push(AoSetting {
+                    method: "ssao-cheap".into(),
+                    settings: format!("samples={samples}{label}{radius_label}"),
+                    params,
+                });
+            }
         }
     }
     grid
@@ -597,6 +614,33 @@ mod tests {
         // A constant term fits to the mean: its RMSE is the truth's deviation.
         let (rmse, _) = compare(&[0.5; 64], &y, &mask, 8, 8);
         assert!(rmse > 0.1);
+    }
+
+    #[test]
+    fn the_cheap_corner_offers_both_methods_the_same_knobs_and_radii() {
+        // The fronts compare like with like only if neither method is given
+        // a cost knob or a radius the other lacks.
+        let fov = 1.0;
+        let defaults =
+            (ShadeParams::new(Shading::PointAo, fov).ao.radius, ShadeParams::new(Shading::Ssao, fov).ssao.radius);
+        let knobs_of = |method: &str| {
+            let mut knobs: Vec<(AoResolution, u32, u32)> = cheap_grid(fov)
+                .iter()
+                .filter(|s| s.method.starts_with(method))
+                .map(|s| {
+                    let p = &s.params;
+                    let radius = if method == "ssao" { p.ssao.radius / defaults.1 } else { p.ao.radius / defaults.0 };
+                    assert!(s.settings.contains("radius×2") == (radius == 2.0), "{} {}", s.method, s.settings);
+                    (p.cost.resolution, p.cost.interleave, radius as u32)
+                })
+                .collect();
+            knobs.sort_by_key(|k| (k.0 == AoResolution::Half, k.1, k.2));
+            knobs.dedup();
+            knobs
+        };
+        let pointao = knobs_of("pointao");
+        assert_eq!(pointao.len(), 8, "{pointao:?}");
+        assert_eq!(pointao, knobs_of("ssao"));
     }
 
     #[test]
