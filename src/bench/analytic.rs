@@ -98,7 +98,8 @@ impl AnalyticBench {
         let mut panels = vec![(format!("{}: exact AO", self.scene), self.truth_image())];
         let mut settings = super::sheet::compared_settings(frame.fov_y);
         // PointAO with the solid test beside the default: what `--ao-solid on` adds.
-        settings.insert(1, ("pointao --ao-solid on".into(), solid_pointao(frame.fov_y)));
+        let after_pointao = settings.iter().position(|(_, p)| p.shading == Shading::PointAo).map_or(0, |i| i + 1);
+        settings.insert(after_pointao, ("pointao --ao-solid on".into(), solid_pointao(frame.fov_y)));
         for (label, params) in settings {
             let term = crate::shading::cpu::term(&t.image.depth, &normals, &frame, &params);
             let (a, b) = metrics::fit(&term, &t.image.ao, &covered).unwrap_or((0.0, 0.0));

@@ -347,10 +347,11 @@ fn bench_analytic_draws_a_contact_sheet_a_row_per_scene() {
     assert!(sd > 5.0, "PointAO panel nearly flat: standard deviation {sd:.1} grey levels");
 }
 
-/// The CPU term of `params` (its fov replaced by the camera's) on the
-/// trench's exact G-buffer from the scene's own view at 240×135, scored per
-/// region against the exact AO (64 rays, occluders within 2 m).
-fn trench_scores(params: &ShadeParams) -> Vec<pointao::shading::metrics::RegionScore> {
+/// The CPU term of each of `settings` (its fov replaced by the camera's) on
+/// the trench's exact G-buffer from the scene's own view at 240×135, scored
+/// per region against the exact AO (64 rays, occluders within 2 m), cast
+/// once for all settings. One list of region scores per setting, in order.
+fn trench_scores(settings: &[ShadeParams]) -> Vec<Vec<pointao::shading::metrics::RegionScore>> {
     let c = config(SceneKind::Trench, 0.05, 0.0, 1);
     let (eye, target) = c.world_view();
     let camera = Camera::new(eye, target, 60.0);
@@ -359,7 +360,7 @@ fn trench_scores(params: &ShadeParams) -> Vec<pointao::shading::metrics::RegionS
     let scene = c.world_scene();
     let truth = analytic_ao(&scene, &camera, w, h, &truth_params);
     let masks = regions(&scene, &truth, &RegionParams::default());
-    score_on_exact_gbuffer(&truth, &camera, &masks, &[*params]).remove(0).regions
+    score_on_exact_gbuffer(&truth, &camera, &masks, settings).into_iter().map(|c| c.regions).collect()
 }
 
 #[test]
@@ -371,7 +372,7 @@ fn pointao_follows_the_truth_in_the_trench_crease_and_behind_its_rim() {
     // came out "far in front", the δ(l) ramp dropped them, and the term ran
     // against the truth in the crease and behind the rim (r −0.67 and −0.48
     // at 320×180).
-    let scores = trench_scores(&ShadeParams::new(Shading::PointAo, 1.0));
+    let scores = trench_scores(&[ShadeParams::new(Shading::PointAo, 1.0)]).remove(0);
     println!("{scores:?}");
     for region in [Region::Crease, Region::Behind] {
         let s = scores.iter().find(|s| s.region == region).unwrap();
@@ -386,12 +387,16 @@ fn solid_surfaces_let_the_trench_near_wall_the_camera_cannot_see_occlude_the_far
     // the rim occludes; with it, samples whose points lie behind the near
     // ground (inside the near side, or in the trench behind the rim) do
     // too, and the term follows the truth more closely.
-    let score = |solid: bool| {
+    let pointao = |solid: bool| {
         let mut p = ShadeParams::new(Shading::PointAo, 1.0);
         p.ao.solid = solid;
-        trench_scores(&p).into_iter().find(|s| s.region == Region::All).unwrap()
+        p
     };
-    let (off, on) = (score(false), score(true));
+    let all: Vec<_> = trench_scores(&[pointao(false), pointao(true)])
+        .into_iter()
+        .map(|regions| regions.into_iter().find(|s| s.region == Region::All).unwrap())
+        .collect();
+    let (off, on) = (&all[0], &all[1]);
     println!("solid off {off:?}\nsolid on {on:?}");
     let (e_off, e_on) = (off.rmse_fit.unwrap(), on.rmse_fit.unwrap());
     assert!(e_on < 0.85 * e_off, "solid: RMSE {e_on:.4} against {e_off:.4} without");
