@@ -27,6 +27,19 @@ pub mod ao_cost;
 pub use crate::stats::median;
 
 /// A one-line description of the machine, for every report.
+/// CPU time this process has used so far (all threads, user and system), s.
+/// On a CPU adapter the frame's work is the rasterizer's threads' CPU time,
+/// which other jobs on a shared machine do not inflate as they do wall time.
+pub fn process_cpu_seconds() -> f64 {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } != 0 {
+        return 0.0;
+    }
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    seconds(usage.ru_utime) + seconds(usage.ru_stime)
+}
+
 pub fn machine() -> String {
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0);
     let cpu = std::fs::read_to_string("/proc/cpuinfo")

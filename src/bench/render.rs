@@ -10,12 +10,20 @@
 //! path's last view once everything it selects is loaded, timed over
 //! [`SETTLED_FRAMES`] frames, so a frame figure does not depend on how much
 //! of the run was spent loading. A comparison quotes both, from one run.
+//!
+//! Every frame is shaded as the view's `--shading` says, inside the timed
+//! span: a frame figure is the whole frame a user sees (EDL, PointAO, ...),
+//! as a peer's frame with its shading on is. The settled frames also give
+//! their parts (splat, fill, normals on the GPU clock where the adapter has
+//! one; the shading by the wall clock), so a change can be told by the pass
+//! it moved.
 
 use super::median;
 use crate::camera::CameraPath;
 use crate::dataset::{Dataset, HierarchyLoaded};
 use crate::render::holes::{depth_hole_stats, HoleStats};
 use crate::render::{FrameSettings, RenderContext, RenderError, Renderer, SplatMode};
+use crate::shading::{ShadeParams, ShadingPass};
 use crate::stream::{FrameStats, Session, SessionOptions};
 use serde::Serialize;
 use std::sync::Arc;
@@ -50,6 +58,26 @@ pub struct PathSummary {
     pub settled_median_frame_ms: f64,
     /// Points those settled frames drew.
     pub settled_points_drawn: u64,
+    /// The settled frames' parts, medians.
+    pub settled: SettledParts,
+}
+
+/// Where a settled frame's time goes, medians over [`SETTLED_FRAMES`]: GPU
+/// figures where the adapter has timestamp queries.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SettledParts {
+    /// The renderer's frame (splats, fill, normals), GPU clock.
+    pub gpu_ms: Option<f64>,
+    pub splat_gpu_ms: Option<f64>,
+    pub fill_gpu_ms: Option<f64>,
+    /// The shading pass, wall clock from the G-buffer done to the shaded image done.
+    pub shade_ms: f64,
+    /// The process's CPU time a settled frame (all threads: on a CPU adapter,
+    /// the rasterizer's), which other jobs on a shared machine do not
+    /// inflate as they do the wall clock.
+    pub cpu_ms: f64,
+    /// The hole fraction of the settled view.
+    pub holes: f64,
 }
 
 /// Frames timed at the path's end once its view is loaded (the settled median).
@@ -91,6 +119,8 @@ pub fn bench_render<E: From<RenderError>>(
     splats: &[SplatMode],
     options: SessionOptions,
     settings: FrameSettings,
+    // Its field of view is each frame's own.
+    shade: &ShadeParams,
 ) -> Result<RenderBench, E> {
     let mut paths = Vec::new();
     let mut dataset = String::new();
@@ -99,6 +129,7 @@ pub fn bench_render<E: From<RenderError>>(
         dataset = ds.path.display().to_string();
         let mut session = Session::new(ds, options);
         let mut renderer = Renderer::new(ctx, size.0, size.1);
+        let mut shading = ShadingPass::new(ctx, size.0, size.1);
         let mut stats = Vec::with_capacity(frames);
         let mut pictures: Vec<HoleStats> = Vec::with_capacity(frames);
         for i in 0..frames.max(1) {
@@ -107,6 +138,7 @@ pub fn bench_render<E: From<RenderError>>(
             let params = settings.params(&camera, size, splat);
             let started = Instant::now();
             let mut s = session.frame(ctx, &mut renderer, &camera, &params, false)?;
+            shading.run(ctx, &renderer, &ShadeParams { fov_y: params.fov_y, ..*shade })?;
             let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
             s.frame_ms = started.elapsed().as_secs_f64() * 1e3;
             // Outside the timed span: the picture's quality beside its cost.
@@ -131,12 +163,32 @@ pub fn bench_render<E: From<RenderError>>(
         let params = settings.params(&camera, size, splat);
         let converged = session.converge(ctx, &mut renderer, &camera, &params)?;
         let mut settled = Vec::with_capacity(SETTLED_FRAMES);
+        let mut settled_stats = Vec::with_capacity(SETTLED_FRAMES);
+        let mut shade_ms = Vec::with_capacity(SETTLED_FRAMES);
+        let mut cpu_ms = Vec::with_capacity(SETTLED_FRAMES);
         for _ in 0..SETTLED_FRAMES {
             let started = Instant::now();
-            session.frame(ctx, &mut renderer, &camera, &params, false)?;
+            let cpu_started = super::process_cpu_seconds();
+            let s = session.frame(ctx, &mut renderer, &camera, &params, false)?;
+            // A wait between the two parts, so the shading's share can be told.
+            let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+            let shading_started = Instant::now();
+            shading.run(ctx, &renderer, &ShadeParams { fov_y: params.fov_y, ..*shade })?;
             let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
             settled.push(started.elapsed().as_secs_f64() * 1e3);
+            shade_ms.push(shading_started.elapsed().as_secs_f64() * 1e3);
+            cpu_ms.push((super::process_cpu_seconds() - cpu_started) * 1e3);
+            settled_stats.push(s);
         }
+        let depth = renderer.read_linear_depth(ctx)?;
+        let settled_parts = SettledParts {
+            gpu_ms: median(&settled_stats.iter().filter_map(|s| s.gpu_ms).collect::<Vec<_>>()),
+            splat_gpu_ms: median(&settled_stats.iter().filter_map(|s| s.splat_gpu_ms).collect::<Vec<_>>()),
+            fill_gpu_ms: median(&settled_stats.iter().filter_map(|s| s.fill_gpu_ms).collect::<Vec<_>>()),
+            shade_ms: median(&shade_ms).unwrap_or_default(),
+            cpu_ms: median(&cpu_ms).unwrap_or_default(),
+            holes: depth_hole_stats(&depth, size.0 as usize, size.1 as usize).holes,
+        };
         paths.push(PathSummary {
             splat: format!("{splat:?}").to_lowercase(),
             // At least one frame, so the medians over every frame exist.
@@ -154,6 +206,7 @@ pub fn bench_render<E: From<RenderError>>(
             hierarchy: session.hierarchy_loaded(),
             settled_median_frame_ms: median(&settled).unwrap_or_default(),
             settled_points_drawn: converged.points_drawn,
+            settled: settled_parts,
             frames: stats,
         });
     }
@@ -174,17 +227,21 @@ pub fn bench_render<E: From<RenderError>>(
 impl RenderBench {
     pub fn table(&self) -> String {
         let mut out = String::from(
-            "| splat | frames | median ms | p95 ms | p95/median | settled median ms | median GPU ms | median splat GPU ms | median fill GPU ms | median points drawn | M points/s | splat M points/s | MB uploaded | holes | coverage | hierarchy KB read |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| splat | frames | median ms | p95 ms | p95/median | settled median ms | settled splat / fill / shade ms | settled holes | median GPU ms | median splat GPU ms | median fill GPU ms | median points drawn | M points/s | splat M points/s | MB uploaded | holes | coverage | hierarchy KB read |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for p in &self.paths {
             out += &format!(
-                "| {} | {} | {:.1} | {:.1} | {:.2} | {:.1} | {} | {} | {} | {:.0} | {:.2} | {} | {:.1} | {:.1} % | {:.1} % | {:.0} of {:.0} |\n",
+                "| {} | {} | {:.1} | {:.1} | {:.2} | {:.1} | {} / {} / {:.1} | {:.2} % | {} | {} | {} | {:.0} | {:.2} | {} | {:.1} | {:.1} % | {:.1} % | {:.0} of {:.0} |\n",
                 p.splat,
                 p.frames.len(),
                 p.median_frame_ms,
                 p.p95_frame_ms,
                 p.p95_frame_ms / p.median_frame_ms,
                 p.settled_median_frame_ms,
+                ms_or_dash(p.settled.splat_gpu_ms),
+                ms_or_dash(p.settled.fill_gpu_ms),
+                p.settled.shade_ms,
+                100.0 * p.settled.holes,
                 ms_or_dash(p.median_gpu_ms),
                 ms_or_dash(p.median_splat_gpu_ms),
                 ms_or_dash(p.median_fill_gpu_ms),

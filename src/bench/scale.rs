@@ -19,6 +19,7 @@ use crate::camera::CameraPath;
 use crate::convert::{ConvertError, ConvertOptions};
 use crate::dataset::{Dataset, DatasetError};
 use crate::render::{FrameSettings, RenderContext, RenderError, SplatMode};
+use crate::shading::ShadeParams;
 use crate::stream::SessionOptions;
 use crate::synth::{write_scene, SynthConfig, SynthError};
 use plotters::element::DashedPathElement;
@@ -66,6 +67,8 @@ pub struct ScaleOptions {
     pub splat: SplatMode,
     pub session: SessionOptions,
     pub frame: FrameSettings,
+    /// The frames' shading (each frame's field of view replaces `fov_y`).
+    pub shade: ShadeParams,
     /// Remove each size's dataset once measured (the LAS input is kept for the next run).
     pub remove_datasets: bool,
     pub progress: bool,
@@ -139,7 +142,17 @@ pub fn bench_scale(
         let open = || -> Result<_, ScaleError> { Ok(Arc::new(Dataset::open_paged(&dataset)?)) };
         let bounds = open()?.metadata.bounds.ok_or_else(|| ScaleError::Empty { path: dataset.clone() })?;
         let path = CameraPath::flythrough(bounds.min.into(), bounds.max.into());
-        let render = bench_render(&ctx, open, &path, opts.frames, opts.image, &[opts.splat], opts.session, opts.frame)?;
+        let render = bench_render(
+            &ctx,
+            open,
+            &path,
+            opts.frames,
+            opts.image,
+            &[opts.splat],
+            opts.session,
+            opts.frame,
+            &opts.shade,
+        )?;
         if opts.remove_datasets {
             std::fs::remove_dir_all(&dataset)
                 .map_err(|source| ScaleError::Scratch { path: dataset.clone(), source })?;

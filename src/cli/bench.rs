@@ -348,6 +348,7 @@ fn run_figures(b: BenchCommand) -> Result<()> {
                 splat: view.splat.into(),
                 session: view.session(),
                 frame: view.frame_settings(),
+                shade: view.shading.params(0.0),
                 remove_datasets: !keep_datasets,
                 progress: !json,
             };
@@ -397,6 +398,7 @@ fn render(
         &splats,
         view.session(),
         view.frame_settings(),
+        &view.shading.params(0.0),
     )?;
     if json {
         println!("{}", serde_json::to_string_pretty(&b)?);
