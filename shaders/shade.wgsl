@@ -1,6 +1,6 @@
 // The shading passes' uniform; the shading stage prepends this file to each
 // of its passes (WGSL has no includes).
-// Mirrors `ShadeUniform` in src/shading/uniform.rs (80 bytes).
+// Mirrors `ShadeUniform` in src/shading/uniform.rs (144 bytes).
 struct Shade {
     width: u32,
     height: u32,
@@ -22,4 +22,6 @@ struct Shade {
     skip_far: u32,
     solid: u32,
     _pad2: u32,
+    // EDL: its 8 neighbour offsets, two a row.
+    edl_offsets: array<vec4<i32>, 4>,
 };

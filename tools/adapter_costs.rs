@@ -26,6 +26,7 @@ const HEADER: &str = r#"
 @group(0) @binding(4) var output_rgba16: texture_storage_2d<rgba16float, write>;
 @group(0) @binding(2) var<storage, read> input_buffer: array<u32>;
 @group(0) @binding(3) var<storage, read_write> output_buffer: array<f32>;
+@group(0) @binding(5) var<uniform> offsets: array<vec4<i32>, 8>;
 const W: u32 = 1280u;
 const H: u32 = 720u;
 var<workgroup> tile: array<f32, 576>;
@@ -100,6 +101,16 @@ const KERNELS: &[(&str, u32, &str)] = &[
         16,
         "if id.x < W { output_buffer[id.y * W + id.x] = 1.0; return; } tile[li] = 1.0; workgroupBarrier(); output_buffer[0] = tile[255u - li];",
     ),
+    (
+        "EDL's loop: 9 texture loads, its 8 offsets from a storage buffer",
+        8,
+        "let p = vec2<i32>(id.xy); var s = f32(textureLoad(input, p, 0).x); for (var k = 0u; k < 8u; k++) { let q = clamp(p + vec2<i32>(i32(input_buffer[2u * k]), i32(input_buffer[2u * k + 1u])), vec2<i32>(0), vec2<i32>(i32(W) - 1, i32(H) - 1)); s += f32(textureLoad(input, q, 0).x); } textureStore(output, p, vec4<f32>(s));",
+    ),
+    (
+        "EDL's loop: 9 texture loads, its 8 offsets from a uniform array",
+        8,
+        "let p = vec2<i32>(id.xy); var s = f32(textureLoad(input, p, 0).x); for (var k = 0u; k < 8u; k++) { let q = clamp(p + offsets[k].xy, vec2<i32>(0), vec2<i32>(i32(W) - 1, i32(H) - 1)); s += f32(textureLoad(input, q, 0).x); } textureStore(output, p, vec4<f32>(s));",
+    ),
 ];
 
 fn main() {
@@ -133,6 +144,12 @@ fn main() {
         })
     };
     let (input_buffer, output_buffer) = (buffer(), buffer());
+    let offsets = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: 128,
+        usage: wgpu::BufferUsages::UNIFORM,
+        mapped_at_creation: false,
+    });
     println!("| work a pixel | ms a pass |\n|---|---:|");
     for &(what, side, body) in KERNELS {
         let source = format!(
@@ -168,6 +185,9 @@ fn main() {
         }
         if uses("input_buffer[") {
             entries.push(wgpu::BindGroupEntry { binding: 2, resource: input_buffer.as_entire_binding() });
+        }
+        if uses("offsets[") {
+            entries.push(wgpu::BindGroupEntry { binding: 5, resource: offsets.as_entire_binding() });
         }
         if uses("output_buffer[") {
             entries.push(wgpu::BindGroupEntry { binding: 3, resource: output_buffer.as_entire_binding() });

@@ -1,5 +1,5 @@
 //! The uniform every shading pass reads, mirrored by `struct Shade` at the
-//! top of each `shaders/shade_*.wgsl` and `shaders/ao_blur.wgsl` (64 bytes).
+//! top of each `shaders/shade_*.wgsl` and `shaders/ao_blur.wgsl` (144 bytes).
 
 /// Mirrors `struct Shade` in shaders/shade_*.wgsl and shaders/ao_blur.wgsl.
 #[repr(C)]
@@ -39,6 +39,12 @@ pub struct ShadeUniform {
     /// PointAO: 1 when samples hidden behind the seen surface occlude too ([`super::AoParams::solid`]).
     pub solid: u32,
     pub _pad: u32,
+    /// EDL: its 8 neighbour offsets (pixels), two a row as (x0, y0, x1, y1).
+    /// In the uniform rather than a sample table: on a CPU adapter a storage
+    /// read costs a loop over the SIMD lanes even where every lane reads the
+    /// same word, and the table reads were two thirds of EDL's pass there
+    /// (docs/benchmarks.md, "What a pass costs on lavapipe").
+    pub edl_offsets: [[i32; 4]; 4],
 }
 
-const _: () = assert!(std::mem::size_of::<ShadeUniform>() == 80);
+const _: () = assert!(std::mem::size_of::<ShadeUniform>() == 144);

@@ -325,7 +325,8 @@ fn every_shading_wgsl_file_validates_and_mirrors_the_uniform() {
             slope_bias,
             skip_rings,
             skip_far,
-            solid
+            solid,
+            edl_offsets
         ]
     );
     common::validate_wgsl(pointao::shading::SHADERS, &[shade]);

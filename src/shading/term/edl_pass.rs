@@ -1,35 +1,33 @@
 //! Eye-Dome Lighting's term pass (shaders/shade_edl.wgsl; the CPU twin: [`crate::shading::cpu::edl`]).
 
-use super::{depth_pass_shader, pipeline, SampleTable, TermPass};
+use super::{depth_pass_shader, pipeline, TermPass};
 use crate::render::RenderContext;
 use crate::shading::uniform::ShadeUniform;
-use crate::shading::{cpu, FrameConsts, ShadeParams};
+use crate::shading::{pattern, FrameConsts, ShadeParams};
 
 pub(crate) const SHADER: &str = depth_pass_shader!("shade_edl.wgsl");
 
-/// EDL's table (its 8 rounded neighbours) depends on the radius alone (as bits).
-#[derive(PartialEq)]
-struct TableKey {
-    radius: u32,
-}
-
+/// EDL samples no table: its 8 neighbours travel in the uniform.
 pub(crate) struct EdlPass {
     pipeline: wgpu::ComputePipeline,
-    table: SampleTable<TableKey>,
 }
 
 impl EdlPass {
     pub fn new(device: &wgpu::Device, layout: &wgpu::BindGroupLayout) -> EdlPass {
-        EdlPass { pipeline: pipeline(device, "shade_edl.wgsl", SHADER, layout), table: SampleTable::new() }
+        EdlPass { pipeline: pipeline(device, "shade_edl.wgsl", SHADER, layout) }
     }
 }
 
 impl TermPass for EdlPass {
-    fn prepare(&mut self, ctx: &RenderContext, params: &ShadeParams, _: &FrameConsts, uniform: &mut ShadeUniform) {
+    fn prepare(&mut self, _: &RenderContext, params: &ShadeParams, _: &FrameConsts, uniform: &mut ShadeUniform) {
         let edl = &params.edl;
         uniform.samples = 8;
         uniform.strength = if edl.strength.is_finite() { edl.strength.max(0.0) } else { 0.0 };
-        self.table.ensure(ctx, TableKey { radius: edl.radius.to_bits() }, || cpu::edl_table(edl));
+        let offsets = pattern::edl_offsets(edl.radius).map(|o| o.map(|v| v as i32));
+        uniform.edl_offsets = std::array::from_fn(|r| {
+            let (a, b) = (offsets[2 * r], offsets[2 * r + 1]);
+            [a[0], a[1], b[0], b[1]]
+        });
     }
 
     fn pipeline(&self) -> &wgpu::ComputePipeline {
@@ -37,6 +35,6 @@ impl TermPass for EdlPass {
     }
 
     fn table(&self) -> Option<&wgpu::Buffer> {
-        self.table.buffer()
+        None
     }
 }
