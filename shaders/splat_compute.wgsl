@@ -51,7 +51,8 @@ struct Dispatch {
     task_base: u32,
     task_count: u32,
     groups_x: u32,
-    _pad0: u32,
+    // 1: `radii` has a slot for each point of the frame's tasks.
+    cached: u32,
 };
 
 // Mirrors `SplatTask` in src/render/shader_structs.rs (8 bytes).
@@ -91,12 +92,19 @@ const MAX_RADIUS_PX: f32 = 64.0;
 const MIN_DISC_PX: f32 = 0.7072;
 // Blend off: how many ulps apart two passes' depths of one point may be.
 const TIE_ULPS: u32 = 4u;
+// `splat`'s `cached` when no radius is known (a splat's radius is at least 0.5).
+const NO_RADIUS: f32 = 0.0;
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<uniform> dispatch: Dispatch;
 @group(0) @binding(2) var<storage, read> tasks: array<Task>;
 @group(0) @binding(3) var<storage, read> draws: array<NodeDraw>;
 @group(0) @binding(4) var<storage, read> lods: array<LodNode>;
+// Per point slot of the frame's tasks (task × TASK_STEPS × WORKGROUP + its
+// place in the task), the splat radius the depth pass found (negative:
+// culled), so that the colour pass projects the point again but does not walk
+// the LOD tree again: the walk was a third of a pass on a CPU adapter.
+@group(0) @binding(5) var<storage, read_write> radii: array<f32>;
 @group(1) @binding(0) var<storage, read> points: array<PointVertex>;
 // Depth pass: the nearest depth bits per pixel.
 @group(2) @binding(0) var<storage, read_write> depth_bits: array<atomic<u32>>;
@@ -147,16 +155,19 @@ struct Job {
     end: u32,
     eye_from_node: vec3<f32>,
     lod: u32,
+    // The radius cache's slot of the task's first point.
+    slot: u32,
 };
 
 fn job(wg: vec3<u32>) -> Job {
     let t = wg.y * dispatch.groups_x + wg.x;
     if t >= dispatch.task_count {
-        return Job(0u, 0u, vec3<f32>(0.0), 0u);
+        return Job(0u, 0u, vec3<f32>(0.0), 0u, 0u);
     }
     let task = tasks[dispatch.task_base + t];
     let draw = draws[task.draw];
-    return Job(task.first, min(draw.end, task.first + TASK_STEPS * WORKGROUP), draw.eye_from_node, draw.lod);
+    let slot = (dispatch.task_base + t) * TASK_STEPS * WORKGROUP;
+    return Job(task.first, min(draw.end, task.first + TASK_STEPS * WORKGROUP), draw.eye_from_node, draw.lod, slot);
 }
 
 
@@ -168,8 +179,14 @@ struct Splat {
     depth: f32,
 };
 
-fn splat(position: vec3<f32>, eye_from_node: vec3<f32>, lod: u32) -> Splat {
+// The splat of a point whose radius `cached` holds (negative: culled), or,
+// with `cached` NO_RADIUS, whose radius comes from the size rule: the same
+// arithmetic either way, so both passes cover the same pixels.
+fn splat(position: vec3<f32>, eye_from_node: vec3<f32>, lod: u32, cached: f32) -> Splat {
     let culled = Splat(vec2<f32>(0.0), -1.0, 0.0);
+    if cached < 0.0 {
+        return culled;
+    }
     let p = eye_from_node + position;
     let clip = frame.clip_from_eye_relative * vec4<f32>(p, 1.0);
     if !(clip.w >= frame.near) {
@@ -179,9 +196,11 @@ fn splat(position: vec3<f32>, eye_from_node: vec3<f32>, lod: u32) -> Splat {
     if !(ndc.z >= MIN_DEPTH && ndc.z <= 1.0) {
         return culled;
     }
-    // The size rule both paths share (splat_lod.wgsl), as a radius.
-    let size_px = splat_size_px(p, lod, clip.w);
-    let radius = clamp(0.5 * size_px, 0.5, MAX_RADIUS_PX);
+    var radius = cached;
+    if cached == NO_RADIUS {
+        // The size rule both paths share (splat_lod.wgsl), as a radius.
+        radius = clamp(0.5 * splat_size_px(p, lod, clip.w), 0.5, MAX_RADIUS_PX);
+    }
     let centre = vec2<f32>((ndc.x * 0.5 + 0.5) * frame.viewport.x, (0.5 - ndc.y * 0.5) * frame.viewport.y);
     // Off screen by more than its radius (or not a number): nothing to cover.
     if !(centre.x + radius >= 0.0 && centre.x - radius < frame.viewport.x
@@ -218,9 +237,13 @@ fn row_span(s: Splat, y: i32) -> vec2<i32> {
 @compute @workgroup_size(256)
 fn depth_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) local: u32) {
     let j = job(wg);
+    let cache = dispatch.cached != 0u;
     for (var i = j.first + local; i < j.end; i += WORKGROUP) {
         let point = points[i];
-        let s = splat(point.position, j.eye_from_node, j.lod);
+        let s = splat(point.position, j.eye_from_node, j.lod, NO_RADIUS);
+        if cache {
+            radii[j.slot + i - j.first] = s.radius;
+        }
         if s.radius < 0.0 {
             continue;
         }
@@ -245,9 +268,14 @@ fn depth_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_in
 fn color_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) local: u32) {
     let j = job(wg);
     let blend = frame.blend != 0u;
+    let cache = dispatch.cached != 0u;
     for (var i = j.first + local; i < j.end; i += WORKGROUP) {
         let point = points[i];
-        let s = splat(point.position, j.eye_from_node, j.lod);
+        var cached = NO_RADIUS;
+        if cache {
+            cached = radii[j.slot + i - j.first];
+        }
+        let s = splat(point.position, j.eye_from_node, j.lod, cached);
         if s.radius < 0.0 {
             continue;
         }

@@ -8,12 +8,15 @@
 // node of one level meets a deeper neighbour, the points on either side of
 // the boundary get the size of the level actually drawn there, on both paths.
 
-// Mirrors `LodNode` in src/render/shader_structs.rs (48 bytes): a drawn node's box
-// centre (eye-relative), its own level's spacing, and per octant (bit 2 = x,
-// 1 = y, 0 = z) the table index of the drawn child there, or NO_CHILD.
+// Mirrors `LodNode` in src/render/shader_structs.rs (64 bytes): a drawn node's box
+// centre (eye-relative), its own level's spacing, 1 / its half extent, and
+// per octant (bit 2 = x, 1 = y, 0 = z) the table index of the drawn child
+// there, or NO_CHILD.
 struct LodNode {
     eye_from_centre: vec3<f32>,
     spacing: f32,
+    inv_half_extent: vec3<f32>,
+    _pad: u32,
     children: array<u32, 8>,
 };
 
@@ -38,14 +41,21 @@ fn spacing_at(p: vec3<f32>, lod: u32) -> f32 {
     if (lod & LEAF_LOD) != 0u {
         return lods[node].spacing;
     }
+    // The point's place in the box, in half extents from its centre: a
+    // child's box is the half on the point's side, so its coordinates are
+    // twice these less that side (±1). A step reads one word (the child's
+    // index), not the child's centre: on a CPU adapter every read of a
+    // per-point address is a loop over the SIMD lanes.
+    var u = (p - lods[node].eye_from_centre) * lods[node].inv_half_extent;
     for (var step = 0u; step < MAX_LOD_STEPS; step++) {
-        let c = lods[node].eye_from_centre;
-        let octant = select(0u, 4u, p.x > c.x) | select(0u, 2u, p.y > c.y) | select(0u, 1u, p.z > c.z);
+        let side = u > vec3<f32>(0.0);
+        let octant = select(0u, 4u, side.x) | select(0u, 2u, side.y) | select(0u, 1u, side.z);
         let child = lods[node].children[octant];
         if child == NO_CHILD || child >= arrayLength(&lods) {
             break;
         }
         node = child;
+        u = 2.0 * u - select(vec3<f32>(-1.0), vec3<f32>(1.0), side);
     }
     return lods[node].spacing;
 }

@@ -141,11 +141,13 @@ pub struct DrawItem<'a> {
     pub node: &'a GpuNode,
     /// (node origin − eye), computed in f64 and cast.
     pub eye_from_node: [f32; 3],
-    /// (node box centre − eye), f64 and cast; with `children` and
-    /// `level_spacing` both splat paths size each point by the deepest
-    /// level drawn at its place (shaders/splat_lod.wgsl), so neighbouring
-    /// nodes of different levels meet without holes, blobs or seams.
+    /// (node box centre − eye), f64 and cast; with `half_extent`,
+    /// `children` and `level_spacing` both splat paths size each point by
+    /// the deepest level drawn at its place (shaders/splat_lod.wgsl), so
+    /// neighbouring nodes of different levels meet without holes, blobs or seams.
     pub eye_from_centre: [f32; 3],
+    /// Half the node box's extent per axis, world units.
+    pub half_extent: [f32; 3],
     /// The spacing of the node's own level: what its points take where no drawn child contains them.
     pub level_spacing: f32,
     /// Per octant (bit 2 = x, bit 1 = y, bit 0 = z), the index in the frame's
@@ -162,16 +164,24 @@ impl<'a> DrawItem<'a> {
             node,
             eye_from_node,
             eye_from_centre: eye_from_node,
+            half_extent: [0.0; 3],
             level_spacing: spacing as f32,
             children: [NO_CHILD; 8],
         }
     }
 
-    /// The node's place in the frame's tree of drawn nodes: its box centre,
-    /// its own level's spacing and its drawn children (indices into the items).
-    pub fn with_children(self, centre: DVec3, eye: DVec3, level_spacing: f64, children: [u32; 8]) -> DrawItem<'a> {
+    /// The node's place in the frame's tree of drawn nodes: its box (min,
+    /// max), its own level's spacing and its drawn children (indices into the items).
+    pub fn with_children(
+        self,
+        (min, max): (DVec3, DVec3),
+        eye: DVec3,
+        level_spacing: f64,
+        children: [u32; 8],
+    ) -> DrawItem<'a> {
         DrawItem {
-            eye_from_centre: (centre - eye).as_vec3().to_array(),
+            eye_from_centre: ((min + max) * 0.5 - eye).as_vec3().to_array(),
+            half_extent: ((max - min) * 0.5).as_vec3().to_array(),
             level_spacing: level_spacing as f32,
             children,
             ..self

@@ -288,6 +288,8 @@ impl Renderer {
             .map(|i| LodNode {
                 eye_from_centre: i.eye_from_centre,
                 spacing: sane(i.level_spacing),
+                inv_half_extent: i.half_extent.map(|h| if h > 0.0 && h.is_finite() { 1.0 / h } else { 0.0 }),
+                _pad: 0,
                 children: i.children.map(|c| if drawn.get(c as usize) == Some(&true) { c } else { NO_CHILD }),
             })
             .collect();

@@ -114,11 +114,16 @@ pub struct LodNode {
     pub eye_from_centre: [f32; 3],
     /// The spacing of the node's own level, world units.
     pub spacing: f32,
+    /// 1 / half the box's extent per axis (0 for an empty box): the walk
+    /// takes a point's place in the box in these units once, then finds each
+    /// deeper octant by doubling it, without reading the children's centres.
+    pub inv_half_extent: [f32; 3],
+    pub _pad: u32,
     /// Per octant (bit 2 = x, bit 1 = y, bit 0 = z), the drawn child's
     /// index in this table, or [`super::NO_CHILD`].
     pub children: [u32; 8],
 }
-const _: () = assert!(std::mem::size_of::<LodNode>() == 48);
+const _: () = assert!(std::mem::size_of::<LodNode>() == 64);
 
 /// One workgroup of the compute path: up to `POINTS_PER_TASK` points of one
 /// node range. Mirrors `Task` in shaders/splat_compute.wgsl.
@@ -142,6 +147,9 @@ pub struct DispatchUniform {
     pub task_count: u32,
     /// Width of the 2-D grid of workgroups (both passes).
     pub groups_x: u32,
-    pub _pad: u32,
+    /// 1 when the frame's radius cache has a slot for every task's points:
+    /// the depth pass stores each point's splat radius there and the colour
+    /// pass reads it instead of walking the LOD tree again.
+    pub cached: u32,
 }
 const _: () = assert!(std::mem::size_of::<DispatchUniform>() == 16);

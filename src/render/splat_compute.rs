@@ -108,8 +108,13 @@ struct FrameTables {
     draws: wgpu::Buffer,
     dispatches: wgpu::Buffer,
     lods: wgpu::Buffer,
+    /// A splat radius a task's point slot (`RADIUS_SLOTS_PER_TASK` a task),
+    /// written by the depth pass, read by the colour pass.
+    radii: wgpu::Buffer,
     /// Capacities in elements.
     task_capacity: usize,
+    /// Tasks the radius cache has slots for (0: none, the colour pass walks).
+    radius_capacity: usize,
     draw_capacity: usize,
     dispatch_capacity: usize,
     lod_capacity: usize,
@@ -159,7 +164,7 @@ fn plan(ranges: &[(NodeChunk, [f32; 3], u32)], max_groups_per_dimension: u32) ->
         }
         let task_count = u32::try_from(plan.tasks.len() - task_base).expect("fewer than 4G tasks");
         let grid = dispatch_grid(task_count, max_groups_per_dimension);
-        let uniform = DispatchUniform { task_base: task_base as u32, task_count, groups_x: grid.0, _pad: 0 };
+        let uniform = DispatchUniform { task_base: task_base as u32, task_count, groups_x: grid.0, cached: 0 };
         plan.dispatches.push(PlannedDispatch { buffer, uniform, grid });
     }
     plan
@@ -192,6 +197,7 @@ impl ComputeSplatPass {
                 storage_entry(2, wgpu::ShaderStages::COMPUTE, true),
                 storage_entry(3, wgpu::ShaderStages::COMPUTE, true),
                 storage_entry(4, wgpu::ShaderStages::COMPUTE, true),
+                storage_entry(5, wgpu::ShaderStages::COMPUTE, false),
             ],
         });
         let raster_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -381,9 +387,10 @@ impl ComputeSplatPass {
         });
     }
 
-    /// GPU bytes of the per-pixel buffers (0 until this path draws).
+    /// GPU bytes of the per-pixel buffers and the radius cache (0 until this path draws).
     pub fn target_bytes(&self) -> u64 {
-        self.targets.as_ref().map_or(0, |t| u64::from(t.size.0) * u64::from(t.size.1) * PIXEL_BYTES)
+        let pixels = self.targets.as_ref().map_or(0, |t| u64::from(t.size.0) * u64::from(t.size.1) * PIXEL_BYTES);
+        pixels + self.tables.as_ref().map_or(0, |t| t.radii.size())
     }
 
     /// Makes sure the frame tables hold `plan`, and writes it into them.
@@ -429,6 +436,11 @@ impl ComputeSplatPass {
                 buffer("splat compute dispatches", dispatch_capacity as u64 * stride, wgpu::BufferUsages::UNIFORM);
             let lod_table =
                 buffer("splat compute LOD tree", (lod_capacity * std::mem::size_of::<LodNode>()) as u64, storage);
+            // The cache only where it fits one binding; else the colour pass walks as the depth pass does.
+            let slot_bytes = u64::from(POINTS_PER_TASK) * 4;
+            let fits = task_capacity as u64 * slot_bytes <= device.limits().max_storage_buffer_binding_size;
+            let radius_capacity = if fits { task_capacity } else { 0 };
+            let radii = buffer("splat compute radius cache", (radius_capacity as u64 * slot_bytes).max(4), storage);
             let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("splat compute frame tables"),
                 layout: &self.tables_layout,
@@ -445,6 +457,7 @@ impl ComputeSplatPass {
                     wgpu::BindGroupEntry { binding: 2, resource: tasks.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 3, resource: draws.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 4, resource: lod_table.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 5, resource: radii.as_entire_binding() },
                 ],
             });
             self.tables = Some(FrameTables {
@@ -452,7 +465,9 @@ impl ComputeSplatPass {
                 draws,
                 dispatches,
                 lods: lod_table,
+                radii,
                 task_capacity,
+                radius_capacity,
                 draw_capacity,
                 dispatch_capacity,
                 lod_capacity,
@@ -464,10 +479,12 @@ impl ComputeSplatPass {
             queue.write_buffer(&tables.tasks, 0, bytemuck::cast_slice(&plan.tasks));
             queue.write_buffer(&tables.draws, 0, bytemuck::cast_slice(&plan.draws));
             queue.write_buffer(&tables.lods, 0, bytemuck::cast_slice(lods));
+            let cached = u32::from(tables.radius_capacity >= plan.tasks.len());
             let mut bytes = vec![0u8; plan.dispatches.len() * stride as usize];
             for (i, d) in plan.dispatches.iter().enumerate() {
                 let at = i * stride as usize;
-                bytes[at..at + std::mem::size_of::<DispatchUniform>()].copy_from_slice(bytemuck::bytes_of(&d.uniform));
+                let uniform = DispatchUniform { cached, ..d.uniform };
+                bytes[at..at + std::mem::size_of::<DispatchUniform>()].copy_from_slice(bytemuck::bytes_of(&uniform));
             }
             queue.write_buffer(&tables.dispatches, 0, &bytes);
         }

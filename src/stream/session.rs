@@ -411,9 +411,13 @@ impl Session {
             .map(|&(k, r)| {
                 let children = std::array::from_fn(|d| index.get(&k.child(d as u8)).copied().unwrap_or(NO_CHILD));
                 let (min, max) = grid.node_bounds(k);
-                let centre = (DVec3::from(min) + DVec3::from(max)) * 0.5;
                 let spacing = self.dataset.metadata.spacing(k.level).min(r.spacing);
-                DrawItem::new(&r.gpu, r.origin, eye, spacing).with_children(centre, eye, spacing, children)
+                DrawItem::new(&r.gpu, r.origin, eye, spacing).with_children(
+                    (DVec3::from(min), DVec3::from(max)),
+                    eye,
+                    spacing,
+                    children,
+                )
             })
             .collect();
         stats.nodes_drawn = items.len();

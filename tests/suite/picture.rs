@@ -324,13 +324,13 @@ fn neighbouring_levels_meet_without_holes_or_a_change_of_size() {
         let items = if tree {
             [
                 DrawItem::new(&p_node, p_min, camera.eye, s_c).with_children(
-                    p_min + DVec3::splat(4.0),
+                    (p_min, p_min + DVec3::splat(8.0)),
                     camera.eye,
                     s_p,
                     children,
                 ),
                 DrawItem::new(&c_node, c_min, camera.eye, s_c).with_children(
-                    c_min + DVec3::splat(2.0),
+                    (c_min, c_min + DVec3::splat(4.0)),
                     camera.eye,
                     s_c,
                     [NO_CHILD; 8],

@@ -210,13 +210,13 @@ fn both_splat_paths_size_points_by_the_deepest_level_drawn_at_their_place() {
         // As a session draws them: P's own spacing, its child C in octant 7.
         let items = [
             DrawItem::new(&p_node, p_min, camera.eye, s_p).with_children(
-                p_min + DVec3::splat(4.0),
+                (p_min, p_min + DVec3::splat(8.0)),
                 camera.eye,
                 s_p,
                 children,
             ),
             DrawItem::new(&c_node, c_min, camera.eye, s_c).with_children(
-                c_min + DVec3::splat(2.0),
+                (c_min, c_min + DVec3::splat(4.0)),
                 camera.eye,
                 s_c,
                 [NO_CHILD; 8],

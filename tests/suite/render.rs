@@ -153,8 +153,8 @@ fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
         mirror!("PointVertex", PointVertex, [position, color]),
         mirror!("Task", SplatTask, [first, draw]),
         mirror!("NodeDraw", NodeDraw, [eye_from_node, end, lod]),
-        mirror!("Dispatch", DispatchUniform, [task_base, task_count, groups_x]),
-        mirror!("LodNode", LodNode, [eye_from_centre, spacing, children]),
+        mirror!("Dispatch", DispatchUniform, [task_base, task_count, groups_x, cached]),
+        mirror!("LodNode", LodNode, [eye_from_centre, spacing, inv_half_extent, children]),
     ];
     common::validate_wgsl(pointao::render::SHADERS, &mirrors);
 }
