@@ -1,15 +1,23 @@
-// Splat pass, quad path: one instanced, screen-aligned quad per point.
+// Splat pass, quad path: one instanced, screen-aligned triangle per point.
 //
 // The points are an instance vertex buffer (`PointVertex`, 16 bytes); the
-// four vertices of each instance are the corners of a triangle strip. A
-// point's position is f32 relative to its node's origin and `draw.eye_from_node`
-// is (node origin − eye), computed in f64 on the CPU: every number here is
-// small, so there is no jitter at UTM coordinates.
+// three vertices of each instance are the corners of an equilateral
+// triangle around the splat. A point's position is f32 relative to its node's
+// origin and `draw.eye_from_node` is (node origin − eye), computed in f64 on
+// the CPU: every number here is small, so there is no jitter at UTM coordinates.
 //
 // Size: the rule both paths share (splat_lod.wgsl, prepended): Potree's
 // adaptive size with the spacing of the deepest drawn level at the point's
 // place, found in the frame's LOD table (`lods`, read in the vertex shader).
-// Splats are round (discard outside the circle) but never smaller than their pixel.
+//
+// Footprint: the fragment shader keeps exactly the pixels the compute path
+// covers (splat_compute.wgsl's `rows` and `row_span`: pixel centres within
+// the disc of the splat's radius, at least √2 / 2, and within its square,
+// each interval half-open the same way), so both paths cover the same
+// pixels. One triangle a point, not a two-triangle quad: on a CPU rasterizer
+// the quad path is bound by vertices and triangle set-up, not by fragments
+// (a point size of 0.3 costs as much as 1.5), and a triangle has three
+// vertices and one set-up where a quad strip has four and two.
 //
 // Output: colour (Rgba8Unorm), the linear depth's bits (R32Uint: the point
 // centre's view distance, constant over the splat; normals.wgsl turns it into
@@ -36,21 +44,29 @@ struct VertexIn {
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
-    // Quad corner in [-1, 1]², interpolated over the splat.
-    @location(0) uv: vec2<f32>,
+    // The splat's centre in pixels (y down, as @builtin(position) in the fragment shader).
+    @location(0) @interpolate(flat) centre: vec2<f32>,
     @location(1) @interpolate(flat) color: vec4<f32>,
     @location(2) @interpolate(flat) view_distance: f32,
     @location(3) @interpolate(flat) radius_px: f32,
 };
 
+// splat_compute.wgsl's MAX_RADIUS_PX and MIN_DISC_PX.
+const MAX_RADIUS_PX: f32 = 64.0;
+const MIN_DISC_PX: f32 = 0.7072;
+// The corners of an equilateral triangle whose inscribed circle has radius 1.
+const CORNERS = array<vec2<f32>, 3>(vec2<f32>(0.0, 2.0), vec2<f32>(-1.7320508, -1.0), vec2<f32>(1.7320508, -1.0));
+// Added to the bounding circle's radius (pixels), so that no pixel centre the
+// rule keeps lies on a triangle edge, where the rasterizer's snapping decides.
+const MARGIN_PX: f32 = 0.05;
+
 @vertex
 fn vs_main(in: VertexIn) -> VertexOut {
     var out: VertexOut;
-    // Triangle strip order: (-1,-1), (1,-1), (-1,1), (1,1).
-    let corner = vec2<f32>(f32(in.corner & 1u), f32(in.corner >> 1u)) * 2.0 - 1.0;
+    let corner = CORNERS[min(in.corner, 2u)];
     let p = draw.eye_from_node + in.position;
     let clip = frame.clip_from_eye_relative * vec4<f32>(p, 1.0);
-    out.uv = corner;
+    out.centre = vec2<f32>(0.0);
     out.color = unpack4x8unorm(in.color);
     // Behind the near plane, or not a number: a zero-area quad outside the
     // clip volume (all four corners equal), so nothing is rasterized.
@@ -60,12 +76,17 @@ fn vs_main(in: VertexIn) -> VertexOut {
         out.radius_px = 0.0;
         return out;
     }
-    let size_px = splat_size_px(p, draw.lod, clip.w);
-    // Half the size in pixels is size_px / viewport in NDC (NDC spans 2).
-    let offset_ndc = corner * size_px * frame.inv_viewport;
+    // The compute path's radius and centre (splat_compute.wgsl's `splat`).
+    let radius = clamp(0.5 * splat_size_px(p, draw.lod, clip.w), 0.5, MAX_RADIUS_PX);
+    let ndc = clip.xy / clip.w;
+    out.centre = vec2<f32>((ndc.x * 0.5 + 0.5) * frame.viewport.x, (0.5 - ndc.y * 0.5) * frame.viewport.y);
+    // The kept pixels lie within the smaller of the disc and the square's circumcircle.
+    let bound = min(max(radius, MIN_DISC_PX), radius * 1.4142136) + MARGIN_PX;
+    // A pixel is 2 / viewport in NDC.
+    let offset_ndc = corner * bound * 2.0 * frame.inv_viewport;
     out.clip = vec4<f32>(clip.xy + offset_ndc * clip.w, clip.z, clip.w);
     out.view_distance = clip.w;
-    out.radius_px = 0.5 * size_px;
+    out.radius_px = radius;
     return out;
 }
 
@@ -77,10 +98,13 @@ struct GBufferOut {
 
 @fragment
 fn fs_main(in: VertexOut) -> GBufferOut {
-    // Round splats; a splat under √2 px keeps its whole square, or 1 px
-    // points would lose the pixels whose centre is near a quad corner.
-    let r_px = length(in.uv) * in.radius_px;
-    if r_px > max(in.radius_px, 0.7072) {
+    // The compute path's rule: rows whose centre lies in (c − r, c + r], and
+    // in each the pixels whose centre lies in (c − half, c + half].
+    let d = in.clip.xy - in.centre;
+    let r = in.radius_px;
+    let disc = max(r, MIN_DISC_PX);
+    let half = min(sqrt(max(disc * disc - d.y * d.y, 0.0)), r);
+    if !(d.y > -r && d.y <= r && d.x > -half && d.x <= half) {
         discard;
     }
     var out: GBufferOut;

@@ -1,11 +1,12 @@
-//! The quad splat path: instanced screen-aligned round quads (shaders/splat_quad.wgsl).
+//! The quad splat path: instanced screen-aligned splats, one triangle each (shaders/splat_quad.wgsl).
 //!
 //! Why instanced quads and not point primitives: wgpu's point list has a
 //! fixed size of one pixel, and Potree's adaptive size needs splats of many
 //! pixels. The node's range of its pool buffer is bound as a per-instance
 //! vertex buffer (one draw per node range), and each
-//! instance draws a 4-vertex triangle strip; the vertex shader places the
-//! corners around the projected centre. The depth is the centre's, constant
+//! instance draws one triangle around the splat, whose fragment shader keeps
+//! the pixels the compute path covers (the quad of two triangles it replaced
+//! cost a CPU rasterizer a third more vertices and twice the set-ups). The depth is the centre's, constant
 //! over the splat, and tested reverse-Z against Depth32Float with
 //! `GreaterEqual`, not `Greater`: wgpu's GL backend maps depth [0, 1] to
 //! [-1, 1] in the vertex shader, which rounds depths under ~6e-8 (points
@@ -52,7 +53,7 @@ impl QuadSplatPass {
                 })],
             },
             primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleStrip,
+                topology: wgpu::PrimitiveTopology::TriangleList,
                 cull_mode: None,
                 ..Default::default()
             },
@@ -89,7 +90,7 @@ impl QuadSplatPass {
             let first = u64::from(chunk.first) * POINT_BYTES;
             pass.set_bind_group(0, frame_bind_group, &[*offset]);
             pass.set_vertex_buffer(0, buffer.slice(first..first + u64::from(chunk.points) * POINT_BYTES));
-            pass.draw(0..4, 0..chunk.points);
+            pass.draw(0..3, 0..chunk.points);
         }
     }
 }
