@@ -70,7 +70,7 @@ impl PointSet {
     /// Sorts the records by (Morton code, record bytes); returns the sorted Morton codes.
     fn sort(&mut self, grid: &Grid) -> Vec<u64> {
         let mut keys: Vec<(u64, u32)> = (0..self.len()).map(|i| (grid.morton(self.rel(i)), i as u32)).collect();
-        keys.sort_unstable_by_key(|k| k.0);
+        radix_sort_by_code(&mut keys);
         // Break ties by the records themselves, so the order never depends on the input order.
         let mut start = 0;
         while start < keys.len() {
@@ -80,12 +80,52 @@ impl PointSet {
             }
             start = end;
         }
-        let mut sorted = Vec::with_capacity(self.records.len());
-        for &(_, i) in &keys {
-            sorted.extend_from_slice(self.record(i as usize));
+        let len = self.record_len;
+        let mut sorted = vec![0u8; self.records.len()];
+        for (out, &(_, i)) in sorted.chunks_exact_mut(len).zip(&keys) {
+            out.copy_from_slice(self.record(i as usize));
         }
         self.records = sorted;
         keys.into_iter().map(|k| k.0).collect()
+    }
+}
+
+/// Bits a radix pass sorts: 2048 counters (16 KiB) stay in L1.
+const RADIX_BITS: u32 = 11;
+
+/// Sorts `keys` by their code, stably (ties keep their order), in LSD radix
+/// passes over only the bits that differ between codes: a chunk's codes
+/// share the chunk's prefix, so a 1M-point chunk takes about five passes
+/// where a comparison sort took twenty compares a point.
+fn radix_sort_by_code(keys: &mut Vec<(u64, u32)>) {
+    let Some(&(first, _)) = keys.first() else { return };
+    let varying = keys.iter().fold(0u64, |acc, k| acc | (k.0 ^ first));
+    let bits = 64 - varying.leading_zeros();
+    if keys.len() < 256 {
+        keys.sort_by_key(|k| k.0);
+        return;
+    }
+    let mut tmp: Vec<(u64, u32)> = vec![(0, 0); keys.len()];
+    let mut shift = 0;
+    while shift < bits {
+        let digit = |k: &(u64, u32)| (k.0 >> shift) as usize & ((1 << RADIX_BITS) - 1);
+        let mut counts = vec![0usize; 1 << RADIX_BITS];
+        for k in keys.iter() {
+            counts[digit(k)] += 1;
+        }
+        let mut at = 0;
+        for c in counts.iter_mut() {
+            let n = *c;
+            *c = at;
+            at += n;
+        }
+        for k in keys.iter() {
+            let d = digit(k);
+            tmp[counts[d]] = *k;
+            counts[d] += 1;
+        }
+        std::mem::swap(keys, &mut tmp);
+        shift += RADIX_BITS;
     }
 }
 
@@ -117,6 +157,7 @@ pub struct Indexer<'a> {
 struct Scratch {
     candidates: Vec<Candidate>,
     keep: Vec<bool>,
+    rest: Vec<u32>,
 }
 
 thread_local! {
@@ -127,6 +168,11 @@ struct Sorted<'s> {
     set: &'s PointSet,
     /// Morton code of each point, ascending.
     morton: Vec<u64>,
+    /// Point indices, one slot a point: once a node spanning `lo..hi` is
+    /// processed, `own[lo..lo + k]` lists the `k` points it passes up, in
+    /// ascending order. Every node's list is a subset of its own range, so
+    /// the lists are compacted in place instead of held in a vector a node.
+    own: Vec<u32>,
 }
 
 /// Decides, per node, whether to split it.
@@ -137,71 +183,83 @@ impl Indexer<'_> {
     /// splitting as `rule` says, and returns the root's residue.
     pub fn run(&mut self, mut set: PointSet, root: NodeKey, rule: RuleFn) -> Result<Residue, ConvertError> {
         let morton = set.sort(self.grid);
-        let sorted = Sorted { set: &set, morton };
-        let (own, child_mask) = self.process(&sorted, root, 0, set.len(), rule)?;
+        let mut sorted = Sorted { set: &set, morton, own: (0..set.len() as u32).collect() };
+        let (own, child_mask) = self.process(&mut sorted, root, 0, set.len(), rule)?;
         let mut points = PointSet::new(set.record_len);
-        points.extend_from(&set, &own);
+        points.extend_from(&set, &sorted.own[..own]);
         Ok(Residue { key: root, points, child_mask })
     }
 
-    /// Returns the node's own points (indices into the set) and its child mask.
+    /// Processes the node spanning `lo..hi`; returns how many points it
+    /// passes up (listed at `s.own[lo..]`) and its child mask.
     fn process(
         &mut self,
-        s: &Sorted,
+        s: &mut Sorted,
         key: NodeKey,
         lo: usize,
         hi: usize,
         rule: RuleFn,
-    ) -> Result<(Vec<u32>, u8), ConvertError> {
+    ) -> Result<(usize, u8), ConvertError> {
         if let Rule::Leaf { child_mask } = rule(key, s.set, lo..hi) {
-            return Ok(((lo as u32..hi as u32).collect(), child_mask));
+            return Ok((hi - lo, child_mask));
         }
         let shift = 3 * u32::from(self.grid.max_level - key.level - 1);
-        let mut children: Vec<(NodeKey, Vec<u32>, u8)> = Vec::with_capacity(8);
+        // Per child: digit, first slot, points passed up, child mask.
+        let mut children = [(0u8, 0usize, 0usize, 0u8); 8];
+        let mut n_children = 0;
         let mut start = lo;
         while start < hi {
             let digit = (s.morton[start] >> shift & 7) as u8;
             let end = start + s.morton[start..hi].partition_point(|m| (m >> shift & 7) as u8 <= digit);
             let (own, mask) = self.process(s, key.child(digit), start, end, rule)?;
-            children.push((key.child(digit), own, mask));
+            children[n_children] = (digit, start, own, mask);
+            n_children += 1;
             start = end;
         }
+        let children = &children[..n_children];
 
         let base = self.grid.node_min_rel3(key);
         let scale = self.grid.scale;
         let hashed = self.sampler.needs_hash();
         let mut scratch = SCRATCH.take();
-        let Scratch { candidates, keep } = &mut scratch;
+        let Scratch { candidates, keep, rest } = &mut scratch;
         candidates.clear();
-        candidates.extend(children.iter().flat_map(|(_, own, _)| own.iter()).map(|&i| {
-            let rel = s.set.rel(i as usize);
-            Candidate {
-                pos: std::array::from_fn(|a| (u64::from(rel[a]) - base[a]) as f64 * scale[a]),
-                hash: if hashed { super::sampler::hash_bytes(s.set.record(i as usize)) } else { 0 },
-            }
-        }));
+        for &(_, first, own, _) in children {
+            candidates.extend(s.own[first..first + own].iter().map(|&i| {
+                let rel = s.set.rel(i as usize);
+                Candidate {
+                    pos: std::array::from_fn(|a| (u64::from(rel[a]) - base[a]) as f64 * scale[a]),
+                    hash: if hashed { super::sampler::hash_bytes(s.set.record(i as usize)) } else { 0 },
+                }
+            }));
+        }
         self.sampler.select(self.grid, key, candidates, keep);
 
-        let mut own = Vec::new();
+        // The kept points move to the front of this node's range (a write
+        // slot never passes the slot being read: each child's range starts
+        // at or after all the points kept before it); the rest is the child's.
+        let mut kept = lo;
         let mut mask = 0u8;
         let mut k = 0;
-        for (child_key, child_own, child_mask) in children {
-            let mut rest = Vec::with_capacity(child_own.len());
-            for i in child_own {
+        for &(digit, first, own, child_mask) in children {
+            rest.clear();
+            for j in first..first + own {
+                let i = s.own[j];
                 if keep[k] {
-                    own.push(i);
+                    s.own[kept] = i;
+                    kept += 1;
                 } else {
                     rest.push(i);
                 }
                 k += 1;
             }
             if !rest.is_empty() || child_mask != 0 {
-                mask |= 1 << child_key.digit();
-                (self.emit)(encode(self.grid, self.stored, child_key, child_mask, s.set, &rest))?;
+                mask |= 1 << digit;
+                (self.emit)(encode(self.grid, self.stored, key.child(digit), child_mask, s.set, rest))?;
             }
         }
         SCRATCH.set(scratch);
-        Ok((own, mask))
+        Ok((kept - lo, mask))
     }
 }
 
@@ -228,14 +286,40 @@ pub fn encode(
                     }
                 }
             } else {
-                for &i in idx {
-                    block.extend_from_slice(&set.record(i as usize)[f.offset..f.offset + f.size]);
-                }
+                gather(&mut block, set, idx, f.offset, f.size);
             }
             block
         })
         .collect();
     EncodedNode { key, child_mask, points: idx.len() as u32, blocks, checksums: Vec::new() }
+}
+
+/// Appends bytes `offset..offset + size` of each record `idx` of `set` to `block`.
+fn gather(block: &mut Vec<u8>, set: &PointSet, idx: &[u32], offset: usize, size: usize) {
+    // Attributes are 1 to 8 bytes but for extra bytes: a copy of a size known
+    // at compile time is a move, where one of a run-time size is a memcpy call.
+    fn fixed<const N: usize>(block: &mut Vec<u8>, set: &PointSet, idx: &[u32], offset: usize) {
+        let len = set.record_len;
+        let start = block.len();
+        block.resize(start + idx.len() * N, 0);
+        let (out, _) = block[start..].as_chunks_mut::<N>();
+        for (out, &i) in out.iter_mut().zip(idx) {
+            let at = i as usize * len + offset;
+            *out = set.records[at..at + N].try_into().unwrap();
+        }
+    }
+    match size {
+        1 => fixed::<1>(block, set, idx, offset),
+        2 => fixed::<2>(block, set, idx, offset),
+        4 => fixed::<4>(block, set, idx, offset),
+        6 => fixed::<6>(block, set, idx, offset),
+        8 => fixed::<8>(block, set, idx, offset),
+        _ => {
+            for &i in idx {
+                block.extend_from_slice(&set.record(i as usize)[offset..offset + size]);
+            }
+        }
+    }
 }
 
 /// The split rule inside a chunk: split while over the leaf size, above the
