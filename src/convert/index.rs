@@ -19,6 +19,8 @@
 //! input was cut into chunks, on `--memory-limit`, or on the thread count.
 
 use super::sampler::{Candidate, Sampler};
+use super::sort::sort_set;
+pub use super::sort::Workspace;
 use super::writer::EncodedNode;
 use super::ConvertError;
 use crate::dataset::{FieldLayout, Grid, NodeKey};
@@ -66,67 +68,6 @@ impl PointSet {
             self.records.extend_from_slice(other.record(i as usize));
         }
     }
-
-    /// Sorts the records by (Morton code, record bytes); returns the sorted Morton codes.
-    fn sort(&mut self, grid: &Grid) -> Vec<u64> {
-        let mut keys: Vec<(u64, u32)> = (0..self.len()).map(|i| (grid.morton(self.rel(i)), i as u32)).collect();
-        radix_sort_by_code(&mut keys);
-        // Break ties by the records themselves, so the order never depends on the input order.
-        let mut start = 0;
-        while start < keys.len() {
-            let end = start + keys[start..].partition_point(|k| k.0 == keys[start].0);
-            if end - start > 1 {
-                keys[start..end].sort_unstable_by(|a, b| self.record(a.1 as usize).cmp(self.record(b.1 as usize)));
-            }
-            start = end;
-        }
-        let len = self.record_len;
-        let mut sorted = vec![0u8; self.records.len()];
-        for (out, &(_, i)) in sorted.chunks_exact_mut(len).zip(&keys) {
-            out.copy_from_slice(self.record(i as usize));
-        }
-        self.records = sorted;
-        keys.into_iter().map(|k| k.0).collect()
-    }
-}
-
-/// Bits a radix pass sorts: 2048 counters (16 KiB) stay in L1.
-const RADIX_BITS: u32 = 11;
-
-/// Sorts `keys` by their code, stably (ties keep their order), in LSD radix
-/// passes over only the bits that differ between codes: a chunk's codes
-/// share the chunk's prefix, so a 1M-point chunk takes about five passes
-/// where a comparison sort took twenty compares a point.
-fn radix_sort_by_code(keys: &mut Vec<(u64, u32)>) {
-    let Some(&(first, _)) = keys.first() else { return };
-    let varying = keys.iter().fold(0u64, |acc, k| acc | (k.0 ^ first));
-    let bits = 64 - varying.leading_zeros();
-    if keys.len() < 256 {
-        keys.sort_by_key(|k| k.0);
-        return;
-    }
-    let mut tmp: Vec<(u64, u32)> = vec![(0, 0); keys.len()];
-    let mut shift = 0;
-    while shift < bits {
-        let digit = |k: &(u64, u32)| (k.0 >> shift) as usize & ((1 << RADIX_BITS) - 1);
-        let mut counts = vec![0usize; 1 << RADIX_BITS];
-        for k in keys.iter() {
-            counts[digit(k)] += 1;
-        }
-        let mut at = 0;
-        for c in counts.iter_mut() {
-            let n = *c;
-            *c = at;
-            at += n;
-        }
-        for k in keys.iter() {
-            let d = digit(k);
-            tmp[counts[d]] = *k;
-            counts[d] += 1;
-        }
-        std::mem::swap(keys, &mut tmp);
-        shift += RADIX_BITS;
-    }
 }
 
 /// How a node is treated by [`Indexer::run`].
@@ -149,6 +90,8 @@ pub struct Indexer<'a> {
     pub grid: &'a Grid,
     pub stored: &'a [FieldLayout],
     pub sampler: &'a mut Sampler,
+    /// The worker's sort buffers, kept from chunk to chunk.
+    pub work: &'a mut Workspace,
     pub emit: &'a mut dyn FnMut(EncodedNode) -> Result<(), ConvertError>,
 }
 
@@ -166,13 +109,12 @@ thread_local! {
 
 struct Sorted<'s> {
     set: &'s PointSet,
-    /// Morton code of each point, ascending.
-    morton: Vec<u64>,
-    /// Point indices, one slot a point: once a node spanning `lo..hi` is
-    /// processed, `own[lo..lo + k]` lists the `k` points it passes up, in
-    /// ascending order. Every node's list is a subset of its own range, so
-    /// the lists are compacted in place instead of held in a vector a node.
-    own: Vec<u32>,
+    /// Per point, in sorted order: its Morton code, and a slot of the node
+    /// lists: once a node spanning `lo..hi` is processed, slots `lo..lo + k`
+    /// list the `k` points it passes up, in ascending order. Every node's
+    /// list is a subset of its own range, so the lists are compacted in
+    /// place instead of held in a vector a node.
+    keys: &'s mut [(u64, u32)],
 }
 
 /// Decides, per node, whether to split it.
@@ -182,16 +124,26 @@ impl Indexer<'_> {
     /// Builds the subtree of `root` over `set` (all of whose points lie in `root`),
     /// splitting as `rule` says, and returns the root's residue.
     pub fn run(&mut self, mut set: PointSet, root: NodeKey, rule: RuleFn) -> Result<Residue, ConvertError> {
-        let morton = set.sort(self.grid);
-        let mut sorted = Sorted { set: &set, morton, own: (0..set.len() as u32).collect() };
-        let (own, child_mask) = self.process(&mut sorted, root, 0, set.len(), rule)?;
-        let mut points = PointSet::new(set.record_len);
-        points.extend_from(&set, &sorted.own[..own]);
-        Ok(Residue { key: root, points, child_mask })
+        sort_set(&mut set, self.grid, self.work);
+        let mut keys = std::mem::take(&mut self.work.keys);
+        for (i, k) in keys.iter_mut().enumerate() {
+            k.1 = i as u32;
+        }
+        let mut sorted = Sorted { set: &set, keys: &mut keys };
+        let processed = self.process(&mut sorted, root, 0, set.len(), rule);
+        let residue = processed.map(|(own, child_mask)| {
+            let mut points = PointSet::new(set.record_len);
+            let own: Vec<u32> = keys[..own].iter().map(|k| k.1).collect();
+            points.extend_from(&set, &own);
+            Residue { key: root, points, child_mask }
+        });
+        self.work.keys = keys;
+        self.work.give_back(set.records);
+        residue
     }
 
     /// Processes the node spanning `lo..hi`; returns how many points it
-    /// passes up (listed at `s.own[lo..]`) and its child mask.
+    /// passes up (listed in `s.keys[lo..]`) and its child mask.
     fn process(
         &mut self,
         s: &mut Sorted,
@@ -209,8 +161,8 @@ impl Indexer<'_> {
         let mut n_children = 0;
         let mut start = lo;
         while start < hi {
-            let digit = (s.morton[start] >> shift & 7) as u8;
-            let end = start + s.morton[start..hi].partition_point(|m| (m >> shift & 7) as u8 <= digit);
+            let digit = (s.keys[start].0 >> shift & 7) as u8;
+            let end = start + s.keys[start..hi].partition_point(|k| (k.0 >> shift & 7) as u8 <= digit);
             let (own, mask) = self.process(s, key.child(digit), start, end, rule)?;
             children[n_children] = (digit, start, own, mask);
             n_children += 1;
@@ -225,7 +177,7 @@ impl Indexer<'_> {
         let Scratch { candidates, keep, rest } = &mut scratch;
         candidates.clear();
         for &(_, first, own, _) in children {
-            candidates.extend(s.own[first..first + own].iter().map(|&i| {
+            candidates.extend(s.keys[first..first + own].iter().map(|&(_, i)| {
                 let rel = s.set.rel(i as usize);
                 Candidate {
                     pos: std::array::from_fn(|a| (u64::from(rel[a]) - base[a]) as f64 * scale[a]),
@@ -244,9 +196,9 @@ impl Indexer<'_> {
         for &(digit, first, own, child_mask) in children {
             rest.clear();
             for j in first..first + own {
-                let i = s.own[j];
+                let i = s.keys[j].1;
                 if keep[k] {
-                    s.own[kept] = i;
+                    s.keys[kept].1 = i;
                     kept += 1;
                 } else {
                     rest.push(i);
@@ -387,8 +339,10 @@ mod tests {
         let mut reversed = records.clone();
         reversed.reverse();
         let mut b = set_of(&reversed);
-        let codes = a.sort(&g);
-        b.sort(&g);
+        let mut work = Workspace::default();
+        sort_set(&mut a, &g, &mut work);
+        let codes: Vec<u64> = work.keys.iter().map(|k| k.0).collect();
+        sort_set(&mut b, &g, &mut work);
         assert_eq!(a.records, b.records, "the order does not depend on the input order");
         assert!(codes.windows(2).all(|w| w[0] <= w[1]), "{codes:?}");
         assert_eq!(codes, (0..a.len()).map(|i| g.morton(a.rel(i))).collect::<Vec<_>>());
@@ -440,7 +394,9 @@ mod tests {
         let mut sampler = Sampler::new(Sampling::Poisson);
         let stored = stored();
         let rule = chunk_rule(&g, 200);
-        let mut indexer = Indexer { grid: &g, stored: &stored, sampler: &mut sampler, emit: &mut emit };
+        let mut work = Workspace::default();
+        let mut indexer =
+            Indexer { grid: &g, stored: &stored, sampler: &mut sampler, work: &mut work, emit: &mut emit };
         let residue = indexer.run(set_of(&records), NodeKey::ROOT, &rule).unwrap();
         let all: Vec<u32> = (0..residue.points.len() as u32).collect();
         nodes.push(encode(&g, &stored, residue.key, residue.child_mask, &residue.points, &all));

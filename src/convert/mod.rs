@@ -28,6 +28,7 @@ pub mod lattice;
 mod output;
 pub mod sampler;
 pub mod schema;
+mod sort;
 mod spill;
 pub mod subset;
 mod upper;
@@ -45,7 +46,7 @@ use crate::progress::Progress;
 use crate::staging::Replace;
 use budget::Budget;
 use crossbeam::channel::unbounded;
-use index::{chunk_rule, Indexer, PointSet};
+use index::{chunk_rule, Indexer, PointSet, Workspace};
 use sampler::Sampler;
 use schema::Schema;
 use std::collections::HashMap;
@@ -564,16 +565,28 @@ fn index_chunks(
                 let residues = &residues;
                 scope.spawn(move || -> Result<(), ConvertError> {
                     let mut sampler = Sampler::new(opts.sampling);
+                    let mut work = Workspace::default();
                     let rule = chunk_rule(grid, opts.max_leaf_points);
                     for id in rx {
                         let chunk = &plan.chunks[id];
                         let path = distribute::chunk_path(dir, id);
-                        let bytes = std::fs::read(&path).map_err(|e| ConvertError::output(&path, e))?;
+                        let mut bytes = work.records();
+                        bytes.reserve_exact(
+                            (chunk.points as usize * schema.record_len).saturating_sub(bytes.capacity()),
+                        );
+                        std::fs::File::open(&path)
+                            .and_then(|mut f| std::io::Read::read_to_end(&mut f, &mut bytes))
+                            .map_err(|e| ConvertError::output(&path, e))?;
                         let _ = std::fs::remove_file(&path);
                         let set = PointSet::from_records(bytes, schema.record_len);
                         let mut emit = |node| sender.send(node);
-                        let mut indexer =
-                            Indexer { grid, stored: &schema.stored, sampler: &mut sampler, emit: &mut emit };
+                        let mut indexer = Indexer {
+                            grid,
+                            stored: &schema.stored,
+                            sampler: &mut sampler,
+                            work: &mut work,
+                            emit: &mut emit,
+                        };
                         let residue = indexer.run(set, chunk.key, &rule)?;
                         let pending = store.put(residue)?;
                         residues.lock().map_err(|_| ConvertError::Poisoned { lock: "list of residues" })?.push(pending);

@@ -14,7 +14,7 @@
 //! only on its children's, which a group holds whole, so the result is the
 //! one a single tree over all residues would give, whatever the grouping.
 
-use super::index::{encode, Indexer, PointSet, Residue, Rule};
+use super::index::{encode, Indexer, PointSet, Residue, Rule, Workspace};
 use super::sampler::Sampler;
 use super::writer::OctreeWriter;
 use super::{ConvertError, ConvertOptions};
@@ -137,11 +137,12 @@ pub fn index_upper_levels(
                     let (queue, results) = (&queue, &results);
                     scope.spawn(move || -> Result<(), ConvertError> {
                         let mut sampler = Sampler::new(opts.sampling);
+                        let mut work = Workspace::default();
                         loop {
                             let Some((parent, members)) = queue.lock().ok().and_then(|mut q| q.next()) else {
                                 return Ok(());
                             };
-                            let mut set = PointSet::new(store.record_len);
+                            let mut set = PointSet::from_records(work.records(), store.record_len);
                             for m in &members {
                                 store.get_into(m, &mut set)?;
                             }
@@ -153,7 +154,8 @@ pub fn index_upper_levels(
                                 None => Rule::Split,
                             };
                             let mut emit = |node| sender.send(node);
-                            let mut indexer = Indexer { grid, stored, sampler: &mut sampler, emit: &mut emit };
+                            let mut indexer =
+                                Indexer { grid, stored, sampler: &mut sampler, work: &mut work, emit: &mut emit };
                             let residue = indexer.run(set, parent, &rule)?;
                             let p = store.put(residue)?;
                             results.lock().map_err(|_| ConvertError::Poisoned { lock: "list of residues" })?.push(p);
