@@ -138,7 +138,6 @@ impl Indexer<'_> {
             Residue { key: root, points, child_mask }
         });
         self.work.keys = keys;
-        self.work.give_back(set.records);
         residue
     }
 

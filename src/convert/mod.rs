@@ -570,13 +570,7 @@ fn index_chunks(
                     for id in rx {
                         let chunk = &plan.chunks[id];
                         let path = distribute::chunk_path(dir, id);
-                        let mut bytes = work.records();
-                        bytes.reserve_exact(
-                            (chunk.points as usize * schema.record_len).saturating_sub(bytes.capacity()),
-                        );
-                        std::fs::File::open(&path)
-                            .and_then(|mut f| std::io::Read::read_to_end(&mut f, &mut bytes))
-                            .map_err(|e| ConvertError::output(&path, e))?;
+                        let bytes = std::fs::read(&path).map_err(|e| ConvertError::output(&path, e))?;
                         let _ = std::fs::remove_file(&path);
                         let set = PointSet::from_records(bytes, schema.record_len);
                         let mut emit = |node| sender.send(node);

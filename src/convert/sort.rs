@@ -1,15 +1,11 @@
 //! Sorting a chunk's records by (Morton code, record bytes), in buffers a
 //! worker keeps from chunk to chunk.
 //!
-//! Each worker indexes a dozen or more chunks of up to a million points. With
-//! buffers allocated for each chunk (and handed back to the OS between
-//! chunks, which keeps the allocator from fragmenting) every one was faulted
-//! in page by page again, which cost more than the sort itself; so the sort
-//! keys, the radix sort's second half and the record buffer live in a
-//! [`Workspace`] for the worker's lifetime, and the records are permuted in
-//! place rather than gathered into a second copy. That is less than a chunk
-//! took before (records once and 32 bytes a point, where the gather held the
-//! records twice), within what the memory plan gives a worker ([`super::budget`]).
+//! The sort keys (which then carry the node lists, [`super::index`]) live
+//! in a [`Workspace`] a worker keeps from chunk to chunk, so they are not
+//! faulted in again for every chunk; the radix sort's second half and the
+//! sorted records are allocated a chunk, as before, so that a worker never
+//! holds more than the gather needs (the records twice and 16 bytes a point).
 
 use super::index::PointSet;
 use crate::dataset::Grid;
@@ -20,31 +16,11 @@ const RADIX_BITS: u32 = 11;
 /// Below this many keys a comparison sort is quicker than radix passes.
 const RADIX_MIN: usize = 256;
 
-/// One worker's sort buffers.
+/// One worker's sort keys.
 #[derive(Default)]
 pub struct Workspace {
     /// (Morton code, index) per point; sorted by [`sort_set`].
     pub(super) keys: Vec<(u64, u32)>,
-    /// The radix sort's other half.
-    tmp: Vec<(u64, u32)>,
-    /// The record buffer of the last point set, for the next ([`Workspace::records`]).
-    next: Vec<u8>,
-}
-
-impl Workspace {
-    /// An empty buffer for the next point set's records, with the capacity an earlier one had.
-    pub fn records(&mut self) -> Vec<u8> {
-        let mut v = std::mem::take(&mut self.next);
-        v.clear();
-        v
-    }
-
-    /// Takes back a point set's records once indexed.
-    pub(super) fn give_back(&mut self, records: Vec<u8>) {
-        if records.capacity() > self.next.capacity() {
-            self.next = records;
-        }
-    }
 }
 
 /// Sorts `set`'s records by (Morton code, record bytes), leaving the sorted
@@ -53,7 +29,7 @@ pub(super) fn sort_set(set: &mut PointSet, grid: &Grid, work: &mut Workspace) {
     let keys = &mut work.keys;
     keys.clear();
     keys.extend((0..set.len()).map(|i| (grid.morton(set.rel(i)), i as u32)));
-    radix_sort_by_code(keys, &mut work.tmp);
+    radix_sort_by_code(keys);
     // Break ties by the records themselves, so the order never depends on the input order.
     let mut start = 0;
     while start < keys.len() {
@@ -64,40 +40,46 @@ pub(super) fn sort_set(set: &mut PointSet, grid: &Grid, work: &mut Workspace) {
         }
         start = end;
     }
-    permute_in_place(&mut set.records, set.record_len, keys);
+    // Gathered into a new buffer: the writes stream, and the reads do not
+    // wait on each other (moving records in place, cycle by cycle, chains
+    // one cache miss to the next and took twice as long).
+    let mut sorted = vec![0u8; set.records.len()];
+    gather_records(&set.records, set.record_len, keys, &mut sorted);
+    set.records = sorted;
 }
 
-/// Moves record `keys[j].1` to slot `j` for every `j`, cycle by cycle, so
-/// that sorting needs no second copy of the records; marks the index half
-/// of `keys` as it goes (the caller overwrites it).
-fn permute_in_place(records: &mut [u8], len: usize, keys: &mut [(u64, u32)]) {
-    const DONE: u32 = u32::MAX;
-    let mut held = vec![0u8; len];
-    for start in 0..keys.len() {
-        if keys[start].1 == DONE || keys[start].1 as usize == start {
-            keys[start].1 = DONE;
-            continue;
-        }
-        held.copy_from_slice(&records[start * len..(start + 1) * len]);
-        let mut to = start;
-        loop {
-            let from = keys[to].1 as usize;
-            keys[to].1 = DONE;
-            if from == start {
-                records[to * len..(to + 1) * len].copy_from_slice(&held);
-                break;
-            }
-            records.copy_within(from * len..(from + 1) * len, to * len);
-            to = from;
+/// Copies record `k.1` of `records` to slot `j` of `sorted` for every `keys[j] = k`.
+fn gather_records(records: &[u8], len: usize, keys: &[(u64, u32)], sorted: &mut [u8]) {
+    // A copy of a length known at compile time is a few moves; one of a
+    // run-time length is a memcpy call, and was a fifth of the indexing.
+    fn fixed<const N: usize>(records: &[u8], keys: &[(u64, u32)], sorted: &mut [u8]) {
+        let (out, _) = sorted.as_chunks_mut::<N>();
+        for (out, &(_, i)) in out.iter_mut().zip(keys) {
+            let at = i as usize * N;
+            *out = records[at..at + N].try_into().unwrap();
         }
     }
+    macro_rules! by_length {
+        ($($n:literal)*) => {
+            match len {
+                $($n => fixed::<$n>(records, keys, sorted),)*
+                _ => {
+                    for (out, &(_, i)) in sorted.chunks_exact_mut(len).zip(keys) {
+                        out.copy_from_slice(&records[i as usize * len..(i as usize + 1) * len]);
+                    }
+                }
+            }
+        };
+    }
+    // Every length of the LAS point formats' records, and what attribute choices leave of them.
+    by_length!(12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 52 56 60 64 67 68);
 }
 
 /// Sorts `keys` by their code, stably (ties keep their order), in LSD radix
 /// passes over only the bits that differ between codes: a chunk's codes
 /// share the chunk's prefix, so a 1M-point chunk takes about five passes
 /// where a comparison sort took twenty compares a point.
-fn radix_sort_by_code(keys: &mut Vec<(u64, u32)>, tmp: &mut Vec<(u64, u32)>) {
+fn radix_sort_by_code(keys: &mut Vec<(u64, u32)>) {
     let Some(&(first, _)) = keys.first() else { return };
     if keys.len() < RADIX_MIN {
         keys.sort_by_key(|k| k.0);
@@ -105,8 +87,8 @@ fn radix_sort_by_code(keys: &mut Vec<(u64, u32)>, tmp: &mut Vec<(u64, u32)>) {
     }
     let varying = keys.iter().fold(0u64, |acc, k| acc | (k.0 ^ first));
     let bits = 64 - varying.leading_zeros();
-    tmp.clear();
-    tmp.resize(keys.len(), (0, 0));
+    // Freed on return: it would otherwise sit beside the records during the gather.
+    let mut tmp = vec![(0u64, 0u32); keys.len()];
     let mut counts = vec![0usize; 1 << RADIX_BITS];
     let mut shift = 0;
     while shift < bits {
@@ -126,7 +108,7 @@ fn radix_sort_by_code(keys: &mut Vec<(u64, u32)>, tmp: &mut Vec<(u64, u32)>) {
             tmp[counts[d]] = *k;
             counts[d] += 1;
         }
-        std::mem::swap(keys, tmp);
+        std::mem::swap(keys, &mut tmp);
         shift += RADIX_BITS;
     }
 }
@@ -144,25 +126,9 @@ mod tests {
             let keys: Vec<(u64, u32)> = (0..n).map(|i| (0xabc << 40 | rng.next_u64() % 5000 << 7, i as u32)).collect();
             let mut want = keys.clone();
             want.sort_by_key(|k| k.0);
-            let (mut got, mut tmp) = (keys, Vec::new());
-            radix_sort_by_code(&mut got, &mut tmp);
+            let mut got = keys;
+            radix_sort_by_code(&mut got);
             assert_eq!(got, want, "{n} keys");
         }
-    }
-
-    #[test]
-    fn permuting_in_place_gathers_the_records_in_key_order() {
-        let mut rng = SplitMix64::new(9);
-        let n = 1000;
-        let mut order: Vec<u32> = (0..n).collect();
-        for i in (1..n as usize).rev() {
-            order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
-        }
-        // 3-byte records holding their own index.
-        let mut records: Vec<u8> = (0..n).flat_map(|i| [i as u8, (i >> 8) as u8, 7]).collect();
-        let want: Vec<u8> = order.iter().flat_map(|&i| [i as u8, (i >> 8) as u8, 7]).collect();
-        let mut keys: Vec<(u64, u32)> = order.iter().map(|&i| (0, i)).collect();
-        permute_in_place(&mut records, 3, &mut keys);
-        assert_eq!(records, want);
     }
 }

@@ -142,7 +142,7 @@ pub fn index_upper_levels(
                             let Some((parent, members)) = queue.lock().ok().and_then(|mut q| q.next()) else {
                                 return Ok(());
                             };
-                            let mut set = PointSet::from_records(work.records(), store.record_len);
+                            let mut set = PointSet::new(store.record_len);
                             for m in &members {
                                 store.get_into(m, &mut set)?;
                             }
