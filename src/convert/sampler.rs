@@ -26,19 +26,26 @@ pub const CELLS: usize = 128;
 const PADDED: usize = CELLS + 2;
 const NONE: u32 = u32::MAX;
 
-/// Offsets of a cell and its 26 neighbours in the padded row-major grid, own cell first.
+/// Offsets of a cell and its 26 neighbours in the padded row-major grid,
+/// nearest first (the own cell, the 6 sharing a face, the 12 sharing an
+/// edge, the 8 sharing a corner), so that the kept point that rejects a
+/// candidate is most often found in the first few.
 const NEIGHBOURS: [isize; 27] = {
     let mut out = [0isize; 27];
     let p = PADDED as isize;
-    let mut i = 1;
-    let mut d = 0;
-    while d < 27 {
-        let (x, y, z) = (d / 9 - 1, d / 3 % 3 - 1, d % 3 - 1);
-        if x != 0 || y != 0 || z != 0 {
-            out[i] = (x * p + y) * p + z;
-            i += 1;
+    let mut i = 0;
+    let mut axes_moved = 0;
+    while axes_moved <= 3 {
+        let mut d = 0;
+        while d < 27 {
+            let (x, y, z) = (d / 9 - 1, d / 3 % 3 - 1, d % 3 - 1);
+            if (x != 0) as i32 + (y != 0) as i32 + (z != 0) as i32 == axes_moved {
+                out[i] = (x * p + y) * p + z;
+                i += 1;
+            }
+            d += 1;
         }
-        d += 1;
+        axes_moved += 1;
     }
     out
 };
@@ -155,9 +162,10 @@ impl Sampler {
                 let kept = &mut self.kept;
                 kept.clear();
                 'candidates: for (i, cand) in candidates.iter().enumerate() {
-                    let own = flat(cell_of(&cand.pos));
                     let p = &cand.pos;
-                    // The own cell first: most rejections are found there.
+                    let own = flat(cell_of(p));
+                    // (Skipping the neighbours whose nearest face lies beyond the spacing
+                    // checks fewer cells but cost more than it saved: the cells are in cache.)
                     for &o in &NEIGHBOURS {
                         let c = cells[own.wrapping_add_signed(o)];
                         if (c >> 32) as u32 != generation {
@@ -259,6 +267,43 @@ mod tests {
         let mut again = Vec::new();
         s.select(&g, NodeKey::ROOT, &cands, &mut again);
         assert_eq!(keep, again);
+    }
+
+    /// The grid (and the cells it skips) changes nothing: the same points as
+    /// the greedy pass over every kept point, also where points sit on cell
+    /// faces and past the last cell's.
+    #[test]
+    fn poisson_keeps_what_a_greedy_pass_over_all_kept_points_keeps() {
+        let g = grid();
+        let spacing = g.spacing(0);
+        let cands: Vec<Candidate> = (0..6000u64)
+            .map(|i| {
+                let h = hash64(i);
+                // On the lattice of half spacings (faces), or anywhere; some past the cube's end.
+                let f = |k: u32| match h >> 60 {
+                    0..=5 => ((h >> k) & 0xff) as f64 * spacing / 2.0,
+                    _ => ((h >> k) & 0xffff) as f64 / 65535.0 * g.size * 1.001,
+                };
+                Candidate { pos: [f(0), f(16), f(32)], hash: 0 }
+            })
+            .collect();
+        let mut keep = Vec::new();
+        Sampler::new(Sampling::Poisson).select(&g, NodeKey::ROOT, &cands, &mut keep);
+        let mut kept: Vec<[f64; 3]> = Vec::new();
+        let want: Vec<bool> = cands
+            .iter()
+            .map(|c| {
+                let p = c.pos;
+                let near = kept
+                    .iter()
+                    .any(|k| (p[0] - k[0]).powi(2) + (p[1] - k[1]).powi(2) + (p[2] - k[2]).powi(2) < spacing * spacing);
+                if !near {
+                    kept.push(p);
+                }
+                !near
+            })
+            .collect();
+        assert_eq!(keep, want);
     }
 
     #[test]
