@@ -253,10 +253,9 @@ fn gather(block: &mut Vec<u8>, set: &PointSet, idx: &[u32], offset: usize, size:
         let len = set.record_len;
         let start = block.len();
         block.resize(start + idx.len() * N, 0);
-        let (out, _) = block[start..].as_chunks_mut::<N>();
-        for (out, &i) in out.iter_mut().zip(idx) {
+        for (out, &i) in block[start..].chunks_exact_mut(N).zip(idx) {
             let at = i as usize * len + offset;
-            *out = set.records[at..at + N].try_into().unwrap();
+            out.copy_from_slice(&set.records[at..at + N]);
         }
     }
     match size {

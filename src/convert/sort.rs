@@ -53,10 +53,9 @@ fn gather_records(records: &[u8], len: usize, keys: &[(u64, u32)], sorted: &mut 
     // A copy of a length known at compile time is a few moves; one of a
     // run-time length is a memcpy call, and was a fifth of the indexing.
     fn fixed<const N: usize>(records: &[u8], keys: &[(u64, u32)], sorted: &mut [u8]) {
-        let (out, _) = sorted.as_chunks_mut::<N>();
-        for (out, &(_, i)) in out.iter_mut().zip(keys) {
+        for (out, &(_, i)) in sorted.chunks_exact_mut(N).zip(keys) {
             let at = i as usize * N;
-            *out = records[at..at + N].try_into().unwrap();
+            out.copy_from_slice(&records[at..at + N]);
         }
     }
     macro_rules! by_length {
@@ -123,7 +122,8 @@ mod tests {
         let mut rng = SplitMix64::new(3);
         for n in [0, 1, 5, 255, 256, 10_000] {
             // Codes with a shared prefix (as in a chunk) and many ties.
-            let keys: Vec<(u64, u32)> = (0..n).map(|i| (0xabc << 40 | rng.next_u64() % 5000 << 7, i as u32)).collect();
+            let keys: Vec<(u64, u32)> =
+                (0..n).map(|i| (0xabc << 40 | (rng.next_u64() % 5000) << 7, i as u32)).collect();
             let mut want = keys.clone();
             want.sort_by_key(|k| k.0);
             let mut got = keys;
