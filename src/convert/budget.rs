@@ -44,7 +44,9 @@ pub(super) struct Budget {
 }
 
 /// Bytes a point takes while a chunk is indexed: the records twice while
-/// sorting, 12 bytes of sort keys, then Morton codes, node lists and candidates.
+/// they are gathered in sorted order, 16 bytes of sort keys (32 during the
+/// radix sort, while the records are held once), which then hold the Morton
+/// codes and node lists, and the candidates of the node being sampled.
 fn indexing_bytes_per_point(record_len: usize) -> u64 {
     2 * record_len as u64 + 48
 }
