@@ -19,6 +19,8 @@
 //! input was cut into chunks, on `--memory-limit`, or on the thread count.
 
 use super::sampler::{Candidate, Sampler};
+use super::sort::sort_set;
+pub use super::sort::Workspace;
 use super::writer::EncodedNode;
 use super::ConvertError;
 use crate::dataset::{FieldLayout, Grid, NodeKey};
@@ -66,27 +68,6 @@ impl PointSet {
             self.records.extend_from_slice(other.record(i as usize));
         }
     }
-
-    /// Sorts the records by (Morton code, record bytes); returns the sorted Morton codes.
-    fn sort(&mut self, grid: &Grid) -> Vec<u64> {
-        let mut keys: Vec<(u64, u32)> = (0..self.len()).map(|i| (grid.morton(self.rel(i)), i as u32)).collect();
-        keys.sort_unstable_by_key(|k| k.0);
-        // Break ties by the records themselves, so the order never depends on the input order.
-        let mut start = 0;
-        while start < keys.len() {
-            let end = start + keys[start..].partition_point(|k| k.0 == keys[start].0);
-            if end - start > 1 {
-                keys[start..end].sort_unstable_by(|a, b| self.record(a.1 as usize).cmp(self.record(b.1 as usize)));
-            }
-            start = end;
-        }
-        let mut sorted = Vec::with_capacity(self.records.len());
-        for &(_, i) in &keys {
-            sorted.extend_from_slice(self.record(i as usize));
-        }
-        self.records = sorted;
-        keys.into_iter().map(|k| k.0).collect()
-    }
 }
 
 /// How a node is treated by [`Indexer::run`].
@@ -109,6 +90,8 @@ pub struct Indexer<'a> {
     pub grid: &'a Grid,
     pub stored: &'a [FieldLayout],
     pub sampler: &'a mut Sampler,
+    /// The worker's sort buffers, kept from chunk to chunk.
+    pub work: &'a mut Workspace,
     pub emit: &'a mut dyn FnMut(EncodedNode) -> Result<(), ConvertError>,
 }
 
@@ -117,6 +100,7 @@ pub struct Indexer<'a> {
 struct Scratch {
     candidates: Vec<Candidate>,
     keep: Vec<bool>,
+    rest: Vec<u32>,
 }
 
 thread_local! {
@@ -125,8 +109,12 @@ thread_local! {
 
 struct Sorted<'s> {
     set: &'s PointSet,
-    /// Morton code of each point, ascending.
-    morton: Vec<u64>,
+    /// Per point, in sorted order: its Morton code, and a slot of the node
+    /// lists: once a node spanning `lo..hi` is processed, slots `lo..lo + k`
+    /// list the `k` points it passes up, in ascending order. Every node's
+    /// list is a subset of its own range, so the lists are compacted in
+    /// place instead of held in a vector a node.
+    keys: &'s mut [(u64, u32)],
 }
 
 /// Decides, per node, whether to split it.
@@ -136,72 +124,93 @@ impl Indexer<'_> {
     /// Builds the subtree of `root` over `set` (all of whose points lie in `root`),
     /// splitting as `rule` says, and returns the root's residue.
     pub fn run(&mut self, mut set: PointSet, root: NodeKey, rule: RuleFn) -> Result<Residue, ConvertError> {
-        let morton = set.sort(self.grid);
-        let sorted = Sorted { set: &set, morton };
-        let (own, child_mask) = self.process(&sorted, root, 0, set.len(), rule)?;
-        let mut points = PointSet::new(set.record_len);
-        points.extend_from(&set, &own);
-        Ok(Residue { key: root, points, child_mask })
+        sort_set(&mut set, self.grid, self.work);
+        let mut keys = std::mem::take(&mut self.work.keys);
+        for (i, k) in keys.iter_mut().enumerate() {
+            k.1 = i as u32;
+        }
+        let mut sorted = Sorted { set: &set, keys: &mut keys };
+        let processed = self.process(&mut sorted, root, 0, set.len(), rule);
+        let residue = processed.map(|(own, child_mask)| {
+            let mut points = PointSet::new(set.record_len);
+            let own: Vec<u32> = keys[..own].iter().map(|k| k.1).collect();
+            points.extend_from(&set, &own);
+            Residue { key: root, points, child_mask }
+        });
+        self.work.keys = keys;
+        residue
     }
 
-    /// Returns the node's own points (indices into the set) and its child mask.
+    /// Processes the node spanning `lo..hi`; returns how many points it
+    /// passes up (listed in `s.keys[lo..]`) and its child mask.
     fn process(
         &mut self,
-        s: &Sorted,
+        s: &mut Sorted,
         key: NodeKey,
         lo: usize,
         hi: usize,
         rule: RuleFn,
-    ) -> Result<(Vec<u32>, u8), ConvertError> {
+    ) -> Result<(usize, u8), ConvertError> {
         if let Rule::Leaf { child_mask } = rule(key, s.set, lo..hi) {
-            return Ok(((lo as u32..hi as u32).collect(), child_mask));
+            return Ok((hi - lo, child_mask));
         }
         let shift = 3 * u32::from(self.grid.max_level - key.level - 1);
-        let mut children: Vec<(NodeKey, Vec<u32>, u8)> = Vec::with_capacity(8);
+        // Per child: digit, first slot, points passed up, child mask.
+        let mut children = [(0u8, 0usize, 0usize, 0u8); 8];
+        let mut n_children = 0;
         let mut start = lo;
         while start < hi {
-            let digit = (s.morton[start] >> shift & 7) as u8;
-            let end = start + s.morton[start..hi].partition_point(|m| (m >> shift & 7) as u8 <= digit);
+            let digit = (s.keys[start].0 >> shift & 7) as u8;
+            let end = start + s.keys[start..hi].partition_point(|k| (k.0 >> shift & 7) as u8 <= digit);
             let (own, mask) = self.process(s, key.child(digit), start, end, rule)?;
-            children.push((key.child(digit), own, mask));
+            children[n_children] = (digit, start, own, mask);
+            n_children += 1;
             start = end;
         }
+        let children = &children[..n_children];
 
         let base = self.grid.node_min_rel3(key);
         let scale = self.grid.scale;
         let hashed = self.sampler.needs_hash();
         let mut scratch = SCRATCH.take();
-        let Scratch { candidates, keep } = &mut scratch;
+        let Scratch { candidates, keep, rest } = &mut scratch;
         candidates.clear();
-        candidates.extend(children.iter().flat_map(|(_, own, _)| own.iter()).map(|&i| {
-            let rel = s.set.rel(i as usize);
-            Candidate {
-                pos: std::array::from_fn(|a| (u64::from(rel[a]) - base[a]) as f64 * scale[a]),
-                hash: if hashed { super::sampler::hash_bytes(s.set.record(i as usize)) } else { 0 },
-            }
-        }));
+        for &(_, first, own, _) in children {
+            candidates.extend(s.keys[first..first + own].iter().map(|&(_, i)| {
+                let rel = s.set.rel(i as usize);
+                Candidate {
+                    pos: std::array::from_fn(|a| (u64::from(rel[a]) - base[a]) as f64 * scale[a]),
+                    hash: if hashed { super::sampler::hash_bytes(s.set.record(i as usize)) } else { 0 },
+                }
+            }));
+        }
         self.sampler.select(self.grid, key, candidates, keep);
 
-        let mut own = Vec::new();
+        // The kept points move to the front of this node's range (a write
+        // slot never passes the slot being read: each child's range starts
+        // at or after all the points kept before it); the rest is the child's.
+        let mut kept = lo;
         let mut mask = 0u8;
         let mut k = 0;
-        for (child_key, child_own, child_mask) in children {
-            let mut rest = Vec::with_capacity(child_own.len());
-            for i in child_own {
+        for &(digit, first, own, child_mask) in children {
+            rest.clear();
+            for j in first..first + own {
+                let i = s.keys[j].1;
                 if keep[k] {
-                    own.push(i);
+                    s.keys[kept].1 = i;
+                    kept += 1;
                 } else {
                     rest.push(i);
                 }
                 k += 1;
             }
             if !rest.is_empty() || child_mask != 0 {
-                mask |= 1 << child_key.digit();
-                (self.emit)(encode(self.grid, self.stored, child_key, child_mask, s.set, &rest))?;
+                mask |= 1 << digit;
+                (self.emit)(encode(self.grid, self.stored, key.child(digit), child_mask, s.set, rest))?;
             }
         }
         SCRATCH.set(scratch);
-        Ok((own, mask))
+        Ok((kept - lo, mask))
     }
 }
 
@@ -228,14 +237,39 @@ pub fn encode(
                     }
                 }
             } else {
-                for &i in idx {
-                    block.extend_from_slice(&set.record(i as usize)[f.offset..f.offset + f.size]);
-                }
+                gather(&mut block, set, idx, f.offset, f.size);
             }
             block
         })
         .collect();
     EncodedNode { key, child_mask, points: idx.len() as u32, blocks, checksums: Vec::new() }
+}
+
+/// Appends bytes `offset..offset + size` of each record `idx` of `set` to `block`.
+fn gather(block: &mut Vec<u8>, set: &PointSet, idx: &[u32], offset: usize, size: usize) {
+    // Attributes are 1 to 8 bytes but for extra bytes: a copy of a size known
+    // at compile time is a move, where one of a run-time size is a memcpy call.
+    fn fixed<const N: usize>(block: &mut Vec<u8>, set: &PointSet, idx: &[u32], offset: usize) {
+        let len = set.record_len;
+        let start = block.len();
+        block.resize(start + idx.len() * N, 0);
+        for (out, &i) in block[start..].chunks_exact_mut(N).zip(idx) {
+            let at = i as usize * len + offset;
+            out.copy_from_slice(&set.records[at..at + N]);
+        }
+    }
+    match size {
+        1 => fixed::<1>(block, set, idx, offset),
+        2 => fixed::<2>(block, set, idx, offset),
+        4 => fixed::<4>(block, set, idx, offset),
+        6 => fixed::<6>(block, set, idx, offset),
+        8 => fixed::<8>(block, set, idx, offset),
+        _ => {
+            for &i in idx {
+                block.extend_from_slice(&set.record(i as usize)[offset..offset + size]);
+            }
+        }
+    }
 }
 
 /// The split rule inside a chunk: split while over the leaf size, above the
@@ -303,8 +337,10 @@ mod tests {
         let mut reversed = records.clone();
         reversed.reverse();
         let mut b = set_of(&reversed);
-        let codes = a.sort(&g);
-        b.sort(&g);
+        let mut work = Workspace::default();
+        sort_set(&mut a, &g, &mut work);
+        let codes: Vec<u64> = work.keys.iter().map(|k| k.0).collect();
+        sort_set(&mut b, &g, &mut work);
         assert_eq!(a.records, b.records, "the order does not depend on the input order");
         assert!(codes.windows(2).all(|w| w[0] <= w[1]), "{codes:?}");
         assert_eq!(codes, (0..a.len()).map(|i| g.morton(a.rel(i))).collect::<Vec<_>>());
@@ -356,7 +392,9 @@ mod tests {
         let mut sampler = Sampler::new(Sampling::Poisson);
         let stored = stored();
         let rule = chunk_rule(&g, 200);
-        let mut indexer = Indexer { grid: &g, stored: &stored, sampler: &mut sampler, emit: &mut emit };
+        let mut work = Workspace::default();
+        let mut indexer =
+            Indexer { grid: &g, stored: &stored, sampler: &mut sampler, work: &mut work, emit: &mut emit };
         let residue = indexer.run(set_of(&records), NodeKey::ROOT, &rule).unwrap();
         let all: Vec<u32> = (0..residue.points.len() as u32).collect();
         nodes.push(encode(&g, &stored, residue.key, residue.child_mask, &residue.points, &all));
