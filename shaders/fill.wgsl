@@ -105,6 +105,13 @@ fn margin_at(m: u32) -> vec2<i32> {
 
 // The workgroup `group` (16×16 pixels), invocation `li`: one pixel each.
 fn fill_group(li: u32, group: vec2<u32>) {
+    // Workgroup memory starts undefined (src/render/wgpu_util.rs
+    // `compute_pipeline`): the counters start at 0 before anyone counts.
+    if li == 0u {
+        atomicStore(&covered, 0u);
+        atomicStore(&background_count, 0u);
+    }
+    workgroupBarrier();
     let origin = vec2<i32>(group) * GROUP - vec2<i32>(RADIUS);
     let own = vec2<i32>(i32(li) % GROUP, i32(li) / GROUP) + vec2<i32>(RADIUS);
     let own_pixel = origin + own;

@@ -109,7 +109,16 @@ pub(crate) fn compute_pipeline(
         layout: Some(&pipeline_layout),
         module: &module,
         entry_point: Some(entry_point),
-        compilation_options: Default::default(),
+        // No zero-fill of workgroup memory: on wgpu's GL backend naga writes
+        // it (one invocation every word, then a barrier), which made the fill
+        // pass 0.9 s a frame on llvmpipe against 18 ms for its dispatch
+        // alone. The shaders that have workgroup memory (fill.wgsl,
+        // normals.wgsl) write each word before any invocation reads it, and
+        // the fill sets its counters itself.
+        compilation_options: wgpu::PipelineCompilationOptions {
+            zero_initialize_workgroup_memory: false,
+            ..Default::default()
+        },
         cache: None,
     })
 }
