@@ -50,7 +50,7 @@ cli_enum! {
 cli_enum! {
     /// Which splat path draws the frame.
     SplatArg => pointao::render::SplatMode {
-        /// Instanced round quads, sized by node spacing (Potree's adaptive size).
+        /// Instanced splats through the hardware rasterizer, one triangle a point, the same footprint as compute.
         Quad => Quad,
         /// Compute-shader rasterizer.
         Compute => Compute,
@@ -273,7 +273,7 @@ pub struct ViewArgs {
     /// How points are coloured (rgb falls back to elevation where a scan has no colour).
     #[arg(long, value_enum, default_value_t = ColorArg::Rgb)]
     pub color: ColorArg,
-    /// Splat path: the compute rasterizer (default: fewer holes, faster), or instanced round quads.
+    /// Splat path: the compute rasterizer (default: faster), or instanced splats through the hardware rasterizer.
     #[arg(long, value_enum, default_value_t = pointao::render::SplatMode::default().into())]
     pub splat: SplatArg,
     /// Most points drawn per frame (at least 1; 5000000 or 5e6).
