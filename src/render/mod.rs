@@ -120,7 +120,7 @@ pub enum GpuFailure {
 /// Which splat path draws the frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SplatMode {
-    /// Instanced round quads, sized by node spacing (Potree's adaptive size).
+    /// Instanced splats through the hardware rasterizer: one triangle a point, the compute path's footprint.
     Quad,
     /// Compute-shader rasterizer: the same round, adaptive footprints, depth by
     /// atomics, colours of the nearest surface blended. The default: on the
