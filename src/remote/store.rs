@@ -78,6 +78,12 @@ impl HttpService for CountingService {
     }
 }
 
+/// A kept-alive connection idle this long is not reused: servers close idle
+/// connections after their own timeout (`pointao serve` 10 s, Apache 5 s), and
+/// a request written as the server's close arrives fails and is retried
+/// (reqwest's default keeps them 90 s).
+const POOL_IDLE: Duration = Duration::from_secs(4);
+
 #[derive(Debug)]
 struct CountingConnector {
     counters: Arc<Counters>,
@@ -89,6 +95,7 @@ impl HttpConnector for CountingConnector {
         let client = reqwest::Client::builder()
             .connect_timeout(Duration::from_secs(5))
             .read_timeout(self.timeout)
+            .pool_idle_timeout(POOL_IDLE)
             .build()
             .map_err(|e| object_store::Error::Generic { store: "HTTP", source: Box::new(e) })?;
         Ok(HttpClient::new(CountingService { client, counters: self.counters.clone() }))
