@@ -85,11 +85,6 @@ const TASK_STEPS: u32 = 4u;
 // Depths below this (points beyond near × 1e30) are dropped, so that the
 // resolve's near / depth stays finite.
 const MIN_DEPTH: f32 = 1e-30;
-// A footprint's radius never exceeds this, whatever max_point_px says: one
-// thread's loop stays bounded (π 64² ≈ 13k pixels).
-const MAX_RADIUS_PX: f32 = 64.0;
-// Splats under √2 px keep their square, as the quads do.
-const MIN_DISC_PX: f32 = 0.7072;
 // Blend off: how many ulps apart two passes' depths of one point may be.
 const TIE_ULPS: u32 = 4u;
 // `splat`'s `cached` when no radius is known (a splat's radius is at least 0.5).
@@ -199,9 +194,9 @@ fn splat(position: vec3<f32>, eye_from_node: vec3<f32>, lod: u32, cached: f32) -
     var radius = cached;
     if cached == NO_RADIUS {
         // The size rule both paths share (splat_lod.wgsl), as a radius.
-        radius = clamp(0.5 * splat_size_px(p, lod, clip.w), 0.5, MAX_RADIUS_PX);
+        radius = splat_radius_px(p, lod, clip.w);
     }
-    let centre = vec2<f32>((ndc.x * 0.5 + 0.5) * frame.viewport.x, (0.5 - ndc.y * 0.5) * frame.viewport.y);
+    let centre = ndc_to_pixel(ndc.xy);
     // Off screen by more than its radius (or not a number): nothing to cover.
     if !(centre.x + radius >= 0.0 && centre.x - radius < frame.viewport.x
         && centre.y + radius >= 0.0 && centre.y - radius < frame.viewport.y) {
@@ -224,14 +219,9 @@ fn rows(s: Splat) -> vec2<i32> {
     return span(s.centre.y, s.radius, frame.height);
 }
 
-// The covered pixels of row `y` of a splat: pixel centres within the disc of
-// its radius (at least √2 / 2, so small splats keep their square) and within
-// its square.
+// The covered pixels of row `y` of a splat (splat_lod.wgsl's `row_half_width`).
 fn row_span(s: Splat, y: i32) -> vec2<i32> {
-    let dy = f32(y) + 0.5 - s.centre.y;
-    let disc = max(s.radius, MIN_DISC_PX);
-    let half = min(sqrt(max(disc * disc - dy * dy, 0.0)), s.radius);
-    return span(s.centre.x, half, frame.width);
+    return span(s.centre.x, row_half_width(f32(y) + 0.5 - s.centre.y, s.radius), frame.width);
 }
 
 @compute @workgroup_size(256)

@@ -1,5 +1,5 @@
-// The splat size rule both splat paths share (splat_quad.wgsl, splat_compute.wgsl
-// prepend it): a point takes the spacing of the deepest drawn node that
+// The splat size and footprint rules both splat paths share (splat_quad.wgsl,
+// splat_compute.wgsl prepend it): a point takes the spacing of the deepest drawn node that
 // holds it (Potree's adaptive size, per point rather than per node), found by
 // walking the frame's tree of drawn nodes (`lods`, which the including
 // shader binds) from its own node down through the drawn children whose
@@ -64,4 +64,28 @@ fn spacing_at(p: vec3<f32>, lod: u32) -> f32 {
 // (eye-relative) of LOD table entry `lod`.
 fn splat_size_px(p: vec3<f32>, lod: u32, w: f32) -> f32 {
     return clamp(frame.point_size * spacing_at(p, lod) * frame.proj_scale / w, frame.min_point_px, frame.max_point_px);
+}
+
+// A footprint's radius never exceeds this, whatever max_point_px says: one
+// compute thread's loop stays bounded (π 64² ≈ 13k pixels).
+const MAX_RADIUS_PX: f32 = 64.0;
+// Splats under √2 px keep their square: the disc is at least this wide.
+const MIN_DISC_PX: f32 = 0.7072;
+
+// The splat's radius in pixels, as both paths cover it.
+fn splat_radius_px(p: vec3<f32>, lod: u32, w: f32) -> f32 {
+    return clamp(0.5 * splat_size_px(p, lod, w), 0.5, MAX_RADIUS_PX);
+}
+
+// The pixel position (x right, y down) of a point at `ndc`.
+fn ndc_to_pixel(ndc: vec2<f32>) -> vec2<f32> {
+    return vec2<f32>((ndc.x * 0.5 + 0.5) * frame.viewport.x, (0.5 - ndc.y * 0.5) * frame.viewport.y);
+}
+
+// Half the covered width of a footprint's row whose pixel centres lie `dy`
+// from the splat's centre: within the disc of its radius (at least
+// MIN_DISC_PX, so small splats keep their square) and within its square.
+fn row_half_width(dy: f32, radius: f32) -> f32 {
+    let disc = max(radius, MIN_DISC_PX);
+    return min(sqrt(max(disc * disc - dy * dy, 0.0)), radius);
 }

@@ -51,9 +51,6 @@ struct VertexOut {
     @location(3) @interpolate(flat) radius_px: f32,
 };
 
-// splat_compute.wgsl's MAX_RADIUS_PX and MIN_DISC_PX.
-const MAX_RADIUS_PX: f32 = 64.0;
-const MIN_DISC_PX: f32 = 0.7072;
 // The corners of an equilateral triangle whose inscribed circle has radius 1.
 const CORNERS = array<vec2<f32>, 3>(vec2<f32>(0.0, 2.0), vec2<f32>(-1.7320508, -1.0), vec2<f32>(1.7320508, -1.0));
 // Added to the bounding circle's radius (pixels), so that no pixel centre the
@@ -68,18 +65,17 @@ fn vs_main(in: VertexIn) -> VertexOut {
     let clip = frame.clip_from_eye_relative * vec4<f32>(p, 1.0);
     out.centre = vec2<f32>(0.0);
     out.color = unpack4x8unorm(in.color);
-    // Behind the near plane, or not a number: a zero-area quad outside the
-    // clip volume (all four corners equal), so nothing is rasterized.
+    // Behind the near plane, or not a number: a zero-area triangle outside
+    // the clip volume (all three corners equal), so nothing is rasterized.
     if !(clip.w >= frame.near) {
         out.clip = vec4<f32>(-2.0, -2.0, 0.5, 1.0);
         out.view_distance = 0.0;
         out.radius_px = 0.0;
         return out;
     }
-    // The compute path's radius and centre (splat_compute.wgsl's `splat`).
-    let radius = clamp(0.5 * splat_size_px(p, draw.lod, clip.w), 0.5, MAX_RADIUS_PX);
-    let ndc = clip.xy / clip.w;
-    out.centre = vec2<f32>((ndc.x * 0.5 + 0.5) * frame.viewport.x, (0.5 - ndc.y * 0.5) * frame.viewport.y);
+    // The compute path's radius and centre (splat_lod.wgsl).
+    let radius = splat_radius_px(p, draw.lod, clip.w);
+    out.centre = ndc_to_pixel(clip.xy / clip.w);
     // The kept pixels lie within the smaller of the disc and the square's circumcircle.
     let bound = min(max(radius, MIN_DISC_PX), radius * 1.4142136) + MARGIN_PX;
     // A pixel is 2 / viewport in NDC.
@@ -102,8 +98,7 @@ fn fs_main(in: VertexOut) -> GBufferOut {
     // in each the pixels whose centre lies in (c − half, c + half].
     let d = in.clip.xy - in.centre;
     let r = in.radius_px;
-    let disc = max(r, MIN_DISC_PX);
-    let half = min(sqrt(max(disc * disc - d.y * d.y, 0.0)), r);
+    let half = row_half_width(d.y, r);
     if !(d.y > -r && d.y <= r && d.x > -half && d.x <= half) {
         discard;
     }

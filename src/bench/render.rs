@@ -162,6 +162,7 @@ pub fn bench_render<E: From<RenderError>>(
         let camera = path.sample(1.0);
         let params = settings.params(&camera, size, splat);
         let converged = session.converge(ctx, &mut renderer, &camera, &params)?;
+        let settled_shade = ShadeParams { fov_y: params.fov_y, ..*shade };
         let mut settled = Vec::with_capacity(SETTLED_FRAMES);
         let mut settled_stats = Vec::with_capacity(SETTLED_FRAMES);
         let mut shade_ms = Vec::with_capacity(SETTLED_FRAMES);
@@ -173,7 +174,7 @@ pub fn bench_render<E: From<RenderError>>(
             // A wait between the two parts, so the shading's share can be told.
             let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
             let shading_started = Instant::now();
-            shading.run(ctx, &renderer, &ShadeParams { fov_y: params.fov_y, ..*shade })?;
+            shading.run(ctx, &renderer, &settled_shade)?;
             let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
             settled.push(started.elapsed().as_secs_f64() * 1e3);
             shade_ms.push(shading_started.elapsed().as_secs_f64() * 1e3);
