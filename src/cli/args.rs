@@ -5,6 +5,7 @@
 use anyhow::Result;
 use clap::Args;
 use pointao::camera::Camera;
+use pointao::dataset::{ClassSet, ClipBox, PointFilter, ReturnFilter};
 use pointao::remote::RemoteOptions;
 use pointao::render::{FrameParams, FrameSettings, DEFAULT_BLEND, DEFAULT_FILL, DEFAULT_POINT_SIZE};
 use pointao::shading::{AoCost, AoParams, ShadeParams, SsaoParams};
@@ -485,5 +486,66 @@ impl RemoteArgs {
             None => RemoteOptions::default_cache_dir(),
         };
         RemoteOptions { cache_dir, cache_bytes: self.cache_size, max_retries: self.retries, ..RemoteOptions::default() }
+    }
+}
+
+/// Which points a command keeps (the same flags on `export`, `render`, `view`, `pick` and `profile`).
+#[derive(Args, Clone, Debug, Default)]
+pub struct FilterArgs {
+    /// Keep points inside MINX,MINY,MINZ,MAXX,MAXY,MAXZ (world coordinates, inclusive; negatives allowed).
+    #[arg(long, alias = "bbox", value_name = "MINX,MINY,MINZ,MAXX,MAXY,MAXZ", value_parser = parse_bbox, allow_hyphen_values = true)]
+    pub clip_box: Option<([f64; 3], [f64; 3])>,
+    /// Keep the points outside the clip box instead of those inside.
+    #[arg(long, requires = "clip_box")]
+    pub clip_outside: bool,
+    /// Keep only these ASPRS classes: numbers and ranges, e.g. `2,6` or `1-5,9` (2 ground, 3–5 vegetation, 6 building, 9 water).
+    #[arg(long, value_name = "LIST", value_parser = parse_classes)]
+    pub classes: Option<ClassSet>,
+    /// Keep only `first`, `last` or `only` (single) returns, or return number N.
+    #[arg(long, value_name = "first|last|only|N", value_parser = ReturnFilter::parse)]
+    pub returns: Option<ReturnFilter>,
+}
+
+impl FilterArgs {
+    pub fn filter(&self) -> PointFilter {
+        PointFilter {
+            clip: self.clip_box.map(|(min, max)| ClipBox { min, max, outside: self.clip_outside }),
+            classes: self.classes,
+            returns: self.returns,
+        }
+    }
+}
+
+/// `2,6`, `1-5,9`: ASPRS class numbers 0–255 and inclusive ranges.
+pub fn parse_classes(s: &str) -> Result<ClassSet, String> {
+    let class = |t: &str| t.trim().parse::<u8>().map_err(|_| format!("{:?} is not a class number 0–255", t.trim()));
+    let mut set = ClassSet::NONE;
+    for part in s.split(',').filter(|t| !t.trim().is_empty()) {
+        let (lo, hi) = match part.split_once('-') {
+            Some((a, b)) => (class(a)?, class(b)?),
+            None => (class(part)?, class(part)?),
+        };
+        if lo > hi {
+            return Err(format!("range {lo}-{hi} runs backwards"));
+        }
+        (lo..=hi).for_each(|c| set.insert(c));
+    }
+    if set == ClassSet::NONE {
+        return Err(format!("no class in {s:?}"));
+    }
+    Ok(set)
+}
+
+#[cfg(test)]
+mod filter_tests {
+    use super::*;
+
+    #[test]
+    fn classes_take_lists_and_ranges() {
+        assert_eq!(parse_classes("2,6"), Ok(ClassSet::of([2, 6])));
+        assert_eq!(parse_classes("1-3, 9"), Ok(ClassSet::of([1, 2, 3, 9])));
+        assert!(parse_classes("5-1").is_err());
+        assert!(parse_classes("256").is_err());
+        assert!(parse_classes("").is_err());
     }
 }

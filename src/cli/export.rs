@@ -1,6 +1,7 @@
-//! `pointao export`: a dataset's points back out to LAS/LAZ, or to COPC.
+//! `pointao export`: a dataset's points back out to LAS/LAZ, or to COPC,
+//! all of them or those a clip box, classes or returns keep (like PDAL's crop and range filters).
 
-use super::args::{parse_bbox, RemoteArgs};
+use super::args::{FilterArgs, RemoteArgs};
 use anyhow::Result;
 use clap::Args;
 use pointao::dataset::{Dataset, ExportFilter};
@@ -14,9 +15,8 @@ pub struct ExportArgs {
     /// Output file; `.laz` compresses; `.copc.laz` writes COPC 1.0 (one LAZ chunk per octree node).
     #[arg(short, long)]
     output: PathBuf,
-    /// Keep points inside MINX,MINY,MINZ,MAXX,MAXY,MAXZ (world coordinates, inclusive; negatives allowed).
-    #[arg(long, value_parser = parse_bbox, allow_hyphen_values = true)]
-    bbox: Option<([f64; 3], [f64; 3])>,
+    #[command(flatten)]
+    filter: FilterArgs,
     /// Keep only levels 0..=L (a coarser cloud).
     #[arg(long)]
     max_level: Option<u8>,
@@ -36,7 +36,7 @@ pub struct ExportArgs {
 
 pub fn run(a: &ExportArgs) -> Result<()> {
     let ds = Dataset::open_with(&a.dataset, &a.remote.options())?;
-    let filter = ExportFilter { bbox: a.bbox, max_level: a.max_level };
+    let filter = ExportFilter { points: a.filter.filter(), max_level: a.max_level };
     let replace = pointao::staging::Replace { force: a.force, clean_stale: a.clean_stale };
     let s = pointao::dataset::export(&ds, &a.output, &filter, replace)?;
     for w in &s.warnings {

@@ -120,7 +120,7 @@ fn full_total(
     summary: ExportSummary,
 ) -> Result<ExportSummary, ExportError> {
     let expected = ds.metadata.points;
-    if filter.bbox.is_none() && filter.max_level.is_none() && summary.points != expected {
+    if filter.points.is_empty() && filter.max_level.is_none() && summary.points != expected {
         let (dataset, out) = (ds.path.clone(), out.to_path_buf());
         return Err(ExportError::Total { dataset, out, exported: summary.points, expected });
     }

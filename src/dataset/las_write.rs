@@ -5,7 +5,8 @@
 //! stored are written as zero) at the dataset's scale and offset.
 
 use super::check::Corruption;
-use super::{Dataset, DatasetError, Metadata, NodeData, NodeKey, StoredAttribute, METADATA_FILE};
+use super::filter::{class_of, returns_of, PointFilter};
+use super::{AttributeKind, Dataset, DatasetError, Metadata, NodeData, NodeKey, StoredAttribute, METADATA_FILE};
 use crate::staging::StagingError;
 use las::feature::{FileSourceId, GpsStandardTime, SyntheticReturnNumbers};
 use las::{Builder, GpsTimeType, Transform, Vector, Version, Vlr};
@@ -39,9 +40,9 @@ pub enum ExportError {
 /// Which points to export.
 #[derive(Debug, Clone, Default)]
 pub struct ExportFilter {
-    /// World-space box, inclusive: (min, max).
-    pub bbox: Option<([f64; 3], [f64; 3])>,
-    /// Deepest level to include.
+    /// The points kept: clip box, classes, returns ([`PointFilter`]).
+    pub points: PointFilter,
+    /// Deepest level to include (a coarser cloud).
     pub max_level: Option<u8>,
 }
 
@@ -205,19 +206,26 @@ pub(super) fn for_each_node(
     let mut summary = ExportSummary { points: 0, nodes: 0, warnings: Vec::new() };
     let mut queue: VecDeque<NodeKey> = ds.root().map(|r| r.key).into_iter().collect();
     let mut bytes = Vec::new();
-    let attributes: Vec<usize> = placements.iter().map(|p| p.attribute).collect();
+    let mut attributes: Vec<usize> = placements.iter().map(|p| p.attribute).collect();
+    // The fields the filter tests, read as well where no placement writes them.
+    let mut tested = |kind| {
+        let i = m.attribute_index(kind)?;
+        Some(attributes.iter().position(|&a| a == i).unwrap_or_else(|| {
+            attributes.push(i);
+            attributes.len() - 1
+        }))
+    };
+    let class_block = filter.points.classes.and_then(|_| tested(AttributeKind::Classification));
+    let returns_block = filter.points.returns.and_then(|_| tested(AttributeKind::Returns));
     let mut node_data = NodeData::default();
     while let Some(key) = queue.pop_front() {
         let Some(node) = ds.node(key) else { continue };
         if filter.max_level.is_some_and(|l| key.level > l) {
             continue;
         }
-        if let Some((bmin, bmax)) = filter.bbox {
-            let (nmin, nmax) = g.node_bounds(key);
-            let tol: [f64; 3] = g.scale;
-            if (0..3).any(|a| nmax[a] + tol[a] < bmin[a] || nmin[a] - tol[a] > bmax[a]) {
-                continue;
-            }
+        let (nmin, nmax) = g.node_bounds(key);
+        if !filter.points.node_may_pass(nmin, nmax, g.scale) {
+            continue;
         }
         queue.extend(Dataset::children(node));
         summary.nodes += 1;
@@ -228,9 +236,13 @@ pub(super) fn for_each_node(
             let u: [i64; 3] = std::array::from_fn(|a| {
                 base[a] + i64::from(u32::from_le_bytes(p[a * 4..a * 4 + 4].try_into().unwrap()))
             });
-            if let Some((bmin, bmax)) = filter.bbox {
+            if !filter.points.is_empty() {
                 let w: [f64; 3] = std::array::from_fn(|a| u[a] as f64 * g.scale[a] + g.offset[a]);
-                if (0..3).any(|a| w[a] < bmin[a] || w[a] > bmax[a]) {
+                let byte =
+                    |block: Option<usize>| block.map(|b| node_data.blocks[b][i * m.attributes[attributes[b]].size]);
+                let class = byte(class_block).map(|c| class_of(m.point_format, c));
+                let returns = byte(returns_block).map(|r| returns_of(m.point_format, r));
+                if !filter.points.keeps(w, class, returns) {
                     continue;
                 }
             }

@@ -28,18 +28,21 @@ pub mod check;
 pub mod codec;
 pub mod copc;
 mod export;
+pub mod filter;
 pub mod grid;
 mod hierarchy;
 mod las_write;
 mod metadata;
 mod open;
 mod paging;
+mod points;
 mod reader;
 pub mod source;
 
 pub use attributes::{record_layout, record_len, AttributeKind, FieldLayout};
 pub use check::Corruption;
 pub use export::export;
+pub use filter::{ClassSet, ClipBox, PointFilter, ReturnFilter};
 pub use grid::{Grid, NodeKey, MAX_LEVEL};
 pub use hierarchy::{
     block_checksum, read_page, write_pages, NodeRecord, Page, PageRef, PAGE_HEADER_SIZE, PAGE_LEVELS, PAGE_REF_SIZE,
@@ -52,6 +55,7 @@ pub use metadata::{
     OLDEST_FORMAT_VERSION, UNCOMPRESSED_FORMAT_VERSION,
 };
 pub use paging::{HierarchyLoaded, UnloadedPage};
+pub use points::{for_each_node_points, read_point, NodePoints, SurveyPoint};
 pub use reader::{Dataset, DatasetError, Node, NodeData};
 
 /// File names inside a dataset folder.

@@ -119,7 +119,13 @@ fn bbox_and_level_filters_select_subsets() {
     convert_to(&[data("autzen_trim.laz")], &out, &small_opts());
     let ds = Dataset::open(&out).unwrap();
     let (lo, hi) = ([636500.0, 849000.0, 0.0], [636800.0, 849300.0, 1000.0]);
-    let f = pointao::dataset::ExportFilter { bbox: Some((lo, hi)), max_level: None };
+    let f = pointao::dataset::ExportFilter {
+        points: pointao::dataset::PointFilter {
+            clip: Some(pointao::dataset::ClipBox { min: lo, max: hi, outside: false }),
+            ..Default::default()
+        },
+        max_level: None,
+    };
     let o = dir.path().join("box.las");
     let s = pointao::dataset::export(&ds, &o, &f, false).unwrap();
     let want = world_points(&data("autzen_trim.laz"), 0.01)
@@ -130,7 +136,7 @@ fn bbox_and_level_filters_select_subsets() {
     assert!(want > 1000 && want < 110_000);
 
     let o = dir.path().join("top.las");
-    let f = pointao::dataset::ExportFilter { bbox: None, max_level: Some(1) };
+    let f = pointao::dataset::ExportFilter { points: Default::default(), max_level: Some(1) };
     let s = pointao::dataset::export(&ds, &o, &f, false).unwrap();
     let top: u64 = ds.nodes.iter().filter(|n| n.key.level <= 1).map(|n| u64::from(n.points)).sum();
     assert_eq!(s.points, top);
