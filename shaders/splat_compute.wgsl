@@ -101,6 +101,8 @@ const NO_RADIUS: f32 = 0.0;
 // the LOD tree again: the walk was a third of a pass on a CPU adapter.
 @group(0) @binding(5) var<storage, read_write> radii: array<f32>;
 @group(1) @binding(0) var<storage, read> points: array<PointVertex>;
+// Each point's tag word (class, returns), read only where the frame filters by them.
+@group(1) @binding(1) var<storage, read> tags: array<u32>;
 // Depth pass: the nearest depth bits per pixel.
 @group(2) @binding(0) var<storage, read_write> depth_bits: array<atomic<u32>>;
 // Colour pass, blend off: the nearest point's colour per pixel.
@@ -174,15 +176,32 @@ struct Splat {
     depth: f32,
 };
 
+// Whether the frame's filter keeps point `index` at eye-relative `p`; its tag
+// word is read only where a class or return rule needs it.
+fn point_kept(p: vec3<f32>, index: u32) -> bool {
+    if frame.filter_bits == 0u {
+        return true;
+    }
+    var tag = 0u;
+    if (frame.filter_bits & (FILTER_CLASSES | FILTER_RETURNS)) != 0u {
+        tag = tags[index];
+    }
+    return frame_keeps(p, tag);
+}
+
 // The splat of a point whose radius `cached` holds (negative: culled), or,
 // with `cached` NO_RADIUS, whose radius comes from the size rule: the same
 // arithmetic either way, so both passes cover the same pixels.
-fn splat(position: vec3<f32>, eye_from_node: vec3<f32>, lod: u32, cached: f32) -> Splat {
+fn splat(position: vec3<f32>, index: u32, eye_from_node: vec3<f32>, lod: u32, cached: f32) -> Splat {
     let culled = Splat(vec2<f32>(0.0), -1.0, 0.0);
     if cached < 0.0 {
         return culled;
     }
     let p = eye_from_node + position;
+    // A cached radius belongs to a point the filter kept.
+    if cached == NO_RADIUS && !point_kept(p, index) {
+        return culled;
+    }
     let clip = frame.clip_from_eye_relative * vec4<f32>(p, 1.0);
     if !(clip.w >= frame.near) {
         return culled;
@@ -230,7 +249,7 @@ fn depth_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_in
     let cache = dispatch.cached != 0u;
     for (var i = j.first + local; i < j.end; i += WORKGROUP) {
         let point = points[i];
-        let s = splat(point.position, j.eye_from_node, j.lod, NO_RADIUS);
+        let s = splat(point.position, i, j.eye_from_node, j.lod, NO_RADIUS);
         if cache {
             radii[j.slot + i - j.first] = s.radius;
         }
@@ -265,7 +284,7 @@ fn color_main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_in
         if cache {
             cached = radii[j.slot + i - j.first];
         }
-        let s = splat(point.position, j.eye_from_node, j.lod, cached);
+        let s = splat(point.position, i, j.eye_from_node, j.lod, cached);
         if s.radius < 0.0 {
             continue;
         }

@@ -40,6 +40,8 @@ struct VertexIn {
     @builtin(vertex_index) corner: u32,
     @location(0) position: vec3<f32>,
     @location(1) color: u32,
+    // The point's tag word (class, returns: frame.wgsl's `frame_keeps`).
+    @location(2) tag: u32,
 };
 
 struct VertexOut {
@@ -65,9 +67,9 @@ fn vs_main(in: VertexIn) -> VertexOut {
     let clip = frame.clip_from_eye_relative * vec4<f32>(p, 1.0);
     out.centre = vec2<f32>(0.0);
     out.color = unpack4x8unorm(in.color);
-    // Behind the near plane, or not a number: a zero-area triangle outside
+    // Behind the near plane, not a number, or filtered out: a zero-area triangle outside
     // the clip volume (all three corners equal), so nothing is rasterized.
-    if !(clip.w >= frame.near) {
+    if !(clip.w >= frame.near) || (frame.filter_bits != 0u && !frame_keeps(p, in.tag)) {
         out.clip = vec4<f32>(-2.0, -2.0, 0.5, 1.0);
         out.view_distance = 0.0;
         out.radius_px = 0.0;

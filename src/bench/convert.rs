@@ -106,7 +106,7 @@ pub fn decode_rate(path: &Path) -> Result<DecodeRate, DatasetError> {
     let scale = ColorScale::for_dataset(&ds);
     let t = thread_cpu_seconds();
     for n in &ds.nodes {
-        decode::decode(&ds, n.key, mode, &scale)?;
+        decode::decode(&ds, n.key, mode, &scale, false)?;
     }
     let view = points / (thread_cpu_seconds() - t);
     Ok(DecodeRate {

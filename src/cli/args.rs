@@ -7,6 +7,7 @@ use clap::Args;
 use pointao::camera::Camera;
 use pointao::dataset::{ClassSet, ClipBox, PointFilter, ReturnFilter};
 use pointao::remote::RemoteOptions;
+use pointao::render::filter::FrameFilter;
 use pointao::render::{FrameParams, FrameSettings, DEFAULT_BLEND, DEFAULT_FILL, DEFAULT_POINT_SIZE};
 use pointao::shading::{AoCost, AoParams, ShadeParams, SsaoParams};
 use pointao::stream::SessionOptions;
@@ -298,6 +299,8 @@ pub struct ViewArgs {
     /// 9 px and the sky above a horizon stay open. Both splat paths.
     #[arg(long, value_enum, default_value_t = if DEFAULT_FILL { Toggle::On } else { Toggle::Off })]
     pub fill: Toggle,
+    #[command(flatten)]
+    pub filter: FilterArgs,
 }
 
 impl ViewArgs {
@@ -317,6 +320,7 @@ impl ViewArgs {
             point_budget: self.point_budget,
             min_node_px: self.min_node_px,
             color: self.color.into(),
+            filter: self.filter.filter(),
             ..SessionOptions::default()
         }
     }
@@ -341,8 +345,10 @@ impl ViewArgs {
         }
     }
 
+    /// The frame for `camera`: these settings, and the filter made relative to its eye.
     pub fn frame_params(&self, camera: &Camera) -> FrameParams {
-        self.frame_settings().params(camera, self.size, self.splat.into())
+        let filter = FrameFilter::new(&self.filter.filter(), camera.eye);
+        FrameParams { filter, ..self.frame_settings().params(camera, self.size, self.splat.into()) }
     }
 }
 

@@ -7,6 +7,7 @@ mod bench;
 mod convert;
 mod demo;
 mod export;
+mod pick;
 mod render;
 mod synth;
 mod view;
@@ -41,6 +42,8 @@ enum Command {
     },
     /// Write a dataset's points back to LAS/LAZ, optionally only a box or the top levels.
     Export(export::ExportArgs),
+    /// The dataset point a view draws at a pixel, with all its attributes (what a click in the viewer picks).
+    Pick(pick::PickArgs),
     /// Render a view (or a camera path) of a dataset to PNG, headless, after every node it needs is loaded.
     Render(render::RenderArgs),
     /// Fly through a dataset in a window: WASD/QE move, mouse drag looks, wheel sets speed; a panel and HUD.
@@ -71,6 +74,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Synth(a) => synth::run(&a),
         Command::Convert(a) => convert::run(&a),
+        Command::Pick(a) => pick::run(&a),
         Command::Info { path, json, remote } => {
             let v = pointao::info::info_with(&path, &remote.options())?;
             if json {

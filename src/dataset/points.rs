@@ -173,10 +173,10 @@ pub fn for_each_node_points<E: From<DatasetError>>(
 
 /// Reads point `index` of node `key` with every attribute.
 pub fn read_point(ds: &Dataset, key: NodeKey, index: usize) -> Result<Option<SurveyPoint>, DatasetError> {
-    let Some(node) = ds.node(key) else { return Ok(None) };
+    let Some(node) = ds.lookup(key) else { return Ok(None) };
     let all: Vec<usize> = (0..ds.metadata.attributes.len()).collect();
     let mut data = NodeData::default();
-    ds.read_node(node, &all, &mut data)?;
+    ds.read_node(&node, &all, &mut data)?;
     let points = NodePoints::new(&ds.metadata, key, &data);
     Ok((index < points.len()).then(|| points.point(index)))
 }

@@ -40,6 +40,7 @@
 mod blit;
 mod context;
 mod fill;
+pub mod filter;
 mod gbuffer;
 pub mod holes;
 mod node;
@@ -241,6 +242,8 @@ pub struct FrameParams {
     pub normals: bool,
     /// Clear colour of the colour target (linear depth, normal, depth clear to 0).
     pub background: [f32; 4],
+    /// Which points both splat paths draw (none set: all), for this frame's eye.
+    pub filter: filter::FrameFilter,
 }
 
 /// The frame settings a user chooses, apart from the camera, the target size
@@ -287,6 +290,7 @@ impl FrameParams {
             fill: DEFAULT_FILL,
             normals: true,
             background: [0.0, 0.0, 0.0, 1.0],
+            filter: filter::FrameFilter::default(),
         }
     }
 

@@ -28,6 +28,9 @@ pub(crate) const MIN_POOL_POINTS: u32 = 1 << 20;
 
 const POINT_BYTES: u64 = std::mem::size_of::<PointVertex>() as u64;
 
+/// Zero tag words, written where a node comes without tags.
+static ZERO_TAGS: [u32; 16384] = [0; 16384];
+
 /// One node's points on the GPU (see [`super::Renderer::upload`]): ranges of
 /// the renderer's point pool, given back when the node is dropped.
 pub struct GpuNode {
@@ -46,7 +49,7 @@ pub(crate) struct NodeChunk {
 }
 
 impl GpuNode {
-    /// GPU memory held, bytes (16 a point: the node's ranges of the pool).
+    /// GPU memory held, bytes (20 a point: the node's ranges of the pool and of its tags).
     pub fn bytes(&self) -> u64 {
         self.bytes
     }
@@ -80,6 +83,9 @@ impl Drop for GpuNode {
 /// One pool buffer, with the compute path's bind group for it.
 pub(crate) struct PoolBuffer {
     pub buffer: wgpu::Buffer,
+    /// Each point's tag word ([`super::filter::PointTag`]), at the point's index:
+    /// what the splat passes' class and return filters read.
+    pub tags: wgpu::Buffer,
     pub bind_group: wgpu::BindGroup,
     pub capacity: u32,
     /// Free ranges of points, sorted, disjoint and not adjacent.
@@ -162,14 +168,18 @@ impl PointPool {
         live.fold((0, 0), |(u, c), b| (u + u64::from(b.used()), c + u64::from(b.capacity)))
     }
 
-    /// Copies the points into the pool (written before the next submission).
+    /// Copies the points and their tag words into the pool (written before
+    /// the next submission); no tags (`tags` empty) writes zero words, so a
+    /// range never keeps an earlier node's tags.
     pub fn upload(
         &self,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         points_layout: &wgpu::BindGroupLayout,
         points: &[PointVertex],
+        tags: &[u32],
     ) -> GpuNode {
+        assert!(tags.is_empty() || tags.len() == points.len(), "a tag word a point, or none");
         let count = u32::try_from(points.len())
             .unwrap_or_else(|_| panic!("a node holds at most {} points, not {}", u32::MAX, points.len()));
         if count == 0 {
@@ -180,13 +190,23 @@ impl PointPool {
             .map(|range| {
                 let n = range.len() as u32;
                 let chunk = self.allocate(&mut state, device, points_layout, n);
-                let buffer = &state.buffers[chunk.buffer].as_ref().expect("just allocated").buffer;
-                queue.write_buffer(buffer, u64::from(chunk.first) * POINT_BYTES, bytemuck::cast_slice(&points[range]));
+                let pooled = state.buffers[chunk.buffer].as_ref().expect("just allocated");
+                let first = u64::from(chunk.first);
+                queue.write_buffer(&pooled.buffer, first * POINT_BYTES, bytemuck::cast_slice(&points[range.clone()]));
+                match tags.get(range.clone()) {
+                    Some(t) if !t.is_empty() => queue.write_buffer(&pooled.tags, first * 4, bytemuck::cast_slice(t)),
+                    _ => {
+                        for part in split(range.len(), ZERO_TAGS.len() as u32) {
+                            let at = (first + part.start as u64) * 4;
+                            queue.write_buffer(&pooled.tags, at, bytemuck::cast_slice(&ZERO_TAGS[..part.len()]));
+                        }
+                    }
+                }
                 chunk
             })
             .collect();
         drop(state);
-        GpuNode { chunks, pool: Some(self.state.clone()), points: count, bytes: u64::from(count) * POINT_BYTES }
+        GpuNode { chunks, pool: Some(self.state.clone()), points: count, bytes: u64::from(count) * (POINT_BYTES + 4) }
     }
 
     fn allocate(
@@ -211,12 +231,22 @@ impl PointPool {
             usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        let tags = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("point pool tags"),
+            size: u64::from(capacity) * 4,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("point pool"),
             layout: points_layout,
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: buffer.as_entire_binding() }],
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: tags.as_entire_binding() },
+            ],
         });
-        let mut pooled = PoolBuffer { buffer, bind_group, capacity, free: std::iter::once(0..capacity).collect() };
+        let free = std::iter::once(0..capacity).collect();
+        let mut pooled = PoolBuffer { buffer, tags, bind_group, capacity, free };
         let first = take_first_fit(&mut pooled.free, n).expect("a new buffer holds the chunk");
         let index = match state.buffers.iter().position(Option::is_none) {
             Some(i) => {

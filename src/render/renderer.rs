@@ -132,6 +132,12 @@ fn frame_uniform(frame: &FrameParams, width: u32, height: u32) -> FrameUniform {
         blend: u32::from(frame.blend),
         blend_epsilon: sane(frame.blend_epsilon),
         _pad0: 0,
+        filter_bits: frame.filter.filter,
+        returns_rule: frame.filter.returns_rule,
+        _pad1: [0; 2],
+        clip_min: frame.filter.clip_min,
+        clip_max: frame.filter.clip_max,
+        classes: frame.filter.classes,
     }
 }
 
@@ -156,12 +162,10 @@ impl Renderer {
         });
         let points_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("node points"),
-            entries: &[storage_entry(
-                0,
-                wgpu::ShaderStages::COMPUTE,
-                true,
-                NonZeroU64::new(size_of::<PointVertex>() as u64),
-            )],
+            entries: &[
+                storage_entry(0, wgpu::ShaderStages::COMPUTE, true, NonZeroU64::new(size_of::<PointVertex>() as u64)),
+                storage_entry(1, wgpu::ShaderStages::COMPUTE, true, NonZeroU64::new(4)),
+            ],
         });
         let gbuffer = GBuffer::new(device, width, height);
         let limits = device.limits();
@@ -233,7 +237,16 @@ impl Renderer {
     /// # Panics
     /// With more than `u32::MAX` points.
     pub fn upload(&self, ctx: &RenderContext, points: &[PointVertex]) -> GpuNode {
-        self.pool.upload(&ctx.device, &ctx.queue, &self.points_layout, points)
+        self.upload_tagged(ctx, points, &[])
+    }
+
+    /// [`Renderer::upload`] with each point's tag word ([`super::filter::PointTag`]),
+    /// which the frame's class and return filters read; `tags` empty: none known.
+    ///
+    /// # Panics
+    /// When `tags` is neither empty nor one a point.
+    pub fn upload_tagged(&self, ctx: &RenderContext, points: &[PointVertex], tags: &[u32]) -> GpuNode {
+        self.pool.upload(&ctx.device, &ctx.queue, &self.points_layout, points, tags)
     }
 
     /// Draws the items into the G-buffer, fills its holes (`frame.fill`) and
@@ -333,12 +346,12 @@ impl Renderer {
                     }
                     ctx.queue.write_buffer(&self.draws.buffer, 0, &bytes);
                 }
-                let draws: Vec<(u32, &wgpu::Buffer, NodeChunk)> = ranges
+                let draws: Vec<(u32, &wgpu::Buffer, &wgpu::Buffer, NodeChunk)> = ranges
                     .iter()
                     .enumerate()
                     .filter_map(|(i, (chunk, _, _))| {
                         let buffer = pool.buffers.get(chunk.buffer)?.as_ref()?;
-                        Some(((i * stride) as u32, &buffer.buffer, *chunk))
+                        Some(((i * stride) as u32, &buffer.buffer, &buffer.tags, *chunk))
                     })
                     .collect();
                 let mut pass = begin_gbuffer_pass(

@@ -62,8 +62,17 @@ pub struct FrameUniform {
     /// Relative depth window of the blend (0.01: points up to 1% farther than the nearest).
     pub blend_epsilon: f32,
     pub _pad0: u32,
+    /// Which points the splat passes draw ([`super::filter::FrameFilter`]): 0 draws all.
+    pub filter_bits: u32,
+    pub returns_rule: u32,
+    pub _pad1: [u32; 2],
+    /// The clip box, eye-relative (xyz).
+    pub clip_min: [f32; 4],
+    pub clip_max: [f32; 4],
+    /// Class c is kept where bit c % 32 of word c / 32 is set.
+    pub classes: [[u32; 4]; 2],
 }
-const _: () = assert!(std::mem::size_of::<FrameUniform>() == 128);
+const _: () = assert!(std::mem::size_of::<FrameUniform>() == 208);
 
 /// Per-draw constants (one node, or one buffer of a node split for the
 /// storage binding limit) of the quad path, bound with a dynamic offset.

@@ -23,6 +23,8 @@ pub(crate) const SHADER: &str = concat!(
 );
 
 const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x3, 1 => Uint32];
+/// The tag words (src/render/filter.rs), a second instance buffer beside the points.
+const TAG_ATTRIBUTES: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![2 => Uint32];
 
 pub(crate) struct QuadSplatPass {
     pipeline: wgpu::RenderPipeline,
@@ -46,11 +48,18 @@ impl QuadSplatPass {
                 module: &module,
                 entry_point: Some("vs_main"),
                 compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<super::PointVertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Instance,
-                    attributes: &INSTANCE_ATTRIBUTES,
-                })],
+                buffers: &[
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<super::PointVertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Instance,
+                        attributes: &INSTANCE_ATTRIBUTES,
+                    }),
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: 4,
+                        step_mode: wgpu::VertexStepMode::Instance,
+                        attributes: &TAG_ATTRIBUTES,
+                    }),
+                ],
             },
             primitive: wgpu::PrimitiveState {
                 topology: wgpu::PrimitiveTopology::TriangleList,
@@ -77,19 +86,21 @@ impl QuadSplatPass {
         QuadSplatPass { pipeline }
     }
 
-    /// Draws each chunk (a range of `buffer`) with its draw uniform (`offset` into the dynamic uniform).
+    /// Draws each chunk (a range of a pool buffer and of its tags) with its
+    /// draw uniform (`offset` into the dynamic uniform).
     pub fn draw(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
         frame_bind_group: &wgpu::BindGroup,
-        draws: &[(u32, &wgpu::Buffer, NodeChunk)],
+        draws: &[(u32, &wgpu::Buffer, &wgpu::Buffer, NodeChunk)],
     ) {
         const POINT_BYTES: u64 = std::mem::size_of::<super::PointVertex>() as u64;
         pass.set_pipeline(&self.pipeline);
-        for (offset, buffer, chunk) in draws {
-            let first = u64::from(chunk.first) * POINT_BYTES;
+        for (offset, buffer, tags, chunk) in draws {
+            let (first, n) = (u64::from(chunk.first), u64::from(chunk.points));
             pass.set_bind_group(0, frame_bind_group, &[*offset]);
-            pass.set_vertex_buffer(0, buffer.slice(first..first + u64::from(chunk.points) * POINT_BYTES));
+            pass.set_vertex_buffer(0, buffer.slice(first * POINT_BYTES..(first + n) * POINT_BYTES));
+            pass.set_vertex_buffer(1, tags.slice(first * 4..(first + n) * 4));
             pass.draw(0..3, 0..chunk.points);
         }
     }

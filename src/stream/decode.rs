@@ -90,6 +90,8 @@ pub struct DecodedNode {
     pub positions: Vec<[f32; 3]>,
     /// RGBA8, red in the low byte.
     pub colors: Vec<u32>,
+    /// Each point's tag word (class, returns: [`crate::render::filter::PointTag`]) when asked for, else empty.
+    pub tags: Vec<u32>,
     /// Bytes read from the dataset's blocks (as stored: compressed in version 3).
     pub bytes_read: u64,
 }
@@ -129,14 +131,24 @@ pub fn class_color(class: u8) -> u32 {
 }
 
 /// Decodes `key` for `mode` (already resolved for the dataset), from one
-/// read of the node ([`Dataset::read_node`]: a COPC chunk is decoded once).
-pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -> Result<DecodedNode, DatasetError> {
+/// read of the node ([`Dataset::read_node`]: a COPC chunk is decoded once),
+/// with each point's tag word if `tags` (what the GPU's class and return filters read).
+pub fn decode(
+    ds: &Dataset,
+    key: NodeKey,
+    mode: ColorMode,
+    scale: &ColorScale,
+    tags: bool,
+) -> Result<DecodedNode, DatasetError> {
     let node = &ds.require_loaded(key)?;
     let m = &ds.metadata;
     let g = &m.grid;
     let index = mode.attribute().and_then(|a| m.attribute_index(a));
+    let tagged = [AttributeKind::Classification, AttributeKind::Returns].map(|k| m.attribute_index(k).filter(|_| tags));
+    let read: Vec<usize> = index.iter().chain(tagged.iter().flatten()).copied().collect();
     let mut data = NodeData::default();
-    ds.read_node(node, index.as_slice(), &mut data)?;
+    ds.read_node(node, &read, &mut data)?;
+    let tags = tag_words(m.point_format, &mut data.blocks, tagged, tags);
     // The node's corner, or below it where a COPC writer put points outside the node.
     let origin =
         DVec3::from_array(std::array::from_fn(|a| (g.min_units[a] + data.base[a]) as f64 * g.scale[a] + g.offset[a]));
@@ -180,7 +192,33 @@ pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -
         }
     };
     let bytes_read = data.bytes_read;
-    Ok(DecodedNode { key, mode, origin, spacing: m.spacing(key.level), positions, colors, bytes_read })
+    Ok(DecodedNode { key, mode, origin, spacing: m.spacing(key.level), positions, colors, tags, bytes_read })
+}
+
+/// Takes the class and returns blocks (the last of `blocks`, as `tagged` says
+/// they were read) off `blocks` and turns them into tag words; none unless `wanted`.
+fn tag_words(format: u8, blocks: &mut Vec<Vec<u8>>, tagged: [Option<usize>; 2], wanted: bool) -> Vec<u32> {
+    use crate::dataset::filter::{class_of, returns_of};
+    use crate::render::filter::PointTag;
+    let returns = tagged[1].and_then(|_| blocks.pop());
+    let class = tagged[0].and_then(|_| blocks.pop());
+    if !wanted {
+        return Vec::new();
+    }
+    let stride = |b: &Vec<u8>, n: usize| b.len().checked_div(n).unwrap_or(1).max(1);
+    let n = match (&class, &returns) {
+        (Some(c), _) => c.len(),
+        (None, Some(r)) => r.len() / if format >= 6 { 2 } else { 1 },
+        (None, None) => return Vec::new(),
+    };
+    let rs = returns.as_ref().map(|r| stride(r, n)).unwrap_or(1);
+    (0..n)
+        .map(|i| {
+            let c = class.as_ref().map(|b| class_of(format, b[i]));
+            let r = returns.as_ref().map(|b| returns_of(format, b[i * rs]));
+            PointTag::word(c, r)
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -226,8 +264,13 @@ mod tests {
         assert_eq!(scale.rgb_shift, 8, "16-bit colour");
         let mut seen = 0;
         for n in &ds.nodes {
-            let rgb = decode(&ds, n.key, ColorMode::Rgb, &scale).unwrap();
-            let class = decode(&ds, n.key, ColorMode::Classification, &scale).unwrap();
+            let rgb = decode(&ds, n.key, ColorMode::Rgb, &scale, false).unwrap();
+            let class = decode(&ds, n.key, ColorMode::Classification, &scale, true).unwrap();
+            assert!(rgb.tags.is_empty());
+            assert_eq!(class.tags.len(), n.points as usize);
+            for (t, c) in class.tags.iter().zip(&class.colors) {
+                assert_eq!(class_color((t & 0xff) as u8), *c, "the tag's class is the colour's");
+            }
             assert_eq!(rgb.positions, class.positions);
             assert_eq!(rgb.positions.len(), n.points as usize);
             let rgb_block = n.blocks[ds.metadata.attribute_index(AttributeKind::Rgb).unwrap()].1;

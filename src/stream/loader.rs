@@ -79,7 +79,8 @@ pub struct Loader {
 }
 
 impl Loader {
-    pub fn new(ds: Arc<Dataset>, scale: ColorScale, threads: usize, max_in_flight: usize) -> Loader {
+    /// `tags`: decode each point's class and returns too ([`DecodedNode::tags`]).
+    pub fn new(ds: Arc<Dataset>, scale: ColorScale, threads: usize, max_in_flight: usize, tags: bool) -> Loader {
         let (req_tx, req_rx) = unbounded::<Job>();
         let (res_tx, res_rx) = unbounded();
         let cancelled = Arc::new(AtomicBool::new(false));
@@ -98,7 +99,7 @@ impl Loader {
                             }
                             let done = match job {
                                 Job::Node((key, mode)) => Done::Node(
-                                    decode(&ds, key, mode, &scale)
+                                    decode(&ds, key, mode, &scale, tags)
                                         .map_err(|error| LoadFailure { key: (key, mode), error: Box::new(error) }),
                                 ),
                                 Job::Page(key) => {

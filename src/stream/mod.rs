@@ -12,6 +12,7 @@ pub mod cache;
 pub mod decode;
 pub mod loader;
 pub mod output;
+pub mod pick;
 pub mod selection;
 pub mod session;
 
@@ -19,5 +20,6 @@ pub use cache::NodeCache;
 pub use decode::{ColorMode, ColorScale, DecodedNode};
 pub use loader::{Done, LoadFailure, Loaded, Loader, PageLoaded};
 pub use output::{aov_image, output_image, output_image_timed, Aov};
+pub use pick::{pick, Picked};
 pub use selection::{select, select_with_pages, Hierarchy, Selected, SelectionParams};
 pub use session::{check_view, FailedNode, FrameStats, Session, SessionOptions};

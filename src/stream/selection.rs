@@ -13,7 +13,7 @@
 //! the order it reached it, and the caller loads it for a later frame.
 
 use crate::camera::Camera;
-use crate::dataset::{Grid, NodeKey};
+use crate::dataset::{ClipBox, Grid, NodeKey, PointFilter};
 use glam::DVec3;
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap, HashSet};
@@ -67,11 +67,13 @@ pub struct SelectionParams {
     pub min_node_px: f64,
     pub width: u32,
     pub height: u32,
+    /// Nodes the clip box leaves no point of are not selected (nor their subtrees).
+    pub clip: Option<ClipBox>,
 }
 
 impl Default for SelectionParams {
     fn default() -> Self {
-        SelectionParams { point_budget: 5_000_000, min_node_px: 40.0, width: 1280, height: 720 }
+        SelectionParams { point_budget: 5_000_000, min_node_px: 40.0, width: 1280, height: 720, clip: None }
     }
 }
 
@@ -130,9 +132,10 @@ pub fn select(h: &Hierarchy, cam: &Camera, p: &SelectionParams) -> Vec<Selected>
 pub fn select_with_pages(h: &Hierarchy, cam: &Camera, p: &SelectionParams) -> (Vec<Selected>, Vec<NodeKey>) {
     let aspect = f64::from(p.width) / f64::from(p.height.max(1));
     let frustum = cam.frustum(aspect);
+    let clip = PointFilter { clip: p.clip, ..PointFilter::default() };
     let visible = |key: NodeKey| {
         let (lo, hi) = h.grid.node_bounds(key);
-        frustum.intersects_box(DVec3::from(lo), DVec3::from(hi))
+        frustum.intersects_box(DVec3::from(lo), DVec3::from(hi)) && clip.node_may_pass(lo, hi, h.grid.scale)
     };
     let mut out = Vec::new();
     let mut pages = Vec::new();

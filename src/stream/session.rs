@@ -33,7 +33,7 @@
 //! page) and its subtree is not drawn; the rest of the view is.
 
 use crate::camera::Camera;
-use crate::dataset::{Dataset, DatasetError, HierarchyLoaded, NodeKey};
+use crate::dataset::{Dataset, DatasetError, HierarchyLoaded, NodeKey, PointFilter};
 use crate::remote::{RemoteOptions, RemoteTotals};
 use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, RenderError, Renderer, NO_CHILD};
 use crate::stream::loader::{Done, LoadKey};
@@ -65,6 +65,12 @@ pub struct SessionOptions {
     pub loader_threads: usize,
     /// Most node loads in flight.
     pub max_in_flight: usize,
+    /// The points drawn: its clip box also leaves out whole nodes at selection;
+    /// the renderer applies all of it per point ([`crate::render::filter::FrameFilter`]).
+    pub filter: PointFilter,
+    /// Load each point's class and returns even while no filter needs them,
+    /// so that a viewer can filter by them without loading the nodes again.
+    pub tags: bool,
 }
 
 impl Default for SessionOptions {
@@ -78,6 +84,8 @@ impl Default for SessionOptions {
             upload_points_per_frame: 500_000,
             loader_threads: 2,
             max_in_flight: 32,
+            filter: PointFilter::default(),
+            tags: false,
         }
     }
 }
@@ -226,7 +234,8 @@ impl Session {
         } else {
             options.loader_threads
         };
-        let loader = Loader::new(dataset.clone(), scale, threads, options.max_in_flight);
+        let tags = options.tags || !options.filter.needs().is_empty();
+        let loader = Loader::new(dataset.clone(), scale, threads, options.max_in_flight, tags);
         let budget = if options.gpu_budget_bytes > 0 {
             options.gpu_budget_bytes
         } else {
@@ -296,12 +305,7 @@ impl Session {
         let (width, height) = (renderer.width(), renderer.height());
 
         // 1. select
-        let sel = SelectionParams {
-            point_budget: self.options.point_budget,
-            min_node_px: self.options.min_node_px,
-            width,
-            height,
-        };
+        let sel = self.selection_params(width, height);
         let (selected, pages) = select_with_pages(&self.hierarchy, camera, &sel);
         let wanted: HashSet<NodeKey> = selected.iter().map(|s| s.key).collect();
 
@@ -353,7 +357,7 @@ impl Session {
             }
             let vertices: Vec<PointVertex> =
                 node.positions.iter().zip(&node.colors).map(|(p, c)| PointVertex { position: *p, color: *c }).collect();
-            let gpu = renderer.upload(ctx, &vertices);
+            let gpu = renderer.upload_tagged(ctx, &vertices, &node.tags);
             stats.nodes_uploaded += 1;
             stats.uploaded.push(node.key);
             stats.points_uploaded += points;
@@ -577,6 +581,22 @@ impl Session {
         (self.cache.bytes(), self.cache.budget())
     }
 
+    /// The nodes a converged frame of `camera` at `width × height` draws.
+    pub fn selected_keys(&self, camera: &Camera, width: u32, height: u32) -> HashSet<NodeKey> {
+        select(&self.hierarchy, camera, &self.selection_params(width, height)).iter().map(|s| s.key).collect()
+    }
+
+    /// What the selection of a `width × height` frame takes from the options.
+    fn selection_params(&self, width: u32, height: u32) -> SelectionParams {
+        SelectionParams {
+            point_budget: self.options.point_budget,
+            min_node_px: self.options.min_node_px,
+            width,
+            height,
+            clip: self.options.filter.clip,
+        }
+    }
+
     /// Whether a node (in the current colour mode) is resident on the GPU.
     pub fn is_resident(&self, key: NodeKey) -> bool {
         self.cache.contains(&(key, self.color()))
@@ -586,13 +606,7 @@ impl Session {
     /// each with the spacing its splat takes (the deepest selected level's
     /// at its place, as both splat paths size it): the scene a ground truth traces.
     pub fn selected_points(&self, camera: &Camera, width: u32, height: u32) -> Result<Vec<(DVec3, f64)>, DatasetError> {
-        let p = SelectionParams {
-            point_budget: self.options.point_budget,
-            min_node_px: self.options.min_node_px,
-            width,
-            height,
-        };
-        let keys: HashSet<NodeKey> = select(&self.hierarchy, camera, &p).iter().map(|s| s.key).collect();
+        let keys = self.selected_keys(camera, width, height);
         let mut points = Vec::new();
         for k in &keys {
             if let Some(node) = self.dataset.lookup(*k) {
@@ -614,7 +628,7 @@ impl Session {
 /// The spacing of the deepest of `keys` that holds `p`: from `key` down
 /// through the children in `keys` whose octant holds it, the CPU twin of
 /// `spacing_at` in shaders/splat_lod.wgsl (the size rule of both splat paths).
-fn spacing_at(m: &crate::dataset::Metadata, keys: &HashSet<NodeKey>, key: NodeKey, p: DVec3) -> f64 {
+pub(crate) fn spacing_at(m: &crate::dataset::Metadata, keys: &HashSet<NodeKey>, key: NodeKey, p: DVec3) -> f64 {
     let grid = &m.grid;
     let mut k = key;
     loop {

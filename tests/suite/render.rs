@@ -147,6 +147,11 @@ fn every_wgsl_file_validates_with_naga_and_mirrors_the_rust_structs() {
                 height,
                 blend,
                 blend_epsilon,
+                filter_bits,
+                returns_rule,
+                clip_min,
+                clip_max,
+                classes,
             ]
         ),
         mirror!("Draw", DrawUniform, [eye_from_node, lod]),

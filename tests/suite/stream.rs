@@ -43,7 +43,7 @@ fn selection_never_exceeds_the_point_budget() {
     for budget in budgets {
         for i in 0..20 {
             let cam = path.sample(i as f64 / 19.0);
-            let p = SelectionParams { point_budget: budget, min_node_px: 10.0, width: 320, height: 200 };
+            let p = SelectionParams { point_budget: budget, min_node_px: 10.0, width: 320, height: 200, clip: None };
             let sel = select(&h, &cam, &p);
             let points: u64 = sel.iter().map(|s| u64::from(s.points)).sum();
             assert!(points <= budget, "budget {budget}: selected {points}");
@@ -156,7 +156,7 @@ fn streaming_respects_the_gpu_budget_and_evicts_what_left_the_view() {
         assert!(s.gpu_bytes <= gpu_budget, "{} > {gpu_budget}", s.gpu_bytes);
     }
     let h = Hierarchy::from_dataset(&ds);
-    let p = SelectionParams { point_budget: budget_points, min_node_px: 10.0, width: 160, height: 100 };
+    let p = SelectionParams { point_budget: budget_points, min_node_px: 10.0, width: 160, height: 100, clip: None };
     for s in select(&h, &west, &p) {
         if s.key.level >= 3 && session.is_resident(s.key) {
             west_nodes.push(s.key);
@@ -255,7 +255,7 @@ fn the_loader_cancels_queued_loads_and_drops_within_a_second_with_a_slow_server(
     assert!(ds.nodes.len() >= 8, "enough nodes to queue: {}", ds.nodes.len());
     // Every answer from now on waits 2 s: two loads run, the rest queue.
     server.set_fault(Fault::Slow(Duration::from_secs(2)));
-    let mut loader = Loader::new(ds.clone(), ColorScale::for_dataset(&ds), 2, 32);
+    let mut loader = Loader::new(ds.clone(), ColorScale::for_dataset(&ds), 2, 32, false);
     for n in ds.nodes.iter().take(32) {
         assert!(loader.request(n.key, ColorMode::Rgb));
     }
@@ -301,7 +301,7 @@ fn a_tight_gpu_budget_loads_each_node_at_most_once_per_visit() {
     let mut session = Session::new(ds.clone(), opts);
     let mut r = Renderer::new(&ctx, 160, 100);
     let h = Hierarchy::from_dataset(&ds);
-    let p = SelectionParams { point_budget: opts.point_budget, min_node_px: 10.0, width: 160, height: 100 };
+    let p = SelectionParams { point_budget: opts.point_budget, min_node_px: 10.0, width: 160, height: 100, clip: None };
     // Per node: the frame its current visit began, and the loads in that visit.
     let mut visits: std::collections::HashMap<NodeKey, (usize, u32)> = Default::default();
     let mut last_selected = std::collections::HashSet::new();

@@ -366,7 +366,7 @@ fn info_refuses_a_node_level_beyond_the_levels() {
 
 /// Every node of `ds` requested at once; every request comes back.
 fn load_all(ds: &Arc<Dataset>) -> (Vec<pointao::stream::DecodedNode>, Vec<pointao::stream::LoadFailure>) {
-    let mut loader = Loader::new(ds.clone(), ColorScale::for_dataset(ds), 2, ds.nodes.len());
+    let mut loader = Loader::new(ds.clone(), ColorScale::for_dataset(ds), 2, ds.nodes.len(), false);
     for n in &ds.nodes {
         assert!(loader.request(n.key, ColorMode::Rgb));
     }
@@ -421,7 +421,7 @@ fn failed_node_load_leaves_in_flight() {
     assert!(failed[0].to_string().contains("position block"), "{}", failed[0]);
 
     // A key the hierarchy does not have comes back as an error too, never as silence.
-    let mut loader = Loader::new(ds.clone(), ColorScale::for_dataset(&ds), 1, 4);
+    let mut loader = Loader::new(ds.clone(), ColorScale::for_dataset(&ds), 1, 4, false);
     let absent = pointao::dataset::NodeKey { level: 19, x: 1, y: 2, z: 3 };
     assert!(loader.request(absent, ColorMode::Intensity));
     let r = loader.wait().expect("the request comes back");
