@@ -5,6 +5,8 @@ use super::args::{CameraArgs, RemoteArgs, ViewArgs};
 use anyhow::{bail, Result};
 use clap::Args;
 use pointao::camera::Camera;
+use pointao::render::{RenderContext, Renderer};
+use pointao::stream::pick::FILL_REACH_PX;
 use pointao::stream::Session;
 use std::path::PathBuf;
 
@@ -17,7 +19,9 @@ pub struct PickArgs {
     /// The pixel, PX,PY: x from the left, y from the top, in the `--size` frame (as `render` writes it).
     #[arg(long, value_name = "PX,PY", value_parser = parse_pixel)]
     pixel: (u32, u32),
-    /// Where no splat covers the pixel, search this many pixels around it, nearest first (0: the pixel alone).
+    /// Also search this many pixels around the pixel, nearest first, even where
+    /// the frame drew nothing there (0: only a drawn pixel picks; one the hole
+    /// fill drew finds the points it was filled from, 4 px around it).
     #[arg(long, default_value_t = 0)]
     window: u32,
     #[command(flatten)]
@@ -42,13 +46,24 @@ pub fn run(a: &PickArgs) -> Result<()> {
     if a.pixel.0 >= w || a.pixel.1 >= h {
         bail!("--pixel {},{} is outside the {w}x{h} frame", a.pixel.0, a.pixel.1);
     }
-    let session = Session::open_with(&a.dataset, a.view.session(), &a.remote.options())?;
+    let mut session = Session::open_with(&a.dataset, a.view.session(), &a.remote.options())?;
     let camera = match a.camera.eye_target() {
         Some((e, t)) => Camera::new(e.into(), t.into(), a.view.fov),
         None => session.framing_camera(a.view.fov, f64::from(w) / f64::from(h)),
     };
     let params = a.view.frame_params(&camera);
-    let picked = pointao::stream::pick(&session, &camera, &params, (w, h), a.pixel, a.window)?;
+    // Whether the frame draws anything at the pixel is the frame's to say.
+    let ctx = RenderContext::headless()?;
+    let mut renderer = Renderer::new(&ctx, w, h);
+    if let Some(e) = session.converge(&ctx, &mut renderer, &camera, &params)?.load_error() {
+        bail!("{e}");
+    }
+    let drawn = renderer.read_linear_depth(&ctx)?[(a.pixel.1 * w + a.pixel.0) as usize] > 0.0;
+    let window = if drawn { a.window.max(FILL_REACH_PX) } else { a.window };
+    let picked = match drawn || a.window > 0 {
+        true => pointao::stream::pick(&session, &camera, &params, (w, h), a.pixel, window)?,
+        false => None,
+    };
     if a.json {
         let v = match &picked {
             Some(p) => serde_json::json!({ "point": p.point, "distance": p.distance, "pixel_offset": p.pixel_offset }),

@@ -10,9 +10,10 @@
 //! covering point wins, as the depth pass's `atomicMax` keeps it. The answer
 //! is a point of the dataset, read back with every attribute
 //! ([`crate::dataset::read_point`]), not a position rebuilt from a depth
-//! buffer. Where no splat covers the pixel (background, or a gap the hole
-//! fill closed), a `window` of pixels around it is searched, nearest to the
-//! pixel first (Potree's pick window); 0 asks for the pixel alone.
+//! buffer. Whether anything is drawn at the pixel is the frame's to say (its
+//! linear depth, 0 where nothing is): a drawn pixel no splat covers is a gap
+//! the hole fill closed from the covered pixels of its 9 × 9 window, so the
+//! search widens to [`FILL_REACH_PX`] pixels around it, nearest first.
 
 use super::session::{spacing_at, Session};
 use crate::camera::Camera;
@@ -41,6 +42,10 @@ fn row_half_width(dy: f64, radius: f64) -> f64 {
     let disc = radius.max(MIN_DISC_PX);
     (disc * disc - dy * dy).max(0.0).sqrt().min(radius)
 }
+
+/// How far (pixels) from a filled pixel the covered pixels it was filled
+/// from lie: fill.wgsl's `RADIUS`, half its window ([`crate::render::holes::CLOSING_SIDE`]).
+pub const FILL_REACH_PX: u32 = (crate::render::holes::CLOSING_SIDE as u32 - 1) / 2;
 
 /// splat_lod.wgsl's `MAX_RADIUS_PX` and `MIN_DISC_PX`.
 const MAX_RADIUS_PX: f64 = 64.0;
@@ -73,8 +78,10 @@ fn offset_to_footprint(centre: [f64; 2], radius: f64, (x, y): (i64, i64), window
 }
 
 /// The point `session` draws at pixel `(x, y)` of a converged `width × height`
-/// frame of `camera` with `frame`'s splat settings, searching `window` pixels
-/// around it where nothing covers the pixel itself; `None` where nothing is drawn.
+/// frame of `camera` with `frame`'s splat settings: of the points whose splats
+/// come within `window` pixels of it, the one nearest the pixel, then nearest
+/// the eye (0: only splats that cover it); `None` where there is none. Give a
+/// pixel the frame drew at least [`FILL_REACH_PX`], so that a filled gap finds the points around it.
 pub fn pick(
     session: &Session,
     camera: &Camera,

@@ -26,6 +26,7 @@ mod roundtrip;
 mod scale;
 mod shading;
 mod stream;
+mod survey;
 mod trust_cli;
 mod trust_dataset;
 mod trust_errors;
