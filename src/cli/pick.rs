@@ -34,7 +34,7 @@ pub struct PickArgs {
 }
 
 /// `PX,PY`, two pixel indices.
-fn parse_pixel(s: &str) -> Result<(u32, u32), String> {
+pub fn parse_pixel(s: &str) -> Result<(u32, u32), String> {
     let (x, y) = s.split_once(',').ok_or_else(|| format!("expected PX,PY, got {s:?}"))?;
     let n = |t: &str| t.trim().parse::<u32>().map_err(|_| format!("{:?} is not a pixel index", t.trim()));
     Ok((n(x)?, n(y)?))

@@ -20,10 +20,23 @@ pub struct ViewCmdArgs {
     /// Camera path JSON for the scripted run.
     #[arg(long)]
     path: Option<PathBuf>,
+    /// Scripted run: a click at frame pixel PX,PY on the last frame, with `--tool` (repeat for more clicks).
+    #[arg(long = "click", value_name = "PX,PY", requires = "frames", value_parser = super::pick::parse_pixel)]
+    clicks: Vec<(u32, u32)>,
+    /// What a click does at start: show the point (pick), add it to a distance polyline, or to a height difference.
+    #[arg(long, value_enum, default_value_t = ToolArg::Pick)]
+    tool: ToolArg,
     #[command(flatten)]
     view: ViewArgs,
     #[command(flatten)]
     remote: RemoteArgs,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ToolArg {
+    Pick,
+    Distance,
+    Height,
 }
 
 /// Built without the `viewer` feature: one line saying how to get it.
@@ -50,6 +63,12 @@ pub fn run(a: &ViewCmdArgs) -> Result<()> {
         screenshot: a.screenshot.clone(),
         shading: a.view.shading.params(a.view.fov.to_radians() as f32),
         remote: a.remote.options(),
+        clicks: a.clicks.clone(),
+        tool: match a.tool {
+            ToolArg::Pick => pointao::view::tools::ToolMode::Pick,
+            ToolArg::Distance => pointao::view::tools::ToolMode::Distance,
+            ToolArg::Height => pointao::view::tools::ToolMode::Height,
+        },
     };
     Ok(pointao::view::run_viewer(&a.dataset, options)?)
 }

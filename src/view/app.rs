@@ -19,8 +19,10 @@
 use super::controls::FlyControls;
 use super::hud::{self, FpsCounter, HudInfo};
 use super::settings::Settings;
+use super::tools::Tools;
 use super::{fonts, ViewError, ViewerOptions};
 use crate::camera::{Camera, CameraPath};
+use crate::render::filter::FrameFilter;
 use crate::render::{FrameParams, RenderContext, Renderer};
 use crate::shading::{ShadeParams, Shading, ShadingPass};
 use crate::stream::{FrameStats, Session};
@@ -30,7 +32,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use winit::application::ApplicationHandler;
 use winit::dpi::PhysicalSize;
-use winit::event::{ElementState, KeyEvent, MouseScrollDelta, StartCause, WindowEvent};
+use winit::event::{ElementState, KeyEvent, MouseButton, MouseScrollDelta, StartCause, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::keyboard::{KeyCode, PhysicalKey};
 use winit::window::{Window, WindowId};
@@ -67,12 +69,14 @@ pub fn run(session: Session, options: ViewerOptions) -> Result<(), ViewError> {
     }
 }
 
-/// A scripted run: frames along a camera path, then a screenshot.
+/// A scripted run: frames along a camera path, then clicks, then a screenshot.
 struct Script {
     path: CameraPath,
     frames: usize,
     done: usize,
     screenshot: Option<PathBuf>,
+    /// Replayed on the last frame, through the same handler as a user's clicks.
+    clicks: Vec<(u32, u32)>,
 }
 
 impl Script {
@@ -121,7 +125,20 @@ struct Viewer {
     /// egui asked for a repaint at this time.
     wake_at: Option<Instant>,
     error: Option<ViewError>,
+    tools: Tools,
+    /// Where the left button went down (a release close by is a click, not a look).
+    press: Option<(f64, f64)>,
+    cursor: (f64, f64),
+    /// A click to pick at, on the next frame (frame pixels).
+    click: Option<(u32, u32)>,
+    /// The right button is held: drags orbit around the picked point.
+    orbiting: bool,
+    /// The scene's bounds, for preset views and the clip box's steps.
+    bounds: (DVec3, DVec3),
 }
+
+/// A press and release closer than this (pixels) is a click.
+const CLICK_SLOP_PX: f64 = 4.0;
 
 /// What the caller should do after trying to present.
 enum Presented {
@@ -161,7 +178,10 @@ impl Viewer {
             frames,
             done: 0,
             screenshot: options.screenshot.clone(),
+            clicks: options.clicks.clone(),
         });
+        let mut tools = Tools::new(&session.dataset, session.options.filter);
+        tools.mode = options.tool;
         let dataset_name = session
             .dataset
             .path
@@ -183,6 +203,12 @@ impl Viewer {
             last_frame: None,
             wake_at: None,
             error: None,
+            tools,
+            press: None,
+            cursor: (0.0, 0.0),
+            click: None,
+            orbiting: false,
+            bounds: (lo, hi),
         }
     }
 
@@ -327,6 +353,8 @@ impl Viewer {
         let renderer = &mut gpu.renderer;
         let mut params = FrameParams::new(&self.camera, renderer.width(), renderer.height());
         self.settings.apply(&mut self.session.options, &mut params);
+        self.session.options.filter = self.tools.filter();
+        params.filter = FrameFilter::new(&self.session.options.filter, self.camera.eye);
         let stats = if last {
             self.session.converge(&gpu.ctx, renderer, &self.camera, &params)
         } else {
@@ -357,6 +385,19 @@ impl Viewer {
         }
         self.fps.tick(now);
 
+        // Clicks pick from the frame just drawn (a script's, on its converged last frame).
+        let mut clicks: Vec<(u32, u32)> = self.click.take().into_iter().collect();
+        if last {
+            clicks.extend(self.script.as_mut().map(|s| std::mem::take(&mut s.clicks)).unwrap_or_default());
+        }
+        for pixel in clicks {
+            let size = (gpu.renderer.width(), gpu.renderer.height());
+            match pick_at(&self.session, &gpu.ctx, &gpu.renderer, &self.camera, &params, size, pixel) {
+                Ok(picked) => self.tools.clicked(picked),
+                Err(e) => return self.fail(event_loop, e),
+            }
+        }
+
         // 3. overlay
         let before = self.settings;
         let info = HudInfo {
@@ -371,7 +412,24 @@ impl Viewer {
         };
         let input = gpu.egui_state.take_egui_input(&gpu.window);
         let settings = &mut self.settings;
-        let output = gpu.egui_ctx.run_ui(input, |ui| hud::show(ui, settings, &info));
+        let tools = &mut self.tools;
+        let (camera, bounds) = (&self.camera, self.bounds);
+        let size = (gpu.renderer.width(), gpu.renderer.height());
+        let mut new_camera = None;
+        let output = gpu.egui_ctx.run_ui(input, |ui| {
+            hud::show(ui, settings, &info);
+            let ctx = ui.ctx().clone();
+            egui::Window::new("Tools").default_pos([8.0, 260.0]).default_width(260.0).show(&ctx, |ui| {
+                new_camera = tools.ui(ui, camera, bounds);
+            });
+            let painter =
+                ctx.layer_painter(egui::LayerId::new(egui::Order::Background, egui::Id::unique("pointao-tools")));
+            tools.overlay(&painter, camera, size, ctx.pixels_per_point());
+        });
+        if let Some(c) = new_camera {
+            self.camera = c;
+            self.controls.sync(&self.camera);
+        }
         gpu.egui_state.handle_platform_output(&gpu.window, output.platform_output);
         let repaint = output.viewport_output.get(&egui::ViewportId::ROOT).map(|v| v.repaint_delay);
         let primitives = gpu.egui_ctx.tessellate(output.shapes, output.pixels_per_point);
@@ -416,6 +474,28 @@ impl Viewer {
             self.wake_at = Some(now + delay);
         }
     }
+}
+
+/// What a click at `pixel` picks from the frame `renderer` just drew: the
+/// frame says whether anything is drawn there ([`crate::stream::pick`]).
+fn pick_at(
+    session: &Session,
+    ctx: &RenderContext,
+    renderer: &Renderer,
+    camera: &Camera,
+    params: &FrameParams,
+    (w, h): (u32, u32),
+    (x, y): (u32, u32),
+) -> Result<Option<crate::stream::Picked>, ViewError> {
+    if x >= w || y >= h {
+        return Ok(None);
+    }
+    let depth = renderer.read_linear_depth(ctx)?;
+    if depth[(y * w + x) as usize] <= 0.0 {
+        return Ok(None);
+    }
+    let window = crate::stream::pick::FILL_REACH_PX;
+    Ok(crate::stream::pick(session, camera, params, (w, h), (x, y), window)?)
 }
 
 impl Gpu {
@@ -568,15 +648,41 @@ impl ApplicationHandler for Viewer {
                 self.key(event_loop, &event, response.consumed);
                 window.request_redraw();
             }
-            WindowEvent::MouseInput { state, .. } => match state {
-                ElementState::Pressed if !response.consumed && !over_egui => self.controls.mouse_button(true),
-                ElementState::Released => self.controls.mouse_button(false),
+            WindowEvent::MouseInput { state, button: MouseButton::Right, .. } => {
+                self.orbiting = state == ElementState::Pressed && !response.consumed && !over_egui;
+            }
+            WindowEvent::MouseInput { state, button: MouseButton::Left, .. } => match state {
+                ElementState::Pressed if !response.consumed && !over_egui => {
+                    self.controls.mouse_button(true);
+                    self.press = Some(self.cursor);
+                }
+                ElementState::Released => {
+                    self.controls.mouse_button(false);
+                    if let Some((x, y)) = self.press.take() {
+                        let (cx, cy) = self.cursor;
+                        if (cx - x).hypot(cy - y) < CLICK_SLOP_PX && cx >= 0.0 && cy >= 0.0 {
+                            self.click = Some((cx as u32, cy as u32));
+                            window.request_redraw();
+                        }
+                    }
+                }
                 ElementState::Pressed => {}
             },
             WindowEvent::CursorMoved { position, .. } => {
-                self.controls.cursor_moved(position.x, position.y);
-                if self.controls.is_active() {
-                    window.request_redraw();
+                let (px, py) = self.cursor;
+                self.cursor = (position.x, position.y);
+                match (self.orbiting, self.tools.picked.as_ref()) {
+                    (true, Some(p)) => {
+                        let centre = DVec3::new(p.point.x, p.point.y, p.point.z);
+                        self.controls.orbit(&mut self.camera, centre, (position.x - px, position.y - py));
+                        window.request_redraw();
+                    }
+                    _ => {
+                        self.controls.cursor_moved(position.x, position.y);
+                        if self.controls.is_active() {
+                            window.request_redraw();
+                        }
+                    }
                 }
             }
             WindowEvent::MouseWheel { delta, .. } if !response.consumed && !over_egui => {

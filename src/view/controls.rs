@@ -126,6 +126,28 @@ impl FlyControls {
     }
 
     /// Applies the pending look and `dt` seconds of movement to `camera`.
+    /// Takes the camera's direction as the controls' own, after something
+    /// else (an orbit, a preset view, a focus) moved the camera.
+    pub fn sync(&mut self, camera: &Camera) {
+        let f = camera.forward();
+        self.yaw = f.y.atan2(f.x);
+        self.pitch = f.z.clamp(-1.0, 1.0).asin().clamp(-MAX_PITCH, MAX_PITCH);
+    }
+
+    /// Orbits the camera around `centre` by a drag of `(dx, dy)` pixels: the
+    /// eye turns about the vertical through it and tilts over it, at the same
+    /// distance, looking at it (f64 throughout).
+    pub fn orbit(&mut self, camera: &mut Camera, centre: DVec3, (dx, dy): (f64, f64)) {
+        let offset = camera.eye - centre;
+        let distance = offset.length().max(1e-6);
+        let yaw = offset.y.atan2(offset.x) - dx * LOOK_RADIANS_PER_PX;
+        let pitch =
+            ((offset.z / distance).clamp(-1.0, 1.0).asin() + dy * LOOK_RADIANS_PER_PX).clamp(-MAX_PITCH, MAX_PITCH);
+        camera.eye = centre + DVec3::new(pitch.cos() * yaw.cos(), pitch.cos() * yaw.sin(), pitch.sin()) * distance;
+        camera.target = centre;
+        self.sync(camera);
+    }
+
     pub fn update(&mut self, camera: &mut Camera, dt: f64) {
         let (dx, dy) = std::mem::take(&mut self.look);
         self.yaw -= dx * LOOK_RADIANS_PER_PX;
@@ -143,6 +165,24 @@ impl FlyControls {
         let distance = (camera.target - camera.eye).length().max(1e-3);
         camera.eye += step;
         camera.target = camera.eye + forward * distance;
+    }
+}
+
+#[cfg(test)]
+mod orbit_tests {
+    use super::*;
+
+    #[test]
+    fn orbits_keep_the_distance_and_look_at_the_centre_at_utm_offsets() {
+        let centre = DVec3::new(550_000.25, 4_180_000.5, 120.0);
+        let mut camera = Camera::new(centre + DVec3::new(-30.0, -40.0, 20.0), centre, 60.0);
+        let mut c = FlyControls::new(&camera, 1000.0);
+        let d0 = (camera.eye - centre).length();
+        c.orbit(&mut camera, centre, (250.0, 40.0));
+        assert!(((camera.eye - centre).length() - d0).abs() < 1e-9 * d0);
+        assert_eq!(camera.target, centre);
+        c.orbit(&mut camera, centre, (-250.0, -40.0));
+        assert!((camera.eye - (centre + DVec3::new(-30.0, -40.0, 20.0))).length() < 1e-6, "{:?}", camera.eye);
     }
 }
 

@@ -42,6 +42,7 @@ mod controls;
 mod fonts;
 mod hud;
 mod settings;
+pub mod tools;
 
 pub use controls::FlyControls;
 pub use settings::Settings;
@@ -90,6 +91,10 @@ pub struct ViewerOptions {
     pub shading: crate::shading::ShadeParams,
     /// How a dataset at a URL is read.
     pub remote: crate::remote::RemoteOptions,
+    /// Scripted run: clicks (frame pixels) replayed on the last, converged
+    /// frame with `tool`, as a user's clicks would be (tests).
+    pub clicks: Vec<(u32, u32)>,
+    pub tool: tools::ToolMode,
 }
 
 impl Default for ViewerOptions {
@@ -107,6 +112,8 @@ impl Default for ViewerOptions {
             screenshot: None,
             shading: crate::shading::ShadeParams::new(crate::shading::Shading::PointAo, 1.0),
             remote: crate::remote::RemoteOptions::default(),
+            clicks: Vec::new(),
+            tool: tools::ToolMode::Pick,
         }
     }
 }
@@ -170,7 +177,8 @@ pub fn run_viewer(dataset: &Path, options: ViewerOptions) -> Result<(), ViewErro
     if !dataset.exists() && !crate::remote::is_url(dataset) {
         return Err(ViewError::NoSuchDataset { path: dataset.to_path_buf() });
     }
-    let session = Session::open_with(dataset, options.session, &options.remote)?;
+    // Each point's class loads with it, so the class toggles filter on the GPU without loading again.
+    let session = Session::open_with(dataset, SessionOptions { tags: true, ..options.session }, &options.remote)?;
     if !display_available() {
         return Err(ViewError::NoDisplay);
     }

@@ -1,0 +1,363 @@
+//! The viewer's survey tools: pick, measure, filter by class, clip to a
+//! box, preset views, and "copy view".
+//!
+//! Every coordinate here is the f64 of a dataset point ([`crate::stream::pick`]
+//! returns the point itself, not a depth-buffer position), and every
+//! measurement is computed from those in f64; the GPU only draws. The class
+//! toggles and the clip box become the frame's [`PointFilter`], which both
+//! splat paths apply while they splat ([`crate::render::filter`]): toggling
+//! uploads nothing, as the session loads each point's class with it.
+
+use crate::camera::Camera;
+use crate::dataset::{ClassSet, ClipBox, Dataset, PointFilter};
+use crate::stream::Picked;
+use glam::DVec3;
+
+/// What a click does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ToolMode {
+    /// Shows the clicked point's attributes.
+    Pick,
+    /// Adds the clicked point to a polyline: segment lengths and the total.
+    Distance,
+    /// Two clicked points: their height difference, horizontal and 3D distance.
+    Height,
+}
+
+/// One measurement: its kind and its points (dataset points, f64).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Measure {
+    pub mode: ToolMode,
+    pub points: Vec<DVec3>,
+}
+
+impl Measure {
+    /// Whether it takes no more points.
+    pub fn is_complete(&self) -> bool {
+        self.mode == ToolMode::Height && self.points.len() >= 2
+    }
+
+    /// The 3D length of each segment (f64, in the dataset's units).
+    pub fn segments(&self) -> Vec<f64> {
+        self.points.windows(2).map(|w| (w[1] - w[0]).length()).collect()
+    }
+
+    /// The total 3D length of the polyline.
+    pub fn length(&self) -> f64 {
+        self.segments().iter().sum()
+    }
+
+    /// The label of the whole measurement.
+    pub fn summary(&self) -> String {
+        match (self.mode, &self.points[..]) {
+            (ToolMode::Height, [a, b, ..]) => {
+                let horizontal = (b.truncate() - a.truncate()).length();
+                format!("Δz {:+.3} m, horizontal {:.3} m, 3D {:.3} m", b.z - a.z, horizontal, (*b - *a).length())
+            }
+            (ToolMode::Distance, p) if p.len() >= 2 => {
+                format!("{:.3} m over {} segments", self.length(), p.len() - 1)
+            }
+            _ => format!("{} point(s)", self.points.len()),
+        }
+    }
+}
+
+/// The tools' state.
+pub struct Tools {
+    pub mode: ToolMode,
+    pub picked: Option<Picked>,
+    pub measures: Vec<Measure>,
+    /// Classes seen in the coarsest nodes, each with whether it is shown.
+    pub classes: Vec<(u8, bool)>,
+    pub clip_on: bool,
+    pub clip_outside: bool,
+    pub clip: ClipBox,
+    /// The filter given on the command line (its returns rule stays).
+    base: PointFilter,
+    /// "Copy view" text, shown once copied.
+    pub copied: Option<String>,
+}
+
+/// ASPRS class names (LAS 1.4 table 17).
+pub fn class_name(class: u8) -> &'static str {
+    match class {
+        0 => "created, never classified",
+        1 => "unclassified",
+        2 => "ground",
+        3 => "low vegetation",
+        4 => "medium vegetation",
+        5 => "high vegetation",
+        6 => "building",
+        7 => "low point (noise)",
+        8 => "model key point",
+        9 => "water",
+        10 => "rail",
+        11 => "road surface",
+        12 => "overlap",
+        13 => "wire guard",
+        14 => "wire conductor",
+        15 => "transmission tower",
+        16 => "wire connector",
+        17 => "bridge deck",
+        18 => "high noise",
+        _ => "user defined",
+    }
+}
+
+impl Tools {
+    /// The tools for `ds`, starting from the command line's `filter`.
+    pub fn new(ds: &Dataset, filter: PointFilter) -> Tools {
+        let seen = classes_in_root(ds);
+        let classes = seen.iter().map(|&c| (c, filter.classes.is_none_or(|s| s.contains(c)))).collect();
+        let (min, max) = match (filter.clip, ds.metadata.bounds) {
+            (Some(b), _) => (b.min, b.max),
+            (None, Some(b)) => (b.min, b.max),
+            (None, None) => ([0.0; 3], [1.0; 3]),
+        };
+        Tools {
+            mode: ToolMode::Pick,
+            picked: None,
+            measures: Vec::new(),
+            classes,
+            clip_on: filter.clip.is_some(),
+            clip_outside: filter.clip.is_some_and(|b| b.outside),
+            clip: ClipBox { min, max, outside: false },
+            base: filter,
+            copied: None,
+        }
+    }
+
+    /// The filter the toggles and the box make.
+    pub fn filter(&self) -> PointFilter {
+        let all_on = self.classes.iter().all(|(_, on)| *on);
+        let classes = match (all_on, self.base.classes) {
+            (true, None) => None,
+            _ => Some(ClassSet::of(self.classes.iter().filter(|(_, on)| *on).map(|(c, _)| *c))),
+        };
+        let clip = self.clip_on.then_some(ClipBox { outside: self.clip_outside, ..self.clip });
+        PointFilter { clip, classes, returns: self.base.returns }
+    }
+
+    /// A click picked `picked` (or nothing).
+    pub fn clicked(&mut self, picked: Option<Picked>) {
+        let Some(p) = picked else { return };
+        let at = DVec3::new(p.point.x, p.point.y, p.point.z);
+        self.picked = Some(p);
+        if self.mode == ToolMode::Pick {
+            return;
+        }
+        match self.measures.last_mut() {
+            Some(m) if m.mode == self.mode && !m.is_complete() => m.points.push(at),
+            _ => self.measures.push(Measure { mode: self.mode, points: vec![at] }),
+        }
+    }
+
+    /// Ends the measurement being placed, so the next click starts another.
+    pub fn finish(&mut self) {
+        if self.measures.last().is_some_and(|m| !m.is_complete()) {
+            self.measures.push(Measure { mode: self.mode, points: Vec::new() });
+            self.measures.retain(|m| !m.points.is_empty());
+        }
+    }
+
+    /// The panel: tool, picked point, measurements, classes, clip box, views.
+    /// Returns a camera change the panel asked for.
+    pub fn ui(&mut self, ui: &mut egui::Ui, camera: &Camera, bounds: (DVec3, DVec3)) -> Option<Camera> {
+        let mut new_camera = None;
+        ui.horizontal(|ui| {
+            ui.selectable_value(&mut self.mode, ToolMode::Pick, "Pick");
+            ui.selectable_value(&mut self.mode, ToolMode::Distance, "Distance");
+            ui.selectable_value(&mut self.mode, ToolMode::Height, "Height");
+        });
+        if let Some(p) = &self.picked {
+            egui::CollapsingHeader::new("Picked point").default_open(true).show(ui, |ui| {
+                let v = serde_json::to_value(&p.point).unwrap_or_default();
+                egui::Grid::new("pointao-picked").num_columns(2).show(ui, |ui| {
+                    for (k, value) in v.as_object().into_iter().flatten() {
+                        ui.label(k);
+                        ui.monospace(value.to_string());
+                        ui.end_row();
+                    }
+                });
+            });
+        }
+        ui.separator();
+        ui.label(format!("Measurements ({})", self.measures.len()));
+        let mut delete = None;
+        for (i, m) in self.measures.iter().enumerate() {
+            ui.horizontal(|ui| {
+                ui.monospace(format!("{}. {}", i + 1, m.summary()));
+                if ui.small_button("✖").clicked() {
+                    delete = Some(i);
+                }
+            });
+        }
+        if let Some(i) = delete {
+            self.measures.remove(i);
+        }
+        ui.horizontal(|ui| {
+            if ui.button("New").clicked() {
+                self.finish();
+            }
+            if ui.button("Undo point").clicked() {
+                if let Some(m) = self.measures.last_mut() {
+                    m.points.pop();
+                }
+                self.measures.retain(|m| !m.points.is_empty());
+            }
+        });
+        ui.separator();
+        if !self.classes.is_empty() {
+            egui::CollapsingHeader::new("Classes").default_open(true).show(ui, |ui| {
+                for (c, on) in &mut self.classes {
+                    let rgba = crate::stream::decode::class_color(*c).to_le_bytes();
+                    ui.horizontal(|ui| {
+                        let (rect, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
+                        ui.painter().rect_filled(rect, 2.0, egui::Color32::from_rgb(rgba[0], rgba[1], rgba[2]));
+                        ui.checkbox(on, format!("{c} {}", class_name(*c)));
+                    });
+                }
+            });
+        }
+        egui::CollapsingHeader::new("Clip box").show(ui, |ui| {
+            ui.checkbox(&mut self.clip_on, "clip");
+            ui.checkbox(&mut self.clip_outside, "keep outside");
+            for (a, axis) in ["x", "y", "z"].iter().enumerate() {
+                ui.horizontal(|ui| {
+                    let step = ((bounds.1 - bounds.0)[a].abs() / 200.0).max(1e-3);
+                    ui.label(*axis);
+                    ui.add(egui::DragValue::new(&mut self.clip.min[a]).speed(step).max_decimals(3));
+                    ui.add(egui::DragValue::new(&mut self.clip.max[a]).speed(step).max_decimals(3));
+                    if self.clip.min[a] > self.clip.max[a] {
+                        self.clip.max[a] = self.clip.min[a];
+                    }
+                });
+            }
+            if let Some(p) = &self.picked {
+                if ui.button("Centre on picked point").clicked() {
+                    let c = [p.point.x, p.point.y, p.point.z];
+                    for (a, centre) in c.iter().enumerate() {
+                        let half = 0.5 * (self.clip.max[a] - self.clip.min[a]);
+                        (self.clip.min[a], self.clip.max[a]) = (centre - half, centre + half);
+                    }
+                }
+            }
+        });
+        ui.separator();
+        ui.horizontal_wrapped(|ui| {
+            let (lo, hi) = bounds;
+            let fov = camera.fov_y.to_degrees();
+            let (centre, size) = ((lo + hi) * 0.5, (hi - lo).length().max(1e-3));
+            let view = |eye: DVec3, target: DVec3| Camera { near: camera.near, ..Camera::new(eye, target, fov) };
+            if ui.button("Top").clicked() {
+                new_camera = Some(view(centre + DVec3::new(0.0, -1e-3 * size, 1.2 * size), centre));
+            }
+            if ui.button("Front").clicked() {
+                new_camera = Some(view(centre + DVec3::new(0.0, -1.2 * size, 0.0), centre));
+            }
+            if ui.button("Side").clicked() {
+                new_camera = Some(view(centre + DVec3::new(1.2 * size, 0.0, 0.0), centre));
+            }
+            if ui.button("Frame all").clicked() {
+                let aspect = ui.ctx().content_rect().aspect_ratio() as f64;
+                new_camera = Some(Camera { near: camera.near, ..Camera::framing(lo, hi, fov, aspect.max(0.1)) });
+            }
+            if ui.button("Copy view").clicked() {
+                let text = view_flags(camera);
+                println!("{text}");
+                ui.ctx().copy_text(text.clone());
+                self.copied = Some(text);
+            }
+        });
+        if let Some(t) = &self.copied {
+            ui.small(t);
+        }
+        new_camera
+    }
+
+    /// Draws the picked point and the measurements over the frame: markers at
+    /// each point, segments between them, labels with their lengths. `to_screen`
+    /// maps a frame pixel to egui points.
+    pub fn overlay(&self, painter: &egui::Painter, camera: &Camera, size: (u32, u32), pixels_per_point: f32) {
+        let project = |p: DVec3| {
+            camera
+                .project(p, size.0, size.1)
+                .map(|(px, _, _)| egui::pos2(px[0] as f32 / pixels_per_point, px[1] as f32 / pixels_per_point))
+        };
+        let yellow = egui::Color32::from_rgb(255, 220, 40);
+        let font = egui::FontId::proportional(13.0);
+        let label = |at: egui::Pos2, text: String| {
+            let galley = painter.layout_no_wrap(text, font.clone(), egui::Color32::WHITE);
+            let rect = egui::Rect::from_min_size(at + egui::vec2(6.0, -18.0), galley.size()).expand(2.0);
+            painter.rect_filled(rect, 3.0, egui::Color32::from_black_alpha(180));
+            painter.galley(rect.min + egui::vec2(2.0, 2.0), galley, egui::Color32::WHITE);
+        };
+        for m in &self.measures {
+            let screen: Vec<Option<egui::Pos2>> = m.points.iter().map(|p| project(*p)).collect();
+            for (i, w) in screen.windows(2).enumerate() {
+                if let [Some(a), Some(b)] = w {
+                    painter.line_segment([*a, *b], egui::Stroke::new(2.0, yellow));
+                    let text = match m.mode {
+                        ToolMode::Height => m.summary(),
+                        _ => format!("{:.3} m", (m.points[i + 1] - m.points[i]).length()),
+                    };
+                    label(egui::pos2((a.x + b.x) * 0.5, (a.y + b.y) * 0.5), text);
+                }
+            }
+            for s in screen.iter().flatten() {
+                painter.circle_filled(*s, 4.0, yellow);
+            }
+            if let (ToolMode::Distance, Some(Some(end)), true) = (m.mode, screen.last(), m.points.len() > 2) {
+                label(*end + egui::vec2(0.0, 20.0), format!("total {:.3} m", m.length()));
+            }
+        }
+        if let Some(p) = &self.picked {
+            if let Some(s) = project(DVec3::new(p.point.x, p.point.y, p.point.z)) {
+                painter.circle_stroke(s, 6.0, egui::Stroke::new(2.0, egui::Color32::from_rgb(0, 230, 255)));
+            }
+        }
+    }
+}
+
+/// The `render` flags that give `camera`'s view.
+pub fn view_flags(camera: &Camera) -> String {
+    let v = |p: DVec3| format!("{},{},{}", p.x, p.y, p.z);
+    // Degrees to 1e-9: the radians' round trip would print 59.99999999999999.
+    let fov = (camera.fov_y.to_degrees() * 1e9).round() / 1e9;
+    format!("--eye {} --target {} --fov {fov}", v(camera.eye), v(camera.target))
+}
+
+/// The classes among the points of the root node (a sample of the whole scan), ascending.
+fn classes_in_root(ds: &Dataset) -> Vec<u8> {
+    use crate::dataset::AttributeKind;
+    let Some(root) = ds.root() else { return Vec::new() };
+    let Ok(Some(block)) = ds.read_attribute(root, AttributeKind::Classification) else { return Vec::new() };
+    let mut seen = ClassSet::NONE;
+    for &b in &block {
+        seen.insert(crate::dataset::filter::class_of(ds.metadata.point_format, b));
+    }
+    seen.iter().collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn measures_are_exact_in_f64_at_utm_offsets() {
+        let o = DVec3::new(5e6, 5e6, 100.0);
+        let m = Measure {
+            mode: ToolMode::Distance,
+            points: vec![o, o + DVec3::new(3.0, 4.0, 0.0), o + DVec3::new(3.0, 4.0, 12.0)],
+        };
+        assert_eq!(m.segments(), vec![5.0, 12.0]);
+        assert_eq!(m.length(), 17.0);
+        let h = Measure { mode: ToolMode::Height, points: vec![o, o + DVec3::new(0.001, 0.0, -2.5)] };
+        assert!(h.is_complete());
+        assert!(h.summary().starts_with("Δz -2.500 m, horizontal 0.001 m"), "{}", h.summary());
+        assert_eq!(
+            view_flags(&Camera::new(o, o + DVec3::X, 60.0)),
+            "--eye 5000000,5000000,100 --target 5000001,5000000,100 --fov 60"
+        );
+    }
+}
