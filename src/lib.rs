@@ -22,6 +22,7 @@ pub mod splitmix;
 pub mod staging;
 pub mod stats;
 pub mod stream;
+pub mod survey;
 pub mod synth;
 #[cfg(feature = "viewer")]
 pub mod view;

@@ -366,7 +366,7 @@ pub fn parse_bbox(s: &str) -> Result<([f64; 3], [f64; 3]), String> {
 }
 
 /// `n` comma-separated finite numbers.
-fn parse_numbers(s: &str, n: usize) -> Result<Vec<f64>, String> {
+pub fn parse_numbers(s: &str, n: usize) -> Result<Vec<f64>, String> {
     let v: Vec<f64> = s
         .split(',')
         .map(|t| t.trim().parse::<f64>().map_err(|_| format!("{:?} is not a number", t.trim())))

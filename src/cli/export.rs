@@ -36,7 +36,7 @@ pub struct ExportArgs {
 
 pub fn run(a: &ExportArgs) -> Result<()> {
     let ds = Dataset::open_with(&a.dataset, &a.remote.options())?;
-    let filter = ExportFilter { points: a.filter.filter(), max_level: a.max_level };
+    let filter = ExportFilter { points: a.filter.filter(), max_level: a.max_level, region: None };
     let replace = pointao::staging::Replace { force: a.force, clean_stale: a.clean_stale };
     let s = pointao::dataset::export(&ds, &a.output, &filter, replace)?;
     for w in &s.warnings {

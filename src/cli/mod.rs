@@ -7,6 +7,7 @@ mod bench;
 mod convert;
 mod demo;
 mod export;
+mod profile;
 mod render;
 mod synth;
 mod view;
@@ -41,6 +42,8 @@ enum Command {
     },
     /// Write a dataset's points back to LAS/LAZ, optionally only a box or the top levels.
     Export(export::ExportArgs),
+    /// Cut a cross-section along a line: every full-resolution point of a strip, as a side-view PNG, CSV or LAS/LAZ.
+    Profile(profile::ProfileArgs),
     /// Render a view (or a camera path) of a dataset to PNG, headless, after every node it needs is loaded.
     Render(render::RenderArgs),
     /// Fly through a dataset in a window: WASD/QE move, mouse drag looks, wheel sets speed; a panel and HUD.
@@ -81,6 +84,7 @@ pub fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Export(a) => export::run(&a),
+        Command::Profile(a) => profile::run(&a),
         Command::Render(a) => render::run(&a),
         Command::View(a) => view::run(&a),
         Command::Demo(a) => demo::run(&a),

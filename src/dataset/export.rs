@@ -24,7 +24,7 @@ use std::path::Path;
 /// What `export --force` may replace: a regular file that is none of the
 /// source dataset's files (compared by device and inode, so no path spelling
 /// or link gets around it).
-fn replaceable_file(ds: &Dataset) -> impl Fn(&Path) -> Result<(), Refusal> + Send + Sync + 'static {
+pub fn replaceable_file(ds: &Dataset) -> impl Fn(&Path) -> Result<(), Refusal> + Send + Sync + 'static {
     let dataset = ds.path.clone();
     let sources: Vec<(&'static str, (u64, u64))> = ds
         .files()
@@ -120,7 +120,7 @@ fn full_total(
     summary: ExportSummary,
 ) -> Result<ExportSummary, ExportError> {
     let expected = ds.metadata.points;
-    if filter.points.is_empty() && filter.max_level.is_none() && summary.points != expected {
+    if filter.points.is_empty() && filter.max_level.is_none() && filter.region.is_none() && summary.points != expected {
         let (dataset, out) = (ds.path.clone(), out.to_path_buf());
         return Err(ExportError::Total { dataset, out, exported: summary.points, expected });
     }

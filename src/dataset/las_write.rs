@@ -12,6 +12,7 @@ use las::feature::{FileSourceId, GpsStandardTime, SyntheticReturnNumbers};
 use las::{Builder, GpsTimeType, Transform, Vector, Version, Vlr};
 use std::collections::VecDeque;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -44,6 +45,28 @@ pub struct ExportFilter {
     pub points: PointFilter,
     /// Deepest level to include (a coarser cloud).
     pub max_level: Option<u8>,
+    /// A region the points must also lie in (a profile's strip), for shapes a clip box cannot say.
+    pub region: Option<Arc<dyn Region>>,
+}
+
+/// A region of world space a walk keeps points of, besides a [`PointFilter`]:
+/// a shape the stages below the survey tools need not know (a profile's
+/// strip, a measured box). Tests are in f64 world coordinates.
+pub trait Region: std::fmt::Debug + Send + Sync {
+    /// Whether a node with world bounds `min`..`max` may hold a point inside;
+    /// never false for a node that does (the walks pass bounds already
+    /// widened by a lattice step).
+    fn may_meet(&self, min: [f64; 3], max: [f64; 3]) -> bool;
+    /// Whether a point at `p` is inside.
+    fn contains(&self, p: [f64; 3]) -> bool;
+}
+
+/// Whether a node with bounds `min`..`max` may hold a point in `region`, the node widened by `slack` (COPC writers
+/// may put a point a few lattice steps outside its node's box).
+pub(super) fn region_may_meet(region: Option<&dyn Region>, min: [f64; 3], max: [f64; 3], slack: [f64; 3]) -> bool {
+    region.is_none_or(|r| {
+        r.may_meet(std::array::from_fn(|a| min[a] - slack[a]), std::array::from_fn(|a| max[a] + slack[a]))
+    })
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -224,7 +247,9 @@ pub(super) fn for_each_node(
             continue;
         }
         let (nmin, nmax) = g.node_bounds(key);
-        if !filter.points.node_may_pass(nmin, nmax, g.scale) {
+        if !filter.points.node_may_pass(nmin, nmax, g.scale)
+            || !region_may_meet(filter.region.as_deref(), nmin, nmax, g.scale)
+        {
             continue;
         }
         queue.extend(Dataset::children(node));
@@ -236,8 +261,11 @@ pub(super) fn for_each_node(
             let u: [i64; 3] = std::array::from_fn(|a| {
                 base[a] + i64::from(u32::from_le_bytes(p[a * 4..a * 4 + 4].try_into().unwrap()))
             });
-            if !filter.points.is_empty() {
+            if !filter.points.is_empty() || filter.region.is_some() {
                 let w: [f64; 3] = std::array::from_fn(|a| u[a] as f64 * g.scale[a] + g.offset[a]);
+                if filter.region.as_ref().is_some_and(|r| !r.contains(w)) {
+                    continue;
+                }
                 let byte =
                     |block: Option<usize>| block.map(|b| node_data.blocks[b][i * m.attributes[attributes[b]].size]);
                 let class = byte(class_block).map(|c| class_of(m.point_format, c));

@@ -41,21 +41,21 @@ pub mod source;
 
 pub use attributes::{record_layout, record_len, AttributeKind, FieldLayout};
 pub use check::Corruption;
-pub use export::export;
+pub use export::{export, replaceable_file};
 pub use filter::{ClassSet, ClipBox, PointFilter, ReturnFilter};
 pub use grid::{Grid, NodeKey, MAX_LEVEL};
 pub use hierarchy::{
     block_checksum, read_page, write_pages, NodeRecord, Page, PageRef, PAGE_HEADER_SIZE, PAGE_LEVELS, PAGE_REF_SIZE,
     RECORD_HEADER_SIZE,
 };
-pub use las_write::{ExportError, ExportFilter, ExportSummary};
+pub use las_write::{ExportError, ExportFilter, ExportSummary, Region};
 pub use metadata::{
     hex, type_name, unhex, Bounds, CreationDate, Crs, HeaderFields, HierarchyPages, Metadata, Settings, SourceFile,
     StoredAttribute, StoredVlr, FLAT_FORMAT_VERSION, FORMAT_NAME, FORMAT_VERSION, GLOBAL_ENCODING_KEPT,
     OLDEST_FORMAT_VERSION, UNCOMPRESSED_FORMAT_VERSION,
 };
 pub use paging::{HierarchyLoaded, UnloadedPage};
-pub use points::{for_each_node_points, read_point, NodePoints, SurveyPoint};
+pub use points::{for_each_node_points, for_each_node_points_in, read_point, NodePoints, SurveyPoint};
 pub use reader::{Dataset, DatasetError, Node, NodeData};
 
 /// File names inside a dataset folder.

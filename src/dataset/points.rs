@@ -7,6 +7,7 @@
 //! f64 of the lattice point, `units × scale + offset`.
 
 use super::filter::{class_of, returns_of, PointFilter};
+use super::las_write::{region_may_meet, Region};
 use super::{AttributeKind, Dataset, DatasetError, Metadata, NodeData, NodeKey};
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -151,6 +152,17 @@ impl<'a> NodePoints<'a> {
 pub fn for_each_node_points<E: From<DatasetError>>(
     ds: &Dataset,
     filter: &PointFilter,
+    visit: impl FnMut(&NodePoints) -> Result<(), E>,
+) -> Result<(), E> {
+    for_each_node_points_in(ds, filter, None, visit)
+}
+
+/// [`for_each_node_points`] skipping also the nodes that cannot meet `region`
+/// (the points in a node visited still need testing against it).
+pub fn for_each_node_points_in<E: From<DatasetError>>(
+    ds: &Dataset,
+    filter: &PointFilter,
+    region: Option<&dyn Region>,
     mut visit: impl FnMut(&NodePoints) -> Result<(), E>,
 ) -> Result<(), E> {
     let m = &ds.metadata;
@@ -162,7 +174,10 @@ pub fn for_each_node_points<E: From<DatasetError>>(
         queue.extend(Dataset::children(node));
         // COPC writers may put a point a few lattice steps outside its node's box.
         let (min, max) = m.grid.node_bounds(key);
-        if node.points == 0 || !filter.node_may_pass(min, max, m.grid.scale) {
+        if node.points == 0
+            || !filter.node_may_pass(min, max, m.grid.scale)
+            || !region_may_meet(region, min, max, m.grid.scale)
+        {
             continue;
         }
         ds.read_node(node, &all, &mut data)?;

@@ -125,6 +125,7 @@ fn bbox_and_level_filters_select_subsets() {
             ..Default::default()
         },
         max_level: None,
+        region: None,
     };
     let o = dir.path().join("box.las");
     let s = pointao::dataset::export(&ds, &o, &f, false).unwrap();
@@ -136,7 +137,7 @@ fn bbox_and_level_filters_select_subsets() {
     assert!(want > 1000 && want < 110_000);
 
     let o = dir.path().join("top.las");
-    let f = pointao::dataset::ExportFilter { points: Default::default(), max_level: Some(1) };
+    let f = pointao::dataset::ExportFilter { points: Default::default(), max_level: Some(1), region: None };
     let s = pointao::dataset::export(&ds, &o, &f, false).unwrap();
     let top: u64 = ds.nodes.iter().filter(|n| n.key.level <= 1).map(|n| u64::from(n.points)).sum();
     assert_eq!(s.points, top);
