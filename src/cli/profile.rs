@@ -17,7 +17,7 @@ pub struct ProfileArgs {
     #[arg(long, value_name = "X0,Y0,X1,Y1", value_parser = parse_line, allow_hyphen_values = true)]
     line: [f64; 4],
     /// Width of the strip across the line, in the CRS's unit: points at most W/2 from it in xy are kept.
-    #[arg(long, value_name = "W")]
+    #[arg(long, value_name = "W", value_parser = parse_positive, allow_hyphen_values = true)]
     width: f64,
     /// Output file by its suffix: `.png` a side view (distance against z, coloured by class), `.csv` one row a point
     /// sorted by distance, `.las`/`.laz` the points losslessly.
@@ -29,7 +29,7 @@ pub struct ProfileArgs {
     #[arg(long, default_value = "1600x600", value_parser = parse_size)]
     size: (u32, u32),
     /// Vertical exaggeration of the PNG: a unit of z is this many times the pixels of a unit along (1: true shapes).
-    #[arg(long, default_value_t = 1.0, value_parser = parse_exaggeration)]
+    #[arg(long, default_value_t = 1.0, value_parser = parse_positive)]
     exaggeration: f64,
     /// Replace an existing output file.
     #[arg(long)]
@@ -53,7 +53,8 @@ fn parse_line(s: &str) -> Result<[f64; 4], String> {
     Ok(line)
 }
 
-fn parse_exaggeration(s: &str) -> Result<f64, String> {
+/// A positive finite number (a width, an exaggeration).
+fn parse_positive(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
         _ => Err(format!("{s:?} is not a positive number")),

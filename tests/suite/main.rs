@@ -20,6 +20,7 @@ mod paging;
 mod picture;
 mod picture2;
 mod plots;
+mod profile;
 mod remote;
 mod render;
 mod roundtrip;
