@@ -7,6 +7,7 @@ mod bench;
 mod convert;
 mod demo;
 mod export;
+mod measure;
 mod profile;
 mod render;
 mod synth;
@@ -44,6 +45,8 @@ enum Command {
     Export(export::ExportArgs),
     /// Cut a cross-section along a line: every full-resolution point of a strip, as a side-view PNG, CSV or LAS/LAZ.
     Profile(profile::ProfileArgs),
+    /// Recompute the measurements of a GeoJSON file (as the viewer saves them) against a dataset, headless.
+    Measure(measure::MeasureArgs),
     /// Render a view (or a camera path) of a dataset to PNG, headless, after every node it needs is loaded.
     Render(render::RenderArgs),
     /// Fly through a dataset in a window: WASD/QE move, mouse drag looks, wheel sets speed; a panel and HUD.
@@ -85,6 +88,7 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Export(a) => export::run(&a),
         Command::Profile(a) => profile::run(&a),
+        Command::Measure(a) => measure::run(&a),
         Command::Render(a) => render::run(&a),
         Command::View(a) => view::run(&a),
         Command::Demo(a) => demo::run(&a),

@@ -14,7 +14,6 @@
 //! order. Every output is staged ([`crate::staging`]): nothing half-written,
 //! nothing replaced without `force`.
 
-use super::measure::LinearUnit;
 use crate::dataset::{
     export, for_each_node_points_in, replaceable_file, Dataset, DatasetError, ExportError, ExportFilter, PointFilter,
     Region, SurveyPoint,
@@ -291,28 +290,48 @@ pub fn profile(
         .map(|p| p.point.z)
         .fold(None, |r: Option<(f64, f64)>, z| Some(r.map_or((z, z), |(lo, hi)| (lo.min(z), hi.max(z)))));
     let write_err = |source| ProfileError::Write { path: out.to_path_buf(), source };
-    match format {
-        Format::Csv => {
-            let file = std::fs::File::create(staging.path()).map_err(write_err)?;
-            write_csv(&points, file).map_err(write_err)?;
-        }
-        #[cfg(feature = "figures")]
-        Format::Png => {
-            let unit = LinearUnit::of(ds.metadata.crs.as_ref());
-            let zs = ds.metadata.bounds.map(|b| (b.min[2], b.max[2]));
-            let image = super::profile_plot::draw(&points, strip, z.or(zs), &unit, plot)
-                .map_err(|source| ProfileError::Plot { path: out.to_path_buf(), source })?;
-            image
-                .save_with_format(staging.path(), image::ImageFormat::Png)
-                .map_err(|e| write_err(std::io::Error::other(e)))?;
-        }
-        _ => {
-            let _ = (plot, LinearUnit::metre());
-            return Err(ProfileError::NoFigures { path: out.to_path_buf() });
-        }
+    if format == Format::Csv {
+        let file = std::fs::File::create(staging.path()).map_err(write_err)?;
+        write_csv(&points, file).map_err(write_err)?;
+    } else {
+        write_png(ds, &points, strip, z, plot, out, staging.path())?;
     }
     staging.commit()?;
     Ok(summary(points.len() as u64, z))
+}
+
+/// Draws the side view ([`super::profile_plot`]) to `staged`; `out` names it in errors.
+#[cfg(feature = "figures")]
+fn write_png(
+    ds: &Dataset,
+    points: &[ProfilePoint],
+    strip: &Strip,
+    z: Option<(f64, f64)>,
+    plot: &PlotOptions,
+    out: &Path,
+    staged: &Path,
+) -> Result<(), ProfileError> {
+    let unit = super::measure::LinearUnit::of(ds.metadata.crs.as_ref());
+    let z = z.or(ds.metadata.bounds.map(|b| (b.min[2], b.max[2])));
+    let image = super::profile_plot::draw(points, strip, z, &unit, plot)
+        .map_err(|source| ProfileError::Plot { path: out.to_path_buf(), source })?;
+    image
+        .save_with_format(staged, image::ImageFormat::Png)
+        .map_err(|e| ProfileError::Write { path: out.to_path_buf(), source: std::io::Error::other(e) })
+}
+
+/// Without the `figures` feature there is no plotting: the error [`profile`] gives before any work.
+#[cfg(not(feature = "figures"))]
+fn write_png(
+    _: &Dataset,
+    _: &[ProfilePoint],
+    _: &Strip,
+    _: Option<(f64, f64)>,
+    _: &PlotOptions,
+    out: &Path,
+    _: &Path,
+) -> Result<(), ProfileError> {
+    Err(ProfileError::NoFigures { path: out.to_path_buf() })
 }
 
 /// The z range a written LAS file's header gives.

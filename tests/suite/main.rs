@@ -15,6 +15,7 @@ mod bad_input;
 mod codec;
 mod copc;
 mod fill;
+mod measure;
 mod octree;
 mod paging;
 mod picture;

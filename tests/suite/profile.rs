@@ -162,7 +162,7 @@ fn profile_at_utm_offsets_keeps_lattice_coordinates_exact() {
     let las = d.path().join("grid.las");
     write_las(&las, &pts, [0.001; 3], [5e6, 5e6, 0.0]);
     let ds = d.path().join("grid.octree");
-    convert_to(&[las.clone()], &ds, &small_opts());
+    convert_to(std::slice::from_ref(&las), &ds, &small_opts());
     let line = [5e6 + 1.1, 5e6 + 2.3, 5e6 + 40.7, 5e6 + 51.9];
     let want = in_strip(&read(&las), line, 3.3);
     assert!(want.len() > 400, "{}", want.len());
