@@ -506,6 +506,24 @@ pub struct FilterArgs {
     pub returns: Option<ReturnFilter>,
 }
 
+/// Whether a command writing one file may replace an existing one, and other hosts' leftovers beside it.
+#[derive(Args, Clone)]
+pub struct ReplaceArgs {
+    /// Replace an existing file.
+    #[arg(long)]
+    pub force: bool,
+    /// Also remove staging files that runs on other hosts left beside the
+    /// output (a shared file system) once they are older than AGE (30m, 12h, 2d).
+    #[arg(long, value_name = "AGE", value_parser = parse_age)]
+    pub clean_stale: Option<std::time::Duration>,
+}
+
+impl ReplaceArgs {
+    pub fn replace(&self) -> pointao::staging::Replace {
+        pointao::staging::Replace { force: self.force, clean_stale: self.clean_stale }
+    }
+}
+
 impl FilterArgs {
     pub fn filter(&self) -> PointFilter {
         PointFilter {

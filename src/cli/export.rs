@@ -1,7 +1,7 @@
 //! `pointao export`: a dataset's points back out to LAS/LAZ, or to COPC,
 //! all of them or those a clip box, classes or returns keep (like PDAL's crop and range filters).
 
-use super::args::{FilterArgs, RemoteArgs};
+use super::args::{FilterArgs, RemoteArgs, ReplaceArgs};
 use anyhow::Result;
 use clap::Args;
 use pointao::dataset::{Dataset, ExportFilter};
@@ -20,13 +20,8 @@ pub struct ExportArgs {
     /// Keep only levels 0..=L (a coarser cloud).
     #[arg(long)]
     max_level: Option<u8>,
-    /// Replace an existing file.
-    #[arg(long)]
-    force: bool,
-    /// Also remove staging files that runs on other hosts left beside the
-    /// output (a shared file system) once they are older than AGE (30m, 12h, 2d).
-    #[arg(long, value_name = "AGE", value_parser = super::args::parse_age)]
-    clean_stale: Option<std::time::Duration>,
+    #[command(flatten)]
+    replace: ReplaceArgs,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -37,8 +32,7 @@ pub struct ExportArgs {
 pub fn run(a: &ExportArgs) -> Result<()> {
     let ds = Dataset::open_with(&a.dataset, &a.remote.options())?;
     let filter = ExportFilter { points: a.filter.filter(), max_level: a.max_level, region: None };
-    let replace = pointao::staging::Replace { force: a.force, clean_stale: a.clean_stale };
-    let s = pointao::dataset::export(&ds, &a.output, &filter, replace)?;
+    let s = pointao::dataset::export(&ds, &a.output, &filter, a.replace.replace())?;
     for w in &s.warnings {
         eprintln!("warning: {w}");
     }

@@ -1,7 +1,7 @@
 //! `pointao profile`: a cross-section of a dataset along a line, every
 //! full-resolution point of the strip, as a side-view PNG, a CSV or LAS/LAZ.
 
-use super::args::{parse_numbers, parse_size, FilterArgs, RemoteArgs};
+use super::args::{parse_numbers, parse_size, FilterArgs, RemoteArgs, ReplaceArgs};
 use anyhow::Result;
 use clap::Args;
 use pointao::dataset::Dataset;
@@ -26,18 +26,13 @@ pub struct ProfileArgs {
     #[command(flatten)]
     filter: FilterArgs,
     /// Size of the PNG, pixels.
-    #[arg(long, default_value = "1600x600", value_parser = parse_size)]
+    #[arg(long, value_name = "WxH", default_value = "1600x600", value_parser = parse_size)]
     size: (u32, u32),
     /// Vertical exaggeration of the PNG: a unit of z is this many times the pixels of a unit along (1: true shapes).
-    #[arg(long, default_value_t = 1.0, value_parser = parse_positive)]
+    #[arg(long, value_name = "E", default_value_t = 1.0, value_parser = parse_positive)]
     exaggeration: f64,
-    /// Replace an existing output file.
-    #[arg(long)]
-    force: bool,
-    /// Also remove staging files that runs on other hosts left beside the
-    /// output (a shared file system) once they are older than AGE (30m, 12h, 2d).
-    #[arg(long, value_name = "AGE", value_parser = super::args::parse_age)]
-    clean_stale: Option<std::time::Duration>,
+    #[command(flatten)]
+    replace: ReplaceArgs,
     /// Print the summary as one JSON object (and no progress bar).
     #[arg(long)]
     json: bool,
@@ -64,10 +59,9 @@ fn parse_positive(s: &str) -> Result<f64, String> {
 pub fn run(a: &ProfileArgs) -> Result<()> {
     let strip = Strip::new(a.line, a.width)?;
     let ds = Dataset::open_with(&a.dataset, &a.remote.options())?;
-    let replace = pointao::staging::Replace { force: a.force, clean_stale: a.clean_stale };
     let plot = PlotOptions { size: a.size, exaggeration: a.exaggeration };
     let progress = Progress::new(!a.json);
-    let s = profile(&ds, &a.output, &strip, &a.filter.filter(), &plot, replace, &progress)?;
+    let s = profile(&ds, &a.output, &strip, &a.filter.filter(), &plot, a.replace.replace(), &progress)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&s)?);
     } else {
