@@ -3,7 +3,8 @@
 //! Data flows one way through the stages, one module each:
 //! [`input`] (reading LAS/LAZ) → [`convert`] (the preprocessor) → [`dataset`]
 //! (the on-disk octree) → stream → render → shading. [`synth`] makes
-//! deterministic test scenes; [`bench`] measures the stages. [`splitmix`] and
+//! deterministic test scenes; [`bench`] measures the stages; [`survey`]
+//! measures, saves measurements as GeoJSON and cuts profiles, on a dataset. [`splitmix`] and
 //! [`stats`] are the small helpers they all share.
 
 pub mod bench;
