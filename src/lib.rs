@@ -4,8 +4,8 @@
 //! [`input`] (reading LAS/LAZ) → [`convert`] (the preprocessor) → [`dataset`]
 //! (the on-disk octree) → stream → render → shading. [`synth`] makes
 //! deterministic test scenes; [`bench`] measures the stages; [`survey`]
-//! measures, saves measurements as GeoJSON and cuts profiles, on a dataset. [`splitmix`] and
-//! [`stats`] are the small helpers they all share.
+//! measures a dataset, saves measurements as GeoJSON and cuts profiles.
+//! [`splitmix`] and [`stats`] are the small helpers they all share.
 
 pub mod bench;
 pub mod camera;
