@@ -70,9 +70,9 @@ pub fn run(a: &ProfileArgs) -> Result<()> {
             _ => String::new(),
         };
         println!(
-            "wrote {} points of a {} long, {} wide strip to {}{z}",
+            "wrote {} points of a {:.3} long, {} wide strip to {}{z}",
             count(s.points),
-            number(s.length),
+            s.length,
             number(s.width),
             s.output.display()
         );
