@@ -3,8 +3,9 @@
 //! Data flows one way through the stages, one module each:
 //! [`input`] (reading LAS/LAZ) → [`convert`] (the preprocessor) → [`dataset`]
 //! (the on-disk octree) → stream → render → shading. [`synth`] makes
-//! deterministic test scenes; [`bench`] measures the stages. [`splitmix`] and
-//! [`stats`] are the small helpers they all share.
+//! deterministic test scenes; [`bench`] measures the stages; [`survey`]
+//! measures a dataset, saves measurements as GeoJSON and cuts profiles.
+//! [`splitmix`] and [`stats`] are the small helpers they all share.
 
 pub mod bench;
 pub mod camera;
@@ -22,6 +23,7 @@ pub mod splitmix;
 pub mod staging;
 pub mod stats;
 pub mod stream;
+pub mod survey;
 pub mod synth;
 #[cfg(feature = "viewer")]
 pub mod view;

@@ -372,7 +372,7 @@ pub fn parse_bbox(s: &str) -> Result<([f64; 3], [f64; 3]), String> {
 }
 
 /// `n` comma-separated finite numbers.
-fn parse_numbers(s: &str, n: usize) -> Result<Vec<f64>, String> {
+pub fn parse_numbers(s: &str, n: usize) -> Result<Vec<f64>, String> {
     let v: Vec<f64> = s
         .split(',')
         .map(|t| t.trim().parse::<f64>().map_err(|_| format!("{:?} is not a number", t.trim())))
@@ -510,6 +510,24 @@ pub struct FilterArgs {
     /// Keep only `first`, `last` or `only` (single) returns, or return number N.
     #[arg(long, value_name = "first|last|only|N", value_parser = ReturnFilter::parse)]
     pub returns: Option<ReturnFilter>,
+}
+
+/// Whether a command writing one file may replace an existing one, and other hosts' leftovers beside it.
+#[derive(Args, Clone)]
+pub struct ReplaceArgs {
+    /// Replace an existing file.
+    #[arg(long)]
+    pub force: bool,
+    /// Also remove staging files that runs on other hosts left beside the
+    /// output (a shared file system) once they are older than AGE (30m, 12h, 2d).
+    #[arg(long, value_name = "AGE", value_parser = parse_age)]
+    pub clean_stale: Option<std::time::Duration>,
+}
+
+impl ReplaceArgs {
+    pub fn replace(&self) -> pointao::staging::Replace {
+        pointao::staging::Replace { force: self.force, clean_stale: self.clean_stale }
+    }
 }
 
 impl FilterArgs {

@@ -8,6 +8,8 @@ mod convert;
 mod demo;
 mod export;
 mod pick;
+mod measure;
+mod profile;
 mod render;
 mod synth;
 mod view;
@@ -44,6 +46,10 @@ enum Command {
     Export(export::ExportArgs),
     /// The dataset point a view draws at a pixel, with all its attributes (what a click in the viewer picks).
     Pick(pick::PickArgs),
+    /// Cut a cross-section along a line: every full-resolution point of a strip, as a side-view PNG, CSV or LAS/LAZ.
+    Profile(profile::ProfileArgs),
+    /// Recompute the measurements of a GeoJSON file (as the viewer saves them) against a dataset, headless.
+    Measure(measure::MeasureArgs),
     /// Render a view (or a camera path) of a dataset to PNG, headless, after every node it needs is loaded.
     Render(render::RenderArgs),
     /// Fly through a dataset in a window: WASD/QE move, mouse drag looks, wheel sets speed; a panel and HUD.
@@ -85,6 +91,8 @@ pub fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Export(a) => export::run(&a),
+        Command::Profile(a) => profile::run(&a),
+        Command::Measure(a) => measure::run(&a),
         Command::Render(a) => render::run(&a),
         Command::View(a) => view::run(&a),
         Command::Demo(a) => demo::run(&a),
