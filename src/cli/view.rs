@@ -23,9 +23,14 @@ pub struct ViewCmdArgs {
     /// Scripted run: a click at frame pixel PX,PY on the last frame, with `--tool` (repeat for more clicks).
     #[arg(long = "click", value_name = "PX,PY", requires = "frames", value_parser = super::pick::parse_pixel)]
     clicks: Vec<(u32, u32)>,
-    /// What a click does at start: show the point (pick), add it to a distance polyline, or to a height difference.
+    /// What a click does at start: show the point (pick), or add it to a measurement of that kind
+    /// (a point, a distance polyline, a height difference, an area polygon, an angle, a box volume).
     #[arg(long, value_enum, default_value_t = ToolArg::Pick)]
     tool: ToolArg,
+    /// Measurements and bookmarks as GeoJSON (QGIS opens it): loaded at start if the file exists, written by
+    /// the panel's Save (and at the end of a scripted run).
+    #[arg(long, value_name = "FILE.geojson")]
+    measurements: Option<PathBuf>,
     #[command(flatten)]
     view: ViewArgs,
     #[command(flatten)]
@@ -35,8 +40,12 @@ pub struct ViewCmdArgs {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum ToolArg {
     Pick,
+    Point,
     Distance,
     Height,
+    Area,
+    Angle,
+    Volume,
 }
 
 /// Built without the `viewer` feature: one line saying how to get it.
@@ -64,11 +73,20 @@ pub fn run(a: &ViewCmdArgs) -> Result<()> {
         shading: a.view.shading.params(a.view.fov.to_radians() as f32),
         remote: a.remote.options(),
         clicks: a.clicks.clone(),
-        tool: match a.tool {
-            ToolArg::Pick => pointao::view::tools::ToolMode::Pick,
-            ToolArg::Distance => pointao::view::tools::ToolMode::Distance,
-            ToolArg::Height => pointao::view::tools::ToolMode::Height,
+        tool: {
+            use pointao::survey::measure::Kind;
+            use pointao::view::tools::ToolMode;
+            match a.tool {
+                ToolArg::Pick => ToolMode::Pick,
+                ToolArg::Point => ToolMode::Measure(Kind::Point),
+                ToolArg::Distance => ToolMode::Measure(Kind::Distance),
+                ToolArg::Height => ToolMode::Measure(Kind::Height),
+                ToolArg::Area => ToolMode::Measure(Kind::Area),
+                ToolArg::Angle => ToolMode::Measure(Kind::Angle),
+                ToolArg::Volume => ToolMode::Measure(Kind::Volume),
+            }
         },
+        measurements: a.measurements.clone(),
     };
     Ok(pointao::view::run_viewer(&a.dataset, options)?)
 }

@@ -26,6 +26,7 @@ use crate::render::filter::FrameFilter;
 use crate::render::{FrameParams, RenderContext, Renderer};
 use crate::shading::{ShadeParams, Shading, ShadingPass};
 use crate::stream::{FrameStats, Session};
+use crate::survey::geojson::SurveyFile;
 use glam::DVec3;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -38,7 +39,7 @@ use winit::keyboard::{KeyCode, PhysicalKey};
 use winit::window::{Window, WindowId};
 
 /// Runs the event loop until the window closes or the script ends.
-pub fn run(session: Session, options: ViewerOptions) -> Result<(), ViewError> {
+pub fn run(session: Session, options: ViewerOptions, survey: Option<SurveyFile>) -> Result<(), ViewError> {
     #[allow(unused_mut)]
     let mut builder = EventLoop::builder();
     // Tests call the viewer from a harness thread; X11 and Wayland allow that.
@@ -61,7 +62,7 @@ pub fn run(session: Session, options: ViewerOptions) -> Result<(), ViewError> {
     // The display handle lets the GL backend (EGL) make window surfaces too.
     let display = Box::new(event_loop.owned_display_handle());
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_with_display_handle_from_env(display));
-    let mut viewer = Viewer::new(session, options, instance);
+    let mut viewer = Viewer::new(session, options, instance, survey);
     event_loop.run_app(&mut viewer)?;
     match viewer.error.take() {
         Some(e) => Err(e),
@@ -150,7 +151,7 @@ enum Presented {
 }
 
 impl Viewer {
-    fn new(session: Session, options: ViewerOptions, instance: wgpu::Instance) -> Viewer {
+    fn new(session: Session, options: ViewerOptions, instance: wgpu::Instance, survey: Option<SurveyFile>) -> Viewer {
         let (lo, hi) = session
             .dataset
             .metadata
@@ -182,6 +183,10 @@ impl Viewer {
         });
         let mut tools = Tools::new(&session.dataset, session.options.filter);
         tools.mode = options.tool;
+        tools.file = options.measurements.clone();
+        if let Some(file) = &survey {
+            tools.load(file);
+        }
         let dataset_name = session
             .dataset
             .path
@@ -446,6 +451,9 @@ impl Viewer {
             return self.fail(event_loop, ViewError::GpuFailed { adapter, detail });
         }
         if last {
+            if let Err(e) = self.tools.save() {
+                return self.fail(event_loop, e.into());
+            }
             let screenshot = self.script.as_ref().and_then(|s| s.screenshot.clone());
             if let Some(path) = screenshot {
                 let image =

@@ -95,6 +95,9 @@ pub struct ViewerOptions {
     /// frame with `tool`, as a user's clicks would be (tests).
     pub clicks: Vec<(u32, u32)>,
     pub tool: tools::ToolMode,
+    /// Measurements and bookmarks (GeoJSON): loaded at start if the file
+    /// exists, written by the panel's Save and at the end of a scripted run.
+    pub measurements: Option<PathBuf>,
 }
 
 impl Default for ViewerOptions {
@@ -114,6 +117,7 @@ impl Default for ViewerOptions {
             remote: crate::remote::RemoteOptions::default(),
             clicks: Vec::new(),
             tool: tools::ToolMode::Pick,
+            measurements: None,
         }
     }
 }
@@ -150,6 +154,8 @@ pub enum ViewError {
     GpuFailed { adapter: String, detail: String },
     #[error("cannot present to the window on adapter {adapter:?}: {detail}")]
     PresentFailed { adapter: String, detail: String },
+    #[error(transparent)]
+    Measurements(#[from] crate::survey::geojson::GeoJsonError),
     #[error("cannot write screenshot {}: {source}", path.display())]
     Screenshot {
         path: PathBuf,
@@ -179,10 +185,13 @@ pub fn run_viewer(dataset: &Path, options: ViewerOptions) -> Result<(), ViewErro
     }
     // Each point's class loads with it, so the class toggles filter on the GPU without loading again.
     let session = Session::open_with(dataset, SessionOptions { tags: true, ..options.session }, &options.remote)?;
+    // A file that exists must load (one line naming it if not); one that does not is written by Save.
+    let survey =
+        options.measurements.as_deref().filter(|p| p.exists()).map(crate::survey::geojson::load).transpose()?;
     if !display_available() {
         return Err(ViewError::NoDisplay);
     }
-    app::run(session, options)
+    app::run(session, options, survey)
 }
 
 /// winit's message without its "os error at FILE:LINE: " prefix.

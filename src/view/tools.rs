@@ -11,53 +11,43 @@
 use crate::camera::Camera;
 use crate::dataset::{ClassSet, ClipBox, Dataset, PointFilter};
 use crate::stream::Picked;
+use crate::survey::geojson::{Bookmark, SurveyFile};
+use crate::survey::measure::{Kind, LinearUnit, Measurement};
 use glam::DVec3;
 
-/// What a click does.
+/// What a click does: show the point, or add it to a measurement of a kind.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ToolMode {
     /// Shows the clicked point's attributes.
     Pick,
-    /// Adds the clicked point to a polyline: segment lengths and the total.
-    Distance,
-    /// Two clicked points: their height difference, horizontal and 3D distance.
-    Height,
+    /// Adds the clicked point to a measurement ([`Kind`]: point, distance
+    /// polyline, height difference, area polygon, angle, box volume).
+    Measure(Kind),
 }
 
-/// One measurement: its kind and its points (dataset points, f64).
+/// A measurement being placed or placed: its kind and the dataset points clicked (f64).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Measure {
-    pub mode: ToolMode,
+    pub kind: Kind,
     pub points: Vec<DVec3>,
 }
 
 impl Measure {
     /// Whether it takes no more points.
     pub fn is_complete(&self) -> bool {
-        self.mode == ToolMode::Height && self.points.len() >= 2
+        self.points.len() >= self.kind.vertices().1
     }
 
-    /// The 3D length of each segment (f64, in the dataset's units).
-    pub fn segments(&self) -> Vec<f64> {
-        self.points.windows(2).map(|w| (w[1] - w[0]).length()).collect()
+    /// The measurement, once it has the points its kind needs.
+    pub fn measurement(&self, name: String) -> Option<Measurement> {
+        Measurement::new(self.kind, name, self.points.iter().map(|p| p.to_array()).collect()).ok()
     }
 
-    /// The total 3D length of the polyline.
-    pub fn length(&self) -> f64 {
-        self.segments().iter().sum()
-    }
-
-    /// The label of the whole measurement.
-    pub fn summary(&self) -> String {
-        match (self.mode, &self.points[..]) {
-            (ToolMode::Height, [a, b, ..]) => {
-                let horizontal = (b.truncate() - a.truncate()).length();
-                format!("Δz {:+.3} m, horizontal {:.3} m, 3D {:.3} m", b.z - a.z, horizontal, (*b - *a).length())
-            }
-            (ToolMode::Distance, p) if p.len() >= 2 => {
-                format!("{:.3} m over {} segments", self.length(), p.len() - 1)
-            }
-            _ => format!("{} point(s)", self.points.len()),
+    /// The label of the whole measurement, in the dataset's unit.
+    pub fn summary(&self, unit: &LinearUnit) -> String {
+        match self.measurement(String::new()) {
+            Some(m) => m.label(&m.values(), unit),
+            None => format!("{}: {} point(s)", self.kind.name(), self.points.len()),
         }
     }
 }
@@ -76,6 +66,17 @@ pub struct Tools {
     base: PointFilter,
     /// "Copy view" text, shown once copied.
     pub copied: Option<String>,
+    /// The dataset's linear unit, for labels.
+    pub unit: LinearUnit,
+    /// The dataset's CRS as the GeoJSON names it.
+    crs: Option<String>,
+    /// Saved views.
+    pub bookmarks: Vec<Bookmark>,
+    /// The last measurement takes no more points (its polyline or polygon is closed by "New").
+    finished: bool,
+    /// Where "Save" writes the measurements and bookmarks (GeoJSON), and what became of the last save.
+    pub file: Option<std::path::PathBuf>,
+    pub saved: Option<String>,
 }
 
 /// ASPRS class names (LAS 1.4 table 17).
@@ -124,7 +125,44 @@ impl Tools {
             clip: ClipBox { min, max, outside: false },
             base: filter,
             copied: None,
+            unit: LinearUnit::of(ds.metadata.crs.as_ref()),
+            crs: crate::survey::geojson::crs_name(ds.metadata.crs.as_ref()),
+            bookmarks: Vec::new(),
+            finished: false,
+            file: None,
+            saved: None,
         }
+    }
+
+    /// Takes the measurements and bookmarks of a survey file.
+    pub fn load(&mut self, file: &SurveyFile) {
+        for m in &file.measurements {
+            self.measures.push(Measure { kind: m.kind, points: m.vertices.iter().map(|v| DVec3::from(*v)).collect() });
+        }
+        self.bookmarks.extend(file.bookmarks.iter().cloned());
+    }
+
+    /// The measurements with the points their kinds need, and the bookmarks, as a survey file.
+    pub fn survey_file(&self) -> SurveyFile {
+        let measurements = self
+            .measures
+            .iter()
+            .enumerate()
+            .filter_map(|(i, m)| m.measurement(format!("{} {}", m.kind.name(), i + 1)))
+            .collect();
+        SurveyFile { measurements, bookmarks: self.bookmarks.clone(), crs: self.crs.clone() }
+    }
+
+    /// Writes [`Tools::survey_file`] to `file` (replacing it: the viewer was given it to save to).
+    pub fn save(&mut self) -> Result<(), crate::survey::geojson::GeoJsonError> {
+        let Some(path) = self.file.clone() else { return Ok(()) };
+        let replace = crate::staging::Replace { force: true, clean_stale: None };
+        let result = crate::survey::geojson::save(&path, &self.survey_file(), replace);
+        self.saved = Some(match &result {
+            Ok(()) => format!("saved {}", path.display()),
+            Err(e) => e.to_string(),
+        });
+        result
     }
 
     /// The filter the toggles and the box make.
@@ -143,31 +181,28 @@ impl Tools {
         let Some(p) = picked else { return };
         let at = DVec3::new(p.point.x, p.point.y, p.point.z);
         self.picked = Some(p);
-        if self.mode == ToolMode::Pick {
-            return;
-        }
+        let ToolMode::Measure(kind) = self.mode else { return };
         match self.measures.last_mut() {
-            Some(m) if m.mode == self.mode && !m.is_complete() => m.points.push(at),
-            _ => self.measures.push(Measure { mode: self.mode, points: vec![at] }),
+            Some(m) if m.kind == kind && !m.is_complete() && !self.finished => m.points.push(at),
+            _ => self.measures.push(Measure { kind, points: vec![at] }),
         }
+        self.finished = false;
     }
 
     /// Ends the measurement being placed, so the next click starts another.
     pub fn finish(&mut self) {
-        if self.measures.last().is_some_and(|m| !m.is_complete()) {
-            self.measures.push(Measure { mode: self.mode, points: Vec::new() });
-            self.measures.retain(|m| !m.points.is_empty());
-        }
+        self.finished = true;
     }
 
     /// The panel: tool, picked point, measurements, classes, clip box, views.
     /// Returns a camera change the panel asked for.
     pub fn ui(&mut self, ui: &mut egui::Ui, camera: &Camera, bounds: (DVec3, DVec3)) -> Option<Camera> {
         let mut new_camera = None;
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.selectable_value(&mut self.mode, ToolMode::Pick, "Pick");
-            ui.selectable_value(&mut self.mode, ToolMode::Distance, "Distance");
-            ui.selectable_value(&mut self.mode, ToolMode::Height, "Height");
+            for kind in Kind::ALL {
+                ui.selectable_value(&mut self.mode, ToolMode::Measure(kind), kind.name());
+            }
         });
         if let Some(p) = &self.picked {
             egui::CollapsingHeader::new("Picked point").default_open(true).show(ui, |ui| {
@@ -186,7 +221,7 @@ impl Tools {
         let mut delete = None;
         for (i, m) in self.measures.iter().enumerate() {
             ui.horizontal(|ui| {
-                ui.monospace(format!("{}. {}", i + 1, m.summary()));
+                ui.monospace(format!("{}. {}", i + 1, m.summary(&self.unit)));
                 if ui.small_button("✖").clicked() {
                     delete = Some(i);
                 }
@@ -205,7 +240,13 @@ impl Tools {
                 }
                 self.measures.retain(|m| !m.points.is_empty());
             }
+            if self.file.is_some() && ui.button("Save").clicked() {
+                let _ = self.save();
+            }
         });
+        if let Some(s) = &self.saved {
+            ui.small(s);
+        }
         ui.separator();
         if !self.classes.is_empty() {
             egui::CollapsingHeader::new("Classes").default_open(true).show(ui, |ui| {
@@ -262,6 +303,16 @@ impl Tools {
                 let aspect = ui.ctx().content_rect().aspect_ratio() as f64;
                 new_camera = Some(Camera { near: camera.near, ..Camera::framing(lo, hi, fov, aspect.max(0.1)) });
             }
+            if ui.button("Bookmark").clicked() {
+                let name = format!("view {}", self.bookmarks.len() + 1);
+                let fov = camera.fov_y.to_degrees();
+                self.bookmarks.push(Bookmark {
+                    name,
+                    eye: camera.eye.to_array(),
+                    target: camera.target.to_array(),
+                    fov,
+                });
+            }
             if ui.button("Copy view").clicked() {
                 let text = view_flags(camera);
                 println!("{text}");
@@ -292,23 +343,27 @@ impl Tools {
             painter.rect_filled(rect, 3.0, egui::Color32::from_black_alpha(180));
             painter.galley(rect.min + egui::vec2(2.0, 2.0), galley, egui::Color32::WHITE);
         };
+        let u = &self.unit.symbol;
         for m in &self.measures {
             let screen: Vec<Option<egui::Pos2>> = m.points.iter().map(|p| project(*p)).collect();
-            for (i, w) in screen.windows(2).enumerate() {
-                if let [Some(a), Some(b)] = w {
-                    painter.line_segment([*a, *b], egui::Stroke::new(2.0, yellow));
-                    let text = match m.mode {
-                        ToolMode::Height => m.summary(),
-                        _ => format!("{:.3} m", (m.points[i + 1] - m.points[i]).length()),
-                    };
-                    label(egui::pos2((a.x + b.x) * 0.5, (a.y + b.y) * 0.5), text);
+            let mut edges: Vec<(usize, usize)> = (1..screen.len()).map(|i| (i - 1, i)).collect();
+            if m.kind == Kind::Area && screen.len() >= 3 {
+                edges.push((screen.len() - 1, 0));
+            }
+            for (i, j) in edges {
+                if let (Some(a), Some(b)) = (screen[i], screen[j]) {
+                    painter.line_segment([a, b], egui::Stroke::new(2.0, yellow));
+                    if m.kind == Kind::Distance {
+                        let length = (m.points[j] - m.points[i]).length();
+                        label(egui::pos2((a.x + b.x) * 0.5, (a.y + b.y) * 0.5), format!("{length:.3} {u}"));
+                    }
                 }
             }
             for s in screen.iter().flatten() {
                 painter.circle_filled(*s, 4.0, yellow);
             }
-            if let (ToolMode::Distance, Some(Some(end)), true) = (m.mode, screen.last(), m.points.len() > 2) {
-                label(*end + egui::vec2(0.0, 20.0), format!("total {:.3} m", m.length()));
+            if let Some(Some(end)) = screen.last() {
+                label(*end + egui::vec2(0.0, 20.0), m.summary(&self.unit));
             }
         }
         if let Some(p) = &self.picked {
@@ -344,17 +399,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn measures_are_exact_in_f64_at_utm_offsets() {
+    fn measures_take_the_points_their_kind_needs_and_print_exact_views() {
         let o = DVec3::new(5e6, 5e6, 100.0);
         let m = Measure {
-            mode: ToolMode::Distance,
+            kind: Kind::Distance,
             points: vec![o, o + DVec3::new(3.0, 4.0, 0.0), o + DVec3::new(3.0, 4.0, 12.0)],
         };
-        assert_eq!(m.segments(), vec![5.0, 12.0]);
-        assert_eq!(m.length(), 17.0);
-        let h = Measure { mode: ToolMode::Height, points: vec![o, o + DVec3::new(0.001, 0.0, -2.5)] };
+        assert!(!m.is_complete(), "a polyline takes more points");
+        let values = m.measurement(String::new()).unwrap().values();
+        assert!(matches!(values, crate::survey::measure::Values::Distance { length, .. } if length == 17.0));
+        let h = Measure { kind: Kind::Height, points: vec![o, o + DVec3::new(0.0, 0.0, -2.5)] };
         assert!(h.is_complete());
-        assert!(h.summary().starts_with("Δz -2.500 m, horizontal 0.001 m"), "{}", h.summary());
+        assert!(Measure { kind: Kind::Area, points: vec![o, o] }.measurement(String::new()).is_none());
         assert_eq!(
             view_flags(&Camera::new(o, o + DVec3::X, 60.0)),
             "--eye 5000000,5000000,100 --target 5000001,5000000,100 --fov 60"

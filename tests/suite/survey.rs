@@ -55,7 +55,7 @@ fn export_filters_keep_what_an_independent_reader_keeps() {
         let input = data(file);
         let points = las_points(&input);
         let ds = dir.path().join(format!("{}.ds", file.replace('/', "_")));
-        common::convert_to(&[input.clone()], &ds, &common::small_opts());
+        common::convert_to(std::slice::from_ref(&input), &ds, &common::small_opts());
         // A box over the middle of the points (10th to 90th percentile a
         // side: one scan has a far outlier), its faces between lattice steps (no ties).
         let percentile = |a: usize, q: f64| {

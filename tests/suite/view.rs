@@ -132,3 +132,66 @@ fn view_without_a_display_says_so() {
     assert!(!out.status.success());
     assert!(stderr.contains("no display") && stderr.contains("xvfb-run"), "{stderr}");
 }
+
+/// A scripted session under Xvfb places a distance measurement by two clicks
+/// (replayed through the viewer's click handler on the converged frame) and
+/// saves it as GeoJSON: both vertices are input points, bit for bit, the
+/// saved length is their f64 distance, and `pointao measure` reads it back.
+#[test]
+fn a_scripted_distance_measurement_saves_exact_geojson() {
+    let dir = tmp();
+    let ds = dataset(dir.path());
+    let input: std::collections::HashSet<[u64; 3]> = {
+        let data = las::Reader::from_path(dir.path().join("scene.las")).unwrap().read_all().unwrap();
+        data.points().map(|p| p.unwrap()).map(|p| [p.x, p.y, p.z].map(f64::to_bits)).collect()
+    };
+    let ds_meta = pointao::dataset::Dataset::open(&ds).unwrap().metadata;
+    let b = ds_meta.bounds.unwrap();
+    let centre: [f64; 3] = std::array::from_fn(|a| 0.5 * (b.min[a] + b.max[a]));
+    let path = dir.path().join("path.json");
+    let eye = [centre[0], b.min[1] - 0.3 * (b.max[1] - b.min[1]), b.max[2] + 0.6 * (b.max[0] - b.min[0])];
+    std::fs::write(&path, serde_json::json!({"fov": 60, "keyframes": [{"eye": eye, "target": centre}]}).to_string())
+        .unwrap();
+    let geojson = dir.path().join("survey.geojson");
+    let (status, stderr) = under_xvfb(
+        dir.path(),
+        &[
+            "view".as_ref(),
+            ds.as_os_str(),
+            "--frames".as_ref(),
+            "2".as_ref(),
+            "--path".as_ref(),
+            path.as_os_str(),
+            "--size".as_ref(),
+            "320x240".as_ref(),
+            "--tool".as_ref(),
+            "distance".as_ref(),
+            "--click".as_ref(),
+            "120,150".as_ref(),
+            "--click".as_ref(),
+            "220,170".as_ref(),
+            "--measurements".as_ref(),
+            geojson.as_os_str(),
+        ],
+    );
+    assert!(status.success(), "pointao view failed ({status}):\n{stderr}");
+    let file = pointao::survey::geojson::load(&geojson).unwrap_or_else(|e| panic!("{e}\n{stderr}"));
+    assert_eq!(file.measurements.len(), 1, "one distance measurement: {:?}", file.measurements);
+    let m = &file.measurements[0];
+    assert_eq!(m.kind, pointao::survey::measure::Kind::Distance);
+    assert_eq!(m.vertices.len(), 2);
+    for v in &m.vertices {
+        assert!(input.contains(&v.map(f64::to_bits)), "vertex {v:?} is an input point");
+    }
+    let (a, c) = (glam::DVec3::from(m.vertices[0]), glam::DVec3::from(m.vertices[1]));
+    assert!((a - c).length() > 1.0, "two different points: {a:?} {c:?}");
+    let text = std::fs::read_to_string(&geojson).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let saved = v.to_string();
+    assert!(saved.contains(&format!("{}", (a - c).length())), "the saved length is the f64 distance: {saved}");
+    let o = Command::new(bin())
+        .args(["measure", ds.to_str().unwrap(), "--measurements", geojson.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
