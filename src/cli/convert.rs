@@ -57,6 +57,26 @@ pub enum CrsMismatch {
 }
 
 impl ConvertSettings {
+    /// Refuses every setting but --threads: with `what`, the plan fixes them.
+    pub fn only_threads(&self, what: &str) -> Result<()> {
+        let d = ConvertOptions::default();
+        let given = [
+            ("--attributes", self.attributes.is_some()),
+            ("--sampling", !matches!(self.sampling, SamplingArg::Poisson)),
+            ("--memory-limit", self.memory_limit != d.memory_limit),
+            ("--max-leaf-points", self.max_leaf_points != d.max_leaf_points),
+            ("--max-chunk-points", self.max_chunk_points.is_some()),
+            ("--rescale", self.rescale.is_some()),
+            ("--crs-mismatch", self.crs_mismatch != CrsMismatch::Refuse),
+            ("--compression", !self.compression.on()),
+            ("--paging", !self.paging.on()),
+        ];
+        match given.iter().find(|g| g.1) {
+            Some((flag, _)) => bail!("{flag} with {what}: the plan fixes it (give it to `pointao plan`)"),
+            None => Ok(()),
+        }
+    }
+
     pub fn options(&self, progress: bool, force: bool) -> Result<ConvertOptions> {
         let attributes = match &self.attributes {
             None => None,
@@ -98,12 +118,20 @@ impl ConvertSettings {
 
 #[derive(Args)]
 pub struct ConvertArgs {
-    /// LAS/LAZ files, or folders of them.
-    #[arg(required = true)]
+    /// LAS/LAZ files, or folders of them (none with --plan: the plan names them).
+    #[arg(required_unless_present = "plan", conflicts_with = "plan")]
     inputs: Vec<PathBuf>,
-    /// Output dataset folder.
+    /// Output dataset folder; with --plan, the part folder of the subset.
     #[arg(short, long)]
     output: PathBuf,
+    /// Build one subset of the plan PLAN.json (written by `pointao plan`) into a part for `pointao merge`,
+    /// instead of a dataset. The plan fixes every conversion setting but --threads. A part already complete
+    /// for this plan and subset at the output is kept (a retried task costs nothing).
+    #[arg(long, value_name = "PLAN.json", requires = "subset")]
+    plan: Option<PathBuf>,
+    /// With --plan: which subset, 0 to N-1 (as SLURM_ARRAY_TASK_ID and JOB_COMPLETION_INDEX count).
+    #[arg(long, value_name = "I", requires = "plan")]
+    subset: Option<u32>,
     /// Replace an existing dataset (kept until the new one is complete).
     #[arg(long)]
     force: bool,
@@ -124,6 +152,10 @@ pub struct ConvertArgs {
 
 pub fn run(a: &ConvertArgs) -> Result<()> {
     let opts = ConvertOptions { clean_stale: a.clean_stale, ..a.settings.options(!a.quiet && !a.json, a.force)? };
+    if let (Some(plan), Some(subset)) = (&a.plan, a.subset) {
+        a.settings.only_threads("--plan")?;
+        return super::distributed::run_subset(plan, subset, &a.output, &opts, a.json);
+    }
     let report = pointao::convert::convert(&a.inputs, &a.output, &opts)?;
     for w in &report.warnings {
         eprintln!("warning: {w}");

@@ -6,6 +6,7 @@ mod args;
 mod bench;
 mod convert;
 mod demo;
+mod distributed;
 mod export;
 mod render;
 mod synth;
@@ -29,6 +30,10 @@ enum Command {
     Synth(synth::SynthArgs),
     /// Convert LAS/LAZ tiles (files or folders) into an octree dataset.
     Convert(convert::ConvertArgs),
+    /// Plan a distributed conversion: count the inputs and split the chunks into N subsets (docs/distributed.md).
+    Plan(distributed::PlanArgs),
+    /// Merge the parts of a distributed conversion (`convert --plan --subset`) into one dataset.
+    Merge(distributed::MergeArgs),
     /// Describe a LAS/LAZ file, a dataset folder or a COPC file.
     Info {
         /// A LAS/LAZ file, a dataset folder, a COPC file, or a dataset or COPC file at a URL.
@@ -71,6 +76,8 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Synth(a) => synth::run(&a),
         Command::Convert(a) => convert::run(&a),
+        Command::Plan(a) => distributed::run_plan(&a),
+        Command::Merge(a) => distributed::run_merge(&a),
         Command::Info { path, json, remote } => {
             let v = pointao::info::info_with(&path, &remote.options())?;
             if json {

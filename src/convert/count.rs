@@ -138,6 +138,19 @@ pub struct ChunkPlan {
     pub level: u8,
 }
 
+impl ChunkPlan {
+    /// The lookup of `chunks` (disjoint nodes at or above count level `level`), as a plan file lists them.
+    pub fn from_chunks(level: u8, chunks: Vec<Chunk>) -> ChunkPlan {
+        let mut cell_chunk = vec![u32::MAX; 1usize << (3 * u32::from(level))];
+        for (id, c) in chunks.iter().enumerate() {
+            let span = 3 * u32::from(level - c.key.level.min(level));
+            let m = c.key.morton();
+            cell_chunk[(m << span) as usize..((m + 1) << span) as usize].fill(id as u32);
+        }
+        ChunkPlan { chunks, cell_chunk, level }
+    }
+}
+
 /// Merges grid cells bottom-up into the shallowest nodes with at most `max_points`.
 pub fn plan_chunks(counts: &Counts, max_points: u64) -> ChunkPlan {
     let g = counts.level;
@@ -200,5 +213,7 @@ mod tests {
             }
         }
         assert!(plan.chunks.iter().all(|c| c.points <= 100 || c.key.level == level));
+        let again = ChunkPlan::from_chunks(level, plan.chunks.clone());
+        assert_eq!(again.cell_chunk, plan.cell_chunk, "a plan file's chunks give the same lookup");
     }
 }

@@ -1,4 +1,5 @@
-//! Pass 2: distribute every point into the file of its chunk.
+//! Pass 2: distribute every point into the file of its chunk (a subset:
+//! every point of the chunks it owns, [`Sources::owned`]).
 //!
 //! Each worker converts records to the output schema (cube-relative u32
 //! coordinates in the XYZ slot) and gathers
@@ -22,8 +23,19 @@ pub fn chunk_path(dir: &Path, id: usize) -> PathBuf {
     dir.join(format!("chunk-{id:05}.bin"))
 }
 
+/// What a share of a conversion reads, and which chunks it keeps.
+#[derive(Clone, Copy)]
+pub struct Sources<'a> {
+    pub inputs: &'a [InputFile],
+    /// Each input's index among all the conversion's inputs (the schema's tile).
+    pub tiles: &'a [usize],
+    /// Per chunk: whether its points are kept (another subset's are skipped).
+    pub owned: &'a [bool],
+}
+
 struct Sinks<'a> {
-    files: Vec<File>,
+    /// One file an owned chunk.
+    files: Vec<Option<File>>,
     written: Vec<AtomicU64>,
     dir: &'a Path,
 }
@@ -31,7 +43,8 @@ struct Sinks<'a> {
 impl Sinks<'_> {
     fn write(&self, chunk: usize, bytes: &[u8]) -> Result<(), ConvertError> {
         let at = self.written[chunk].fetch_add(bytes.len() as u64, Ordering::Relaxed);
-        self.files[chunk].write_all_at(bytes, at).map_err(|e| ConvertError::output(&chunk_path(self.dir, chunk), e))
+        let file = self.files[chunk].as_ref().expect("only owned chunks are written");
+        file.write_all_at(bytes, at).map_err(|e| ConvertError::output(&chunk_path(self.dir, chunk), e))
     }
 }
 
@@ -55,7 +68,7 @@ fn allow_open_files(needed: u64) -> Result<(), ConvertError> {
 
 #[allow(clippy::too_many_arguments)]
 pub fn distribute(
-    inputs: &[InputFile],
+    sources: &Sources,
     schema: &Schema,
     grid: &Grid,
     plan: &ChunkPlan,
@@ -65,12 +78,18 @@ pub fn distribute(
     buffer_bytes: usize,
     progress: &Progress,
 ) -> Result<(), ConvertError> {
-    allow_open_files(plan.chunks.len() as u64 + 64)?;
+    let Sources { inputs, tiles, owned } = *sources;
+    allow_open_files(owned.iter().filter(|&&o| o).count() as u64 + 64)?;
     let files = (0..plan.chunks.len())
-        .map(|i| File::create(chunk_path(dir, i)).map_err(|e| ConvertError::output(&chunk_path(dir, i), e)))
+        .map(|i| match owned[i] {
+            true => {
+                File::create(chunk_path(dir, i)).map(Some).map_err(|e| ConvertError::output(&chunk_path(dir, i), e))
+            }
+            false => Ok(None),
+        })
         .collect::<Result<Vec<_>, _>>()?;
     let sinks = Sinks { files, written: plan.chunks.iter().map(|_| AtomicU64::new(0)).collect(), dir };
-    let adapters: Vec<_> = inputs.iter().enumerate().map(|(i, f)| schema.adapter(i, f)).collect();
+    let adapters: Vec<_> = inputs.iter().zip(tiles).map(|(f, &tile)| schema.adapter(tile, f)).collect();
     let stride = schema.record_len;
     let flush_at = buffer_bytes.max(stride) / stride * stride;
     let level = plan.level;
@@ -92,6 +111,15 @@ pub fn distribute(
                 };
                 let m = morton3(grid.cell(0, rel[0], level), grid.cell(1, rel[1], level), grid.cell(2, rel[2], level));
                 let chunk = plan.cell_chunk[m as usize] as usize;
+                match owned.get(chunk) {
+                    Some(true) => {}
+                    Some(false) => continue,
+                    // A cell the count pass found empty: the file changed since.
+                    None => {
+                        outside.fetch_add(1, Ordering::Relaxed);
+                        continue;
+                    }
+                }
                 let buf = &mut buffers[chunk];
                 if buf.capacity() == 0 {
                     buf.reserve_exact(flush_at);
@@ -124,7 +152,7 @@ pub fn distribute(
             }
         }
     }
-    for (i, c) in plan.chunks.iter().enumerate() {
+    for (i, c) in plan.chunks.iter().enumerate().filter(|&(i, _)| owned[i]) {
         let got = sinks.written[i].load(Ordering::Relaxed);
         if got != c.points * stride as u64 {
             return Err(ConvertError::ChunkCount { chunk: i, received: got / stride as u64, counted: c.points });

@@ -81,6 +81,12 @@ pub enum ConvertError {
     ExtraBytes(String),
     #[error("internal error: the octree stores {stored} points of the {read} read")]
     PointsLost { stored: u64, read: u64 },
+    /// A plan file (or an input it names) that cannot be used.
+    #[error("{}: {problem}", path.display())]
+    Plan { path: PathBuf, problem: String },
+    /// A part given to the merge (or found at a subset's output) that cannot be used.
+    #[error("part {}: {problem}", path.display())]
+    Part { path: PathBuf, problem: String },
     /// Reading a dataset just written back (`bench convert` times its decoding).
     #[error("reading the converted dataset back: {0}")]
     ReadBack(Box<crate::dataset::DatasetError>),

@@ -22,6 +22,7 @@ mod budget;
 pub mod count;
 mod crs;
 pub mod distribute;
+pub mod distributed;
 mod error;
 pub mod extra;
 pub mod index;
@@ -35,6 +36,7 @@ pub mod subset;
 mod upper;
 mod writer;
 
+pub use distributed::{convert_subset, merge, plan, MergeReport, PlanReport, SubsetReport};
 pub use error::ConvertError;
 pub use sampler::Sampling;
 
@@ -148,7 +150,11 @@ pub struct Phase {
     pub peak_rss_bytes: Option<u64>,
 }
 
-/// Converts `inputs` (files or folders of LAS/LAZ) into a dataset at `out`.
+/// Converts `inputs` (files or folders of LAS/LAZ) into a dataset at `out`:
+/// the plan of one subset ([`subset::assign`] with one subset), that subset
+/// run ([`run_share`]), and its merge ([`merge_levels`], [`write_dataset`]),
+/// the path `plan`, `convert --plan --subset` and `merge` take across
+/// machines, in one process and without writing a part in between.
 pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<ConvertReport, ConvertError> {
     let started = Instant::now();
     let mut phases = Vec::new();
@@ -173,6 +179,99 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
 
     // 1. open
     let t = Instant::now();
+    check_options(opts)?;
+    let staging = output::prepare(out, Replace { force: opts.force, clean_stale: opts.clean_stale })?;
+    let opened = open_inputs(inputs, opts)?;
+    let total = opened.points();
+    let header = header_grid(&opened.files, &opened.schema)?;
+    let budget = Budget::new(opts, opened.schema.record_len, count::grid_level(&header, total))?;
+    phase("open", t);
+
+    // 2. count, and the plan: one subset owning every chunk.
+    let t = Instant::now();
+    let counted = count_points(&opened, header, Some(staging.path()), opts, &budget, &progress)?;
+    let (mut notes, mut warnings) = (opened.schema.notes.clone(), opened.warnings.clone());
+    rescale_notes(opts, &counted.counts, &mut notes, &mut warnings);
+    let grid = counted.grid;
+    let plan = count::plan_chunks(&counted.counts, budget.max_chunk_points);
+    let owned = subset::owned(&subset::assign(&plan.chunks, 1), subset::Subset::ALL);
+    phase("count", t);
+
+    // 3. distribute, 4. index: subset 0 of 1, into the dataset's own staging folder.
+    let share = Share {
+        inputs: &counted.decoded,
+        tiles: (0..counted.decoded.len()).collect(),
+        schema: &opened.schema,
+        grid: &grid,
+        plan: &plan,
+        owned: &owned,
+        budget: &budget,
+        opts,
+    };
+    let t = Instant::now();
+    let chunk_dir = staging.path().join("chunks");
+    share.distribute(&chunk_dir, &progress)?;
+    for s in counted.spills.iter().flatten() {
+        std::fs::remove_file(&s.path).map_err(|e| ConvertError::output(&s.path, e))?;
+    }
+    phase("distribute", t);
+
+    let t = Instant::now();
+    progress.phase("indexing", total);
+    let writer =
+        OctreeWriter::start(&staging.path().join(OCTREE_FILE), budget.writer_backlog, encoding(&opened.schema, opts))?;
+    let indexed = (|| -> Result<Instant, ConvertError> {
+        let store = upper::ResidueStore::create(&staging.path().join("residues.bin"), opened.schema.record_len)?;
+        let groups = share.index(&chunk_dir, &writer, &store, &progress)?;
+        phase("index", t);
+        // 5. upper, the merge's work: the levels above the page groups.
+        let t = Instant::now();
+        merge_levels(groups, &store, &grid, &opened.schema, opts, &writer, &budget)?;
+        store.remove()?;
+        phase("upper", t);
+        Ok(Instant::now())
+    })();
+    // The writer's own error (a full disk under octree.bin) wins over what the senders saw.
+    let (t, (records, octree_bytes)) = writer.finish(indexed)?;
+
+    // 6. finish: hierarchy and metadata.
+    let info = DatasetInfo {
+        files: &opened.files,
+        schema: &opened.schema,
+        crs: &opened.crs,
+        grid: &grid,
+        tight: counted.counts.tight,
+        opts,
+        max_chunk_points: budget.max_chunk_points,
+    };
+    let written = write_dataset(staging.path(), records, octree_bytes, &info)?;
+    staging.commit()?;
+    phase("finish", t);
+    progress.finish();
+
+    let peak_rss_bytes = match opts.phase_memory {
+        true => phases.iter().filter_map(|p| p.peak_rss_bytes).max(),
+        false => crate::memory::peak_rss_bytes(),
+    };
+    Ok(ConvertReport {
+        peak_rss_bytes,
+        start_rss_bytes,
+        points: total,
+        nodes: written.nodes,
+        levels: written.levels,
+        chunks: plan.chunks.len(),
+        max_chunk_points: budget.max_chunk_points,
+        octree_bytes,
+        dataset_bytes: written.dataset_bytes,
+        phases,
+        seconds: started.elapsed().as_secs_f64(),
+        notes,
+        warnings,
+    })
+}
+
+/// The options every run checks before it touches anything.
+fn check_options(opts: &ConvertOptions) -> Result<(), ConvertError> {
     if opts.threads == 0 {
         let available = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
         return Err(ConvertError::NoThreads { available });
@@ -180,7 +279,26 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     if let Some(&scale) = opts.rescale.iter().flatten().find(|s| !(s.is_finite() && **s > 0.0)) {
         return Err(ConvertError::Rescale { scale });
     }
-    let staging = output::prepare(out, Replace { force: opts.force, clean_stale: opts.clean_stale })?;
+    Ok(())
+}
+
+/// The inputs, opened and agreed on: one schema, one CRS.
+struct Opened {
+    files: Vec<InputFile>,
+    crs: crs::Choice,
+    schema: Schema,
+    /// The inputs' own warnings, the CRS choice's and repeated files.
+    warnings: Vec<String>,
+}
+
+impl Opened {
+    fn points(&self) -> u64 {
+        self.files.iter().map(|f| f.points()).sum()
+    }
+}
+
+/// Phase 1, open: every input header, one schema, one CRS.
+fn open_inputs(inputs: &[PathBuf], opts: &ConvertOptions) -> Result<Opened, ConvertError> {
     let paths = crate::input::expand_inputs(inputs)?;
     if paths.is_empty() {
         return Err(ConvertError::NoInput);
@@ -191,20 +309,43 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
     let crs = crs::choose(&files, opts.ignore_crs_mismatch)?;
     warnings.extend(crs.warnings.iter().cloned());
     let schema = Schema::for_inputs(&files, opts.attributes.as_deref(), opts.rescale)?;
-    let total: u64 = files.iter().map(|f| f.points()).sum();
-    let mut grid = header_grid(&files, &schema)?;
-    let budget = Budget::new(opts, schema.record_len, count::grid_level(&grid, total))?;
-    phase("open", t);
+    Ok(Opened { files, crs, schema, warnings })
+}
 
-    // 2. count
-    let t = Instant::now();
+/// What the count pass found.
+struct Counted {
+    /// The header bounds' grid, or the tight bounds' where a point lay outside it.
+    grid: Grid,
+    counts: count::Counts,
+    /// The inputs as the later passes read them: LAZ tiles from their decoded spills, if spilled.
+    decoded: Vec<InputFile>,
+    spills: Vec<Option<spill::Spill>>,
+    /// Whether the header bounds held every point (no recount): then they say which tiles a subset must read.
+    headers_hold: bool,
+}
+
+/// Phase 2, count; with `spill_dir`, LAZ tiles are also written there decoded, for the passes after.
+fn count_points(
+    opened: &Opened,
+    header: Grid,
+    spill_dir: Option<&Path>,
+    opts: &ConvertOptions,
+    budget: &Budget,
+    progress: &Progress,
+) -> Result<Counted, ConvertError> {
+    let (files, schema) = (&opened.files, &opened.schema);
+    let total = opened.points();
     progress.phase("counting", total);
     let spills = files
         .iter()
         .enumerate()
-        .map(|(i, f)| f.compressed.then(|| spill::Spill::create(f, staging.path(), i)).transpose())
+        .map(|(i, f)| match spill_dir {
+            Some(dir) if f.compressed => spill::Spill::create(f, dir, i).map(Some),
+            _ => Ok(None),
+        })
         .collect::<Result<Vec<_>, _>>()?;
-    let mut counts = count::count(&files, &spills, &schema, &grid, opts.threads, budget.batch_points, &progress)?;
+    let mut grid = header;
+    let mut counts = count::count(files, &spills, schema, &grid, opts.threads, budget.batch_points, progress)?;
     // From here on, LAZ tiles are read from their decoded spills.
     let decoded = files
         .iter()
@@ -214,15 +355,19 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
             None => Ok(f.clone()),
         })
         .collect::<Result<Vec<_>, _>>()?;
+    let headers_hold = !counts.outside;
     if counts.outside {
         // Some header bounds do not hold the points: grid the tight bounds and count again.
         let (lo, hi) = counts.tight.expect("points exist when one is outside");
-        grid = checked_grid(&files[0].path, &schema, lo, hi)?;
+        grid = checked_grid(&files[0].path, schema, lo, hi)?;
         progress.phase("recounting", total);
-        counts = count::count(&decoded, &[], &schema, &grid, opts.threads, budget.batch_points, &progress)?;
+        counts = count::count(&decoded, &[], schema, &grid, opts.threads, budget.batch_points, progress)?;
     }
-    let mut notes = schema.notes.clone();
-    warnings.extend(schema.warnings.iter().cloned());
+    Ok(Counted { grid, counts, decoded, spills, headers_hold })
+}
+
+/// What `--rescale` did, as a note or a warning.
+fn rescale_notes(opts: &ConvertOptions, counts: &count::Counts, notes: &mut Vec<String>, warnings: &mut Vec<String>) {
     match opts.rescale {
         Some(scale) if counts.moved > 0.0 => warnings.push(format!(
             "--rescale: stored on scale {scale:?}; points moved by at most {:.3e} world units",
@@ -231,60 +376,135 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         Some(scale) => notes.push(format!("--rescale: every point is on scale {scale:?} already; none moved")),
         None => {}
     }
-    let plan = count::plan_chunks(&counts, budget.max_chunk_points);
-    let buffer_bytes = budget.buffer_bytes(plan.chunks.len());
-    phase("count", t);
+}
 
-    // 3. distribute
-    let t = Instant::now();
-    let chunk_dir = staging.path().join("chunks");
-    std::fs::create_dir(&chunk_dir).map_err(|e| ConvertError::output(&chunk_dir, e))?;
-    progress.phase("distributing", total);
-    distribute::distribute(
-        &decoded,
-        &schema,
-        &grid,
-        &plan,
-        &chunk_dir,
-        opts.threads,
-        budget.batch_points,
-        buffer_bytes,
-        &progress,
-    )?;
-    for s in spills.iter().flatten() {
-        std::fs::remove_file(&s.path).map_err(|e| ConvertError::output(&s.path, e))?;
-    }
-    phase("distribute", t);
-
-    // 4. index, 5. upper: the levels above the chunks, 6. finish: hierarchy and metadata.
-    let t = Instant::now();
-    progress.phase("indexing", total);
-    let encoding = match opts.compression {
+/// How the blocks are stored, from `--compression`.
+fn encoding(schema: &Schema, opts: &ConvertOptions) -> BlockEncoding {
+    match opts.compression {
         true => BlockEncoding::Compressed(schema.stored.iter().map(|f| (f.kind.content(f.size), f.size)).collect()),
         false => BlockEncoding::Raw,
-    };
-    let writer = OctreeWriter::start(&staging.path().join(OCTREE_FILE), budget.writer_backlog, encoding)?;
-    let indexed = (|| -> Result<Instant, ConvertError> {
-        let store = upper::ResidueStore::create(&staging.path().join("residues.bin"), schema.record_len)?;
-        let residues = index_chunks(&plan, &chunk_dir, &grid, &schema, opts, &writer, &store, &progress)?;
-        std::fs::remove_dir_all(&chunk_dir).map_err(|e| ConvertError::output(&chunk_dir, e))?;
-        phase("index", t);
-        let t = Instant::now();
+    }
+}
+
+/// One subset's share of a conversion: the chunks it owns, and what reading
+/// and indexing them needs. A single-machine conversion is the share owning
+/// every chunk.
+struct Share<'a> {
+    /// The inputs this share reads (those whose bounds meet its chunks) ...
+    inputs: &'a [InputFile],
+    /// ... and each one's index among all inputs (the schema's tile).
+    tiles: Vec<usize>,
+    schema: &'a Schema,
+    grid: &'a Grid,
+    plan: &'a count::ChunkPlan,
+    /// Per chunk of the plan: whether this share indexes it.
+    owned: &'a [bool],
+    budget: &'a Budget,
+    opts: &'a ConvertOptions,
+}
+
+impl Share<'_> {
+    fn points(&self) -> u64 {
+        self.plan.chunks.iter().zip(self.owned).filter(|(_, &o)| o).map(|(c, _)| c.points).sum()
+    }
+
+    /// Phase 3, distribute: the share's points into one file a chunk under `dir`.
+    fn distribute(&self, dir: &Path, progress: &Progress) -> Result<(), ConvertError> {
+        std::fs::create_dir(dir).map_err(|e| ConvertError::output(dir, e))?;
+        progress.phase("distributing", self.inputs.iter().map(|f| f.points()).sum());
+        let owned_chunks = self.owned.iter().filter(|&&o| o).count();
+        distribute::distribute(
+            &distribute::Sources { inputs: self.inputs, tiles: &self.tiles, owned: self.owned },
+            self.schema,
+            self.grid,
+            self.plan,
+            dir,
+            self.opts.threads,
+            self.budget.batch_points,
+            self.budget.buffer_bytes(owned_chunks),
+            progress,
+        )
+    }
+
+    /// Phase 4, index: every owned chunk, then the levels between the chunks
+    /// and their page groups' roots (all of one share: a page group is never
+    /// split). Returns the residues the page groups pass up.
+    fn index(
+        &self,
+        dir: &Path,
+        writer: &OctreeWriter,
+        store: &upper::ResidueStore,
+        progress: &Progress,
+    ) -> Result<Vec<upper::Pending>, ConvertError> {
+        let residues =
+            index_chunks(self.plan, self.owned, dir, self.grid, self.schema, self.opts, writer, store, progress)?;
+        std::fs::remove_dir_all(dir).map_err(|e| ConvertError::output(dir, e))?;
+        let upper = self.budget.upper(self.schema.record_len);
         upper::index_upper_levels(
             residues,
-            &store,
-            &grid,
-            &schema.stored,
-            opts,
-            &writer,
-            &budget.upper(schema.record_len),
-        )?;
-        store.remove()?;
-        phase("upper", t);
-        Ok(Instant::now())
-    })();
-    // The writer's own error (a full disk under octree.bin) wins over what the senders saw.
-    let (t, (mut records, octree_bytes)) = writer.finish(indexed)?;
+            store,
+            self.grid,
+            &self.schema.stored,
+            self.opts,
+            writer,
+            &upper,
+            PAGE_LEVELS,
+        )
+    }
+}
+
+/// The merge's indexing: every level above the page groups, from their residues.
+fn merge_levels(
+    groups: Vec<upper::Pending>,
+    store: &upper::ResidueStore,
+    grid: &Grid,
+    schema: &Schema,
+    opts: &ConvertOptions,
+    writer: &OctreeWriter,
+    budget: &Budget,
+) -> Result<(), ConvertError> {
+    let left = upper::index_upper_levels(
+        groups,
+        store,
+        grid,
+        &schema.stored,
+        opts,
+        writer,
+        &budget.upper(schema.record_len),
+        0,
+    )?;
+    debug_assert!(left.is_empty());
+    Ok(())
+}
+
+/// What the metadata is made of besides the nodes.
+#[derive(Clone, Copy)]
+struct DatasetInfo<'a> {
+    files: &'a [InputFile],
+    schema: &'a Schema,
+    crs: &'a crs::Choice,
+    grid: &'a Grid,
+    tight: Option<([i64; 3], [i64; 3])>,
+    opts: &'a ConvertOptions,
+    max_chunk_points: u64,
+}
+
+/// What [`write_dataset`] wrote.
+struct WrittenDataset {
+    nodes: u64,
+    levels: u32,
+    dataset_bytes: u64,
+}
+
+/// Phase 6, finish: the hierarchy of `records` and the metadata, beside the
+/// `octree.bin` of `octree_bytes` already in `dir`.
+fn write_dataset(
+    dir: &Path,
+    mut records: Vec<NodeRecord>,
+    octree_bytes: u64,
+    info: &DatasetInfo,
+) -> Result<WrittenDataset, ConvertError> {
+    let (schema, opts) = (info.schema, info.opts);
     if records.is_empty() {
         records.push(NodeRecord {
             key: NodeKey::ROOT,
@@ -311,56 +531,22 @@ pub fn convert(inputs: &[PathBuf], out: &Path, opts: &ConvertOptions) -> Result<
         }
         (hierarchy, None)
     };
-    let hier_path = staging.path().join(HIERARCHY_FILE);
+    let hier_path = dir.join(HIERARCHY_FILE);
     std::fs::write(&hier_path, &hierarchy).map_err(|e| ConvertError::output(&hier_path, e))?;
+    let total: u64 = info.files.iter().map(|f| f.points()).sum();
     let stored_points: u64 = records.iter().map(|r| u64::from(r.points)).sum();
     if stored_points != total {
         return Err(ConvertError::PointsLost { stored: stored_points, read: total });
     }
     let levels = records.iter().map(|r| u32::from(r.key.level)).max().unwrap_or(0) + 1;
-    let metadata = build_metadata(
-        &files,
-        &schema,
-        &crs,
-        &grid,
-        &counts,
-        opts,
-        &budget,
-        records.len() as u64,
-        levels,
-        octree_bytes,
-        version,
-        pages,
-    );
-    let meta_path = staging.path().join(METADATA_FILE);
+    let metadata = build_metadata(info, records.len() as u64, levels, octree_bytes, version, pages);
+    let meta_path = dir.join(METADATA_FILE);
     let json = serde_json::to_string_pretty(&metadata)
         .map_err(|source| ConvertError::Metadata { path: meta_path.clone(), source })?;
     std::fs::write(&meta_path, json).map_err(|e| ConvertError::output(&meta_path, e))?;
     let dataset_bytes =
         octree_bytes + hierarchy.len() as u64 + std::fs::metadata(&meta_path).map(|m| m.len()).unwrap_or(0);
-    staging.commit()?;
-    phase("finish", t);
-    progress.finish();
-
-    let peak_rss_bytes = match opts.phase_memory {
-        true => phases.iter().filter_map(|p| p.peak_rss_bytes).max(),
-        false => crate::memory::peak_rss_bytes(),
-    };
-    Ok(ConvertReport {
-        peak_rss_bytes,
-        start_rss_bytes,
-        points: total,
-        nodes: records.len() as u64,
-        levels,
-        chunks: plan.chunks.len(),
-        max_chunk_points: budget.max_chunk_points,
-        octree_bytes,
-        dataset_bytes,
-        phases,
-        seconds: started.elapsed().as_secs_f64(),
-        notes,
-        warnings,
-    })
+    Ok(WrittenDataset { nodes: records.len() as u64, levels, dataset_bytes })
 }
 
 /// A warning for each input that is an earlier one again (same canonical path,
@@ -445,11 +631,12 @@ fn checked_grid(path: &Path, schema: &Schema, lo: [i64; 3], hi: [i64; 3]) -> Res
     Ok(grid)
 }
 
-/// Indexes every chunk on the worker threads, largest first; the chunk roots'
+/// Indexes every `owned` chunk on the worker threads, largest first; the chunk roots'
 /// residues go to `store` as each chunk finishes, so they never pile up in memory.
 #[allow(clippy::too_many_arguments)]
 fn index_chunks(
     plan: &count::ChunkPlan,
+    owned: &[bool],
     dir: &Path,
     grid: &Grid,
     schema: &Schema,
@@ -458,7 +645,7 @@ fn index_chunks(
     store: &upper::ResidueStore,
     progress: &Progress,
 ) -> Result<Vec<upper::Pending>, ConvertError> {
-    let mut order: Vec<usize> = (0..plan.chunks.len()).collect();
+    let mut order: Vec<usize> = (0..plan.chunks.len()).filter(|&i| owned[i]).collect();
     order.sort_by_key(|&i| std::cmp::Reverse(plan.chunks[i].points));
     let (tx, rx) = unbounded();
     for i in order {
@@ -512,21 +699,15 @@ fn index_chunks(
     residues.into_inner().map_err(|_| ConvertError::Poisoned { lock: "list of residues" })
 }
 
-#[allow(clippy::too_many_arguments)]
 fn build_metadata(
-    files: &[InputFile],
-    schema: &Schema,
-    crs: &crs::Choice,
-    grid: &Grid,
-    counts: &count::Counts,
-    opts: &ConvertOptions,
-    budget: &Budget,
+    info: &DatasetInfo,
     nodes: u64,
     levels: u32,
     octree_bytes: u64,
     version: u32,
     hierarchy_pages: Option<HierarchyPages>,
 ) -> Metadata {
+    let DatasetInfo { files, schema, crs, grid, tight, opts, max_chunk_points } = *info;
     let world = |u: [i64; 3]| -> [f64; 3] { std::array::from_fn(|a| u[a] as f64 * grid.scale[a] + grid.offset[a]) };
     let mut vlrs = Vec::new();
     let mut seen = std::collections::HashSet::new();
@@ -577,7 +758,7 @@ fn build_metadata(
         format: FORMAT_NAME.into(),
         version,
         points: files.iter().map(|f| f.points()).sum(),
-        bounds: counts.tight.map(|(lo, hi)| Bounds { min: world(lo), max: world(hi) }),
+        bounds: tight.map(|(lo, hi)| Bounds { min: world(lo), max: world(hi) }),
         grid: *grid,
         root_spacing: grid.spacing(0),
         point_format: schema.format_id,
@@ -605,7 +786,7 @@ fn build_metadata(
         settings: Settings {
             sampling: opts.sampling.name().into(),
             max_leaf_points: u32::try_from(opts.max_leaf_points).unwrap_or(u32::MAX),
-            max_chunk_points: budget.max_chunk_points,
+            max_chunk_points,
             memory_limit: opts.memory_limit,
             threads: opts.threads,
         },

@@ -40,13 +40,18 @@ pub fn replaceable_dataset(path: &Path) -> Result<(), Refusal> {
         };
         return Err(Refusal::NotADataset { why });
     }
+    only_files(path, &[METADATA_FILE, HIERARCHY_FILE, OCTREE_FILE])
+}
+
+/// Whether the folder `path` holds only regular files named in `names`.
+pub fn only_files(path: &Path, names: &[&str]) -> Result<(), Refusal> {
     let entries = std::fs::read_dir(path).map_err(|e| Refusal::NotADataset { why: e.to_string() })?;
     let mut foreign = Vec::new();
     for entry in entries {
         let entry = entry.map_err(|e| Refusal::NotADataset { why: e.to_string() })?;
         let name = entry.file_name().to_string_lossy().into_owned();
         let is_file = entry.file_type().is_ok_and(|t| t.is_file());
-        if !is_file || ![METADATA_FILE, HIERARCHY_FILE, OCTREE_FILE].contains(&name.as_str()) {
+        if !is_file || !names.contains(&name.as_str()) {
             foreign.push(name);
         }
     }

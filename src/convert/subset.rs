@@ -1,28 +1,25 @@
-//! Distributed conversion, as designed (`docs/distributed.md`):
-//! the shared types a plan, its subset runs and their merge will exchange,
-//! and the one rule they must agree on, which chunks a subset owns.
+//! Distributed conversion (`docs/distributed.md`): the files a plan, its
+//! subset runs and their merge exchange, and the one rule they agree on,
+//! which chunks a subset owns.
 //!
-//! Designed, not built: nothing calls these yet, and the single-machine
-//! conversion does not go through them.
-//!
-//! The design in short: one machine counts (the count pass's grid is a sum,
-//! so it can itself be split by input file) and writes a [`SubsetPlan`];
-//! each of `count` machines runs [`Subset`] `index` (a Kubernetes indexed
-//! Job's `JOB_COMPLETION_INDEX`, a Slurm array's `SLURM_ARRAY_TASK_ID`, a
-//! Spark or Ray task), reading every input but keeping only the points of its
-//! chunks, and writes a part ([`PartManifest`]); one machine merges the parts:
-//! it concatenates their `octree.bin` files, samples the levels above the
-//! page groups from the parts' residues, and writes a new root page over the
-//! parts' pages.
+//! One machine counts and writes a [`SubsetPlan`] (`pointao plan`); each of
+//! `subsets` machines runs [`Subset`] `index` (a Kubernetes indexed Job's
+//! `JOB_COMPLETION_INDEX`, a Slurm array's `SLURM_ARRAY_TASK_ID`, a Dask
+//! task), reading the inputs whose bounds meet its chunks, keeping only the
+//! points of its chunks, and writes a part ([`PartManifest`]); one machine
+//! merges the parts: it concatenates their `octree.bin` files, samples the
+//! levels above the page groups from the parts' residues, and writes the
+//! hierarchy of all nodes. A single-machine conversion is the plan of one
+//! subset, run and merged in one process ([`super::convert`]).
 //!
 //! The unit a subset owns is a **page group**: every chunk under one node at
 //! level [`PAGE_LEVELS`] (a chunk at or above that level is a group of its
-//! own). A page of the hierarchy holds [`PAGE_LEVELS`] levels, so each page
-//! below the root page then holds nodes of one part only, and the merge
-//! writes just the root page anew.
+//! own). A node's points depend only on the points under it, so a group's
+//! nodes below its root are final within the subset, and what the group
+//! passes up (its root's residue) is all the merge needs of it.
 
 use super::count::Chunk;
-use crate::dataset::{Grid, NodeKey, PageRef, PAGE_LEVELS};
+use crate::dataset::{Grid, NodeKey, PAGE_LEVELS};
 use serde::{Deserialize, Serialize};
 
 /// Subset `index` of `count`: which share of a conversion one machine runs.
@@ -46,31 +43,107 @@ pub struct PlannedChunk {
     pub subset: u32,
 }
 
+/// `format` of a plan file.
+pub const PLAN_FORMAT: &str = "pointao-plan";
+/// `format` of a part's manifest.
+pub const PART_FORMAT: &str = "pointao-part";
+/// A part's manifest, beside its `octree.bin`, [`PART_NODES`] and [`PART_RESIDUES`].
+pub const PART_MANIFEST: &str = "part.json";
+/// A part's node records (the hierarchy's record layout with checksums, one
+/// after the other), their block offsets relative to the part's `octree.bin`.
+pub const PART_NODES: &str = "nodes.bin";
+/// The records of the residues a part's page groups pass up, one after the other in manifest order.
+pub const PART_RESIDUES: &str = "residues.bin";
+
+/// The conversion settings a plan fixes for every subset and the merge.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanSettings {
+    pub attributes: Option<Vec<crate::dataset::AttributeKind>>,
+    /// [`super::Sampling::name`].
+    pub sampling: String,
+    pub memory_limit: u64,
+    pub max_leaf_points: usize,
+    pub max_chunk_points: u64,
+    pub rescale: Option<[f64; 3]>,
+    pub ignore_crs_mismatch: bool,
+    pub compression: bool,
+    pub paging: bool,
+}
+
+/// One input of a plan: what a subset checks before it reads it, so a file
+/// changed since the plan is refused rather than merged wrong.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanInput {
+    pub path: String,
+    pub points: u64,
+    pub bytes: u64,
+    /// Header bounds in world units, `[min, max]`: a subset reads the inputs meeting its chunks.
+    pub bounds: [[f64; 3]; 2],
+}
+
 /// What every subset run reads: written once, after the count pass.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SubsetPlan {
+    /// [`PLAN_FORMAT`].
+    pub format: String,
+    pub version: u32,
     /// The octree cube and lattice every part shares, so their nodes fit together.
     pub grid: Grid,
+    /// Tight lattice bounds of all points (the metadata's bounds).
+    pub tight: Option<([i64; 3], [i64; 3])>,
     /// The count grid's level: a point's chunk is found from its cell at this level.
     pub count_level: u8,
+    /// Whether every input's header bounds hold its points (else every subset reads every input).
+    pub headers_hold: bool,
     /// The inputs, in the order every subset reads them.
-    pub inputs: Vec<String>,
+    pub inputs: Vec<PlanInput>,
+    pub settings: PlanSettings,
     pub subsets: u32,
     pub chunks: Vec<PlannedChunk>,
 }
 
-/// What one subset run leaves for the merge.
+/// A residue a part's page group passes up: the group root's key, its child
+/// mask and how many records of [`PART_RESIDUES`] it holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PartResidue {
+    pub key: NodeKey,
+    pub child_mask: u8,
+    pub points: u64,
+}
+
+/// What one subset run leaves for the merge (`part.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PartManifest {
+    /// [`PART_FORMAT`].
+    pub format: String,
+    /// The hash of the plan file the part was built from ([`plan_hash`]).
+    pub plan_hash: String,
     pub subset: Subset,
-    /// Points stored in the part's nodes (below the page groups' roots' parents).
+    /// Points stored in the part's nodes (those below its page groups' roots).
     pub points: u64,
+    /// Records in [`PART_NODES`].
+    pub nodes: u64,
     /// Bytes of the part's `octree.bin`: the merge shifts the part's block offsets by the parts before it.
     pub octree_bytes: u64,
-    /// Each page group's root and the page holding it in the part's `hierarchy.bin`.
-    pub pages: Vec<(NodeKey, PageRef)>,
-    /// Points each page group passes up to the levels above it, in the part's `residues.bin`.
-    pub residues: Vec<(NodeKey, u64)>,
+    /// CRC-32 of [`PART_NODES`] and of [`PART_RESIDUES`].
+    pub nodes_crc: u32,
+    pub residues_crc: u32,
+    /// Bytes of a residue record.
+    pub record_len: usize,
+    /// The page groups' residues, in [`PART_RESIDUES`] order.
+    pub residues: Vec<PartResidue>,
+}
+
+/// The hash a part carries of its plan file's bytes: 16 hex digits of a
+/// 64-bit hash, enough to tell plans apart (it guards against mistakes, not
+/// forgery).
+pub fn plan_hash(bytes: &[u8]) -> String {
+    format!("{:016x}", super::sampler::hash_bytes(bytes))
+}
+
+/// Per chunk of `planned`: whether `subset` owns it.
+pub fn owned(planned: &[PlannedChunk], subset: Subset) -> Vec<bool> {
+    planned.iter().map(|c| c.subset == subset.index).collect()
 }
 
 /// The page group a chunk belongs to: its ancestor at [`PAGE_LEVELS`], or itself above that level.

@@ -31,7 +31,9 @@ fn a_file_changed_between_count_and_distribute_is_a_chunk_count_error() {
     write(&las, &(0..1000).map(|i| f64::from(i) * 1e6).collect::<Vec<_>>());
     let chunks = d.path().join("chunks");
     std::fs::create_dir(&chunks).unwrap();
-    let e = distribute::distribute(&files, &schema, &grid, &plan, &chunks, 2, 256, 1 << 16, &progress).unwrap_err();
+    let owned = vec![true; plan.chunks.len()];
+    let sources = distribute::Sources { inputs: &files, tiles: &[0], owned: &owned };
+    let e = distribute::distribute(&sources, &schema, &grid, &plan, &chunks, 2, 256, 1 << 16, &progress).unwrap_err();
     assert!(matches!(e, ConvertError::ChunkCount { .. }), "{e}");
     assert!(e.to_string().contains("an input file changed during the conversion"), "{e}");
 }

@@ -57,11 +57,23 @@ impl ResidueStore {
 
     /// Appends a residue's records; its memory is freed when it returns.
     pub fn put(&self, r: Residue) -> Result<Pending, ConvertError> {
+        self.put_records(r.key, r.child_mask, &r.points.records)
+    }
+
+    /// Appends records read elsewhere (a part's residues) as the residue of `key`.
+    pub fn put_records(&self, key: NodeKey, child_mask: u8, records: &[u8]) -> Result<Pending, ConvertError> {
         let mut end = self.end.lock().map_err(|_| ConvertError::Poisoned { lock: "residue store" })?;
-        (&self.file).write_all(&r.points.records).map_err(|e| ConvertError::output(&self.path, e))?;
-        let p = Pending { key: r.key, child_mask: r.child_mask, offset: *end, points: r.points.len() as u64 };
-        *end += r.points.records.len() as u64;
+        (&self.file).write_all(records).map_err(|e| ConvertError::output(&self.path, e))?;
+        let p = Pending { key, child_mask, offset: *end, points: (records.len() / self.record_len) as u64 };
+        *end += records.len() as u64;
         Ok(p)
+    }
+
+    /// The records of residue `p`.
+    pub fn records(&self, p: &Pending) -> Result<Vec<u8>, ConvertError> {
+        let mut set = PointSet::new(self.record_len);
+        self.get_into(p, &mut set)?;
+        Ok(set.records)
     }
 
     fn get_into(&self, p: &Pending, set: &mut PointSet) -> Result<(), ConvertError> {
@@ -86,7 +98,13 @@ pub struct UpperBudget {
     pub limit: u64,
 }
 
-/// Builds and writes every node above the chunk roots, the chunk roots included.
+/// Builds and writes the nodes above the chunk roots (the chunk roots
+/// included) down to level `down_to`: every node below that level, and with
+/// `down_to` 0 every node. Returns the residues left at or above `down_to`:
+/// a subset stops at the page groups' level ([`crate::dataset::PAGE_LEVELS`])
+/// and the merge goes on from their residues. A round joins residues of one
+/// parent only, so the nodes are those of one run down to 0.
+#[allow(clippy::too_many_arguments)]
 pub fn index_upper_levels(
     mut pending: Vec<Pending>,
     store: &ResidueStore,
@@ -95,17 +113,22 @@ pub fn index_upper_levels(
     opts: &ConvertOptions,
     writer: &OctreeWriter,
     budget: &UpperBudget,
-) -> Result<(), ConvertError> {
+    down_to: u8,
+) -> Result<Vec<Pending>, ConvertError> {
     let threads = opts.threads.max(1);
     while let Some(deepest) = pending.iter().map(|p| p.key.level).max() {
-        if deepest == 0 {
+        if deepest == 0 && down_to == 0 {
             // Only the root is left: nothing above samples from it, so all its points are its own.
             let root = pending[0];
             let mut set = PointSet::new(store.record_len);
             store.get_into(&root, &mut set)?;
             let all: Vec<u32> = (0..set.len() as u32).collect();
             let node = encode(grid, stored, root.key, root.child_mask, &set, &all);
-            return writer.sender().send(node);
+            writer.sender().send(node)?;
+            return Ok(Vec::new());
+        }
+        if deepest <= down_to {
+            break;
         }
         // Group the deepest residues by parent; none of the others can lie inside those parents.
         let mut groups: BTreeMap<NodeKey, Vec<Pending>> = BTreeMap::new();
@@ -171,5 +194,5 @@ pub fn index_upper_levels(
         next.extend(results.into_inner().map_err(|_| ConvertError::Poisoned { lock: "list of residues" })?);
         pending = next;
     }
-    Ok(())
+    Ok(pending)
 }

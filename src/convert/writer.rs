@@ -77,11 +77,29 @@ impl OctreeWriter {
     /// their blocks stored as `encoding` says.
     pub fn start(path: &Path, backlog: usize, encoding: BlockEncoding) -> Result<OctreeWriter, ConvertError> {
         let file = File::create(path).map_err(|e| ConvertError::output(path, e))?;
+        Self::spawn(path, file, 0, backlog, encoding)
+    }
+
+    /// [`OctreeWriter::start`] after the bytes already in `path` (the merge:
+    /// the parts' blocks, then the levels it samples).
+    pub fn append(path: &Path, backlog: usize, encoding: BlockEncoding) -> Result<OctreeWriter, ConvertError> {
+        let file = File::options().append(true).open(path).map_err(|e| ConvertError::output(path, e))?;
+        let end = file.metadata().map_err(|e| ConvertError::output(path, e))?.len();
+        Self::spawn(path, file, end, backlog, encoding)
+    }
+
+    fn spawn(
+        path: &Path,
+        file: File,
+        offset: u64,
+        backlog: usize,
+        encoding: BlockEncoding,
+    ) -> Result<OctreeWriter, ConvertError> {
         let (sender, receiver) = bounded(backlog.max(1));
         let path = path.to_path_buf();
         let thread = std::thread::Builder::new()
             .name("octree-writer".into())
-            .spawn(move || write_loop(path, BufWriter::with_capacity(4 << 20, file), receiver))
+            .spawn(move || write_loop(path, BufWriter::with_capacity(4 << 20, file), offset, receiver))
             .map_err(|source| ConvertError::ThreadStart { thread: "octree writer", source })?;
         Ok(OctreeWriter { sender: NodeSender { sender, encoding }, thread })
     }
@@ -113,10 +131,10 @@ impl OctreeWriter {
 fn write_loop(
     path: PathBuf,
     mut out: BufWriter<File>,
+    mut offset: u64,
     receiver: Receiver<EncodedNode>,
 ) -> Result<Written, ConvertError> {
     let mut records = Vec::new();
-    let mut offset = 0u64;
     for node in receiver {
         let mut blocks = Vec::with_capacity(node.blocks.len());
         for block in &node.blocks {

@@ -1,0 +1,143 @@
+//! `pointao plan` and `pointao merge`, the ends of a distributed conversion
+//! (its middle is `pointao convert --plan --subset`): see docs/distributed.md.
+
+use super::convert::ConvertSettings;
+use anyhow::Result;
+use clap::Args;
+use pointao::convert::ConvertOptions;
+use pointao::progress::count;
+use std::path::{Path, PathBuf};
+
+#[derive(Args)]
+pub struct PlanArgs {
+    /// LAS/LAZ files, or folders of them, on storage every machine reads at the same path.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// The plan file to write (JSON), read by every subset and the merge.
+    #[arg(short, long, value_name = "PLAN.json")]
+    output: PathBuf,
+    /// Subsets to split the conversion into: one a task of the cluster's engine.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    subsets: u32,
+    /// Replace an existing plan file.
+    #[arg(long)]
+    force: bool,
+    #[command(flatten)]
+    settings: ConvertSettings,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct MergeArgs {
+    /// The plan the parts were built from.
+    #[arg(long, value_name = "PLAN.json")]
+    plan: PathBuf,
+    /// The part folders, one a subset of the plan, in any order.
+    #[arg(required = true)]
+    parts: Vec<PathBuf>,
+    /// Output dataset folder.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Replace an existing dataset (kept until the new one is complete).
+    #[arg(long)]
+    force: bool,
+    /// Worker threads, at least 1 (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run_plan(a: &PlanArgs) -> Result<()> {
+    let opts = a.settings.options(!a.quiet && !a.json, a.force)?;
+    let r = pointao::convert::plan(&a.inputs, &a.output, a.subsets, &opts)?;
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(());
+    }
+    let (lo, hi) = (r.subset_points.iter().min().unwrap_or(&0), r.subset_points.iter().max().unwrap_or(&0));
+    println!(
+        "planned {} points of {} inputs in {} chunks, {} page groups, {} subsets of {} to {} points in {:.2} s: {} (hash {})",
+        count(r.points),
+        r.inputs,
+        r.chunks,
+        r.page_groups,
+        r.subsets,
+        count(*lo),
+        count(*hi),
+        r.seconds,
+        a.output.display(),
+        r.plan_hash
+    );
+    Ok(())
+}
+
+pub fn run_subset(plan: &Path, subset: u32, out: &Path, opts: &ConvertOptions, json: bool) -> Result<()> {
+    let r = pointao::convert::convert_subset(plan, subset, out, opts)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else if r.kept {
+        println!(
+            "subset {} of {}: part already complete for this plan, kept: {}",
+            subset,
+            r.subset.count,
+            out.display()
+        );
+    } else {
+        println!(
+            "subset {} of {}: {} points ({} read of {} inputs) in {:.2} s into {} nodes and {} page groups: {}",
+            subset,
+            r.subset.count,
+            count(r.points),
+            r.inputs_read,
+            r.inputs,
+            r.seconds,
+            count(r.nodes),
+            r.page_groups,
+            out.display()
+        );
+    }
+    Ok(())
+}
+
+pub fn run_merge(a: &MergeArgs) -> Result<()> {
+    let defaults = ConvertOptions::default();
+    let opts = ConvertOptions {
+        threads: a.threads.unwrap_or(defaults.threads),
+        force: a.force,
+        progress: !a.quiet && !a.json,
+        ..defaults
+    };
+    let r = pointao::convert::merge(&a.plan, &a.parts, &a.output, &opts)?;
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(());
+    }
+    println!(
+        "merged {} parts, {} points, in {:.2} s into {} nodes ({} sampled here), {} levels; read {} bytes of the parts: {}",
+        r.parts,
+        count(r.points),
+        r.seconds,
+        count(r.nodes),
+        count(r.merged_nodes),
+        r.levels,
+        count(r.bytes_read),
+        a.output.display()
+    );
+    Ok(())
+}
