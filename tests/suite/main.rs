@@ -14,6 +14,7 @@ mod ao_defaults;
 mod bad_input;
 mod codec;
 mod copc;
+mod distributed;
 mod fill;
 mod octree;
 mod paging;
