@@ -277,9 +277,7 @@ pub fn convert_subset(
 ) -> Result<SubsetReport, ConvertError> {
     let started = Instant::now();
     let mut phases = Vec::new();
-    let mut phase = |name: &str, t: Instant| {
-        phases.push(Phase { name: name.into(), seconds: t.elapsed().as_secs_f64(), peak_rss_bytes: None });
-    };
+    let mut phase = |name: &str, t: Instant| phases.push(Phase::since(name, t));
     let t = Instant::now();
     let read = read_plan(plan_path)?;
     let plan = &read.plan;
@@ -431,6 +429,21 @@ fn read_part(dir: &Path, hash: &str) -> Result<PartManifest, ConvertError> {
     Ok(m)
 }
 
+impl Phase {
+    /// A phase begun at `t` and ended now (peak RSS: the process's, in the report).
+    fn since(name: &str, t: Instant) -> Phase {
+        Phase { name: name.into(), seconds: t.elapsed().as_secs_f64(), peak_rss_bytes: None }
+    }
+}
+
+/// A part's `file` whose CRC-32 is not the one its manifest holds.
+fn damaged(dir: &Path, file: &str) -> ConvertError {
+    ConvertError::Part {
+        path: dir.to_path_buf(),
+        problem: format!("{file} is damaged (its CRC-32 is not the one {PART_MANIFEST} holds)"),
+    }
+}
+
 /// Whether the part's files have the sizes its manifest says.
 fn check_sizes(dir: &Path, m: &PartManifest) -> Result<(), ConvertError> {
     let record = |attrs: usize| NodeRecord::record_size(attrs, true) as u64;
@@ -541,9 +554,7 @@ pub fn merge(
 ) -> Result<MergeReport, ConvertError> {
     let started = Instant::now();
     let mut phases = Vec::new();
-    let mut phase = |name: &str, t: Instant| {
-        phases.push(Phase { name: name.into(), seconds: t.elapsed().as_secs_f64(), peak_rss_bytes: None });
-    };
+    let mut phase = |name: &str, t: Instant| phases.push(Phase::since(name, t));
     let t = Instant::now();
     let read = read_plan(plan_path)?;
     let opts = read.options(run)?;
@@ -566,16 +577,12 @@ pub fn merge(
     let size = NodeRecord::record_size(attrs, true);
     let mut base = 0u64;
     for p in &parts {
-        let damaged = |what: &str| ConvertError::Part {
-            path: p.dir.clone(),
-            problem: format!("{what} is damaged (its CRC-32 is not the one {PART_MANIFEST} holds)"),
-        };
         bytes_read += std::fs::metadata(p.dir.join(PART_MANIFEST)).map(|m| m.len()).unwrap_or(0);
         let nodes_path = p.dir.join(PART_NODES);
         let nodes = std::fs::read(&nodes_path).map_err(|e| input_error(&nodes_path, e))?;
         bytes_read += nodes.len() as u64;
         if crc32fast::hash(&nodes) != p.manifest.nodes_crc || nodes.len() != p.manifest.nodes as usize * size {
-            return Err(damaged(PART_NODES));
+            return Err(damaged(&p.dir, PART_NODES));
         }
         for r in nodes.chunks_exact(size) {
             let mut r = NodeRecord::read_from(r, attrs, true);
@@ -589,7 +596,7 @@ pub fn merge(
         // std::io::copy between files is copy_file_range on Linux: the kernel (or the file server) moves the bytes.
         let copied = std::io::copy(&mut part, &mut merged).map_err(|e| ConvertError::output(&octree, e))?;
         if copied != p.manifest.octree_bytes {
-            return Err(damaged(OCTREE_FILE));
+            return Err(damaged(&p.dir, OCTREE_FILE));
         }
         base += copied;
     }
@@ -638,10 +645,7 @@ pub fn merge(
             })?;
             read_bytes += std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
             if crc != m.residues_crc || current.is_some() || !held.is_empty() {
-                return Err(ConvertError::Part {
-                    path: p.dir.clone(),
-                    problem: format!("{PART_RESIDUES} is damaged (its CRC-32 is not the one {PART_MANIFEST} holds)"),
-                });
+                return Err(damaged(&p.dir, PART_RESIDUES));
             }
         }
         merge_levels(groups, &store, &grid, schema, &opts, &writer, &budget)?;

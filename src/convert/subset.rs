@@ -155,24 +155,38 @@ pub fn page_group(key: NodeKey) -> NodeKey {
     k
 }
 
-/// Assigns `chunks` to `count` subsets by page group, the largest group first
-/// to the subset with the fewest points so far (longest-processing-time
-/// first: within 4/3 of the best balance), ties to the lower index, so every
-/// machine that computes it gets the same plan.
+/// Assigns `chunks` to `count` subsets by page group: the groups in Morton
+/// order (as the cube's space-filling curve visits them, so a subset's groups
+/// lie together and it reads only the tiles there), cut into `count` runs of
+/// about equal points. Each cut falls at the group boundary nearest its share
+/// (`i × total / count`), so a subset's points differ from its share by at most
+/// one group's. Every machine that computes it gets the same plan.
 pub fn assign(chunks: &[Chunk], count: u32) -> Vec<PlannedChunk> {
     let count = count.max(1);
     let mut sizes = std::collections::BTreeMap::new();
     for c in chunks {
         *sizes.entry(page_group(c.key)).or_insert(0u64) += c.points;
     }
+    // A group above level PAGE_LEVELS is ordered by its first cell at that level.
+    let curve = |k: &NodeKey| k.morton() << (3 * u32::from(PAGE_LEVELS - k.level));
     let mut groups: Vec<(NodeKey, u64)> = sizes.into_iter().collect();
-    groups.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
-    let mut load = vec![0u64; count as usize];
+    groups.sort_by_key(|(k, _)| (curve(k), k.level));
+    let total: u128 = groups.iter().map(|g| u128::from(g.1)).sum();
     let mut owner = std::collections::HashMap::new();
+    let (mut before, mut subset) = (0u128, 0u32);
     for (g, points) in groups {
-        let (lightest, _) = load.iter().enumerate().min_by_key(|&(i, &l)| (l, i)).expect("count ≥ 1");
-        load[lightest] += points;
-        owner.insert(g, lightest as u32);
+        // Move to the next subset while this group's start is nearer that subset's share than its end is.
+        while subset + 1 < count {
+            let cut = total * u128::from(subset + 1) / u128::from(count);
+            let after = before + u128::from(points);
+            if before >= cut || (after > cut && cut - before < after - cut) {
+                subset += 1;
+            } else {
+                break;
+            }
+        }
+        owner.insert(g, subset);
+        before += u128::from(points);
     }
     chunks.iter().map(|c| PlannedChunk { key: c.key, points: c.points, subset: owner[&page_group(c.key)] }).collect()
 }
@@ -200,7 +214,7 @@ mod tests {
     }
 
     #[test]
-    fn the_assignment_balances_points_and_is_deterministic() {
+    fn the_assignment_cuts_the_curve_into_balanced_runs_and_is_deterministic() {
         let chunks: Vec<Chunk> = (0..40).map(|i| chunk(4, i, 0, 0, 1000 + 37 * u64::from(i % 7))).collect();
         let a = assign(&chunks, 4);
         assert_eq!(a, assign(&chunks, 4));
@@ -208,8 +222,11 @@ mod tests {
         for c in &a {
             load[c.subset as usize] += c.points;
         }
-        let (lo, hi) = (load.iter().min().unwrap(), load.iter().max().unwrap());
-        assert!(*hi as f64 <= 1.05 * *lo as f64, "{load:?}");
+        // Each subset within one group (at most 1222 points) of its share.
+        let share = load.iter().sum::<u64>() / 4;
+        assert!(load.iter().all(|&l| l.abs_diff(share) <= 1222), "{load:?}");
+        // Runs along the curve: a subset's groups are consecutive.
+        assert!(a.windows(2).all(|w| w[0].subset <= w[1].subset), "{a:?}");
         assert!(assign(&chunks, 1).iter().all(|c| c.subset == Subset::ALL.index));
     }
 }

@@ -99,8 +99,8 @@ def connect(args):
     return Client(cluster), cluster
 
 
-def main(argv=None):
-    args = parse_args(sys.argv[1:] if argv is None else argv)
+def convert(args):
+    """Plan, subsets on the cluster, merge: the report."""
     from dask.distributed import as_completed
 
     started = time.monotonic()
@@ -155,6 +155,13 @@ def main(argv=None):
         "subset_reports": subsets,
         "merge": merged,
     }
+    return report
+
+
+def main(argv=None):
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    report = convert(args)
+    subsets, planned, merged = report["subset_reports"], report["plan"], report["merge"]
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -163,7 +170,7 @@ def main(argv=None):
         kept = sum(1 for s in subsets if s["kept"])
         print(
             f"converted {merged['points']:,} points in {args.subsets} subsets in {report['seconds']:.1f} s "
-            f"(plan {planned['task_seconds']:.1f} s, subsets {subsets_seconds:.1f} s, slowest {slowest:.1f} s, "
+            f"(plan {planned['task_seconds']:.1f} s, subsets {report['subsets_seconds']:.1f} s, slowest {slowest:.1f} s, "
             f"peak RSS {peak:.0f} MiB, {kept} kept; merge {merged['task_seconds']:.1f} s, "
             f"{merged['bytes_read'] / 2**20:.1f} MiB read): {args.output}"
         )

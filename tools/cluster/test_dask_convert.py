@@ -95,3 +95,30 @@ exec "{POINTAO}" "$@"
     leftovers = [n for n in os.listdir(work) if "pointao-tmp" in n]
     assert leftovers == [], f"the retry swept the killed run's staging: {leftovers}"
     assert exported(out, tmp_path) == single
+
+
+def test_the_slurm_script_runs_each_array_task_then_the_merge(scene, tmp_path):
+    # Slurm is not here: the script runs as sbatch would run it, one array index at a time, then as the merge job.
+    las, single = scene
+    work = tmp_path / "work"
+    work.mkdir()
+    pointao("plan", "-q", las, "-o", str(work / "plan.json"), "--subsets", "3", *SETTINGS)
+    script = os.path.join(os.path.dirname(__file__), "slurm_convert.sbatch")
+    env = dict(os.environ, WORK=str(work), POINTAO=POINTAO, SLURM_CPUS_PER_TASK="1")
+    for i in range(3):
+        subprocess.run(["bash", script], check=True, env=dict(env, SLURM_ARRAY_TASK_ID=str(i)))
+    out = str(tmp_path / "ds")
+    subprocess.run(["bash", script], check=True, env=dict(env, MERGE="1", OUT=out))
+    assert exported(out, tmp_path) == single
+
+
+def test_the_kubernetes_jobs_are_an_indexed_job_between_plan_and_merge():
+    import yaml
+
+    with open(os.path.join(os.path.dirname(__file__), "k8s_convert.yaml")) as f:
+        plan, subsets, merge = list(yaml.safe_load_all(f))
+    assert [d["metadata"]["labels"]["step"] for d in (plan, subsets, merge)] == ["plan", "subsets", "merge"]
+    n = int(plan["spec"]["template"]["spec"]["containers"][0]["command"][-1])
+    assert subsets["spec"]["completionMode"] == "Indexed" and subsets["spec"]["completions"] == n
+    assert "$JOB_COMPLETION_INDEX" in subsets["spec"]["template"]["spec"]["containers"][0]["args"][0]
+    assert f"-lt {n};" in merge["spec"]["template"]["spec"]["containers"][0]["args"][0]
