@@ -287,7 +287,7 @@ struct Opened {
     files: Vec<InputFile>,
     crs: crs::Choice,
     schema: Schema,
-    /// The inputs' own warnings, the CRS choice's and repeated files.
+    /// Repeated files, the inputs' own warnings, the CRS choice's and the schema's.
     warnings: Vec<String>,
 }
 
@@ -309,6 +309,7 @@ fn open_inputs(inputs: &[PathBuf], opts: &ConvertOptions) -> Result<Opened, Conv
     let crs = crs::choose(&files, opts.ignore_crs_mismatch)?;
     warnings.extend(crs.warnings.iter().cloned());
     let schema = Schema::for_inputs(&files, opts.attributes.as_deref(), opts.rescale)?;
+    warnings.extend(schema.warnings.iter().cloned());
     Ok(Opened { files, crs, schema, warnings })
 }
 

@@ -228,7 +228,7 @@ fn a_subset_killed_midway_is_retried_to_the_same_result_and_a_complete_part_is_k
     let one = d.path().join("single");
     single(&las, &one, &settings);
     let plan = d.path().join("plan.json");
-    ok(&run(&["plan", "-q", s(&las), "-o", s(&plan), "--subsets", "2", &settings[0], &settings[1]], &[]));
+    ok(&run(&["plan", "-q", s(&las), "-o", s(&plan), "--subsets", "2", settings[0], settings[1]], &[]));
     let part0 = d.path().join("part0");
     // Kill subset 0 once its staging folder holds chunk files (mid-distribute or later).
     let mut child = Command::new(bin())
