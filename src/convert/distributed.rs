@@ -103,7 +103,12 @@ pub fn plan(inputs: &[PathBuf], out: &Path, subsets: u32, opts: &ConvertOptions)
         Box::new(replaceable_plan),
     )?;
     let progress = Progress::new(opts.progress);
-    let opened = open_inputs(inputs, opts)?;
+    // Absolute paths: the subsets run elsewhere, from other working folders.
+    let inputs = inputs
+        .iter()
+        .map(|p| std::path::absolute(p).map_err(|source| input_error(p, source)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let opened = open_inputs(&inputs, opts)?;
     let total = opened.points();
     let header = header_grid(&opened.files, &opened.schema)?;
     let budget = Budget::new(opts, opened.schema.record_len, super::count::grid_level(&header, total))?;

@@ -50,7 +50,10 @@ def parse_args(argv):
     if any(not s.startswith("-") for s in settings[:1]):
         p.error(f"unexpected argument {settings[0]!r}")
     args.settings = settings
-    args.work = args.work or args.output.rstrip("/") + ".work"
+    # Absolute paths: the workers run elsewhere, from other working folders.
+    args.inputs = [os.path.abspath(i) for i in args.inputs]
+    args.output = os.path.abspath(args.output)
+    args.work = os.path.abspath(args.work or args.output.rstrip("/") + ".work")
     if args.scheduler is None and args.local_workers is None:
         args.local_workers = 2
     return args

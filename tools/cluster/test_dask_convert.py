@@ -45,7 +45,7 @@ def test_arguments_pass_unknown_settings_to_the_plan():
     a = dask_convert.parse_args(["in.las", "-o", "out", "--subsets", "4", "--memory-limit", "1G"])
     assert a.settings == ["--memory-limit", "1G"]
     assert a.local_workers == 2 and a.scheduler is None
-    assert a.work == "out.work"
+    assert a.work == os.path.abspath("out.work") and a.inputs == [os.path.abspath("in.las")]
     cmd = dask_convert.subset_command("pointao", "p.json", 3, "w", threads=2)
     assert cmd[cmd.index("--subset") + 1] == "3" and cmd[cmd.index("--threads") + 1] == "2"
     assert cmd[-2:] == ["-o", os.path.join("w", "part-00003")], "the part last: the fault test's wrapper finds it"
@@ -121,4 +121,4 @@ def test_the_kubernetes_jobs_are_an_indexed_job_between_plan_and_merge():
     n = int(plan["spec"]["template"]["spec"]["containers"][0]["command"][-1])
     assert subsets["spec"]["completionMode"] == "Indexed" and subsets["spec"]["completions"] == n
     assert "$JOB_COMPLETION_INDEX" in subsets["spec"]["template"]["spec"]["containers"][0]["args"][0]
-    assert f"-lt {n};" in merge["spec"]["template"]["spec"]["containers"][0]["args"][0]
+    assert f"-lt {n} ]" in merge["spec"]["template"]["spec"]["containers"][0]["args"][0]
