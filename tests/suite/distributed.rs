@@ -105,12 +105,30 @@ fn merged_dataset_equals_the_single_machine_conversion() {
         let merged = distributed(&las, d.path(), n, &SMALL);
         assert_same_dataset(&one, &merged);
     }
-    // A chunk size that puts whole page groups above level 4 (a chunk of its own at level 1 or 2).
-    let coarse = ["--max-chunk-points", "150000", "--max-leaf-points", "2000"];
-    let one = d.path().join("single-coarse");
-    single(&las, &one, &coarse);
-    let merged = distributed(&las, d.path(), 2, &coarse);
-    assert_same_dataset(&one, &merged);
+    // Chunk sizes that make each page group a chunk above level 4 (4 chunks at level 1), and
+    // that put many chunks at level 5 under each level-4 group (820 chunks in 241 groups):
+    // there a subset samples the levels between its chunks and its groups' roots.
+    for (name, settings, n) in [
+        ("coarse", ["--max-chunk-points", "150000", "--max-leaf-points", "2000"], 2),
+        ("fine", ["--max-chunk-points", "1000", "--max-leaf-points", "500"], 5),
+    ] {
+        let one = d.path().join(format!("single-{name}"));
+        single(&las, &one, &settings);
+        let plan = d.path().join(format!("plan-{name}.json"));
+        let mut args = vec!["plan", "-q", s(&las), "-o", s(&plan), "--subsets", "1"];
+        args.extend_from_slice(&settings);
+        ok(&run(&args, &[]));
+        let planned: serde_json::Value = serde_json::from_slice(&std::fs::read(&plan).unwrap()).unwrap();
+        let levels: Vec<u64> =
+            planned["chunks"].as_array().unwrap().iter().map(|c| c["key"]["level"].as_u64().unwrap()).collect();
+        match name {
+            "coarse" => assert!(levels.iter().all(|&l| l < 4), "{levels:?}"),
+            _ => assert!(levels.iter().filter(|&&l| l > 4).count() > 100, "{levels:?}"),
+        }
+        let merged = distributed(&las, d.path(), n, &settings);
+        assert_same_dataset(&one, &merged);
+        std::fs::rename(&merged, d.path().join(format!("merged-{name}"))).unwrap();
+    }
 }
 
 #[test]
