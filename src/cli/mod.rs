@@ -6,6 +6,7 @@ mod args;
 mod bench;
 mod convert;
 mod demo;
+mod distributed;
 mod export;
 mod measure;
 mod pick;
@@ -32,6 +33,10 @@ enum Command {
     Synth(synth::SynthArgs),
     /// Convert LAS/LAZ tiles (files or folders) into an octree dataset.
     Convert(convert::ConvertArgs),
+    /// Plan a distributed conversion: count the inputs and split the chunks into N subsets (docs/distributed.md).
+    Plan(distributed::PlanArgs),
+    /// Merge the parts of a distributed conversion (`convert --plan --subset`) into one dataset.
+    Merge(distributed::MergeArgs),
     /// Describe a LAS/LAZ file, a dataset folder or a COPC file.
     Info {
         /// A LAS/LAZ file, a dataset folder, a COPC file, or a dataset or COPC file at a URL.
@@ -81,6 +86,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Synth(a) => synth::run(&a),
         Command::Convert(a) => convert::run(&a),
         Command::Pick(a) => pick::run(&a),
+        Command::Plan(a) => distributed::run_plan(&a),
+        Command::Merge(a) => distributed::run_merge(&a),
         Command::Info { path, json, remote } => {
             let v = pointao::info::info_with(&path, &remote.options())?;
             if json {
