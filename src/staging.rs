@@ -451,13 +451,19 @@ fn host_name() -> String {
     String::from_utf8_lossy(&buf[..end]).replace(char::is_whitespace, "_")
 }
 
-/// Start time of a process in clock ticks since boot (field 22 of `/proc/PID/stat`).
+/// Start time of a running process in clock ticks since boot (field 22 of
+/// `/proc/PID/stat`); `None` for a process that has ended, a zombie (state
+/// `Z`, or `X`) included: a killed run whose parent has not reaped it (a
+/// container's PID 1 that reaps no orphans) writes no more.
 fn start_time(pid: u32) -> Option<u64> {
     let stat = std::fs::read(format!("/proc/{pid}/stat")).ok()?;
     // The command name (field 2) may hold spaces and parentheses: count from its last ')'.
     let rest = &stat[stat.iter().rposition(|&b| b == b')')? + 1..];
-    let field = std::str::from_utf8(rest).ok()?.split_whitespace().nth(19)?;
-    field.parse().ok()
+    let mut fields = std::str::from_utf8(rest).ok()?.split_whitespace();
+    if matches!(fields.next(), Some("Z" | "X")) {
+        return None;
+    }
+    fields.nth(18)?.parse().ok()
 }
 
 fn boot_id() -> String {
@@ -612,4 +618,23 @@ pub fn clean_up_on_signals() -> std::io::Result<()> {
         libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_zombie_is_not_alive() {
+        let mut child = std::process::Command::new("sleep").arg("30").spawn().unwrap();
+        let pid = child.id();
+        assert!(super::start_time(pid).is_some(), "a running child has a start time");
+        // SAFETY: signals our own child.
+        unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+        // Not reaped until wait(): a zombie meanwhile.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+        while super::start_time(pid).is_some() && std::time::Instant::now() < deadline {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        assert_eq!(super::start_time(pid), None, "a killed, unreaped child is dead");
+        child.wait().unwrap();
+    }
 }
