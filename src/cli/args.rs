@@ -39,13 +39,43 @@ cli_enum! {
     ColorArg => pointao::stream::ColorMode {
         /// The scan's RGB (elevation where the dataset has none).
         Rgb => Rgb,
-        /// Return intensity as grey, stretched to the dataset's range.
+        /// Return intensity (grey), square-root stretched over 0 to the dataset's 99th percentile.
         Intensity => Intensity,
-        /// Height as a colour ramp over the dataset's z range.
+        /// Height over the dataset's z range.
         Elevation => Elevation,
         /// ASPRS classes in a fixed palette.
         Classification => Classification,
+        /// Return number over 1 to the most returns a pulse has in the dataset.
+        ReturnNumber => ReturnNumber,
+        /// Point source ID (flight line) over the dataset's range of IDs.
+        SourceId => SourceId,
+        /// GPS time over the dataset's span.
+        GpsTime => GpsTime,
+        /// Points per m² around each point at full resolution, estimated from the hierarchy's counts.
+        Density => Density,
     }
+}
+
+cli_enum! {
+    /// The colour ramp of a scalar colour mode.
+    RampArg => pointao::stream::Ramp {
+        /// Blue, green, yellow, red (elevation's default).
+        Classic => Classic,
+        /// Perceptually uniform (the default of return-number, source-id, gps-time, density).
+        Viridis => Viridis,
+        /// A smooth rainbow: more hues, less uniform.
+        Turbo => Turbo,
+        /// Black to white (intensity's default).
+        Grey => Grey,
+    }
+}
+
+/// `LO,HI` → a colour range (finite, LO < HI).
+pub fn parse_range(s: &str) -> Result<pointao::stream::ColorRange, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [lo, hi] = parts[..] else { return Err(format!("expected LO,HI (two numbers), got {s:?}")) };
+    let num = |v: &str| v.parse::<f64>().map_err(|_| format!("{v:?} in {s:?} is not a number"));
+    pointao::stream::ColorRange::new(num(lo)?, num(hi)?)
 }
 
 cli_enum! {
@@ -274,6 +304,13 @@ pub struct ViewArgs {
     /// How points are coloured (rgb falls back to elevation where a scan has no colour).
     #[arg(long, value_enum, default_value_t = ColorArg::Rgb)]
     pub color: ColorArg,
+    /// Colour ramp of a scalar --color (default: classic for elevation, grey for intensity, else viridis).
+    #[arg(long, value_enum)]
+    pub ramp: Option<RampArg>,
+    /// Values at the ramp's ends, LO,HI in the mode's unit (m, s, pts/m², ...); values outside
+    /// take the end colours. Default: the dataset's range for the mode.
+    #[arg(long, value_parser = parse_range, allow_hyphen_values = true)]
+    pub range: Option<pointao::stream::ColorRange>,
     /// Splat path: the compute rasterizer (default: faster), or instanced splats through the hardware rasterizer.
     #[arg(long, value_enum, default_value_t = pointao::render::SplatMode::default().into())]
     pub splat: SplatArg,
@@ -316,7 +353,11 @@ impl ViewArgs {
         SessionOptions {
             point_budget: self.point_budget,
             min_node_px: self.min_node_px,
-            color: self.color.into(),
+            color: pointao::stream::ColorSpec {
+                mode: self.color.into(),
+                ramp: self.ramp.map(Into::into),
+                range: self.range,
+            },
             ..SessionOptions::default()
         }
     }

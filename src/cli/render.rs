@@ -46,6 +46,10 @@ pub struct RenderArgs {
     /// (the first frame with points) and `settled_ms` (every selected node drawn).
     #[arg(long)]
     streamed: bool,
+    /// Draw the colour legend into the frame's bottom-left corner: the ramp
+    /// with its range and unit, or each class in view with its ASPRS name and count.
+    #[arg(long)]
+    legend: bool,
 }
 
 pub fn run(a: &RenderArgs) -> Result<()> {
@@ -80,7 +84,10 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     if failed.is_none() {
         let shade = a.view.shading.params(params.fov_y);
         let mut pass = None;
-        let (image, _) = output_image_timed(&ctx, &renderer, &mut pass, &shade, a.aov.into())?;
+        let (mut image, _) = output_image_timed(&ctx, &renderer, &mut pass, &shade, a.aov.into())?;
+        if a.legend {
+            draw_legend(&mut image, session.legend())?;
+        }
         save_png(image, &a.output)?;
         if let (true, Some(pass)) = (a.json, pass.as_mut()) {
             shading_time = Some(pointao::bench::ao::time(&ctx, pass, Source::Renderer(&renderer), &shade)?);
@@ -196,4 +203,18 @@ pub fn render_path(
     }
     progress.finish();
     Ok(())
+}
+
+/// `render --legend`: the legend of the colours in effect into the frame (RGB has none).
+#[cfg(feature = "figures")]
+fn draw_legend(image: &mut image::RgbaImage, legend: Option<pointao::stream::Legend>) -> Result<()> {
+    if let Some(legend) = legend {
+        pointao::stream::colour_legend::draw_legend(image, &legend)?;
+    }
+    Ok(())
+}
+
+#[cfg(not(feature = "figures"))]
+fn draw_legend(_: &mut image::RgbaImage, _: Option<pointao::stream::Legend>) -> Result<()> {
+    bail!("render --legend draws text: build with the `figures` feature (on by default)")
 }

@@ -10,33 +10,14 @@
 //! here, on the loader threads, so the GPU sees one 16-byte vertex format
 //! whatever the mode, and a view coloured by intensity never reads RGB.
 
+use super::colour::{class_color, rgba, ColorMode, ColorRange, ColorSpec, Legend, Ramp, ScalarRanges};
+use super::colour_density::DensityIndex;
+use crate::dataset::filter::{class_of, returns_of};
 use crate::dataset::{AttributeKind, Dataset, DatasetError, NodeData, NodeKey};
 use glam::DVec3;
-
-/// How points are coloured.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum ColorMode {
-    /// The scan's RGB (elevation where the dataset has none).
-    Rgb,
-    /// Return intensity as grey, stretched to the dataset's range.
-    Intensity,
-    /// Height as a colour ramp over the dataset's z range.
-    Elevation,
-    /// ASPRS classes in a fixed palette.
-    Classification,
-}
+use std::sync::{Arc, OnceLock};
 
 impl ColorMode {
-    /// The attribute this mode reads besides positions.
-    pub fn attribute(self) -> Option<AttributeKind> {
-        match self {
-            ColorMode::Rgb => Some(AttributeKind::Rgb),
-            ColorMode::Intensity => Some(AttributeKind::Intensity),
-            ColorMode::Elevation => None,
-            ColorMode::Classification => Some(AttributeKind::Classification),
-        }
-    }
-
     /// The mode actually used on `ds`: modes whose attribute is not stored fall back to elevation.
     pub fn resolve(self, ds: &Dataset) -> ColorMode {
         match self.attribute() {
@@ -46,15 +27,28 @@ impl ColorMode {
     }
 }
 
+impl ColorSpec {
+    /// The spec actually used on `ds`: a mode whose attribute is not stored
+    /// falls back to elevation, without the range given for the other mode.
+    pub fn resolve(self, ds: &Dataset) -> ColorSpec {
+        let mode = self.mode.resolve(ds);
+        if mode == self.mode {
+            self
+        } else {
+            ColorSpec { mode, ramp: self.ramp, range: None }
+        }
+    }
+}
+
 /// Dataset-wide colour scaling, measured once from the root node (defaults
-/// where the root cannot be read: loading it then reports the error).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// where the root cannot be read: loading it then reports the error), and
+/// the density index, built the first time a density view needs it.
+#[derive(Debug, Clone)]
 pub struct ColorScale {
-    pub z_min: f64,
-    pub z_max: f64,
     /// Right shift that brings stored RGB to 8 bits (8 for 16-bit colour, 0 for 8-bit).
     pub rgb_shift: u32,
-    pub intensity_max: f32,
+    pub ranges: ScalarRanges,
+    density: Arc<OnceLock<DensityIndex>>,
 }
 
 impl ColorScale {
@@ -62,18 +56,82 @@ impl ColorScale {
         let (z_min, z_max) = ds.metadata.bounds.map(|b| (b.min[2], b.max[2])).unwrap_or((0.0, 1.0));
         let root = ds.root();
         let block = |kind| root.and_then(|r| ds.read_attribute(r, kind).ok().flatten());
-        let max_u16 =
-            |kind| -> Option<u16> { block(kind)?.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).max() };
-        let rgb_shift = if max_u16(AttributeKind::Rgb).is_some_and(|m| m <= 255) { 0 } else { 8 };
-        // The 99th percentile keeps a few specular returns from turning everything dark.
-        let intensity_max = block(AttributeKind::Intensity)
+        let u16s = |kind| -> Vec<u16> {
+            block(kind)
+                .map(|b| b.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect())
+                .unwrap_or_default()
+        };
+        let extremes = |v: &mut dyn Iterator<Item = f64>| {
+            let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)));
+            ColorRange::measured(lo, hi)
+        };
+        let rgb_shift = if u16s(AttributeKind::Rgb).iter().max().is_some_and(|&m| m <= 255) { 0 } else { 8 };
+        let mut intensity = u16s(AttributeKind::Intensity);
+        intensity.sort_unstable();
+        let intensity_max = intensity.get(intensity.len().saturating_sub(1) * 99 / 100).copied().unwrap_or(65535);
+        let format = ds.metadata.point_format;
+        let most_returns = block(AttributeKind::Returns)
             .map(|b| {
-                let mut v: Vec<u16> = b.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect();
-                v.sort_unstable();
-                v.get(v.len().saturating_sub(1) * 99 / 100).copied().unwrap_or(1).max(1) as f32
+                let size = b.len() / root.map_or(1, |r| r.points.max(1) as usize);
+                b.chunks_exact(size.max(1)).map(|c| returns_of(format, c[0]).1).max().unwrap_or(1)
             })
-            .unwrap_or(65535.0);
-        ColorScale { z_min, z_max: z_max.max(z_min + 1e-6), rgb_shift, intensity_max }
+            .unwrap_or(1);
+        let gps = block(AttributeKind::GpsTime).unwrap_or_default();
+        let ranges = ScalarRanges {
+            elevation: ColorRange::measured(z_min, z_max),
+            intensity: ColorRange::measured(0.0, f64::from(intensity_max.max(1))),
+            // Integers: the range puts 1 and the most returns at the ramp's ends.
+            return_number: ColorRange::measured(1.0, f64::from(most_returns.max(2))),
+            source_id: extremes(&mut u16s(AttributeKind::PointSourceId).into_iter().map(f64::from)),
+            gps_time: extremes(
+                &mut gps
+                    .chunks_exact(8)
+                    .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+                    .filter(|t| t.is_finite()),
+            ),
+        };
+        ColorScale { rgb_shift, ranges, density: Arc::default() }
+    }
+
+    /// The density index of `ds` (built on first use, then shared by every loader thread).
+    pub fn density(&self, ds: &Dataset) -> &DensityIndex {
+        self.density.get_or_init(|| DensityIndex::for_dataset(ds))
+    }
+
+    /// The range `spec` stretches its scalar over: the one it names, else the dataset's.
+    pub fn range(&self, spec: &ColorSpec, ds: &Dataset) -> ColorRange {
+        let r = &self.ranges;
+        spec.range.unwrap_or(match spec.mode {
+            ColorMode::Intensity => r.intensity,
+            ColorMode::ReturnNumber => r.return_number,
+            ColorMode::SourceId => r.source_id,
+            ColorMode::GpsTime => r.gps_time,
+            ColorMode::Density => self.density(ds).range,
+            ColorMode::Elevation | ColorMode::Rgb | ColorMode::Classification => r.elevation,
+        })
+    }
+
+    /// The legend of `spec` (resolved for `ds`): the ramp and its range, or
+    /// for classification the classes `class_counts` counted over `counted`;
+    /// `None` for RGB.
+    pub fn legend(
+        &self,
+        spec: &ColorSpec,
+        ds: &Dataset,
+        class_counts: &[u64; 256],
+        counted: &'static str,
+    ) -> Option<Legend> {
+        match spec.mode {
+            ColorMode::Rgb => None,
+            ColorMode::Classification => Some(Legend::classes(class_counts, counted)),
+            mode => Some(Legend::Ramp {
+                title: mode.name(),
+                unit: mode.unit(),
+                ramp: spec.ramp(),
+                range: self.range(spec, ds),
+                sqrt: mode == ColorMode::Intensity,
+            }),
+        }
     }
 }
 
@@ -81,7 +139,7 @@ impl ColorScale {
 #[derive(Debug, Clone)]
 pub struct DecodedNode {
     pub key: NodeKey,
-    pub mode: ColorMode,
+    pub spec: ColorSpec,
     /// World position of the node's minimum corner.
     pub origin: DVec3,
     /// Minimum point distance of the node's level, world units.
@@ -90,51 +148,25 @@ pub struct DecodedNode {
     pub positions: Vec<[f32; 3]>,
     /// RGBA8, red in the low byte.
     pub colors: Vec<u32>,
+    /// Points per class, for a node decoded for classification (the legend's counts).
+    pub class_counts: Option<Box<[u64; 256]>>,
     /// Bytes read from the dataset's blocks (as stored: compressed in version 3).
     pub bytes_read: u64,
 }
 
-fn rgba(r: u8, g: u8, b: u8) -> u32 {
-    u32::from(r) | u32::from(g) << 8 | u32::from(b) << 16 | 0xff << 24
-}
-
-/// A perceptual blue → green → yellow → red ramp, `t` in [0, 1].
-pub fn ramp(t: f32) -> u32 {
-    const STOPS: [[f32; 3]; 5] =
-        [[0.15, 0.2, 0.65], [0.1, 0.6, 0.75], [0.35, 0.75, 0.3], [0.95, 0.85, 0.25], [0.8, 0.25, 0.15]];
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 } * (STOPS.len() - 1) as f32;
-    let i = (t as usize).min(STOPS.len() - 2);
-    let f = t - i as f32;
-    let c: [u8; 3] = std::array::from_fn(|k| ((STOPS[i][k] * (1.0 - f) + STOPS[i + 1][k] * f) * 255.0) as u8);
-    rgba(c[0], c[1], c[2])
-}
-
-/// ASPRS standard classes (LAS 1.4 table 17) in the colours viewers use.
-pub fn class_color(class: u8) -> u32 {
-    match class {
-        2 => rgba(170, 130, 80),       // ground
-        3 => rgba(140, 200, 110),      // low vegetation
-        4 => rgba(80, 170, 60),        // medium vegetation
-        5 => rgba(30, 120, 30),        // high vegetation
-        6 => rgba(220, 80, 60),        // building
-        7 => rgba(255, 0, 255),        // low point (noise)
-        9 => rgba(60, 120, 230),       // water
-        10 => rgba(120, 120, 120),     // rail
-        11 => rgba(90, 90, 90),        // road surface
-        13..=16 => rgba(240, 220, 60), // wires and towers
-        17 => rgba(255, 140, 0),       // bridge deck
-        18 => rgba(255, 0, 128),       // high noise
-        _ => rgba(200, 200, 200),      // never classified, unclassified, others
-    }
-}
-
-/// Decodes `key` for `mode` (already resolved for the dataset), from one
+/// Decodes `key` for `spec` (already resolved for the dataset), from one
 /// read of the node ([`Dataset::read_node`]: a COPC chunk is decoded once).
-pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -> Result<DecodedNode, DatasetError> {
+pub fn decode(
+    ds: &Dataset,
+    key: NodeKey,
+    spec: impl Into<ColorSpec>,
+    scale: &ColorScale,
+) -> Result<DecodedNode, DatasetError> {
+    let spec = spec.into();
     let node = &ds.require_loaded(key)?;
     let m = &ds.metadata;
     let g = &m.grid;
-    let index = mode.attribute().and_then(|a| m.attribute_index(a));
+    let index = spec.mode.attribute().and_then(|a| m.attribute_index(a));
     let mut data = NodeData::default();
     ds.read_node(node, index.as_slice(), &mut data)?;
     // The node's corner, or below it where a COPC writer put points outside the node.
@@ -150,37 +182,53 @@ pub fn decode(ds: &Dataset, key: NodeKey, mode: ColorMode, scale: &ColorScale) -
             })
         })
         .collect();
-    let colors: Vec<u32> = match data.blocks.pop() {
-        Some(block) => match mode {
-            ColorMode::Rgb => block
-                .chunks_exact(6)
+    let (ramp, range) = (spec.ramp(), scale.range(&spec, ds));
+    let through = |v: f64| ramp.rgba(range.t(v));
+    let mut class_counts = None;
+    let block = data.blocks.pop();
+    let size = index.map_or(0, |i| m.attributes[i].size).max(1);
+    let fields = || block.as_deref().unwrap_or_default().chunks_exact(size);
+    let colors: Vec<u32> = match spec.mode {
+        ColorMode::Rgb if block.is_some() => fields()
+            .map(|c| {
+                let ch = |i: usize| (u16::from_le_bytes([c[i], c[i + 1]]) >> scale.rgb_shift).min(255) as u8;
+                rgba(ch(0), ch(2), ch(4))
+            })
+            .collect(),
+        ColorMode::Intensity => {
+            // The square root lifts dark returns, as intensity views have here since the first release.
+            fields().map(|c| ramp.rgba(range.t(f64::from(u16::from_le_bytes([c[0], c[1]]))).sqrt())).collect()
+        }
+        ColorMode::Classification => {
+            let mut counts = Box::new([0u64; 256]);
+            let colors = fields()
                 .map(|c| {
-                    let ch = |i: usize| (u16::from_le_bytes([c[i], c[i + 1]]) >> scale.rgb_shift).min(255) as u8;
-                    rgba(ch(0), ch(2), ch(4))
+                    let class = class_of(m.point_format, c[0]);
+                    counts[usize::from(class)] += 1;
+                    class_color(class)
                 })
-                .collect(),
-            ColorMode::Intensity => block
-                .chunks_exact(2)
-                .map(|c| {
-                    let v = (f32::from(u16::from_le_bytes([c[0], c[1]])) / scale.intensity_max).min(1.0).sqrt();
-                    let l = (v * 255.0) as u8;
-                    rgba(l, l, l)
-                })
-                .collect(),
-            _ => {
-                // Formats 0–5 keep classification flags in the top 3 bits.
-                let mask = if m.point_format < 6 { 0x1f } else { 0xff };
-                block.iter().map(|&c| class_color(c & mask)).collect()
-            }
-        },
-        None => {
-            let span = (scale.z_max - scale.z_min) as f32;
-            let dz = (origin.z - scale.z_min) as f32;
-            positions.iter().map(|p| ramp((dz + p[2]) / span)).collect()
+                .collect();
+            class_counts = Some(counts);
+            colors
+        }
+        ColorMode::ReturnNumber => fields().map(|c| through(f64::from(returns_of(m.point_format, c[0]).0))).collect(),
+        ColorMode::SourceId => fields().map(|c| through(f64::from(u16::from_le_bytes([c[0], c[1]])))).collect(),
+        ColorMode::GpsTime => {
+            fields().map(|c| through(f64::from_le_bytes(c[..8].try_into().expect("8 bytes")))).collect()
+        }
+        ColorMode::Density => {
+            let index = scale.density(ds);
+            positions.iter().map(|p| through(index.at(key, origin + DVec3::from(p.map(f64::from)), g))).collect()
+        }
+        // Elevation, and RGB where none is stored.
+        _ => {
+            let (ramp, range) =
+                if spec.mode == ColorMode::Elevation { (ramp, range) } else { (Ramp::Classic, scale.ranges.elevation) };
+            positions.iter().map(|p| ramp.rgba(range.t(origin.z + f64::from(p[2])))).collect()
         }
     };
     let bytes_read = data.bytes_read;
-    Ok(DecodedNode { key, mode, origin, spacing: m.spacing(key.level), positions, colors, bytes_read })
+    Ok(DecodedNode { key, spec, origin, spacing: m.spacing(key.level), positions, colors, class_counts, bytes_read })
 }
 
 #[cfg(test)]

@@ -18,7 +18,8 @@
 //! same queue and threads: a [`Job::Page`] comes back as a [`Done::Page`]
 //! with the page's nodes (already added to the dataset) or why it failed.
 
-use super::decode::{decode, ColorMode, ColorScale, DecodedNode};
+use super::colour::ColorSpec;
+use super::decode::{decode, ColorScale, DecodedNode};
 use crate::dataset::{Dataset, DatasetError, NodeKey, Page};
 use crossbeam::channel::{unbounded, Receiver, RecvTimeoutError, Sender};
 use std::collections::HashSet;
@@ -30,7 +31,8 @@ use std::time::{Duration, Instant};
 /// Longest a drop of the loader waits for the jobs its workers are running.
 pub const SHUTDOWN_WAIT: Duration = Duration::from_millis(250);
 
-pub type LoadKey = (NodeKey, ColorMode);
+/// A node and the colours it is decoded in.
+pub type LoadKey = (NodeKey, ColorSpec);
 
 /// A node the loader could not decode, and why.
 #[derive(Debug, thiserror::Error)]
@@ -86,7 +88,7 @@ impl Loader {
         let (exit_tx, exited) = unbounded::<()>();
         let workers = (0..threads.max(1))
             .map(|i| {
-                let (ds, rx, tx) = (ds.clone(), req_rx.clone(), res_tx.clone());
+                let (ds, rx, tx, scale) = (ds.clone(), req_rx.clone(), res_tx.clone(), scale.clone());
                 let (cancelled, exit_tx) = (cancelled.clone(), exit_tx.clone());
                 std::thread::Builder::new()
                     .name(format!("loader-{i}"))
@@ -97,9 +99,9 @@ impl Loader {
                                 break;
                             }
                             let done = match job {
-                                Job::Node((key, mode)) => Done::Node(
-                                    decode(&ds, key, mode, &scale)
-                                        .map_err(|error| LoadFailure { key: (key, mode), error: Box::new(error) }),
+                                Job::Node((key, spec)) => Done::Node(
+                                    decode(&ds, key, spec, &scale)
+                                        .map_err(|error| LoadFailure { key: (key, spec), error: Box::new(error) }),
                                 ),
                                 Job::Page(key) => {
                                     Done::Page(PageLoaded { key, page: ds.load_page(key).map_err(Box::new) })
@@ -128,16 +130,17 @@ impl Loader {
 
     /// Asks for a node unless it is already on its way or the pipeline is full;
     /// returns whether the request was taken.
-    pub fn request(&mut self, key: NodeKey, mode: ColorMode) -> bool {
-        if self.in_flight.contains(&(key, mode)) {
+    pub fn request(&mut self, key: NodeKey, spec: impl Into<ColorSpec>) -> bool {
+        let spec: ColorSpec = spec.into();
+        if self.in_flight.contains(&(key, spec)) {
             return true;
         }
         if self.in_flight() >= self.max_in_flight {
             return false;
         }
-        let sent = self.requests.as_ref().is_some_and(|r| r.send(Job::Node((key, mode))).is_ok());
+        let sent = self.requests.as_ref().is_some_and(|r| r.send(Job::Node((key, spec))).is_ok());
         if sent {
-            self.in_flight.insert((key, mode));
+            self.in_flight.insert((key, spec));
         }
         sent
     }
@@ -163,8 +166,8 @@ impl Loader {
         self.pages_in_flight.iter().copied()
     }
 
-    pub fn is_loading(&self, key: NodeKey, mode: ColorMode) -> bool {
-        self.in_flight.contains(&(key, mode))
+    pub fn is_loading(&self, key: NodeKey, spec: impl Into<ColorSpec>) -> bool {
+        self.in_flight.contains(&(key, spec.into()))
     }
 
     /// Node and page requests in flight.
@@ -174,7 +177,7 @@ impl Loader {
 
     fn finish(&mut self, done: Done) -> Done {
         match &done {
-            Done::Node(Ok(node)) => self.in_flight.remove(&(node.key, node.mode)),
+            Done::Node(Ok(node)) => self.in_flight.remove(&(node.key, node.spec)),
             Done::Node(Err(failure)) => self.in_flight.remove(&failure.key),
             Done::Page(p) => self.pages_in_flight.remove(&p.key),
         };
@@ -258,7 +261,7 @@ mod tests {
 
     #[test]
     fn a_failure_carries_its_key_and_message() {
-        let key = (NodeKey::ROOT, ColorMode::Rgb);
+        let key = (NodeKey::ROOT, crate::stream::ColorMode::Rgb.into());
         let f =
             LoadFailure { key, error: Box::new(DatasetError::UnknownNode { path: "d".into(), key: NodeKey::ROOT }) };
         assert_eq!(f.key, key);

@@ -38,7 +38,8 @@ use crate::remote::{RemoteOptions, RemoteTotals};
 use crate::render::{DrawItem, FrameParams, GpuNode, PointVertex, RenderContext, RenderError, Renderer, NO_CHILD};
 use crate::stream::loader::{Done, LoadKey};
 use crate::stream::{
-    select, select_with_pages, ColorMode, ColorScale, DecodedNode, Hierarchy, Loader, NodeCache, SelectionParams,
+    select, select_with_pages, ColorMode, ColorScale, ColorSpec, DecodedNode, Hierarchy, Legend, Loader, NodeCache,
+    SelectionParams,
 };
 use glam::DVec3;
 use std::collections::{HashMap, HashSet};
@@ -53,7 +54,8 @@ pub struct SessionOptions {
     pub point_budget: u64,
     /// Nodes projecting smaller than this (pixels) are not drawn.
     pub min_node_px: f64,
-    pub color: ColorMode,
+    /// Colour mode, ramp and range.
+    pub color: ColorSpec,
     /// GPU memory for resident nodes; 0: twice the point budget's worth.
     pub gpu_budget_bytes: u64,
     /// Host memory for the hierarchy pages a paged dataset loads, as bytes
@@ -72,7 +74,7 @@ impl Default for SessionOptions {
         SessionOptions {
             point_budget: 5_000_000,
             min_node_px: 40.0,
-            color: ColorMode::Rgb,
+            color: ColorMode::Rgb.into(),
             gpu_budget_bytes: 0,
             hierarchy_budget_bytes: DEFAULT_HIERARCHY_BUDGET,
             upload_points_per_frame: 500_000,
@@ -189,6 +191,8 @@ struct Resident {
     gpu: GpuNode,
     origin: DVec3,
     spacing: f64,
+    /// Points per class, for a node decoded for classification.
+    class_counts: Option<Box<[u64; 256]>>,
 }
 
 pub struct Session {
@@ -206,6 +210,10 @@ pub struct Session {
     held: Option<DecodedNode>,
     pub options: SessionOptions,
     frame: u64,
+    /// The dataset's colour ranges (shared with the loaders), for the legend.
+    scale: ColorScale,
+    /// Points per class over the nodes the last frame drew (classification views).
+    drawn_classes: Box<[u64; 256]>,
 }
 
 impl Session {
@@ -226,7 +234,7 @@ impl Session {
         } else {
             options.loader_threads
         };
-        let loader = Loader::new(dataset.clone(), scale, threads, options.max_in_flight);
+        let loader = Loader::new(dataset.clone(), scale.clone(), threads, options.max_in_flight);
         let budget = if options.gpu_budget_bytes > 0 {
             options.gpu_budget_bytes
         } else {
@@ -244,6 +252,8 @@ impl Session {
             held: None,
             options,
             frame: 0,
+            scale,
+            drawn_classes: Box::new([0; 256]),
         }
     }
 
@@ -252,9 +262,17 @@ impl Session {
         self.dataset.hierarchy_loaded()
     }
 
-    /// The colour mode in effect (modes whose attribute is not stored fall back to elevation).
-    pub fn color(&self) -> ColorMode {
+    /// The colours in effect (modes whose attribute is not stored fall back to elevation).
+    pub fn color(&self) -> ColorSpec {
         self.options.color.resolve(&self.dataset)
+    }
+
+    /// The legend of the colours in effect: the ramp and its range, or the
+    /// classes of the points the last frame drew ("in view": the stored
+    /// points of the drawn nodes, a view's LOD sample, not the dataset's
+    /// count); `None` for RGB.
+    pub fn legend(&self) -> Option<Legend> {
+        self.scale.legend(&self.color(), &self.dataset, &self.drawn_classes, "points in view")
     }
 
     /// A camera whose frame the dataset fills ([`Camera::framing_points`]
@@ -340,7 +358,7 @@ impl Session {
                     continue;
                 }
             };
-            if !wanted.contains(&node.key) || node.mode != color {
+            if !wanted.contains(&node.key) || node.spec != color {
                 continue; // the view moved on; it will be requested again if needed
             }
             let points = node.positions.len() as u64;
@@ -361,7 +379,7 @@ impl Session {
             let bytes = gpu.bytes();
             self.cache.insert(
                 (node.key, color),
-                Resident { gpu, origin: node.origin, spacing: node.spacing },
+                Resident { gpu, origin: node.origin, spacing: node.spacing, class_counts: node.class_counts },
                 bytes,
                 frame,
             );
@@ -403,6 +421,10 @@ impl Session {
         keys.sort_by_cached_key(|k| distance(k).to_bits());
         let resident: Vec<(NodeKey, &Resident)> =
             keys.iter().filter_map(|k| self.cache.peek(&(*k, color)).map(|r| (*k, r))).collect();
+        let mut classes = [0u64; 256];
+        for counts in resident.iter().filter_map(|(_, r)| r.class_counts.as_deref()) {
+            classes.iter_mut().zip(counts).for_each(|(a, b)| *a += b);
+        }
         // The tree of drawn nodes, for the per-point size of both paths: each
         // item's drawn children by octant, as indices into the items.
         let index: HashMap<NodeKey, u32> = resident.iter().enumerate().map(|(i, (k, _))| (*k, i as u32)).collect();
@@ -427,6 +449,7 @@ impl Session {
         stats.splat_gpu_ms = gpu.map(|g| g.splat_ms);
         stats.fill_gpu_ms = gpu.map(|g| g.fill_ms);
         drop(items);
+        *self.drawn_classes = classes;
 
         // 5. evict nodes past the GPU budget, pages past the hierarchy's
         self.cache.evict(frame);
@@ -515,7 +538,7 @@ impl Session {
     /// Requests the hierarchy pages the view reached and have not failed,
     /// then the selected nodes that are neither resident, held nor failed,
     /// in order, until the loader is full.
-    fn request(&mut self, selected: &[crate::stream::Selected], pages: &[NodeKey], color: ColorMode) {
+    fn request(&mut self, selected: &[crate::stream::Selected], pages: &[NodeKey], color: ColorSpec) {
         for k in pages {
             if self.hierarchy.unloaded_pages.contains(k)
                 && !self.failed_pages.contains_key(k)
@@ -524,7 +547,7 @@ impl Session {
                 return;
             }
         }
-        let held = self.held.as_ref().map(|n| (n.key, n.mode));
+        let held = self.held.as_ref().map(|n| (n.key, n.spec));
         for s in selected {
             let key = (s.key, color);
             if !self.cache.contains(&key)

@@ -365,7 +365,8 @@ impl Viewer {
             gpu_memory: self.session.gpu_memory(),
             compute_bytes: gpu.renderer.compute_bytes(),
             adapter: &gpu.adapter,
-            color_in_effect: self.session.color(),
+            color_in_effect: self.session.color().mode,
+            legend: self.session.legend(),
             scripted: self.script.as_ref().map(|s| (s.done, s.frames)),
             shade_ms: self.shade_ms,
         };

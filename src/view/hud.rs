@@ -9,8 +9,8 @@
 use super::settings::{color_name, splat_name, Settings, COLOR_MODES, POINT_BUDGET_RANGE, POINT_SIZE_RANGE};
 use crate::render::SplatMode;
 use crate::shading::Shading;
-use crate::stream::ColorMode;
 use crate::stream::FrameStats;
+use crate::stream::{ColorMode, Legend, Ramp};
 use std::time::Instant;
 
 /// Frames further apart than this (an idle viewer) do not count towards the rate.
@@ -58,6 +58,8 @@ pub struct HudInfo<'a> {
     pub adapter: &'a str,
     /// The colour mode in effect (a mode whose attribute is missing falls back).
     pub color_in_effect: ColorMode,
+    /// The legend of the colours in effect ([`crate::stream::Session::legend`]).
+    pub legend: Option<Legend>,
     /// Scripted run: (frame, of frames).
     pub scripted: Option<(usize, usize)>,
     /// GPU ms of the shading pass in the last frame, when measured.
@@ -159,6 +161,19 @@ fn panel(ui: &mut egui::Ui, settings: &mut Settings, info: &HudInfo<'_>) {
     if info.color_in_effect != settings.color {
         ui.small(format!("not stored: showing {}", color_name(info.color_in_effect)));
     }
+    if info.color_in_effect.is_scalar() {
+        let now = settings.ramp.unwrap_or(info.color_in_effect.default_ramp());
+        egui::ComboBox::from_id_salt("pointao-ramp").selected_text(now.name()).show_ui(ui, |ui| {
+            for r in Ramp::ALL {
+                if ui.selectable_label(now == r, r.name()).clicked() {
+                    settings.ramp = Some(r);
+                }
+            }
+        });
+    }
+    if let Some(legend) = &info.legend {
+        legend_ui(ui, legend);
+    }
     ui.add_space(6.0);
 
     ui.label("Splats");
@@ -197,7 +212,7 @@ fn panel(ui: &mut egui::Ui, settings: &mut Settings, info: &HudInfo<'_>) {
             "Q / E  down / up",
             "mouse button held  look",
             "wheel  speed, Shift  ×4",
-            "1–4 / C  colour mode",
+            "1–8 / C  colour mode, R  ramp",
             "P  splat path, B  blend (compute)",
             "+ / -  point size",
             "[ / ]  point budget",
@@ -207,6 +222,45 @@ fn panel(ui: &mut egui::Ui, settings: &mut Settings, info: &HudInfo<'_>) {
             ui.small(line);
         }
     });
+}
+
+/// The legend in the panel: the ramp as a bar with its range, or a row per class.
+fn legend_ui(ui: &mut egui::Ui, legend: &Legend) {
+    let colour = |c: u32| egui::Color32::from_rgb(c as u8, (c >> 8) as u8, (c >> 16) as u8);
+    match legend {
+        Legend::Ramp { title, unit, ramp, range, sqrt } => {
+            let (rect, _) =
+                ui.allocate_exact_size(egui::vec2(ui.available_width().min(200.0), 14.0), egui::Sense::hover());
+            // Thin vertical strips: egui fills rectangles, not gradients.
+            const STRIPS: usize = 100;
+            let w = rect.width() / STRIPS as f32;
+            for i in 0..STRIPS {
+                let t = (i as f32 + 0.5) / STRIPS as f32;
+                let x = rect.left() + i as f32 * w;
+                let strip = egui::Rect::from_min_max(egui::pos2(x, rect.top()), egui::pos2(x + w + 0.5, rect.bottom()));
+                ui.painter().rect_filled(strip, 0.0, colour(ramp.rgba(t)));
+            }
+            let stretch = if *sqrt { ", √ stretch" } else { "" };
+            let unit = if unit.is_empty() { String::new() } else { format!(" {unit}") };
+            ui.small(format!(
+                "{title}: {} – {}{unit}{stretch}",
+                Legend::label(range, range.lo),
+                Legend::label(range, range.hi)
+            ));
+        }
+        Legend::Classes { rows, counted } => {
+            egui::Grid::new("pointao-legend-classes").num_columns(3).spacing([6.0, 2.0]).show(ui, |ui| {
+                for row in rows {
+                    let (rect, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
+                    ui.painter().rect_filled(rect, 2.0, colour(row.color));
+                    ui.small(format!("{} {}", row.class, row.name));
+                    ui.small(count(row.count));
+                    ui.end_row();
+                }
+            });
+            ui.small(format!("counts: {counted}"));
+        }
+    }
 }
 
 /// 1234 → "1234", 12_345 → "12.3 k", 5_000_000 → "5.00 M".
@@ -257,6 +311,13 @@ mod tests {
             compute_bytes: 0,
             adapter: "test",
             color_in_effect: ColorMode::Elevation,
+            legend: Some(Legend::Ramp {
+                title: "Elevation",
+                unit: "m",
+                ramp: Ramp::Classic,
+                range: crate::stream::ColorRange::new(0.0, 10.0).unwrap(),
+                sqrt: false,
+            }),
             scripted: None,
             shade_ms: Some(1.5),
         };

@@ -8,8 +8,8 @@
 //! fill, and whether the shading reads normals).
 
 use crate::render::{FrameParams, SplatMode, DEFAULT_BLEND, DEFAULT_FILL};
-use crate::stream::ColorMode;
 use crate::stream::SessionOptions;
+use crate::stream::{ColorMode, ColorRange, ColorSpec, Ramp};
 use winit::keyboard::KeyCode;
 
 /// Range of the point budget slider and keys.
@@ -17,9 +17,20 @@ pub const POINT_BUDGET_RANGE: (u64, u64) = (10_000, 100_000_000);
 /// Range of the point size slider and keys (multiple of the node spacing).
 pub const POINT_SIZE_RANGE: (f32, f32) = (0.1, 8.0);
 
-/// Every colour mode, in the order of the keys 1–4.
-pub const COLOR_MODES: [ColorMode; 4] =
-    [ColorMode::Rgb, ColorMode::Intensity, ColorMode::Elevation, ColorMode::Classification];
+/// Every colour mode, in the order of the keys 1–8.
+pub const COLOR_MODES: [ColorMode; 8] = ColorMode::ALL;
+
+/// The keys that pick a colour mode, in the order of [`COLOR_MODES`].
+const COLOR_KEYS: [KeyCode; 8] = [
+    KeyCode::Digit1,
+    KeyCode::Digit2,
+    KeyCode::Digit3,
+    KeyCode::Digit4,
+    KeyCode::Digit5,
+    KeyCode::Digit6,
+    KeyCode::Digit7,
+    KeyCode::Digit8,
+];
 
 use crate::shading::{ShadeParams, Shading};
 
@@ -29,6 +40,10 @@ pub struct Settings {
     pub point_budget: u64,
     pub splat: SplatMode,
     pub color: ColorMode,
+    /// The ramp of scalar modes; `None`: each mode's default.
+    pub ramp: Option<Ramp>,
+    /// A range given on the command line, and the mode it is for (other modes take the dataset's).
+    pub range: Option<(ColorMode, ColorRange)>,
     pub point_size: f32,
     /// Compute path: blend the colours of the nearest surface.
     pub blend: bool,
@@ -48,7 +63,9 @@ impl Settings {
         Settings {
             point_budget: session.point_budget.clamp(POINT_BUDGET_RANGE.0, POINT_BUDGET_RANGE.1),
             splat,
-            color: session.color,
+            color: session.color.mode,
+            ramp: session.color.ramp,
+            range: session.color.range.map(|r| (session.color.mode, r)),
             point_size: point_size.clamp(POINT_SIZE_RANGE.0, POINT_SIZE_RANGE.1),
             blend: DEFAULT_BLEND,
             fill: DEFAULT_FILL,
@@ -60,20 +77,22 @@ impl Settings {
 
     /// A key press; returns whether it changed a setting.
     ///
-    /// `1`–`4` colour by RGB / intensity / elevation / classification, `C`
-    /// cycles the colour mode, `P` switches the splat path (quad ↔ compute),
+    /// `1`–`8` colour by RGB / intensity / elevation / classification /
+    /// return number / source ID / GPS time / density, `C` cycles the colour
+    /// mode, `R` the ramp, `P` switches the splat path (quad ↔ compute),
     /// `B` blends colours on/off (compute path),
     /// `+`/`-` scale the point size, `]`/`[` double/halve the point budget,
     /// `F1` shows/hides the panel, `H` the HUD.
     pub fn apply_key(&mut self, code: KeyCode) -> bool {
         let before = *self;
         match code {
-            KeyCode::Digit1 | KeyCode::Digit2 | KeyCode::Digit3 | KeyCode::Digit4 => {
-                let i = [KeyCode::Digit1, KeyCode::Digit2, KeyCode::Digit3, KeyCode::Digit4]
-                    .iter()
-                    .position(|k| *k == code)
-                    .unwrap_or(0);
-                self.color = COLOR_MODES[i];
+            code if COLOR_KEYS.contains(&code) => {
+                self.color = COLOR_MODES[COLOR_KEYS.iter().position(|k| *k == code).unwrap_or(0)];
+            }
+            KeyCode::KeyR => {
+                let now = self.ramp.unwrap_or(self.color.default_ramp());
+                let i = Ramp::ALL.iter().position(|r| *r == now).unwrap_or(0);
+                self.ramp = Some(Ramp::ALL[(i + 1) % Ramp::ALL.len()]);
             }
             KeyCode::KeyC => {
                 let i = COLOR_MODES.iter().position(|m| *m == self.color).unwrap_or(0);
@@ -97,6 +116,12 @@ impl Settings {
         *self != before
     }
 
+    /// The colours asked for: the mode, the ramp, and the command line's range where it is for this mode.
+    pub fn color_spec(&self) -> ColorSpec {
+        let range = self.range.filter(|(m, _)| *m == self.color).map(|(_, r)| r);
+        ColorSpec { mode: self.color, ramp: self.ramp, range }
+    }
+
     fn scale_point_size(&mut self, f: f32) {
         self.point_size = (self.point_size * f).clamp(POINT_SIZE_RANGE.0, POINT_SIZE_RANGE.1);
     }
@@ -109,7 +134,7 @@ impl Settings {
     /// Copies the settings into the session's options and a frame's parameters.
     pub fn apply(&self, session: &mut SessionOptions, params: &mut FrameParams) {
         session.point_budget = self.point_budget;
-        session.color = self.color;
+        session.color = self.color_spec();
         params.splat = self.splat;
         params.point_size = self.point_size;
         params.blend = self.blend;
@@ -120,12 +145,7 @@ impl Settings {
 
 /// A short name for a colour mode, for the panel and the HUD.
 pub fn color_name(mode: ColorMode) -> &'static str {
-    match mode {
-        ColorMode::Rgb => "RGB",
-        ColorMode::Intensity => "Intensity",
-        ColorMode::Elevation => "Elevation",
-        ColorMode::Classification => "Classification",
-    }
+    mode.name()
 }
 
 /// A short name for a splat path.
@@ -150,7 +170,14 @@ mod tests {
         assert!(s.apply_key(KeyCode::KeyC));
         assert_eq!(s.color, ColorMode::Classification);
         assert!(s.apply_key(KeyCode::KeyC));
+        assert_eq!(s.color, ColorMode::ReturnNumber);
+        assert!(s.apply_key(KeyCode::Digit8));
+        assert_eq!(s.color, ColorMode::Density);
+        assert!(s.apply_key(KeyCode::KeyC));
         assert_eq!(s.color, ColorMode::Rgb);
+        assert!(s.apply_key(KeyCode::Digit8));
+        assert!(s.apply_key(KeyCode::KeyR));
+        assert_eq!(s.color_spec().ramp(), Ramp::Turbo, "viridis (density's default) → turbo");
         assert!(s.apply_key(KeyCode::KeyP));
         assert_eq!(s.splat, SplatMode::Compute);
         assert!(s.apply_key(KeyCode::KeyB));
@@ -166,6 +193,21 @@ mod tests {
     }
 
     #[test]
+    fn a_command_line_range_holds_for_its_mode_only() {
+        let range = ColorRange::new(100.0, 200.0).unwrap();
+        let opts = SessionOptions {
+            color: ColorSpec { mode: ColorMode::Elevation, ramp: Some(Ramp::Turbo), range: Some(range) },
+            ..SessionOptions::default()
+        };
+        let mut s = Settings::new(&opts, SplatMode::Quad, 1.0);
+        assert_eq!(s.color_spec(), opts.color);
+        s.apply_key(KeyCode::Digit2);
+        assert_eq!(s.color_spec(), ColorSpec { mode: ColorMode::Intensity, ramp: Some(Ramp::Turbo), range: None });
+        s.apply_key(KeyCode::Digit3);
+        assert_eq!(s.color_spec().range, Some(range));
+    }
+
+    #[test]
     fn apply_reaches_session_and_frame() {
         let mut s = Settings::new(&SessionOptions::default(), SplatMode::Quad, 1.0);
         s.apply_key(KeyCode::KeyP);
@@ -176,7 +218,7 @@ mod tests {
         let cam = Camera::new(DVec3::ZERO, DVec3::Y, 60.0);
         let mut params = FrameParams::new(&cam, 64, 64);
         s.apply(&mut opts, &mut params);
-        assert_eq!(opts.color, ColorMode::Intensity);
+        assert_eq!(opts.color, ColorMode::Intensity.into());
         assert_eq!(opts.point_budget, SessionOptions::default().point_budget / 2);
         assert_eq!(params.splat, SplatMode::Compute);
         assert_eq!(params.blend, !DEFAULT_BLEND);

@@ -13,6 +13,7 @@ mod ao_cost;
 mod ao_defaults;
 mod bad_input;
 mod codec;
+mod colour;
 mod copc;
 mod fill;
 mod octree;

@@ -417,7 +417,7 @@ fn failed_node_load_leaves_in_flight() {
     let (ok, failed) = load_all(&ds);
     assert_eq!(ok.len(), ds.nodes.len() - 1);
     assert_eq!(failed.len(), 1);
-    assert_eq!(failed[0].key, (key, ColorMode::Rgb));
+    assert_eq!(failed[0].key, (key, ColorMode::Rgb.into()));
     assert!(failed[0].to_string().contains("position block"), "{}", failed[0]);
 
     // A key the hierarchy does not have comes back as an error too, never as silence.
@@ -425,7 +425,7 @@ fn failed_node_load_leaves_in_flight() {
     let absent = pointao::dataset::NodeKey { level: 19, x: 1, y: 2, z: 3 };
     assert!(loader.request(absent, ColorMode::Intensity));
     let r = loader.wait().expect("the request comes back");
-    assert_eq!(r.err().map(|f| f.key), Some((absent, ColorMode::Intensity)));
+    assert_eq!(r.err().map(|f| f.key), Some((absent, ColorMode::Intensity.into())));
     assert_eq!(loader.in_flight(), 0);
     assert!(loader.wait().is_none(), "nothing left to wait for");
 }
