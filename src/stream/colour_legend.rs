@@ -176,6 +176,9 @@ mod tests {
             }
         }
         assert!(inside as u32 > w * h / 2, "{inside} of {} pixels drawn", w * h);
-        assert!(x0 <= MARGIN && y0 + h + MARGIN >= 200 && w < 320 * 3 / 5 && h < 200 / 2, "a corner: {x0},{y0} {w}x{h}");
+        assert!(
+            x0 <= MARGIN && y0 + h + MARGIN >= 200 && w < 320 * 3 / 5 && h < 200 / 2,
+            "a corner: {x0},{y0} {w}x{h}"
+        );
     }
 }
