@@ -315,17 +315,23 @@ impl Legend {
         Legend::Classes { rows, counted }
     }
 
-    /// The label of a ramp end, at a precision its range needs.
+    /// The label of a ramp end, at a precision its range needs (none for a range of whole numbers: IDs, returns).
     pub fn label(range: &ColorRange, v: f64) -> String {
         let span = range.hi - range.lo;
-        let decimals = if span >= 100.0 {
+        let decimals = if span >= 100.0 || (range.lo.fract() == 0.0 && range.hi.fract() == 0.0) {
             0
         } else if span >= 1.0 {
             1
         } else {
             3
         };
-        format!("{v:.decimals$}")
+        let text = format!("{v:.decimals$}");
+        // -0.3 at no decimals is "0", not "-0".
+        if text.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+            text.trim_start_matches('-').to_string()
+        } else {
+            text
+        }
     }
 }
 
@@ -360,6 +366,18 @@ mod tests {
         assert_eq!(set.len(), 3);
         assert_eq!(base.ramp(), Ramp::Viridis);
         assert_eq!(ColorSpec::from(ColorMode::Elevation).ramp(), Ramp::Classic);
+    }
+
+    #[test]
+    fn labels_take_the_precision_of_their_range() {
+        let ids = ColorRange::new(7326.0, 7327.0).unwrap();
+        assert_eq!(Legend::label(&ids, ids.lo), "7326");
+        let z = ColorRange::new(406.26, 520.51).unwrap();
+        assert_eq!(Legend::label(&z, z.lo), "406");
+        let d = ColorRange::new(0.043, 0.359).unwrap();
+        assert_eq!(Legend::label(&d, d.hi), "0.359");
+        let low = ColorRange::new(-0.3, 227.0).unwrap();
+        assert_eq!(Legend::label(&low, low.lo), "0");
     }
 
     #[test]
