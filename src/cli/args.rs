@@ -301,7 +301,7 @@ pub struct ViewArgs {
     /// Vertical field of view, degrees (0 < fov < 180).
     #[arg(long, default_value_t = pointao::camera::DEFAULT_FOV_DEGREES)]
     pub fov: f64,
-    /// How points are coloured (rgb falls back to elevation where a scan has no colour).
+    /// How points are coloured (a mode whose attribute the scan does not store falls back to elevation).
     #[arg(long, value_enum, default_value_t = ColorArg::Rgb)]
     pub color: ColorArg,
     /// Colour ramp of a scalar --color (default: classic for elevation, grey for intensity, else viridis).

@@ -70,11 +70,10 @@ impl ColorScale {
         intensity.sort_unstable();
         let intensity_max = intensity.get(intensity.len().saturating_sub(1) * 99 / 100).copied().unwrap_or(65535);
         let format = ds.metadata.point_format;
+        let returns_size =
+            ds.metadata.attribute_index(AttributeKind::Returns).map_or(1, |i| ds.metadata.attributes[i].size);
         let most_returns = block(AttributeKind::Returns)
-            .map(|b| {
-                let size = b.len() / root.map_or(1, |r| r.points.max(1) as usize);
-                b.chunks_exact(size.max(1)).map(|c| returns_of(format, c[0]).1).max().unwrap_or(1)
-            })
+            .map(|b| b.chunks_exact(returns_size.max(1)).map(|c| returns_of(format, c[0]).1).max().unwrap_or(1))
             .unwrap_or(1);
         let gps = block(AttributeKind::GpsTime).unwrap_or_default();
         let ranges = ScalarRanges {
