@@ -10,7 +10,7 @@
 //! [`Ramp::Classic`], the blue → green → yellow → red ramp elevation has
 //! always had (the README's images use it), kept as elevation's default.
 //! Each scalar's default range comes from the dataset ([`ScalarRanges`]):
-//! the z bounds for elevation, the root node's sample for the rest (a
+//! the z bounds for elevation, the coarsest nodes' points for the rest (a
 //! spatially even sample of the whole scan), or the density index's
 //! percentiles ([`super::density`]).
 
@@ -234,7 +234,7 @@ impl ColorSpec {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScalarRanges {
     pub elevation: ColorRange,
-    /// 0 to the root sample's 99th percentile: a few specular returns do not turn everything dark.
+    /// 0 to the coarse sample's 99th percentile: a few specular returns do not turn everything dark.
     pub intensity: ColorRange,
     pub return_number: ColorRange,
     pub source_id: ColorRange,

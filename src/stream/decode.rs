@@ -40,8 +40,11 @@ impl ColorSpec {
     }
 }
 
-/// Dataset-wide colour scaling, measured once from the root node (defaults
-/// where the root cannot be read: loading it then reports the error), and
+/// Points of the coarsest nodes [`ColorScale::for_dataset`] measures ranges over (a few nodes, a few ms).
+pub const RANGE_SAMPLE_POINTS: usize = 50_000;
+
+/// Dataset-wide colour scaling, measured once from the coarsest nodes (defaults
+/// where they cannot be read: loading them then reports the error), and
 /// the density index, built the first time a density view needs it.
 #[derive(Debug, Clone)]
 pub struct ColorScale {
@@ -54,8 +57,21 @@ pub struct ColorScale {
 impl ColorScale {
     pub fn for_dataset(ds: &Dataset) -> ColorScale {
         let (z_min, z_max) = ds.metadata.bounds.map(|b| (b.min[2], b.max[2])).unwrap_or((0.0, 1.0));
-        let root = ds.root();
-        let block = |kind| root.and_then(|r| ds.read_attribute(r, kind).ok().flatten());
+        // The coarsest nodes, breadth-first, to at least RANGE_SAMPLE_POINTS: the root alone can be a handful
+        // of points where a file's header bounds make the cube far larger than the scan.
+        let mut sample = Vec::new();
+        let mut points = 0;
+        for n in &ds.nodes {
+            if points >= RANGE_SAMPLE_POINTS {
+                break;
+            }
+            points += n.points as usize;
+            sample.push(n);
+        }
+        let block = |kind| -> Option<Vec<u8>> {
+            let blocks: Vec<Vec<u8>> = sample.iter().map_while(|n| ds.read_attribute(n, kind).ok().flatten()).collect();
+            (!blocks.is_empty()).then(|| blocks.concat())
+        };
         let u16s = |kind| -> Vec<u16> {
             block(kind)
                 .map(|b| b.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect())

@@ -21,17 +21,24 @@ fn las_values(path: &std::path::Path) -> HashMap<[i64; 3], (u16, u8, u16, f64, f
 }
 
 /// Each scalar mode's colour of every point of a converted real scan
-/// (simple.las, point format 3) is its ramp at the value the las crate
-/// reads for that point, over the dataset's range (z: the bounds laspy
-/// reports), or over a `--range`, clamped at its ends.
+/// (simple.las, point format 3; a format 6 file, whose returns take 4 bits)
+/// is its ramp at the value the las crate reads for that point, over the
+/// dataset's range (z: the bounds laspy reports), or over a `--range`,
+/// clamped at its ends.
 #[test]
 fn scalar_modes_colour_a_real_scan_by_its_values() {
+    for file in ["simple.las", "formats/pt6_v0.las"] {
+        scalar_modes_colour_by_values(file);
+    }
+}
+
+fn scalar_modes_colour_by_values(file: &str) {
     let dir = tmp();
-    let src = data("simple.las");
+    let src = data(file);
     convert_to(std::slice::from_ref(&src), &dir.path().join("ds"), &small_opts());
     let ds = Dataset::open(&dir.path().join("ds")).unwrap();
     let scale = ColorScale::for_dataset(&ds);
-    let row = manifest().into_iter().find(|r| r.file == "simple.las").unwrap();
+    let row = manifest().into_iter().find(|r| r.file == file).unwrap();
     let z = scale.ranges.elevation;
     assert!(
         (z.lo - row.min[2]).abs() < 0.006 && (z.hi - row.max[2]).abs() < 0.006,
@@ -54,24 +61,32 @@ fn scalar_modes_colour_a_real_scan_by_its_values() {
         let (mut seen, mut colours) = (0, std::collections::HashSet::new());
         for n in &ds.nodes {
             let node = decode(&ds, n.key, spec, &scale).unwrap();
-            for (p, c) in node.positions.iter().zip(&node.colors) {
-                let at: [i64; 3] = std::array::from_fn(|a| ((node.origin[a] + f64::from(p[a])) / 0.01).round() as i64);
-                let (intensity, ret, source, gps, z) = want[&at];
+            // Exact positions: pt6_v0.las's header bounds make a cube of 2,700 km, past f32's centimetres.
+            let exact = ds.world_positions(n).unwrap();
+            for ((p, c), drawn) in exact.iter().zip(&node.colors).zip(&node.positions) {
+                let at: [i64; 3] = std::array::from_fn(|a| (p[a] / 0.01).round() as i64);
+                let (intensity, ret, source, gps, z) =
+                    *want.get(&at).unwrap_or_else(|| panic!("{file}: {at:?} is no point of the las crate's reading"));
                 let expected = match spec.mode {
                     ColorMode::Intensity => spec.ramp().rgba(range.t(f64::from(intensity)).sqrt()),
-                    ColorMode::Elevation => spec.ramp().rgba(range.t(z)),
+                    // The height the GPU draws (f32 from the node's corner: 6 cm steps 1,000 km from that corner).
+                    ColorMode::Elevation => {
+                        let drawn_z = node.origin.z + f64::from(drawn[2]);
+                        assert!((drawn_z - z).abs() < 0.07, "{file}: z {z} drawn at {drawn_z}");
+                        spec.ramp().rgba(range.t(drawn_z))
+                    }
                     ColorMode::ReturnNumber => spec.ramp().rgba(range.t(f64::from(ret))),
                     ColorMode::SourceId => spec.ramp().rgba(range.t(f64::from(source))),
                     _ => spec.ramp().rgba(range.t(gps)),
                 };
-                assert_eq!(*c, expected, "{spec:?} at {at:?}");
+                assert_eq!(*c, expected, "{file}: {spec:?} at {at:?}");
                 assert_eq!(c >> 24, 0xff, "opaque");
                 colours.insert(*c);
                 seen += 1;
             }
         }
         assert_eq!(seen, want.len(), "{spec:?}: every point decoded");
-        assert!(colours.len() > 1, "{spec:?}: the ramp spans the data ({range:?})");
+        assert!(colours.len() > 1, "{file}: {spec:?}: the ramp spans the data ({range:?})");
         if spec.range == Some(narrow) {
             // Times either side of the middle third take the ramp's end colours.
             assert!(colours.contains(&Ramp::Grey.rgba(0.0)) && colours.contains(&Ramp::Grey.rgba(1.0)), "clamped");
