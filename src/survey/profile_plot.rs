@@ -14,7 +14,7 @@ use crate::bench::plot::{
     draw_axes, draw_text, linear_ticks, x_label_area, y_label_area, Axes, Canvas, PlotError, INK,
 };
 use crate::progress::{count, number};
-use crate::stream::decode::{class_color, ramp};
+use crate::stream::colour::{class_color, Ramp};
 use plotters::element::Rectangle;
 use plotters::style::text_anchor::HPos;
 use plotters::style::{Color, RGBColor};
@@ -103,7 +103,7 @@ pub fn draw(
     let classified = points.iter().any(|p| p.point.classification.is_some());
     let colour = |p: &ProfilePoint| match p.point.classification {
         Some(c) => rgb(class_color(c)),
-        None => rgb(ramp(((p.point.z - z0) / (z1 - z0).max(f64::MIN_POSITIVE)) as f32)),
+        None => rgb(Ramp::Classic.rgba(((p.point.z - z0) / (z1 - z0).max(f64::MIN_POSITIVE)) as f32)),
     };
     let mut classes = [0u64; 256];
     points.iter().filter_map(|p| p.point.classification).for_each(|c| classes[usize::from(c)] += 1);
@@ -168,7 +168,7 @@ pub fn draw(
             let steps = 5;
             for s in (0..=steps).rev() {
                 let t = f64::from(s) / f64::from(steps);
-                swatch(root, ly, rgb(ramp(t as f32)))?;
+                swatch(root, ly, rgb(Ramp::Classic.rgba(t as f32)))?;
                 let text = format!("{:.2}", z0 + t * (z1 - z0));
                 draw_text(root, &text, (lx + 18, ly), 13.0, &INK, HPos::Left)?;
                 ly += 20;

@@ -10,6 +10,7 @@
 
 use crate::camera::Camera;
 use crate::dataset::{ClassSet, ClipBox, Dataset, PointFilter};
+use crate::stream::colour::class_name;
 use crate::stream::Picked;
 use crate::survey::geojson::{Bookmark, SurveyFile};
 use crate::survey::measure::{Kind, LinearUnit, Measurement};
@@ -77,32 +78,6 @@ pub struct Tools {
     /// Where "Save" writes the measurements and bookmarks (GeoJSON), and what became of the last save.
     pub file: Option<std::path::PathBuf>,
     pub saved: Option<String>,
-}
-
-/// ASPRS class names (LAS 1.4 table 17).
-pub fn class_name(class: u8) -> &'static str {
-    match class {
-        0 => "created, never classified",
-        1 => "unclassified",
-        2 => "ground",
-        3 => "low vegetation",
-        4 => "medium vegetation",
-        5 => "high vegetation",
-        6 => "building",
-        7 => "low point (noise)",
-        8 => "model key point",
-        9 => "water",
-        10 => "rail",
-        11 => "road surface",
-        12 => "overlap",
-        13 => "wire guard",
-        14 => "wire conductor",
-        15 => "transmission tower",
-        16 => "wire connector",
-        17 => "bridge deck",
-        18 => "high noise",
-        _ => "user defined",
-    }
 }
 
 impl Tools {
@@ -251,7 +226,7 @@ impl Tools {
         if !self.classes.is_empty() {
             egui::CollapsingHeader::new("Classes").default_open(true).show(ui, |ui| {
                 for (c, on) in &mut self.classes {
-                    let rgba = crate::stream::decode::class_color(*c).to_le_bytes();
+                    let rgba = crate::stream::colour::class_color(*c).to_le_bytes();
                     ui.horizontal(|ui| {
                         let (rect, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
                         ui.painter().rect_filled(rect, 2.0, egui::Color32::from_rgb(rgba[0], rgba[1], rgba[2]));

@@ -221,7 +221,7 @@ fn profile_png_is_a_side_view_in_the_class_colours() {
     let img = image::open(&out).unwrap().to_rgb8();
     assert_eq!(img.dimensions(), (1600, 600));
     // Ground (class 2) points are drawn in the ground colour.
-    let ground = pointao::stream::decode::class_color(2).to_le_bytes();
+    let ground = pointao::stream::colour::class_color(2).to_le_bytes();
     let n = img.pixels().filter(|p| p.0 == [ground[0], ground[1], ground[2]]).count();
     assert!(n > 500, "{n} ground pixels");
     let small = d.path().join("small.png");

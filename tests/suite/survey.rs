@@ -218,7 +218,7 @@ fn gpu_filters_draw_only_what_passes_and_upload_nothing() {
     common::convert_to(&[las], &ds, &common::small_opts());
     let ctx = common::gpu_context();
     let options = SessionOptions {
-        color: pointao::stream::ColorMode::Classification,
+        color: pointao::stream::ColorMode::Classification.into(),
         tags: true,
         min_node_px: 1.0,
         ..SessionOptions::default()
@@ -227,8 +227,8 @@ fn gpu_filters_draw_only_what_passes_and_upload_nothing() {
     let camera = Camera::new(DVec3::new(5e6, 4_999_960.0, 140.0), DVec3::new(5e6, 5e6, 100.0), 60.0);
     let (w, h) = (160, 120);
     let mut renderer = Renderer::new(ctx, w, h);
-    let roof = pointao::stream::decode::class_color(6).to_le_bytes();
-    let ground = pointao::stream::decode::class_color(2).to_le_bytes();
+    let roof = pointao::stream::colour::class_color(6).to_le_bytes();
+    let ground = pointao::stream::colour::class_color(2).to_le_bytes();
     for splat in [SplatMode::Compute, SplatMode::Quad] {
         let base = FrameParams { blend: false, fill: false, ..FrameParams::new(&camera, w, h).with_splat(splat) };
         session.converge(ctx, &mut renderer, &camera, &base).unwrap();
