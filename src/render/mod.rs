@@ -56,7 +56,7 @@ pub use timer::GpuTimes;
 pub use blit::BlitPass;
 pub use context::RenderContext;
 pub use gbuffer::GBuffer;
-pub use node::GpuNode;
+pub use node::{GpuNode, GPU_BYTES_PER_POINT};
 pub(crate) use renderer::rgba_image;
 pub use renderer::Renderer;
 pub use shader_structs::PointVertex;

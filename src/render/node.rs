@@ -1,7 +1,8 @@
 //! Node points on the GPU: a pool of a few large storage buffers,
 //! sub-allocated per node.
 //!
-//! Every node's [`PointVertex`]es (16 bytes a point) live in a range of one
+//! Every node's [`PointVertex`]es (16 bytes a point, and a 4-byte tag word in
+//! a buffer beside each pool buffer) live in a range of one
 //! of the renderer's pool buffers, usable both as the quad path's instance
 //! vertex buffer (bound at the range's offset) and as the compute path's
 //! storage buffer (one bind group per pool buffer, so a frame rasterizes all
@@ -27,6 +28,9 @@ use std::sync::{Arc, Mutex, MutexGuard};
 pub(crate) const MIN_POOL_POINTS: u32 = 1 << 20;
 
 const POINT_BYTES: u64 = std::mem::size_of::<PointVertex>() as u64;
+
+/// GPU memory a point takes: its vertex and its tag word ([`super::filter::PointTag`]).
+pub const GPU_BYTES_PER_POINT: u64 = POINT_BYTES + 4;
 
 /// Zero tag words, written where a node comes without tags.
 static ZERO_TAGS: [u32; 16384] = [0; 16384];
@@ -206,7 +210,7 @@ impl PointPool {
             })
             .collect();
         drop(state);
-        GpuNode { chunks, pool: Some(self.state.clone()), points: count, bytes: u64::from(count) * (POINT_BYTES + 4) }
+        GpuNode { chunks, pool: Some(self.state.clone()), points: count, bytes: u64::from(count) * GPU_BYTES_PER_POINT }
     }
 
     fn allocate(

@@ -247,7 +247,7 @@ impl Session {
         let budget = if options.gpu_budget_bytes > 0 {
             options.gpu_budget_bytes
         } else {
-            2 * options.point_budget * std::mem::size_of::<PointVertex>() as u64
+            2 * options.point_budget * crate::render::GPU_BYTES_PER_POINT
         };
         let cache = NodeCache::new(budget);
         Session {

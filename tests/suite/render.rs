@@ -508,7 +508,7 @@ fn nodes_split_over_buffers_draw_like_one() {
     let empty: GpuNode = renderer.upload(ctx, &[]);
     assert_eq!((empty.points(), empty.bytes(), empty.buffers()), (0, 0, 0));
     let node = renderer.upload(ctx, &[PointVertex::default(); 1000]);
-    assert_eq!((node.points(), node.bytes(), node.buffers()), (1000, 16_000, 1));
+    assert_eq!((node.points(), node.bytes(), node.buffers()), (1000, 20_000, 1), "16 bytes a vertex, 4 a tag");
 }
 
 #[test]
