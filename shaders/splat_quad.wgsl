@@ -40,7 +40,16 @@ struct VertexIn {
     @builtin(vertex_index) corner: u32,
     @location(0) position: vec3<f32>,
     @location(1) color: u32,
-    // The point's tag word (class, returns: frame.wgsl's `frame_keeps`).
+};
+
+// The filtered pipeline's vertex: also the point's tag word (class, returns:
+// frame.wgsl's `frame_keeps`), a second instance buffer. A frame without a
+// filter draws with `vs_main`, which fetches no tag: on a CPU rasterizer
+// every fetched attribute costs the single-threaded vertex stage.
+struct FilteredIn {
+    @builtin(vertex_index) corner: u32,
+    @location(0) position: vec3<f32>,
+    @location(1) color: u32,
     @location(2) tag: u32,
 };
 
@@ -61,15 +70,25 @@ const MARGIN_PX: f32 = 0.05;
 
 @vertex
 fn vs_main(in: VertexIn) -> VertexOut {
+    return splat_vertex(in.corner, in.position, in.color, true);
+}
+
+@vertex
+fn vs_filtered(in: FilteredIn) -> VertexOut {
+    return splat_vertex(in.corner, in.position, in.color, frame_keeps(draw.eye_from_node + in.position, in.tag));
+}
+
+// A corner of a point's triangle; `kept`: the frame's filter keeps the point.
+fn splat_vertex(corner_index: u32, position: vec3<f32>, color: u32, kept: bool) -> VertexOut {
     var out: VertexOut;
-    let corner = CORNERS[min(in.corner, 2u)];
-    let p = draw.eye_from_node + in.position;
+    let corner = CORNERS[min(corner_index, 2u)];
+    let p = draw.eye_from_node + position;
     let clip = frame.clip_from_eye_relative * vec4<f32>(p, 1.0);
     out.centre = vec2<f32>(0.0);
-    out.color = unpack4x8unorm(in.color);
+    out.color = unpack4x8unorm(color);
     // Behind the near plane, not a number, or filtered out: a zero-area triangle outside
     // the clip volume (all three corners equal), so nothing is rasterized.
-    if !(clip.w >= frame.near) || (frame.filter_bits != 0u && !frame_keeps(p, in.tag)) {
+    if !(clip.w >= frame.near) || !kept {
         out.clip = vec4<f32>(-2.0, -2.0, 0.5, 1.0);
         out.view_distance = 0.0;
         out.radius_px = 0.0;

@@ -135,7 +135,7 @@ pub fn bench_render<E: From<RenderError>>(
         for i in 0..frames.max(1) {
             let t = if frames > 1 { i as f64 / (frames - 1) as f64 } else { 0.0 };
             let camera = path.sample(t);
-            let params = settings.params(&camera, size, splat);
+            let params = settings.params(&camera, size, splat).with_filter(&options.filter, camera.eye);
             let started = Instant::now();
             let mut s = session.frame(ctx, &mut renderer, &camera, &params, false)?;
             shading.run(ctx, &renderer, &ShadeParams { fov_y: params.fov_y, ..*shade })?;
@@ -160,7 +160,7 @@ pub fn bench_render<E: From<RenderError>>(
         let drawn: Vec<f64> = stats.iter().map(|s| s.points_drawn as f64).collect();
         // Settled: the last view converged, then timed with nothing to load.
         let camera = path.sample(1.0);
-        let params = settings.params(&camera, size, splat);
+        let params = settings.params(&camera, size, splat).with_filter(&options.filter, camera.eye);
         let converged = session.converge(ctx, &mut renderer, &camera, &params)?;
         let settled_shade = ShadeParams { fov_y: params.fov_y, ..*shade };
         let mut settled = Vec::with_capacity(SETTLED_FRAMES);

@@ -7,7 +7,6 @@ use clap::Args;
 use pointao::camera::Camera;
 use pointao::dataset::{ClassSet, ClipBox, PointFilter, ReturnFilter};
 use pointao::remote::RemoteOptions;
-use pointao::render::filter::FrameFilter;
 use pointao::render::{FrameParams, FrameSettings, DEFAULT_BLEND, DEFAULT_FILL, DEFAULT_POINT_SIZE};
 use pointao::shading::{AoCost, AoParams, ShadeParams, SsaoParams};
 use pointao::stream::SessionOptions;
@@ -388,8 +387,9 @@ impl ViewArgs {
 
     /// The frame for `camera`: these settings, and the filter made relative to its eye.
     pub fn frame_params(&self, camera: &Camera) -> FrameParams {
-        let filter = FrameFilter::new(&self.filter.filter(), camera.eye);
-        FrameParams { filter, ..self.frame_settings().params(camera, self.size, self.splat.into()) }
+        self.frame_settings()
+            .params(camera, self.size, self.splat.into())
+            .with_filter(&self.filter.filter(), camera.eye)
     }
 }
 

@@ -297,4 +297,9 @@ impl FrameParams {
     pub fn with_splat(self, splat: SplatMode) -> FrameParams {
         FrameParams { splat, ..self }
     }
+
+    /// These settings drawing only what `filter` keeps, for a frame seen from `eye`.
+    pub fn with_filter(self, filter: &crate::dataset::PointFilter, eye: glam::DVec3) -> FrameParams {
+        FrameParams { filter: filter::FrameFilter::new(filter, eye), ..self }
+    }
 }

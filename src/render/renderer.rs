@@ -361,7 +361,7 @@ impl Renderer {
                     frame.background,
                     timer.map(|t| t.render_pass(START, SPLATS_END)),
                 );
-                self.quad.draw(&mut pass, &self.draws.bind_group, &draws);
+                self.quad.draw(&mut pass, &self.draws.bind_group, &draws, frame.filter.filter != 0);
             }
             SplatMode::Compute => {
                 let ranges: Vec<(NodeChunk, [f32; 3], u32)> =

@@ -28,6 +28,8 @@ const TAG_ATTRIBUTES: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![2 =>
 
 pub(crate) struct QuadSplatPass {
     pipeline: wgpu::RenderPipeline,
+    /// The same with the frame's filter: `vs_filtered` also fetches each point's tag word.
+    filtered: wgpu::RenderPipeline,
 }
 
 impl QuadSplatPass {
@@ -41,66 +43,73 @@ impl QuadSplatPass {
             bind_group_layouts: &[Some(frame_layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("splat quad"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[
-                    Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<super::PointVertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Instance,
-                        attributes: &INSTANCE_ATTRIBUTES,
-                    }),
-                    Some(wgpu::VertexBufferLayout {
-                        array_stride: 4,
-                        step_mode: wgpu::VertexStepMode::Instance,
-                        attributes: &TAG_ATTRIBUTES,
-                    }),
-                ],
-            },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleList,
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: GBuffer::DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::GreaterEqual),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &GBuffer::color_targets(),
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        QuadSplatPass { pipeline }
+        let points = wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<super::PointVertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Instance,
+            attributes: &INSTANCE_ATTRIBUTES,
+        };
+        let tags = wgpu::VertexBufferLayout {
+            array_stride: 4,
+            step_mode: wgpu::VertexStepMode::Instance,
+            attributes: &TAG_ATTRIBUTES,
+        };
+        let make = |entry: &str, buffers: &[Option<wgpu::VertexBufferLayout>]| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("splat quad"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some(entry),
+                    compilation_options: Default::default(),
+                    buffers,
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology: wgpu::PrimitiveTopology::TriangleList,
+                    cull_mode: None,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: GBuffer::DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::GreaterEqual),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &GBuffer::color_targets(),
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let pipeline = make("vs_main", &[Some(points.clone())]);
+        let filtered = make("vs_filtered", &[Some(points), Some(tags)]);
+        QuadSplatPass { pipeline, filtered }
     }
 
     /// Draws each chunk (a range of a pool buffer and of its tags) with its
-    /// draw uniform (`offset` into the dynamic uniform).
+    /// draw uniform (`offset` into the dynamic uniform); `filtered`: through
+    /// the pipeline that applies the frame's filter.
     pub fn draw(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
         frame_bind_group: &wgpu::BindGroup,
         draws: &[(u32, &wgpu::Buffer, &wgpu::Buffer, NodeChunk)],
+        filtered: bool,
     ) {
         const POINT_BYTES: u64 = std::mem::size_of::<super::PointVertex>() as u64;
-        pass.set_pipeline(&self.pipeline);
+        pass.set_pipeline(if filtered { &self.filtered } else { &self.pipeline });
         for (offset, buffer, tags, chunk) in draws {
             let (first, n) = (u64::from(chunk.first), u64::from(chunk.points));
             pass.set_bind_group(0, frame_bind_group, &[*offset]);
             pass.set_vertex_buffer(0, buffer.slice(first * POINT_BYTES..(first + n) * POINT_BYTES));
-            pass.set_vertex_buffer(1, tags.slice(first * 4..(first + n) * 4));
+            if filtered {
+                pass.set_vertex_buffer(1, tags.slice(first * 4..(first + n) * 4));
+            }
             pass.draw(0..3, 0..chunk.points);
         }
     }

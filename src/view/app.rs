@@ -22,7 +22,6 @@ use super::settings::Settings;
 use super::tools::Tools;
 use super::{fonts, ViewError, ViewerOptions};
 use crate::camera::{Camera, CameraPath};
-use crate::render::filter::FrameFilter;
 use crate::render::{FrameParams, RenderContext, Renderer};
 use crate::shading::{ShadeParams, Shading, ShadingPass};
 use crate::stream::{FrameStats, Session};
@@ -359,7 +358,7 @@ impl Viewer {
         let mut params = FrameParams::new(&self.camera, renderer.width(), renderer.height());
         self.settings.apply(&mut self.session.options, &mut params);
         self.session.options.filter = self.tools.filter();
-        params.filter = FrameFilter::new(&self.session.options.filter, self.camera.eye);
+        params = params.with_filter(&self.session.options.filter, self.camera.eye);
         let stats = if last {
             self.session.converge(&gpu.ctx, renderer, &self.camera, &params)
         } else {
