@@ -11,6 +11,7 @@ use pointao::render::holes::depth_hole_stats;
 use pointao::render::{RenderContext, Renderer};
 use pointao::shading::ShadingPass;
 use pointao::stream::{output_image, output_image_timed, Aov, Session};
+use pointao::survey::SurveyFile;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -50,11 +51,16 @@ pub struct RenderArgs {
     /// with its range and unit, or each class in view with its ASPRS name and count.
     #[arg(long)]
     legend: bool,
+    /// Draw the measurements of this GeoJSON file (as the viewer saves them) into the frame, with their labels.
+    #[arg(long, value_name = "FILE.geojson")]
+    measurements: Option<PathBuf>,
 }
 
 pub fn run(a: &RenderArgs) -> Result<()> {
     let started = Instant::now();
     a.view.validate()?;
+    // A measurements file is read before anything is rendered: a bad one is one line, and no image.
+    let survey = a.measurements.as_deref().map(pointao::survey::geojson::load).transpose()?;
     let mut session = Session::open_with(&a.dataset, a.view.session(), &a.remote.options())?;
     let ctx = RenderContext::headless()?;
     let (w, h) = a.view.size;
@@ -85,6 +91,9 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         let shade = a.view.shading.params(params.fov_y);
         let mut pass = None;
         let (mut image, _) = output_image_timed(&ctx, &renderer, &mut pass, &shade, a.aov.into())?;
+        if let Some(survey) = &survey {
+            draw_measurements(&mut image, &camera, survey, &session)?;
+        }
         if a.legend {
             draw_legend(&mut image, session.legend())?;
         }
@@ -203,6 +212,24 @@ pub fn render_path(
     }
     progress.finish();
     Ok(())
+}
+
+/// `render --measurements`: a survey file's measurements drawn into the frame of `camera`.
+#[cfg(feature = "figures")]
+fn draw_measurements(
+    image: &mut image::RgbaImage,
+    camera: &Camera,
+    survey: &SurveyFile,
+    session: &Session,
+) -> Result<()> {
+    let unit = pointao::survey::measure::LinearUnit::of(session.dataset.metadata.crs.as_ref());
+    pointao::survey::overlay::draw_measurements(image, camera, &survey.measurements, &unit)?;
+    Ok(())
+}
+
+#[cfg(not(feature = "figures"))]
+fn draw_measurements(_: &mut image::RgbaImage, _: &Camera, _: &SurveyFile, _: &Session) -> Result<()> {
+    bail!("render --measurements draws text: build with the `figures` feature (on by default)")
 }
 
 /// `render --legend`: the legend of the colours in effect into the frame (RGB has none).

@@ -108,7 +108,7 @@ fn rgb(c: u32) -> [u8; 3] {
 }
 
 /// Mixes `c` into the pixel at (x, y) with weight `a`; outside the image, nothing.
-fn blend(img: &mut RgbaImage, x: i32, y: i32, c: [u8; 3], a: f32) {
+pub(crate) fn blend(img: &mut RgbaImage, x: i32, y: i32, c: [u8; 3], a: f32) {
     let (w, h) = img.dimensions();
     if x < 0 || y < 0 || x as u32 >= w || y as u32 >= h {
         return;
@@ -123,14 +123,14 @@ fn face() -> Result<FontRef<'static>, FontError> {
     FontRef::try_from_slice(crate::bench::plot::FONT_BYTES).map_err(|_| FontError)
 }
 
-fn text_width(text: &str, px: f32) -> Result<f32, FontError> {
+pub(crate) fn text_width(text: &str, px: f32) -> Result<f32, FontError> {
     let face = face()?;
     let font = face.as_scaled(PxScale::from(px));
     Ok(text.chars().map(|c| font.h_advance(font.glyph_id(c))).sum())
 }
 
 /// One line of `text`, `px` high, its top-left corner at `at`.
-fn draw_text(img: &mut RgbaImage, text: &str, at: (i32, i32), px: f32, c: [u8; 3]) -> Result<(), FontError> {
+pub(crate) fn draw_text(img: &mut RgbaImage, text: &str, at: (i32, i32), px: f32, c: [u8; 3]) -> Result<(), FontError> {
     let face = face()?;
     let font = face.as_scaled(PxScale::from(px));
     let mut pen = 0.0;

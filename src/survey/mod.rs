@@ -7,6 +7,8 @@
 
 pub mod geojson;
 pub mod measure;
+#[cfg(feature = "figures")]
+pub mod overlay;
 pub mod profile;
 #[cfg(feature = "figures")]
 mod profile_plot;
