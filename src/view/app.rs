@@ -133,12 +133,23 @@ struct Viewer {
     click: Option<(u32, u32)>,
     /// The right button is held: drags orbit around the picked point.
     orbiting: bool,
+    /// The middle button is held: drags pan.
+    panning: bool,
+    /// Ctrl is held: the wheel zooms to the cursor.
+    ctrl: bool,
+    /// The last click, for a double click.
+    last_click: Option<(Instant, (u32, u32))>,
+    /// A double click to focus on, a Ctrl+wheel to zoom to (frame pixels, notches): on the next frame.
+    focus: Option<(u32, u32)>,
+    zoom: Option<((u32, u32), f64)>,
     /// The scene's bounds, for preset views and the clip box's steps.
     bounds: (DVec3, DVec3),
 }
 
 /// A press and release closer than this (pixels) is a click.
 const CLICK_SLOP_PX: f64 = 4.0;
+/// Two clicks closer in time than this are a double click.
+const DOUBLE_CLICK: Duration = Duration::from_millis(400);
 
 /// What the caller should do after trying to present.
 enum Presented {
@@ -212,6 +223,11 @@ impl Viewer {
             cursor: (0.0, 0.0),
             click: None,
             orbiting: false,
+            panning: false,
+            ctrl: false,
+            last_click: None,
+            focus: None,
+            zoom: None,
             bounds: (lo, hi),
         }
     }
@@ -394,12 +410,29 @@ impl Viewer {
         if last {
             clicks.extend(self.script.as_mut().map(|s| std::mem::take(&mut s.clicks)).unwrap_or_default());
         }
+        let size = (gpu.renderer.width(), gpu.renderer.height());
         for pixel in clicks {
-            let size = (gpu.renderer.width(), gpu.renderer.height());
             match pick_at(&self.session, &gpu.ctx, &gpu.renderer, &self.camera, &params, size, pixel) {
                 Ok(picked) => self.tools.clicked(picked),
                 Err(e) => return self.fail(event_loop, e),
             }
+        }
+        // A double click flies half way to the point and looks at it; Ctrl+wheel zooms to the point under the cursor.
+        let moves = self.focus.take().map(|p| (p, None)).into_iter().chain(self.zoom.take().map(|(p, l)| (p, Some(l))));
+        for (pixel, lines) in moves.collect::<Vec<_>>() {
+            let picked = match pick_at(&self.session, &gpu.ctx, &gpu.renderer, &self.camera, &params, size, pixel) {
+                Ok(picked) => picked,
+                Err(e) => return self.fail(event_loop, e),
+            };
+            let Some(p) = picked else { continue };
+            let at = DVec3::new(p.point.x, p.point.y, p.point.z);
+            // A focus goes half way: the notches whose 0.8ⁿ is ½.
+            let half_way = std::f64::consts::LN_2 / -(0.8f64.ln());
+            self.controls.zoom_to(&mut self.camera, at, lines.unwrap_or(half_way));
+            if lines.is_none() {
+                self.tools.picked = Some(p);
+            }
+            gpu.window.request_redraw();
         }
 
         // 3. overlay
@@ -659,6 +692,10 @@ impl ApplicationHandler for Viewer {
             WindowEvent::MouseInput { state, button: MouseButton::Right, .. } => {
                 self.orbiting = state == ElementState::Pressed && !response.consumed && !over_egui;
             }
+            WindowEvent::MouseInput { state, button: MouseButton::Middle, .. } => {
+                self.panning = state == ElementState::Pressed && !response.consumed && !over_egui;
+            }
+            WindowEvent::ModifiersChanged(m) => self.ctrl = m.state().control_key(),
             WindowEvent::MouseInput { state, button: MouseButton::Left, .. } => match state {
                 ElementState::Pressed if !response.consumed && !over_egui => {
                     self.controls.mouse_button(true);
@@ -669,7 +706,21 @@ impl ApplicationHandler for Viewer {
                     if let Some((x, y)) = self.press.take() {
                         let (cx, cy) = self.cursor;
                         if (cx - x).hypot(cy - y) < CLICK_SLOP_PX && cx >= 0.0 && cy >= 0.0 {
-                            self.click = Some((cx as u32, cy as u32));
+                            let pixel = (cx as u32, cy as u32);
+                            let now = Instant::now();
+                            let double = self.last_click.is_some_and(|(t, (lx, ly))| {
+                                now.duration_since(t) < DOUBLE_CLICK
+                                    && (f64::from(lx) - f64::from(pixel.0)).hypot(f64::from(ly) - f64::from(pixel.1))
+                                        < CLICK_SLOP_PX
+                            });
+                            // The first click of a double click has picked already: the second focuses.
+                            if double {
+                                self.focus = Some(pixel);
+                                self.last_click = None;
+                            } else {
+                                self.click = Some(pixel);
+                                self.last_click = Some((now, pixel));
+                            }
                             window.request_redraw();
                         }
                     }
@@ -680,6 +731,11 @@ impl ApplicationHandler for Viewer {
                 let (px, py) = self.cursor;
                 self.cursor = (position.x, position.y);
                 match (self.orbiting, self.tools.picked.as_ref()) {
+                    _ if self.panning => {
+                        let height = window.inner_size().height;
+                        self.controls.pan(&mut self.camera, (position.x - px, position.y - py), height);
+                        window.request_redraw();
+                    }
                     (true, Some(p)) => {
                         let centre = DVec3::new(p.point.x, p.point.y, p.point.z);
                         self.controls.orbit(&mut self.camera, centre, (position.x - px, position.y - py));
@@ -698,7 +754,12 @@ impl ApplicationHandler for Viewer {
                     MouseScrollDelta::LineDelta(_, y) => f64::from(y),
                     MouseScrollDelta::PixelDelta(p) => p.y / 40.0,
                 };
-                self.controls.wheel(lines);
+                if self.ctrl {
+                    let (x, y) = self.cursor;
+                    self.zoom = Some(((x.max(0.0) as u32, y.max(0.0) as u32), lines));
+                } else {
+                    self.controls.wheel(lines);
+                }
                 window.request_redraw();
             }
             _ => {}

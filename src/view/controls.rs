@@ -148,6 +148,28 @@ impl FlyControls {
         self.sync(camera);
     }
 
+    /// Moves the eye towards `point` by `lines` wheel notches (a fifth of the
+    /// way a notch; back for negative), looking at it: zoom to the cursor.
+    pub fn zoom_to(&mut self, camera: &mut Camera, point: DVec3, lines: f64) {
+        let keep = 0.8f64.powf(lines.clamp(-10.0, 10.0));
+        camera.eye = point + (camera.eye - point) * keep;
+        camera.target = point;
+        self.sync(camera);
+    }
+
+    /// Slides the eye and target across the view by a drag of `(dx, dy)`
+    /// pixels, so the point at the target's distance follows the cursor: pan.
+    pub fn pan(&mut self, camera: &mut Camera, (dx, dy): (f64, f64), height: u32) {
+        let distance = (camera.target - camera.eye).length();
+        let per_px = 2.0 * distance * (camera.fov_y * 0.5).tan() / f64::from(height.max(1));
+        let f = camera.forward();
+        let right = f.cross(DVec3::Z).try_normalize().unwrap_or(DVec3::X);
+        let up = right.cross(f);
+        let shift = (-right * dx + up * dy) * per_px;
+        camera.eye += shift;
+        camera.target += shift;
+    }
+
     pub fn update(&mut self, camera: &mut Camera, dt: f64) {
         let (dx, dy) = std::mem::take(&mut self.look);
         self.yaw -= dx * LOOK_RADIANS_PER_PX;
@@ -183,6 +205,19 @@ mod orbit_tests {
         assert_eq!(camera.target, centre);
         c.orbit(&mut camera, centre, (-250.0, -40.0));
         assert!((camera.eye - (centre + DVec3::new(-30.0, -40.0, 20.0))).length() < 1e-6, "{:?}", camera.eye);
+    }
+
+    #[test]
+    fn zoom_moves_towards_the_point_and_pan_keeps_the_direction() {
+        let p = DVec3::new(550_000.0, 4_180_000.0, 100.0);
+        let mut camera = Camera::new(p + DVec3::new(0.0, -100.0, 100.0), p, 60.0);
+        let mut c = FlyControls::new(&camera, 1000.0);
+        c.zoom_to(&mut camera, p, 1.0);
+        assert!(((camera.eye - p).length() - 0.8 * 100.0 * 2f64.sqrt()).abs() < 1e-9);
+        let f = camera.forward();
+        c.pan(&mut camera, (100.0, 0.0), 720);
+        assert!((camera.forward() - f).length() < 1e-12, "a pan keeps the view direction");
+        assert!(camera.target.x < p.x, "dragging right moves the scene right: the eye left");
     }
 }
 

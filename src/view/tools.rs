@@ -73,6 +73,8 @@ pub struct Tools {
     crs: Option<String>,
     /// Saved views.
     pub bookmarks: Vec<Bookmark>,
+    /// The last two picked points (the older first): a clip box can span them.
+    pub recent: [Option<DVec3>; 2],
     /// The last measurement takes no more points (its polyline or polygon is closed by "New").
     finished: bool,
     /// Where "Save" writes the measurements and bookmarks (GeoJSON), and what became of the last save.
@@ -104,6 +106,7 @@ impl Tools {
             crs: crate::survey::geojson::crs_name(ds.metadata.crs.as_ref()),
             bookmarks: Vec::new(),
             finished: false,
+            recent: [None; 2],
             file: None,
             saved: None,
         }
@@ -156,6 +159,7 @@ impl Tools {
         let Some(p) = picked else { return };
         let at = DVec3::new(p.point.x, p.point.y, p.point.z);
         self.picked = Some(p);
+        self.recent = [self.recent[1], Some(at)];
         let ToolMode::Measure(kind) = self.mode else { return };
         match self.measures.last_mut() {
             Some(m) if m.kind == kind && !m.is_complete() && !self.finished => m.points.push(at),
@@ -249,15 +253,34 @@ impl Tools {
                     }
                 });
             }
-            if let Some(p) = &self.picked {
-                if ui.button("Centre on picked point").clicked() {
-                    let c = [p.point.x, p.point.y, p.point.z];
-                    for (a, centre) in c.iter().enumerate() {
-                        let half = 0.5 * (self.clip.max[a] - self.clip.min[a]);
-                        (self.clip.min[a], self.clip.max[a]) = (centre - half, centre + half);
+            ui.horizontal_wrapped(|ui| {
+                if let Some(p) = &self.picked {
+                    if ui.button("Centre on picked point").clicked() {
+                        let c = [p.point.x, p.point.y, p.point.z];
+                        for (a, centre) in c.iter().enumerate() {
+                            let half = 0.5 * (self.clip.max[a] - self.clip.min[a]);
+                            (self.clip.min[a], self.clip.max[a]) = (centre - half, centre + half);
+                        }
                     }
                 }
-            }
+                if let [Some(a), Some(b)] = self.recent {
+                    if ui.button("Box of the last two picks").clicked() {
+                        (self.clip.min, self.clip.max) = (a.min(b).to_array(), a.max(b).to_array());
+                        self.clip_on = true;
+                    }
+                }
+                for (label, factor) in [("Grow", 1.25), ("Shrink", 0.8)] {
+                    if ui.button(label).clicked() {
+                        for a in 0..3 {
+                            let (c, half) = (
+                                0.5 * (self.clip.min[a] + self.clip.max[a]),
+                                0.5 * (self.clip.max[a] - self.clip.min[a]),
+                            );
+                            (self.clip.min[a], self.clip.max[a]) = (c - half * factor, c + half * factor);
+                        }
+                    }
+                }
+            });
         });
         ui.separator();
         ui.horizontal_wrapped(|ui| {
