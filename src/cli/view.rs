@@ -24,7 +24,7 @@ pub struct ViewCmdArgs {
     #[arg(long = "click", value_name = "PX,PY", requires = "frames", value_parser = super::pick::parse_pixel)]
     clicks: Vec<(u32, u32)>,
     /// What a click does at start: show the point (pick), or add it to a measurement of that kind
-    /// (a point, a distance polyline, a height difference, an area polygon, an angle, a box volume).
+    /// (a point, a distance polyline, a height difference, an area polygon, an angle, a box volume), or set a profile's line.
     #[arg(long, value_enum, default_value_t = ToolArg::Pick)]
     tool: ToolArg,
     /// Measurements and bookmarks as GeoJSON (QGIS opens it): loaded at start if the file exists, written by
@@ -46,6 +46,7 @@ enum ToolArg {
     Area,
     Angle,
     Volume,
+    Profile,
 }
 
 /// Built without the `viewer` feature: one line saying how to get it.
@@ -84,6 +85,7 @@ pub fn run(a: &ViewCmdArgs) -> Result<()> {
                 ToolArg::Area => ToolMode::Measure(Kind::Area),
                 ToolArg::Angle => ToolMode::Measure(Kind::Angle),
                 ToolArg::Volume => ToolMode::Measure(Kind::Volume),
+                ToolArg::Profile => ToolMode::Profile,
             }
         },
         measurements: a.measurements.clone(),

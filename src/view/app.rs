@@ -460,6 +460,11 @@ impl Viewer {
             egui::Window::new("Tools").default_pos([8.0, 260.0]).default_width(260.0).show(&ctx, |ui| {
                 new_camera = tools.ui(ui, camera, bounds);
             });
+            if tools.profile.is_some() {
+                egui::Window::new("Profile").default_pos([300.0, 500.0]).default_width(640.0).show(&ctx, |ui| {
+                    tools.profile_ui(ui);
+                });
+            }
             let painter =
                 ctx.layer_painter(egui::LayerId::new(egui::Order::Background, egui::Id::unique("pointao-tools")));
             tools.overlay(&painter, camera, size, ctx.pixels_per_point());

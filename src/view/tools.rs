@@ -14,6 +14,7 @@ use crate::stream::colour::class_name;
 use crate::stream::Picked;
 use crate::survey::geojson::{Bookmark, SurveyFile};
 use crate::survey::measure::{Kind, LinearUnit, Measurement};
+use crate::survey::profile::{ProfilePoint, Strip};
 use glam::DVec3;
 
 /// What a click does: show the point, or add it to a measurement of a kind.
@@ -24,6 +25,16 @@ pub enum ToolMode {
     /// Adds the clicked point to a measurement ([`Kind`]: point, distance
     /// polyline, height difference, area polygon, angle, box volume).
     Measure(Kind),
+    /// Two clicks set a profile's line: its strip is drawn in the view and
+    /// its full-resolution points in the Profile window.
+    Profile,
+}
+
+/// A profile cut in the viewer: its line's two picked points, and the strip's points.
+pub struct ViewProfile {
+    pub ends: [DVec3; 2],
+    pub width: f64,
+    pub points: Vec<ProfilePoint>,
 }
 
 /// A measurement being placed or placed: its kind and the dataset points clicked (f64).
@@ -77,6 +88,13 @@ pub struct Tools {
     pub recent: [Option<DVec3>; 2],
     /// The last measurement takes no more points (its polyline or polygon is closed by "New").
     finished: bool,
+    /// The profile tool's first end, its strip's width, and the last profile cut.
+    profile_start: Option<DVec3>,
+    pub profile_width: f64,
+    pub profile: Option<ViewProfile>,
+    /// The dataset read whole (the viewer's is paged), opened the first time a profile is cut.
+    dataset_path: std::path::PathBuf,
+    full: Option<std::sync::Arc<Dataset>>,
     /// Where "Save" writes the measurements and bookmarks (GeoJSON), and what became of the last save.
     pub file: Option<std::path::PathBuf>,
     pub saved: Option<String>,
@@ -107,6 +125,13 @@ impl Tools {
             bookmarks: Vec::new(),
             finished: false,
             recent: [None; 2],
+            profile_start: None,
+            profile_width: ds.metadata.bounds.map_or(1.0, |b| {
+                ((DVec3::from(b.max) - DVec3::from(b.min)).length() / 200.0).max(ds.metadata.grid.scale[0])
+            }),
+            profile: None,
+            dataset_path: ds.path.clone(),
+            full: None,
             file: None,
             saved: None,
         }
@@ -160,12 +185,71 @@ impl Tools {
         let at = DVec3::new(p.point.x, p.point.y, p.point.z);
         self.picked = Some(p);
         self.recent = [self.recent[1], Some(at)];
+        if self.mode == ToolMode::Profile {
+            match self.profile_start.take() {
+                None => self.profile_start = Some(at),
+                Some(start) => self.cut_profile([start, at]),
+            }
+            return;
+        }
         let ToolMode::Measure(kind) = self.mode else { return };
         match self.measures.last_mut() {
             Some(m) if m.kind == kind && !m.is_complete() && !self.finished => m.points.push(at),
             _ => self.measures.push(Measure { kind, points: vec![at] }),
         }
         self.finished = false;
+    }
+
+    /// Cuts the profile between `ends` (their xy), every full-resolution
+    /// point of the strip that the filter keeps; the window waits meanwhile.
+    fn cut_profile(&mut self, ends: [DVec3; 2]) {
+        let strip = match Strip::new([ends[0].x, ends[0].y, ends[1].x, ends[1].y], self.profile_width) {
+            Ok(s) => s,
+            Err(e) => return self.saved = Some(e.to_string()),
+        };
+        if self.full.is_none() {
+            match Dataset::open(&self.dataset_path) {
+                Ok(ds) => self.full = Some(std::sync::Arc::new(ds)),
+                Err(e) => return self.saved = Some(e.to_string()),
+            }
+        }
+        let ds = self.full.as_ref().expect("opened above");
+        let progress = crate::progress::Progress::new(false);
+        match crate::survey::profile::points(ds, &strip, &self.filter(), &progress) {
+            Ok(points) => self.profile = Some(ViewProfile { ends, width: self.profile_width, points }),
+            Err(e) => self.saved = Some(e.to_string()),
+        }
+    }
+
+    /// The Profile window: the strip's points, distance along the line against
+    /// z at true scale, coloured by class.
+    pub fn profile_ui(&self, ui: &mut egui::Ui) {
+        let Some(p) = &self.profile else { return };
+        let u = &self.unit.symbol;
+        let length = (p.ends[1].truncate() - p.ends[0].truncate()).length();
+        ui.label(format!("{} points, {length:.3} {u} long, {:.3} {u} wide", p.points.len(), p.width));
+        let (lo, hi) =
+            p.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| (a.min(q.point.z), b.max(q.point.z)));
+        if p.points.is_empty() {
+            return;
+        }
+        let (w, h) = (ui.available_width().max(200.0), 220.0f32);
+        let (rect, _) = ui.allocate_exact_size(egui::vec2(w, h), egui::Sense::hover());
+        let painter = ui.painter_at(rect);
+        painter.rect_filled(rect, 0.0, egui::Color32::from_gray(20));
+        // True scale: one factor for both axes, the smaller of what fits.
+        let scale = (f64::from(w) / length.max(1e-9)).min(f64::from(h) / (hi - lo).max(1e-9));
+        for q in &p.points {
+            let x = rect.left() + (q.distance * scale) as f32;
+            let y = rect.bottom() - ((q.point.z - lo) * scale) as f32;
+            let c = crate::stream::colour::class_color(q.point.classification.unwrap_or(1)).to_le_bytes();
+            painter.rect_filled(
+                egui::Rect::from_min_size(egui::pos2(x, y), egui::vec2(1.5, 1.5)),
+                0.0,
+                egui::Color32::from_rgb(c[0], c[1], c[2]),
+            );
+        }
+        ui.small(format!("z {lo:.3} – {hi:.3} {u}; distance 0 – {length:.3} {u}, true scale"));
     }
 
     /// Ends the measurement being placed, so the next click starts another.
@@ -182,7 +266,15 @@ impl Tools {
             for kind in Kind::ALL {
                 ui.selectable_value(&mut self.mode, ToolMode::Measure(kind), kind.name());
             }
+            ui.selectable_value(&mut self.mode, ToolMode::Profile, "profile");
         });
+        if self.mode == ToolMode::Profile {
+            ui.horizontal(|ui| {
+                ui.label("strip width");
+                ui.add(egui::DragValue::new(&mut self.profile_width).speed(0.1).range(1e-3..=1e6).max_decimals(3));
+                ui.label(if self.profile_start.is_some() { "click the line's end" } else { "click the line's start" });
+            });
+        }
         if let Some(p) = &self.picked {
             egui::CollapsingHeader::new("Picked point").default_open(true).show(ui, |ui| {
                 let v = serde_json::to_value(&p.point).unwrap_or_default();
@@ -362,6 +454,17 @@ impl Tools {
             }
             if let Some(Some(end)) = screen.last() {
                 label(*end + egui::vec2(0.0, 20.0), m.summary(&self.unit));
+            }
+        }
+        if let Some(p) = &self.profile {
+            let along = (p.ends[1] - p.ends[0]).truncate().normalize_or_zero();
+            let across = DVec3::new(-along.y, along.x, 0.0) * (0.5 * p.width);
+            let corners = [p.ends[0] - across, p.ends[1] - across, p.ends[1] + across, p.ends[0] + across];
+            let screen: Vec<Option<egui::Pos2>> = corners.iter().map(|c| project(*c)).collect();
+            for i in 0..4 {
+                if let (Some(a), Some(b)) = (screen[i], screen[(i + 1) % 4]) {
+                    painter.line_segment([a, b], egui::Stroke::new(2.0, egui::Color32::from_rgb(0, 230, 255)));
+                }
             }
         }
         if let Some(p) = &self.picked {
