@@ -6,7 +6,6 @@ use anyhow::{bail, Result};
 use clap::Args;
 use pointao::camera::Camera;
 use pointao::render::{RenderContext, Renderer};
-use pointao::stream::pick::FILL_REACH_PX;
 use pointao::stream::Session;
 use std::path::PathBuf;
 
@@ -58,12 +57,9 @@ pub fn run(a: &PickArgs) -> Result<()> {
     if let Some(e) = session.converge(&ctx, &mut renderer, &camera, &params)?.load_error() {
         bail!("{e}");
     }
-    let drawn = renderer.read_linear_depth(&ctx)?[(a.pixel.1 * w + a.pixel.0) as usize] > 0.0;
-    let window = if drawn { a.window.max(FILL_REACH_PX) } else { a.window };
-    let picked = match drawn || a.window > 0 {
-        true => pointao::stream::pick(&session, &camera, &params, (w, h), a.pixel, window)?,
-        false => None,
-    };
+    let picked: Option<_> = pointao::stream::pick::pick_in_frame::<anyhow::Error>(
+        &session, &ctx, &renderer, &camera, &params, a.pixel, a.window,
+    )?;
     if a.json {
         let v = match &picked {
             Some(p) => serde_json::json!({ "point": p.point, "distance": p.distance, "pixel_offset": p.pixel_offset }),

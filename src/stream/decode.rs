@@ -13,7 +13,7 @@
 use super::colour::{class_color, rgba, ColorMode, ColorRange, ColorSpec, Legend, Ramp, ScalarRanges};
 use super::colour_density::DensityIndex;
 use crate::dataset::filter::{class_of, returns_of};
-use crate::dataset::{AttributeKind, Dataset, DatasetError, NodeData, NodeKey};
+use crate::dataset::{AttributeKind, Dataset, DatasetError, Metadata, NodeData, NodeKey};
 use glam::DVec3;
 use std::sync::{Arc, OnceLock};
 
@@ -190,7 +190,7 @@ pub fn decode(
     let read: Vec<usize> = index.iter().chain(tagged.iter().flatten()).copied().collect();
     let mut data = NodeData::default();
     ds.read_node(node, &read, &mut data)?;
-    let tags = tag_words(m.point_format, &mut data.blocks, tagged, tags);
+    let tags = tag_words(m, &mut data.blocks, tagged, data.positions.len() / 12);
     // The node's corner, or below it where a COPC writer put points outside the node.
     let origin =
         DVec3::from_array(std::array::from_fn(|a| (g.min_units[a] + data.base[a]) as f64 * g.scale[a] + g.offset[a]));
@@ -262,26 +262,25 @@ pub fn decode(
         bytes_read,
     })
 }
-/// Takes the class and returns blocks (the last of `blocks`, as `tagged` says
-/// they were read) off `blocks` and turns them into tag words; none unless `wanted`.
-fn tag_words(format: u8, blocks: &mut Vec<Vec<u8>>, tagged: [Option<usize>; 2], wanted: bool) -> Vec<u32> {
+/// Takes the class and returns blocks off `blocks` (the last ones, where
+/// `tagged` says their attributes were read) and turns them into the tag
+/// words of the node's `points`; none where neither was read.
+fn tag_words(m: &Metadata, blocks: &mut Vec<Vec<u8>>, tagged: [Option<usize>; 2], points: usize) -> Vec<u32> {
     use crate::render::filter::PointTag;
-    let returns = tagged[1].and_then(|_| blocks.pop());
-    let class = tagged[0].and_then(|_| blocks.pop());
-    if !wanted {
+    let mut take = |attribute: Option<usize>| {
+        let size = m.attributes[attribute?].size;
+        Some((blocks.pop()?, size))
+    };
+    let returns = take(tagged[1]);
+    let class = take(tagged[0]);
+    if class.is_none() && returns.is_none() {
         return Vec::new();
     }
-    let stride = |b: &Vec<u8>, n: usize| b.len().checked_div(n).unwrap_or(1).max(1);
-    let n = match (&class, &returns) {
-        (Some(c), _) => c.len(),
-        (None, Some(r)) => r.len() / if format >= 6 { 2 } else { 1 },
-        (None, None) => return Vec::new(),
-    };
-    let rs = returns.as_ref().map(|r| stride(r, n)).unwrap_or(1);
-    (0..n)
+    let f = m.point_format;
+    (0..points)
         .map(|i| {
-            let c = class.as_ref().map(|b| class_of(format, b[i]));
-            let r = returns.as_ref().map(|b| returns_of(format, b[i * rs]));
+            let c = class.as_ref().map(|(b, size)| class_of(f, b[i * size]));
+            let r = returns.as_ref().map(|(b, size)| returns_of(f, b[i * size]));
             PointTag::word(c, r)
         })
         .collect()

@@ -18,7 +18,7 @@
 use super::session::{spacing_at, Session};
 use crate::camera::Camera;
 use crate::dataset::{DatasetError, NodeKey, NodePoints, SurveyPoint};
-use crate::render::FrameParams;
+use crate::render::{FrameParams, RenderContext, RenderError, Renderer};
 use glam::DVec3;
 
 /// A picked point and where the frame has it.
@@ -136,6 +136,32 @@ pub fn pick(
     let point =
         crate::dataset::read_point(ds, key, index)?.ok_or(DatasetError::UnknownNode { path: ds.path.clone(), key })?;
     Ok(Some(Picked { point, distance, pixel_offset }))
+}
+
+/// [`pick`] at pixel `(x, y)` of the frame `renderer` has just drawn, as
+/// the frame has it: nothing where it drew nothing there (unless `window`
+/// asks to search around the pixel anyway), and at a drawn pixel a search of
+/// at least [`FILL_REACH_PX`], so that a filled gap finds its points. What a
+/// click in the viewer and `pointao pick` both do.
+pub fn pick_in_frame<E: From<RenderError> + From<DatasetError>>(
+    session: &Session,
+    ctx: &RenderContext,
+    renderer: &Renderer,
+    camera: &Camera,
+    frame: &FrameParams,
+    (x, y): (u32, u32),
+    window: u32,
+) -> Result<Option<Picked>, E> {
+    let (w, h) = (renderer.width(), renderer.height());
+    if x >= w || y >= h {
+        return Ok(None);
+    }
+    let drawn = renderer.read_linear_depth(ctx)?[(y * w + x) as usize] > 0.0;
+    if !drawn && window == 0 {
+        return Ok(None);
+    }
+    let window = if drawn { window.max(FILL_REACH_PX) } else { window };
+    Ok(pick(session, camera, frame, (w, h), (x, y), window)?)
 }
 
 /// Whether a node's box may hold a point whose splat reaches pixel `(x, y)`:

@@ -24,6 +24,7 @@ use super::{fonts, ViewError, ViewerOptions};
 use crate::camera::{Camera, CameraPath};
 use crate::render::{FrameParams, RenderContext, Renderer};
 use crate::shading::{ShadeParams, Shading, ShadingPass};
+use crate::stream::pick::pick_in_frame;
 use crate::stream::{FrameStats, Session};
 use crate::survey::geojson::SurveyFile;
 use glam::DVec3;
@@ -410,9 +411,8 @@ impl Viewer {
         if last {
             clicks.extend(self.script.as_mut().map(|s| std::mem::take(&mut s.clicks)).unwrap_or_default());
         }
-        let size = (gpu.renderer.width(), gpu.renderer.height());
         for pixel in clicks {
-            match pick_at(&self.session, &gpu.ctx, &gpu.renderer, &self.camera, &params, size, pixel) {
+            match pick_in_frame::<ViewError>(&self.session, &gpu.ctx, &gpu.renderer, &self.camera, &params, pixel, 0) {
                 Ok(picked) => self.tools.clicked(picked),
                 Err(e) => return self.fail(event_loop, e),
             }
@@ -420,7 +420,15 @@ impl Viewer {
         // A double click flies half way to the point and looks at it; Ctrl+wheel zooms to the point under the cursor.
         let moves = self.focus.take().map(|p| (p, None)).into_iter().chain(self.zoom.take().map(|(p, l)| (p, Some(l))));
         for (pixel, lines) in moves.collect::<Vec<_>>() {
-            let picked = match pick_at(&self.session, &gpu.ctx, &gpu.renderer, &self.camera, &params, size, pixel) {
+            let picked = match pick_in_frame::<ViewError>(
+                &self.session,
+                &gpu.ctx,
+                &gpu.renderer,
+                &self.camera,
+                &params,
+                pixel,
+                0,
+            ) {
                 Ok(picked) => picked,
                 Err(e) => return self.fail(event_loop, e),
             };
@@ -520,28 +528,6 @@ impl Viewer {
             self.wake_at = Some(now + delay);
         }
     }
-}
-
-/// What a click at `pixel` picks from the frame `renderer` just drew: the
-/// frame says whether anything is drawn there ([`crate::stream::pick`]).
-fn pick_at(
-    session: &Session,
-    ctx: &RenderContext,
-    renderer: &Renderer,
-    camera: &Camera,
-    params: &FrameParams,
-    (w, h): (u32, u32),
-    (x, y): (u32, u32),
-) -> Result<Option<crate::stream::Picked>, ViewError> {
-    if x >= w || y >= h {
-        return Ok(None);
-    }
-    let depth = renderer.read_linear_depth(ctx)?;
-    if depth[(y * w + x) as usize] <= 0.0 {
-        return Ok(None);
-    }
-    let window = crate::stream::pick::FILL_REACH_PX;
-    Ok(crate::stream::pick(session, camera, params, (w, h), (x, y), window)?)
 }
 
 impl Gpu {
