@@ -439,7 +439,7 @@ fn unix_now() -> u64 {
 }
 
 /// This host's name (`uname -n`); empty if it cannot be read.
-fn host_name() -> String {
+pub(crate) fn host_name() -> String {
     let mut buf = [0u8; 256];
     // SAFETY: gethostname writes at most buf.len() bytes into buf.
     let r = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
@@ -519,7 +519,7 @@ fn sweep(parent: &Path, name: &[u8], clean_stale: Option<Duration>) {
 }
 
 /// `3h 05m`, `12m`, `40s`: how old a folder is, for messages.
-fn human_age(age: Duration) -> String {
+pub(crate) fn human_age(age: Duration) -> String {
     let s = age.as_secs();
     match s {
         0..=59 => format!("{s}s"),

@@ -121,7 +121,8 @@ pub struct ConvertArgs {
     /// LAS/LAZ files, or folders of them (none with --plan: the plan names them).
     #[arg(required_unless_present = "plan", conflicts_with = "plan")]
     inputs: Vec<PathBuf>,
-    /// Output dataset folder; with --plan, the part folder of the subset.
+    /// Output dataset folder; with --plan, the part folder of the subset: a path, or a URL of
+    /// object storage (s3://bucket/work/part-3) for a cluster that shares no file system.
     #[arg(short, long)]
     output: PathBuf,
     /// Build one subset of the plan PLAN.json (written by `pointao plan`) into a part for `pointao merge`,

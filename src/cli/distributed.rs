@@ -10,10 +10,12 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args)]
 pub struct PlanArgs {
-    /// LAS/LAZ files, or folders of them, on storage every machine reads at the same path.
+    /// LAS/LAZ files, or folders of them, on storage every machine reads at the same path; or URLs
+    /// (s3://bucket/tiles/a.laz, s3://bucket/tiles/ for every LAS/LAZ there, https://host/a.las).
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// The plan file to write (JSON), read by every subset and the merge.
+    /// The plan file to write (JSON), read by every subset and the merge: a path, or a URL of object
+    /// storage (s3://bucket/work/plan.json; credentials from AWS_*, GOOGLE_*, AZURE_* variables).
     #[arg(short, long, value_name = "PLAN.json")]
     output: PathBuf,
     /// Subsets to split the conversion into: one a task of the cluster's engine.
@@ -34,18 +36,24 @@ pub struct PlanArgs {
 
 #[derive(Args)]
 pub struct MergeArgs {
-    /// The plan the parts were built from.
+    /// The plan the parts were built from (a path or a URL).
     #[arg(long, value_name = "PLAN.json")]
     plan: PathBuf,
-    /// The part folders, one a subset of the plan, in any order.
+    /// The part folders, one a subset of the plan, in any order: paths, or URLs of object storage.
     #[arg(required = true)]
     parts: Vec<PathBuf>,
-    /// Output dataset folder.
+    /// Output dataset folder, or a URL of object storage (s3://bucket/datasets/city), which
+    /// `pointao view` and `render` then open by that URL.
     #[arg(short, long)]
     output: PathBuf,
-    /// Replace an existing dataset (kept until the new one is complete).
+    /// Replace an existing dataset (kept until the new one is complete; in object storage it is gone
+    /// from the moment the new one's upload ends, there being no rename there).
     #[arg(long)]
     force: bool,
+    /// Remove each part once the dataset is complete (only a part's own files: a folder holding
+    /// anything else is kept, with a warning).
+    #[arg(long)]
+    remove_parts: bool,
     /// Worker threads, at least 1 (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -86,6 +94,9 @@ pub fn run_plan(a: &PlanArgs) -> Result<()> {
 
 pub fn run_subset(plan: &Path, subset: u32, out: &Path, opts: &ConvertOptions, json: bool) -> Result<()> {
     let r = pointao::convert::convert_subset(plan, subset, out, opts)?;
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else if r.kept {
@@ -120,7 +131,7 @@ pub fn run_merge(a: &MergeArgs) -> Result<()> {
         progress: !a.quiet && !a.json,
         ..defaults
     };
-    let r = pointao::convert::merge(&a.plan, &a.parts, &a.output, &opts)?;
+    let r = pointao::convert::merge(&a.plan, &a.parts, &a.output, &opts, a.remove_parts)?;
     for w in &r.warnings {
         eprintln!("warning: {w}");
     }
@@ -128,8 +139,12 @@ pub fn run_merge(a: &MergeArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&r)?);
         return Ok(());
     }
+    let streamed = match r.bytes_streamed {
+        0 => String::new(),
+        n => format!(", {} bytes of blocks passed through", count(n)),
+    };
     println!(
-        "merged {} parts, {} points, in {:.2} s into {} nodes ({} sampled here), {} levels; read {} bytes of the parts: {}",
+        "merged {} parts, {} points, in {:.2} s into {} nodes ({} sampled here), {} levels; read {} bytes of the parts{streamed}: {}",
         r.parts,
         count(r.points),
         r.seconds,

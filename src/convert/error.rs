@@ -10,6 +10,9 @@ use std::path::{Path, PathBuf};
 pub enum ConvertError {
     #[error(transparent)]
     Input(#[from] InputError),
+    /// Object storage (a plan, part or dataset at a URL) failed; the message names the URL.
+    #[error(transparent)]
+    Remote(#[from] crate::remote::RemoteError),
     #[error("no input files (give LAS/LAZ files or folders holding them)")]
     NoInput,
     #[error(transparent)]

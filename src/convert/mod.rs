@@ -28,6 +28,7 @@ pub mod extra;
 pub mod index;
 pub mod lattice;
 mod output;
+pub mod place;
 pub mod sampler;
 pub mod schema;
 mod sort;

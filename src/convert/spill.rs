@@ -13,7 +13,7 @@
 use super::ConvertError;
 use crate::input::InputFile;
 use std::fs::File;
-use std::io::{Read, Write};
+use std::io::Write;
 use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 
@@ -34,15 +34,10 @@ impl Spill {
     /// Creates the spill for `input` in `dir`, writing its header.
     pub fn create(input: &InputFile, dir: &Path, index: usize) -> Result<Spill, ConvertError> {
         let path = dir.join(format!("decoded-{index:04}.las"));
-        let raw = las::raw::Header::read_from(File::open(&input.path).map_err(|e| {
-            ConvertError::Input(crate::input::InputError::Open { path: input.path.clone(), source: e })
-        })?)
-        .map_err(|source| crate::input::InputError::Las { path: input.path.clone(), source })?;
+        let raw = las::raw::Header::read_from(&input.read_prefix(input.header_len())?[..])
+            .map_err(|source| crate::input::InputError::Las { path: input.path.clone(), source })?;
         let data_start = u64::from(raw.offset_to_point_data);
-        let mut header = vec![0u8; data_start as usize];
-        File::open(&input.path)
-            .and_then(|mut f| f.read_exact(&mut header))
-            .map_err(|e| ConvertError::Input(crate::input::InputError::Open { path: input.path.clone(), source: e }))?;
+        let mut header = input.read_prefix(data_start as usize)?;
         header[POINT_FORMAT_AT] &= 0x3f;
         if header.len() >= EVLR_END && raw.version.minor >= 4 {
             header[EVLR_START_AT..EVLR_END].fill(0);

@@ -132,6 +132,11 @@ pub struct PartManifest {
     pub record_len: usize,
     /// The page groups' residues, in [`PART_RESIDUES`] order.
     pub residues: Vec<PartResidue>,
+    /// In object storage, the folder beside the manifest that holds the
+    /// part's other files (the attempt that wrote them); `None`: they lie
+    /// beside the manifest, as in a local part.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub files_at: Option<String>,
 }
 
 /// The hash a part carries of its plan file's bytes: 16 hex digits of a

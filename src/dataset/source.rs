@@ -10,7 +10,7 @@
 use crate::remote::{RemoteError, RemoteObject, RemoteStore};
 use std::fs::File;
 use std::io::{self, Read, Seek, SeekFrom};
-use std::ops::Range;
+use std::ops::{Deref, Range};
 use std::os::unix::fs::FileExt;
 use std::path::Path;
 use std::sync::Arc;
@@ -103,23 +103,31 @@ impl ByteSource {
 /// in one go.
 const READ_AHEAD: u64 = 64 << 10;
 
-/// `Read + Seek` over a [`ByteSource`], reading ahead [`READ_AHEAD`] bytes
-/// at a time (a remote header is a few requests, not one per field).
-pub struct SourceReader<'a> {
-    source: &'a ByteSource,
+/// `Read + Seek` over a [`ByteSource`] (borrowed, or shared with an `Arc`),
+/// reading ahead [`READ_AHEAD`] bytes at a time (a remote header is a few
+/// requests, not one per field).
+pub struct SourceReader<S: Deref<Target = ByteSource>> {
+    source: S,
     pos: u64,
     /// The bytes from `buf_at`.
     buf: Vec<u8>,
     buf_at: u64,
+    read_ahead: u64,
 }
 
-impl<'a> SourceReader<'a> {
-    pub fn new(source: &'a ByteSource) -> SourceReader<'a> {
-        SourceReader { source, pos: 0, buf: Vec::new(), buf_at: 0 }
+impl<S: Deref<Target = ByteSource>> SourceReader<S> {
+    pub fn new(source: S) -> SourceReader<S> {
+        SourceReader::with_read_ahead(source, READ_AHEAD)
+    }
+
+    /// A reader fetching at least `read_ahead` bytes a request: a remote
+    /// input's points are read through in requests of megabytes.
+    pub fn with_read_ahead(source: S, read_ahead: u64) -> SourceReader<S> {
+        SourceReader { source, pos: 0, buf: Vec::new(), buf_at: 0, read_ahead }
     }
 }
 
-impl Read for SourceReader<'_> {
+impl<S: Deref<Target = ByteSource>> Read for SourceReader<S> {
     fn read(&mut self, out: &mut [u8]) -> io::Result<usize> {
         let len = self.source.len();
         if self.pos >= len || out.is_empty() {
@@ -127,7 +135,7 @@ impl Read for SourceReader<'_> {
         }
         let buffered = self.buf_at..self.buf_at + self.buf.len() as u64;
         if !buffered.contains(&self.pos) {
-            let end = (self.pos + READ_AHEAD.max(out.len() as u64)).min(len);
+            let end = (self.pos + self.read_ahead.max(out.len() as u64)).min(len);
             let mut buf = vec![0; (end - self.pos) as usize];
             self.source.read_exact_at(&mut buf, self.pos).map_err(|e| match e {
                 SourceError::Io(e) => e,
@@ -143,7 +151,7 @@ impl Read for SourceReader<'_> {
     }
 }
 
-impl Seek for SourceReader<'_> {
+impl<S: Deref<Target = ByteSource>> Seek for SourceReader<S> {
     fn seek(&mut self, to: SeekFrom) -> io::Result<u64> {
         let pos = match to {
             SeekFrom::Start(p) => Some(p),

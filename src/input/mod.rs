@@ -13,10 +13,12 @@
 //! explains) is read the way laspy and PDAL read it and reported in
 //! [`InputFile::warnings`].
 
+use crate::dataset::source::{ByteSource, SourceReader};
 use las::{point::Format, PointData, PointDataBuilder, Reader, Transform, Vector, Vlr};
 use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// LASzip VLR identity (user id and record id), as in the LASzip spec.
 const LASZIP_USER_ID: &str = "laszip encoded";
@@ -72,6 +74,23 @@ pub enum InputError {
     Decode { path: PathBuf, at: u64, reason: String },
     #[error("{}: {source}", path.display())]
     Las { path: PathBuf, source: las::Error },
+    /// An input at a URL that cannot be read (the message names the URL).
+    #[error(transparent)]
+    Remote(#[from] crate::remote::RemoteError),
+}
+
+/// Bytes a request of a remote input's point data asks for: few requests,
+/// each long enough that its round trip is small beside its transfer.
+const REMOTE_READ_AHEAD: u64 = 8 << 20;
+
+/// Where an input's bytes are: the file at its path, or an object at its URL.
+#[derive(Clone)]
+pub struct InputSource(Option<Arc<ByteSource>>);
+
+impl std::fmt::Debug for InputSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() { "remote" } else { "local" })
+    }
 }
 
 /// A (min, max) box in world coordinates.
@@ -92,13 +111,25 @@ pub struct InputFile {
     /// Whether the legacy point count is hidden from the `las` crate, which
     /// would otherwise read only that many points (see [`CountPatch`]).
     override_legacy_count: bool,
+    /// The file's length in bytes.
+    pub bytes: u64,
+    source: InputSource,
 }
 
 impl InputFile {
     /// Opens and validates `path`. Nothing is read past the headers and VLRs,
     /// except for LAZ, where the chunk table is checked against the point count.
+    /// A `path` that is a URL (`s3://bucket/tile.laz`, `https://…`) is read
+    /// by range requests through the store of its server or bucket.
     pub fn open(path: &Path) -> Result<InputFile, InputError> {
-        InputFile::open_from(path, || File::open(path))
+        if !crate::remote::is_url(path) {
+            return InputFile::open_from(path, || File::open(path));
+        }
+        let url = path.to_string_lossy();
+        let store = crate::remote::shared_store(&url)?;
+        let source = Arc::new(ByteSource::remote(&store, &url)?);
+        let input = InputFile::open_from(path, || Ok(SourceReader::new(&*source)))?;
+        Ok(InputFile { source: InputSource(Some(source)), ..input })
     }
 
     /// [`InputFile::open`] of the bytes `open` reads (a remote COPC file's),
@@ -232,7 +263,30 @@ impl InputFile {
             compressed,
             warnings,
             override_legacy_count,
+            bytes: file_len,
+            source: InputSource(None),
         })
+    }
+
+    /// Whether the input is an object at a URL.
+    pub fn is_remote(&self) -> bool {
+        self.source.0.is_some()
+    }
+
+    /// Bytes that hold the file's public header: LAS 1.4's 375, or the whole of a smaller file.
+    pub fn header_len(&self) -> usize {
+        self.bytes.min(375) as usize
+    }
+
+    /// The file's first `len` bytes (its header and VLRs).
+    pub fn read_prefix(&self, len: usize) -> Result<Vec<u8>, InputError> {
+        let mut buf = vec![0; len];
+        match &self.source.0 {
+            None => File::open(&self.path).and_then(|mut f| f.read_exact(&mut buf)),
+            Some(source) => SourceReader::new(&**source).read_exact(&mut buf),
+        }
+        .map_err(|source| InputError::Open { path: self.path.clone(), source })?;
+        Ok(buf)
     }
 
     pub fn points(&self) -> u64 {
@@ -259,8 +313,15 @@ impl InputFile {
 
     /// Opens a batch reader positioned at the first point.
     pub fn reader(&self) -> Result<BatchReader<'_>, InputError> {
-        let file = File::open(&self.path).map_err(|source| InputError::Open { path: self.path.clone(), source })?;
-        let read = CountPatch::new(BufReader::with_capacity(1 << 20, file), self.override_legacy_count);
+        let read: Box<dyn ReadSeek> = match &self.source.0 {
+            None => {
+                let file =
+                    File::open(&self.path).map_err(|source| InputError::Open { path: self.path.clone(), source })?;
+                Box::new(BufReader::with_capacity(1 << 20, file))
+            }
+            Some(source) => Box::new(SourceReader::with_read_ahead(source.clone(), REMOTE_READ_AHEAD)),
+        };
+        let read = CountPatch::new(read, self.override_legacy_count);
         let reader = Reader::new(read).map_err(|e| InputError::Decode {
             path: self.path.clone(),
             at: 0,
@@ -433,6 +494,10 @@ fn check_laz(
     Ok(())
 }
 
+/// What the `las` reader reads from: a buffered file or a remote object's reader.
+trait ReadSeek: Read + Seek + Send + Sync {}
+impl<T: Read + Seek + Send + Sync> ReadSeek for T {}
+
 /// Sequential reader over one input file's point records.
 pub struct BatchReader<'a> {
     input: &'a InputFile,
@@ -475,11 +540,22 @@ fn decode_reason(e: las::Error) -> String {
 }
 
 /// Expands folders into the LAS/LAZ files they hold (sorted, not recursive)
-/// and keeps files as given.
+/// and keeps files as given. A URL ending in `/` is a folder of an object
+/// store (`s3://bucket/tiles/`), listed.
 pub fn expand_inputs(paths: &[PathBuf]) -> Result<Vec<PathBuf>, InputError> {
     let mut out = Vec::new();
     for path in paths {
-        if path.is_dir() {
+        let url = path.to_string_lossy();
+        if crate::remote::is_url(path) && url.ends_with('/') {
+            let (objects, _) = crate::remote::shared_store(&url)?.list(&url)?;
+            let mut found: Vec<PathBuf> = objects
+                .iter()
+                .filter(|o| is_laz_path(Path::new(&o.name)) || is_las_path(Path::new(&o.name)))
+                .map(|o| PathBuf::from(format!("{url}{}", o.name)))
+                .collect();
+            found.sort();
+            out.extend(found);
+        } else if path.is_dir() {
             let entries = std::fs::read_dir(path).map_err(|source| InputError::Open { path: path.clone(), source })?;
             let mut found: Vec<PathBuf> = entries
                 .filter_map(|e| e.ok().map(|e| e.path()))
@@ -496,6 +572,11 @@ pub fn expand_inputs(paths: &[PathBuf]) -> Result<Vec<PathBuf>, InputError> {
         }
     }
     Ok(out)
+}
+
+/// Whether a path names an uncompressed LAS file, by extension.
+pub fn is_las_path(path: &Path) -> bool {
+    path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("las"))
 }
 
 /// Whether a path names a LAZ file, by extension.

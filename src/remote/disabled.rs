@@ -2,7 +2,7 @@
 //! feature: connecting refuses the URL in one line naming the feature, so
 //! neither type can ever exist, and their methods are unreachable by type.
 
-use super::{RemoteError, RemoteOptions, RemoteTotals};
+use super::{ObjectInfo, RemoteError, RemoteOptions, RemoteTotals};
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -24,6 +24,50 @@ impl RemoteStore {
     }
 
     pub fn totals(&self) -> RemoteTotals {
+        match *self {}
+    }
+
+    pub fn head(&self, _url: &str) -> Result<Option<ObjectInfo>, RemoteError> {
+        match *self {}
+    }
+
+    pub fn list(&self, _url: &str) -> Result<(Vec<ObjectInfo>, Vec<String>), RemoteError> {
+        match *self {}
+    }
+
+    pub fn put(&self, _url: &str, _bytes: Vec<u8>) -> Result<(), RemoteError> {
+        match *self {}
+    }
+
+    pub fn delete(&self, _url: &str) -> Result<(), RemoteError> {
+        match *self {}
+    }
+
+    pub fn writer(self: &Arc<Self>, _url: &str, _expected_len: u64) -> Result<RemoteWriter, RemoteError> {
+        match **self {}
+    }
+}
+
+/// Never constructed: this build writes no URL.
+#[derive(Debug)]
+pub enum RemoteWriter {}
+
+impl RemoteWriter {
+    pub fn finish(self) -> Result<u64, RemoteError> {
+        match self {}
+    }
+
+    pub fn url(&self) -> &str {
+        match *self {}
+    }
+}
+
+impl std::io::Write for RemoteWriter {
+    fn write(&mut self, _buf: &[u8]) -> std::io::Result<usize> {
+        match *self {}
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
         match *self {}
     }
 }

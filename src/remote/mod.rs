@@ -28,6 +28,9 @@
 //! attempt passes through [`CountingService`], so [`RemoteTotals`] says how
 //! many requests went out and how many of them were retries.
 //!
+//! Distributed conversion also writes: parts and datasets go to object
+//! storage through `write` (upload, list, delete).
+//!
 //! The client lives in `store` and comes with the `remote` feature (on by
 //! default); built without it, URLs are refused in one line saying so
 //! (`disabled`), and everything else here (options, errors, counters, URL
@@ -39,11 +42,15 @@ pub mod cache;
 mod disabled;
 #[cfg(feature = "remote")]
 mod store;
+#[cfg(feature = "remote")]
+mod write;
 
 #[cfg(not(feature = "remote"))]
-pub use disabled::{RemoteObject, RemoteStore};
+pub use disabled::{RemoteObject, RemoteStore, RemoteWriter};
 #[cfg(feature = "remote")]
 pub use store::{RemoteObject, RemoteStore};
+#[cfg(feature = "remote")]
+pub use write::RemoteWriter;
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -51,6 +58,32 @@ use std::time::Duration;
 
 /// URL schemes a dataset may be opened from.
 pub const SCHEMES: [&str; 5] = ["http", "https", "s3", "gs", "az"];
+
+/// An object as a listing or a HEAD request describes it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ObjectInfo {
+    /// Its name inside its folder (the last part of its path).
+    pub name: String,
+    pub size: u64,
+    pub modified: std::time::SystemTime,
+}
+
+/// The client for the server or bucket of `url` (no range cache), one a
+/// process for each: a thousand input tiles in one bucket share one client,
+/// its connections and its runtime.
+pub fn shared_store(url: &str) -> Result<std::sync::Arc<RemoteStore>, RemoteError> {
+    type Stores = Vec<(String, std::sync::Arc<RemoteStore>)>;
+    static STORES: std::sync::Mutex<Stores> = std::sync::Mutex::new(Vec::new());
+    let (scheme, rest) = url.split_once("://").unwrap_or(("", url));
+    let key = format!("{scheme}://{}", rest.split(['/', '?']).next().unwrap_or(""));
+    let mut stores = STORES.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, store)) = stores.iter().find(|(k, _)| *k == key) {
+        return Ok(store.clone());
+    }
+    let store = RemoteStore::connect(url, &RemoteOptions::default())?;
+    stores.push((key, store.clone()));
+    Ok(store)
+}
 
 /// Whether the object at `url` is a COPC file: its path, not its query or
 /// fragment, ends in `.copc.laz`.

@@ -27,7 +27,7 @@ struct Counters {
 /// The HTTP attempts of one read, carried in its request's extensions: how
 /// many, and the status of the last answer (what an error is classified by).
 #[derive(Debug, Clone, Default)]
-struct Attempts {
+pub(super) struct Attempts {
     count: Arc<AtomicUsize>,
     status: Arc<AtomicU16>,
 }
@@ -111,10 +111,10 @@ fn with_query(uri: &http::Uri, query: &str) -> Result<http::Uri, http::Error> {
 
 /// One server or bucket, its runtime, cache and counters.
 pub struct RemoteStore {
-    store: Box<dyn ObjectStore>,
+    pub(super) store: Box<dyn ObjectStore>,
     /// An HTTP(S) server rather than a cloud store: only its URLs keep their query.
-    http: bool,
-    runtime: tokio::runtime::Runtime,
+    pub(super) http: bool,
+    pub(super) runtime: tokio::runtime::Runtime,
     cache: Option<RangeCache>,
     counters: Arc<Counters>,
 }
@@ -262,8 +262,8 @@ impl RemoteStore {
         Ok(RemoteObject { len: meta.size, version: Version::of(&meta), ..object })
     }
 
-    /// Runs one read on the runtime, counting it and turning its failure into a [`RemoteError`].
-    fn run<T>(
+    /// Runs one request on the runtime, counting it and turning its failure into a [`RemoteError`].
+    pub(super) fn run<T>(
         &self,
         url: &str,
         attempts: &Attempts,
@@ -405,7 +405,7 @@ impl RemoteObject {
 }
 
 /// The object path of `url` on its server (percent-decoded) and its query, if it has one.
-fn object_path(url: &str) -> Result<(object_store::path::Path, Option<String>), RemoteError> {
+pub(super) fn object_path(url: &str) -> Result<(object_store::path::Path, Option<String>), RemoteError> {
     let bad = |reason: String| RemoteError::Url { url: url.to_string(), reason };
     let parsed = url::Url::parse(url).map_err(|e| bad(e.to_string()))?;
     let path = object_store::path::Path::from_url_path(parsed.path()).map_err(|e| bad(e.to_string()))?;

@@ -10,7 +10,9 @@ merge`), and prints one summary line (with --json, the whole report).
                     [--pointao PATH] [--work DIR] [--retries R] [--threads T] [convert options]
 
 The inputs, the work folder (plan and parts) and OUT must be at the same
-paths on this machine and every worker (shared storage). Options this script
+paths on this machine and every worker (shared storage), or URLs of object
+storage (s3://bucket/…, gs://…, az://…; inputs also https://…), which every
+machine reaches with the same credentials (AWS_*, GOOGLE_*, AZURE_*). Options this script
 does not know (--memory-limit, --sampling, --max-leaf-points, ...) go to
 `pointao plan`, which fixes them for every subset. Needs only the standard
 library and `dask[distributed]`; see docs/distributed.md.
@@ -50,17 +52,33 @@ def parse_args(argv):
     if any(not s.startswith("-") for s in settings[:1]):
         p.error(f"unexpected argument {settings[0]!r}")
     args.settings = settings
-    # Absolute paths: the workers run elsewhere, from other working folders.
-    args.inputs = [os.path.abspath(i) for i in args.inputs]
-    args.output = os.path.abspath(args.output)
-    args.work = os.path.abspath(args.work or args.output.rstrip("/") + ".work")
+    # Absolute paths: the workers run elsewhere, from other working folders. URLs stay as they are.
+    args.inputs = [located(i) for i in args.inputs]
+    args.output = located(args.output)
+    args.work = located(args.work or args.output.rstrip("/") + ".work")
     if args.scheduler is None and args.local_workers is None:
         args.local_workers = 2
     return args
 
 
+def is_url(path):
+    """Whether `path` is a URL (s3://bucket/key, https://host/a.las) rather than a path."""
+    scheme, sep, _ = path.partition("://")
+    return bool(sep) and scheme.isalnum()
+
+
+def located(path):
+    """A path made absolute, or a URL as it is."""
+    return path if is_url(path) else os.path.abspath(path)
+
+
+def inside(folder, name):
+    """`name` inside the folder `folder`, a path or a URL."""
+    return folder.rstrip("/") + "/" + name if is_url(folder) else os.path.join(folder, name)
+
+
 def part_path(work, index):
-    return os.path.join(work, f"part-{index:05d}")
+    return inside(work, f"part-{index:05d}")
 
 
 def subset_command(pointao, plan, index, work, threads=None):
@@ -107,8 +125,9 @@ def convert(args):
     from dask.distributed import as_completed
 
     started = time.monotonic()
-    os.makedirs(args.work, exist_ok=True)
-    plan = os.path.join(args.work, "plan.json")
+    if not is_url(args.work):
+        os.makedirs(args.work, exist_ok=True)
+    plan = inside(args.work, "plan.json")
     # --force: a plan with the same inputs and settings is the same bytes, so complete parts of it are kept.
     plan_cmd = [args.pointao, "plan", "--json", "--force", *args.inputs, "-o", plan, "--subsets", str(args.subsets)]
     planned = run_pointao(plan_cmd + args.settings)
@@ -141,8 +160,11 @@ def convert(args):
     merge_cmd += [part_path(args.work, i) for i in range(args.subsets)]
     if args.force:
         merge_cmd.append("--force")
-    merged = run_pointao(merge_cmd)
     if not args.keep_parts:
+        # The merge removes each part it merged once the dataset is complete (only a part's own files).
+        merge_cmd.append("--remove-parts")
+    merged = run_pointao(merge_cmd)
+    if not args.keep_parts and not is_url(args.work):
         import shutil
 
         shutil.rmtree(args.work)
