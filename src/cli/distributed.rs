@@ -19,8 +19,18 @@ pub struct PlanArgs {
     #[arg(short, long, value_name = "PLAN.json")]
     output: PathBuf,
     /// Subsets to split the conversion into: one a task of the cluster's engine.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
-    subsets: u32,
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1_000_000),
+          required_unless_present = "count_share")]
+    subsets: Option<u32>,
+    /// Count only share K of M of the inputs (whole inputs, about 1/M of the points, K from 0) and
+    /// write the counts to -o instead of a plan: the count pass split by input file, one task a
+    /// share. Then `pointao plan ... --counts FILE...` makes the plan from them.
+    #[arg(long, value_name = "K/M", value_parser = parse_share, conflicts_with_all = ["subsets", "counts"])]
+    count_share: Option<(u32, u32)>,
+    /// Make the plan from the counts files of every share (written by --count-share) instead of
+    /// reading the points here: the same plan, byte for byte.
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    counts: Vec<PathBuf>,
     /// Replace an existing plan file.
     #[arg(long)]
     force: bool,
@@ -65,9 +75,36 @@ pub struct MergeArgs {
     json: bool,
 }
 
+/// `K/M` of `--count-share`.
+fn parse_share(s: &str) -> Result<(u32, u32), String> {
+    let parsed = s.split_once('/').and_then(|(k, m)| Some((k.trim().parse().ok()?, m.trim().parse().ok()?)));
+    match parsed {
+        Some((k, m)) if k < m => Ok((k, m)),
+        _ => Err(format!("{s:?}: give K/M with 0 <= K < M, e.g. 0/4")),
+    }
+}
+
 pub fn run_plan(a: &PlanArgs) -> Result<()> {
     let opts = a.settings.options(!a.quiet && !a.json, a.force)?;
-    let r = pointao::convert::plan(&a.inputs, &a.output, a.subsets, &opts)?;
+    let Some(subsets) = a.subsets else {
+        let share = a.count_share.expect("clap asks for --subsets or --count-share");
+        let r = pointao::convert::count_share(&a.inputs, &a.output, share, &opts)?;
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        } else {
+            println!(
+                "counted share {} of {}: {} points of {} inputs in {:.2} s: {}",
+                share.0,
+                share.1,
+                count(r.points),
+                r.inputs,
+                r.seconds,
+                a.output.display()
+            );
+        }
+        return Ok(());
+    };
+    let r = pointao::convert::plan(&a.inputs, &a.output, subsets, &opts, &a.counts)?;
     for w in &r.warnings {
         eprintln!("warning: {w}");
     }

@@ -64,9 +64,36 @@ pub fn count(
     progress: &Progress,
 ) -> Result<Counts, ConvertError> {
     let total: u64 = inputs.iter().map(|f| f.points()).sum();
-    let level = grid_level(grid, total);
+    let share = Share { files: 0..inputs.len(), level: grid_level(grid, total) };
+    count_share(inputs, &share, spills, schema, grid, threads, batch_points, progress)
+}
+
+/// Which inputs a count reads, and the grid level it counts at (that of all the inputs).
+pub struct Share {
+    pub files: std::ops::Range<usize>,
+    pub level: u8,
+}
+
+/// [`count`] of the inputs `share.files` only, at `share.level`: one
+/// machine's share of a count split by input file, summed with the others'
+/// by [`Counts::add`].
+#[allow(clippy::too_many_arguments)]
+pub fn count_share(
+    inputs: &[InputFile],
+    share: &Share,
+    spills: &[Option<Spill>],
+    schema: &Schema,
+    grid: &Grid,
+    threads: usize,
+    batch_points: u64,
+    progress: &Progress,
+) -> Result<Counts, ConvertError> {
+    let level = share.level;
     let n_cells = 1usize << (3 * level);
-    let adapters: Vec<_> = inputs.iter().enumerate().map(|(i, f)| schema.adapter(i, f)).collect();
+    let first = share.files.start;
+    let inputs = &inputs[share.files.clone()];
+    let spills = spills.get(share.files.clone()).unwrap_or(&[]);
+    let adapters: Vec<_> = inputs.iter().enumerate().map(|(i, f)| schema.adapter(first + i, f)).collect();
     let states = for_each_batch(
         inputs,
         threads,
@@ -121,6 +148,25 @@ pub fn count(
     }
     let tight = (lo[0] <= hi[0]).then_some((lo, hi));
     Ok(Counts { level, cells, tight, outside, moved })
+}
+
+impl Counts {
+    /// Adds the counts of other inputs at the same level: cell by cell, the
+    /// tight bounds' union, and the larger of the moves.
+    pub fn add(&mut self, other: &Counts) {
+        assert_eq!(self.level, other.level, "counts of one grid level");
+        for (c, v) in self.cells.iter_mut().zip(&other.cells) {
+            *c += v;
+        }
+        self.tight = match (self.tight, other.tight) {
+            (Some((alo, ahi)), Some((blo, bhi))) => {
+                Some((std::array::from_fn(|a| alo[a].min(blo[a])), std::array::from_fn(|a| ahi[a].max(bhi[a]))))
+            }
+            (a, b) => a.or(b),
+        };
+        self.outside |= other.outside;
+        self.moved = self.moved.max(other.moved);
+    }
 }
 
 /// One chunk: an octree node indexed on its own.

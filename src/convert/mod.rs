@@ -37,7 +37,9 @@ pub mod subset;
 mod upper;
 mod writer;
 
-pub use distributed::{convert_subset, merge, plan, MergeReport, PlanReport, SubsetReport};
+pub use distributed::{
+    convert_subset, count_share, merge, plan, CountShareReport, MergeReport, PlanReport, SubsetReport,
+};
 pub use error::ConvertError;
 pub use sampler::Sampling;
 

@@ -194,3 +194,40 @@ impl PlaceWriter {
 fn read_error(path: &Path, source: std::io::Error) -> ConvertError {
     ConvertError::Input(crate::input::InputError::Open { path: path.to_path_buf(), source })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_local_place_reads_in_pieces_and_tells_absent_from_present() {
+        let dir = tempfile::tempdir().unwrap();
+        let place = Place::new(dir.path()).unwrap();
+        let file = place.join("blocks.bin");
+        assert_eq!(file.size().unwrap(), None);
+        assert_eq!(file.read().unwrap(), None);
+        let bytes: Vec<u8> = (0..(PIECE + 12_345)).map(|i| (i % 253) as u8).collect();
+        file.write(bytes.clone()).unwrap();
+        assert_eq!(file.size().unwrap(), Some(bytes.len() as u64));
+        let mut pieces = Vec::new();
+        let (crc, len) = file
+            .read_pieces(|p| {
+                pieces.push(p.to_vec());
+                Ok(())
+            })
+            .unwrap();
+        assert_eq!((crc, len), (crc32fast::hash(&bytes), bytes.len() as u64));
+        assert_eq!(pieces.len(), 2, "two pieces");
+        assert_eq!(pieces.concat(), bytes);
+        assert_eq!(place.size().unwrap(), None, "a folder is no file");
+        assert_eq!(place.list_objects().unwrap(), None, "a local folder lists no objects");
+    }
+
+    #[test]
+    fn a_web_server_is_no_place_to_write() {
+        for url in ["http://host/ds", "HTTPS://host/ds"] {
+            let e = Place::for_output(Path::new(url)).err().unwrap().to_string();
+            assert!(e.contains(url) && e.contains("read only"), "{e}");
+        }
+    }
+}

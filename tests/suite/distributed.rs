@@ -143,6 +143,86 @@ fn merged_real_laz_file_equals_the_single_machine_conversion() {
     assert_same_dataset(&one, &merged);
 }
 
+#[test]
+fn inputs_read_by_url_give_the_points_of_the_same_files_read_from_disk() {
+    // A real HTTP server (the one `pointao serve` runs) serves a synthetic LAS and a real LAZ tile; the plan,
+    // the subsets and the merge read them by URL through range requests.
+    let d = tmp();
+    let served = d.path().join("served");
+    std::fs::create_dir(&served).unwrap();
+    let las = synth(&served, 120_000);
+    std::fs::copy(data("autzen_trim.laz"), served.join("autzen.laz")).unwrap();
+    let server = pointao::serve::Server::start(&served, "127.0.0.1:0", pointao::serve::Fault::None).unwrap();
+    for (file, local, n) in [("scene.las", las.clone(), 3), ("autzen.laz", served.join("autzen.laz"), 2)] {
+        let url = format!("{}/{file}", server.url());
+        let dir = d.path().join(file);
+        std::fs::create_dir(&dir).unwrap();
+        let merged = distributed(Path::new(&url), &dir, n, &SMALL);
+        let plan: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join(format!("plan-{n}.json"))).unwrap()).unwrap();
+        assert_eq!(plan["inputs"][0]["path"], url.as_str(), "the plan names the URL");
+        let one = dir.join("single");
+        single(&local, &one, &SMALL);
+        let (a, b) = (dir.join("a.las"), dir.join("b.las"));
+        ok(&run(&["export", s(&one), "-o", s(&a)], &[]));
+        ok(&run(&["export", s(&merged), "-o", s(&b)], &[]));
+        assert!(std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(), "{file}: the exports differ");
+        let count = |ds: &Path| Dataset::open(ds).unwrap().loaded_nodes().len();
+        assert_eq!(count(&one), count(&merged), "{file}: the same nodes");
+    }
+}
+
+#[test]
+fn a_count_split_by_input_file_gives_the_same_plan_and_refuses_shares_that_do_not_add_up() {
+    let d = tmp();
+    let tiles: Vec<PathBuf> = (1..=4)
+        .map(|seed| {
+            let las = d.path().join(format!("tile-{seed}.las"));
+            let (seed, points) = (seed.to_string(), (20_000 * seed).to_string());
+            ok(&run(&["synth", "-q", "--seed", &seed, "--points", &points, "-o", s(&las)], &[]));
+            las
+        })
+        .collect();
+    let tile_args: Vec<&str> = tiles.iter().map(|t| s(t)).collect();
+    let plan_with = |out: &Path, extra: &[&str]| {
+        let mut args = vec!["plan", "-q", "-o", s(out), "--subsets", "3"];
+        args.extend_from_slice(&tile_args);
+        args.extend_from_slice(&SMALL);
+        args.extend_from_slice(extra);
+        run(&args, &[])
+    };
+    let direct = d.path().join("direct.json");
+    ok(&plan_with(&direct, &[]));
+    let shares: Vec<PathBuf> = (0..3).map(|k| d.path().join(format!("counts-{k}.json"))).collect();
+    for (k, file) in shares.iter().enumerate() {
+        let mut args = vec!["plan", "-q", "--count-share"];
+        let share = format!("{k}/3");
+        args.extend([share.as_str(), "-o", s(file)]);
+        args.extend_from_slice(&tile_args);
+        args.extend_from_slice(&SMALL);
+        ok(&run(&args, &[]));
+    }
+    let added = d.path().join("added.json");
+    let mut extra = vec!["--counts"];
+    extra.extend(shares.iter().rev().map(|p| s(p)));
+    ok(&plan_with(&added, &extra));
+    assert!(std::fs::read(&direct).unwrap() == std::fs::read(&added).unwrap(), "the same plan, byte for byte");
+
+    let refused = |extra: &[&str], says: &str| {
+        let out = d.path().join("refused.json");
+        let o = plan_with(&out, extra);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(says) && err.trim().lines().count() == 1, "{says}: {err}");
+        assert!(!out.exists(), "no plan written");
+    };
+    refused(&["--counts", s(&shares[0]), s(&shares[1])], "share 2 of 3: no counts file given");
+    refused(&["--counts", s(&shares[0]), s(&shares[0]), s(&shares[2])], "again");
+    // Counts of other inputs: the first tile alone.
+    let alone = d.path().join("alone.json");
+    ok(&run(&["plan", "-q", "--count-share", "0/1", "-o", s(&alone), tile_args[0], SMALL[0], SMALL[1]], &[]));
+    refused(&["--counts", s(&alone)], "counted other inputs");
+}
+
 /// A plan of `n` subsets of `las` in `dir` and its parts; returns (plan, parts).
 fn plan_and_parts(las: &Path, dir: &Path, n: u32, settings: &[&str]) -> (PathBuf, Vec<PathBuf>) {
     let merged = distributed(las, dir, n, settings);

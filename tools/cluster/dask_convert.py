@@ -45,6 +45,12 @@ def parse_args(argv):
     p.add_argument("--threads", type=int, help="threads each subset uses (default: the worker's cores)")
     p.add_argument("--force", action="store_true", help="replace an existing output dataset")
     p.add_argument("--keep-parts", action="store_true", help="keep the plan and parts after the merge")
+    p.add_argument(
+        "--count-tasks",
+        type=int,
+        default=1,
+        help="split the plan's count pass into M tasks by input file (default 1: the plan counts alone)",
+    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     args, settings = p.parse_known_args(argv)
     if args.subsets < 1:
@@ -130,9 +136,25 @@ def convert(args):
     plan = inside(args.work, "plan.json")
     # --force: a plan with the same inputs and settings is the same bytes, so complete parts of it are kept.
     plan_cmd = [args.pointao, "plan", "--json", "--force", *args.inputs, "-o", plan, "--subsets", str(args.subsets)]
-    planned = run_pointao(plan_cmd + args.settings)
     client, cluster = connect(args)
     try:
+        counted = None
+        if args.count_tasks > 1:
+            # The count pass split by input file: a task a share, then the plan made from the shares' counts.
+            t = time.monotonic()
+            m = args.count_tasks
+            files = [inside(args.work, f"counts-{k:05d}.json") for k in range(m)]
+            share = [args.pointao, "plan", "--json", "--force", *args.inputs]
+            futures = [
+                client.submit(run_subset, share + ["--count-share", f"{k}/{m}", "-o", f] + args.settings,
+                              key=f"pointao-count-{k}-{m}-{time.time_ns()}", retries=args.retries)
+                for k, f in enumerate(files)
+            ]
+            counted = {"reports": client.gather(futures), "seconds": time.monotonic() - t}
+            plan_cmd += ["--counts", *files]
+        planned = run_pointao(plan_cmd + args.settings)
+        if counted:
+            planned["count_tasks"] = counted
         if __name__ != "__main__":
             # Workers elsewhere need not have this file: ship the task function by value.
             import cloudpickle
@@ -173,7 +195,7 @@ def convert(args):
         "subsets": args.subsets,
         "points": merged["points"],
         "seconds": time.monotonic() - started,
-        "plan_seconds": planned["task_seconds"],
+        "plan_seconds": planned["task_seconds"] + planned.get("count_tasks", {}).get("seconds", 0),
         "subsets_seconds": subsets_seconds,
         "merge_seconds": merged["task_seconds"],
         "plan": planned,

@@ -4,9 +4,11 @@
 //! the phases [`super::convert`] runs in one process, with the plan and the
 //! parts written in between.
 
+mod counts;
 mod merge;
 mod part;
 
+pub use counts::{count_share, CountShareReport};
 pub use merge::merge;
 pub use part::convert_subset;
 
@@ -15,7 +17,7 @@ use super::count::{Chunk, ChunkPlan};
 use super::place::Place;
 use super::subset::{self, plan_hash, PlanInput, PlanSettings, Subset, SubsetPlan, PLAN_FORMAT};
 use super::{
-    check_options, count_points, header_grid, open_inputs, rescale_notes, ConvertError, ConvertOptions, Opened, Phase,
+    check_options, count_points, open_inputs, rescale_notes, ConvertError, ConvertOptions, Counted, Opened, Phase,
     Sampling,
 };
 use crate::progress::Progress;
@@ -98,8 +100,27 @@ pub struct MergeReport {
     pub warnings: Vec<String>,
 }
 
-/// Writes the plan of converting `inputs` with `opts` in `subsets` subsets to `out`.
-pub fn plan(inputs: &[PathBuf], out: &Path, subsets: u32, opts: &ConvertOptions) -> Result<PlanReport, ConvertError> {
+/// Absolute paths of `inputs`: the subsets run elsewhere, from other working folders. URLs stay as they are.
+fn absolute_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, ConvertError> {
+    inputs
+        .iter()
+        .map(|p| match crate::remote::is_url(p) {
+            true => Ok(p.clone()),
+            false => std::path::absolute(p).map_err(|source| input_error(p, source)),
+        })
+        .collect()
+}
+
+/// Writes the plan of converting `inputs` with `opts` in `subsets` subsets
+/// to `out`, counting the points here, or adding the counts files `counts`
+/// of a count split by input file (`pointao plan --count-share`).
+pub fn plan(
+    inputs: &[PathBuf],
+    out: &Path,
+    subsets: u32,
+    opts: &ConvertOptions,
+    counts: &[PathBuf],
+) -> Result<PlanReport, ConvertError> {
     let started = Instant::now();
     check_options(opts)?;
     if subsets == 0 {
@@ -119,21 +140,26 @@ pub fn plan(inputs: &[PathBuf], out: &Path, subsets: u32, opts: &ConvertOptions)
         }
     };
     let progress = Progress::new(opts.progress);
-    // Absolute paths: the subsets run elsewhere, from other working folders. URLs stay as they are.
-    let inputs = inputs
-        .iter()
-        .map(|p| match crate::remote::is_url(p) {
-            true => Ok(p.clone()),
-            false => std::path::absolute(p).map_err(|source| input_error(p, source)),
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let inputs = absolute_inputs(inputs)?;
     let opened = open_inputs(&inputs, opts)?;
     let total = opened.points();
-    let header = header_grid(&opened.files, &opened.schema)?;
-    let budget = Budget::new(opts, opened.schema.record_len, super::count::grid_level(&header, total))?;
-    let counted = count_points(&opened, header, None, opts, &budget, &progress)?;
-    progress.finish();
+    let (header, level) = counts::header_level(&opened)?;
+    let budget = Budget::new(opts, opened.schema.record_len, level)?;
     let (mut notes, mut warnings) = (opened.schema.notes.clone(), opened.warnings.clone());
+    let counted = match counts {
+        [] => count_points(&opened, header, None, opts, &budget, &progress)?,
+        files => match counts::add_shares(files, &opened, &header, level)? {
+            // A share found points outside the header bounds: the grid is the tight bounds', counted anew here.
+            added if added.outside => {
+                warnings.push("a share found points outside the header bounds: all counted again here".into());
+                count_points(&opened, header, None, opts, &budget, &progress)?
+            }
+            added => {
+                Counted { grid: header, counts: added, decoded: Vec::new(), spills: Vec::new(), headers_hold: true }
+            }
+        },
+    };
+    progress.finish();
     rescale_notes(opts, &counted.counts, &mut notes, &mut warnings);
     let chunks = super::count::plan_chunks(&counted.counts, budget.max_chunk_points);
     let planned = subset::assign(&chunks.chunks, subsets);
