@@ -89,19 +89,21 @@ def tiles(scene, s3):
 
 
 def test_inputs_parts_and_dataset_in_a_bucket_equal_a_local_conversion(tiles, s3, tmp_path):
+    # The count pass split in two Dask tasks too, one tile each.
     url, local = tiles
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     reference = str(tmp_path / "local")
     assert run("convert", "-q", *local, "-o", reference, *SETTINGS).returncode == 0
     out, work = f"s3://{BUCKET}/e2e/ds", f"s3://{BUCKET}/e2e/work"
-    args = [url, "-o", out, "--work", work, "--subsets", "3", "--local-workers", "2", "--pointao", POINTAO]
+    args = [url, "-o", out, "--work", work, "--subsets", "3", "--count-tasks", "2", "--local-workers", "2"]
+    args += ["--pointao", POINTAO]
     assert dask_convert.main(args + ["--threads", "1"] + SETTINGS) == 0
     # The dataset opens by its URL and holds the same points, byte for byte.
     assert exported(out, tmp_path / "a") == exported(reference, tmp_path / "b")
     assert keys(s3, "e2e/ds/") == ["hierarchy.bin", "metadata.json", "octree.bin"]
-    # The merge removed the parts it merged; the plan stays (one object).
-    assert keys(s3, "e2e/work/") == ["plan.json"]
+    # The merge removed the parts it merged; the plan and the two shares' counts stay (small objects).
+    assert keys(s3, "e2e/work/") == ["counts-00000.json", "counts-00001.json", "plan.json"]
 
 
 def test_a_retried_subset_keeps_its_part_and_an_unfinished_attempt_is_left_and_named(tiles, s3, tmp_path):
