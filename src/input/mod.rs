@@ -85,7 +85,7 @@ const REMOTE_READ_AHEAD: u64 = 8 << 20;
 
 /// Where an input's bytes are: the file at its path, or an object at its URL.
 #[derive(Clone)]
-pub struct InputSource(Option<Arc<ByteSource>>);
+struct InputSource(Option<Arc<ByteSource>>);
 
 impl std::fmt::Debug for InputSource {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -266,11 +266,6 @@ impl InputFile {
             bytes: file_len,
             source: InputSource(None),
         })
-    }
-
-    /// Whether the input is an object at a URL.
-    pub fn is_remote(&self) -> bool {
-        self.source.0.is_some()
     }
 
     /// Bytes that hold the file's public header: LAS 1.4's 375, or the whole of a smaller file.
