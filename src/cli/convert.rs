@@ -137,8 +137,9 @@ pub struct ConvertArgs {
     #[arg(long)]
     force: bool,
     /// Also remove staging folders that runs on other hosts left beside the
-    /// output (a shared file system) once they are older than AGE (30m, 12h,
-    /// 2d). Without it they are left alone, since their run may be alive.
+    /// output (a shared file system), and a part's unfinished attempts in
+    /// object storage, once they are older than AGE (30m, 12h, 2d). Without it
+    /// they are left alone, since their run may be alive.
     #[arg(long, value_name = "AGE", value_parser = super::args::parse_age)]
     clean_stale: Option<std::time::Duration>,
     #[command(flatten)]
