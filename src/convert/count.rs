@@ -53,32 +53,26 @@ struct State {
     moved: f64,
 }
 
-/// Counts `inputs` into `grid`; batches of tiles with a [`Spill`] are also written to it.
-pub fn count(
-    inputs: &[InputFile],
-    spills: &[Option<Spill>],
-    schema: &Schema,
-    grid: &Grid,
-    threads: usize,
-    batch_points: u64,
-    progress: &Progress,
-) -> Result<Counts, ConvertError> {
-    let total: u64 = inputs.iter().map(|f| f.points()).sum();
-    let share = Share { files: 0..inputs.len(), level: grid_level(grid, total) };
-    count_share(inputs, &share, spills, schema, grid, threads, batch_points, progress)
-}
-
 /// Which inputs a count reads, and the grid level it counts at (that of all the inputs).
 pub struct Share {
     pub files: std::ops::Range<usize>,
     pub level: u8,
 }
 
-/// [`count`] of the inputs `share.files` only, at `share.level`: one
-/// machine's share of a count split by input file, summed with the others'
-/// by [`Counts::add`].
+impl Share {
+    /// Every one of `inputs`, at the level their points fill `grid` to.
+    pub fn all(inputs: &[InputFile], grid: &Grid) -> Share {
+        let total: u64 = inputs.iter().map(|f| f.points()).sum();
+        Share { files: 0..inputs.len(), level: grid_level(grid, total) }
+    }
+}
+
+/// Counts the inputs of `share` into `grid` at `share.level`: all of them
+/// ([`Share::all`]), or one machine's share of a count split by input file,
+/// summed with the others' by [`Counts::add`]. Batches of tiles with a
+/// [`Spill`] are also written to it.
 #[allow(clippy::too_many_arguments)]
-pub fn count_share(
+pub fn count(
     inputs: &[InputFile],
     share: &Share,
     spills: &[Option<Spill>],

@@ -104,4 +104,9 @@ impl ConvertError {
     pub fn output(path: &Path, source: std::io::Error) -> ConvertError {
         ConvertError::Output { path: path.to_path_buf(), source }
     }
+
+    /// A file that cannot be read (an input, a plan's part), naming it.
+    pub fn input(path: &Path, source: std::io::Error) -> ConvertError {
+        ConvertError::Input(InputError::Open { path: path.to_path_buf(), source })
+    }
 }

@@ -349,7 +349,8 @@ fn count_points(
         })
         .collect::<Result<Vec<_>, _>>()?;
     let mut grid = header;
-    let mut counts = count::count(files, &spills, schema, &grid, opts.threads, budget.batch_points, progress)?;
+    let all = count::Share::all(files, &grid);
+    let mut counts = count::count(files, &all, &spills, schema, &grid, opts.threads, budget.batch_points, progress)?;
     // From here on, LAZ tiles are read from their decoded spills.
     let decoded = files
         .iter()
@@ -365,7 +366,8 @@ fn count_points(
         let (lo, hi) = counts.tight.expect("points exist when one is outside");
         grid = checked_grid(&files[0].path, schema, lo, hi)?;
         progress.phase("recounting", total);
-        counts = count::count(&decoded, &[], schema, &grid, opts.threads, budget.batch_points, progress)?;
+        let all = count::Share::all(&decoded, &grid);
+        counts = count::count(&decoded, &all, &[], schema, &grid, opts.threads, budget.batch_points, progress)?;
     }
     Ok(Counted { grid, counts, decoded, spills, headers_hold })
 }

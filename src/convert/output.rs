@@ -43,6 +43,13 @@ pub fn replaceable_dataset(path: &Path) -> Result<(), Refusal> {
     only_files(path, &[METADATA_FILE, HIERARCHY_FILE, OCTREE_FILE])
 }
 
+/// The `format` a JSON file of ours names (a dataset's metadata, a plan, a
+/// part's manifest); `None` for bytes that are not JSON or name none.
+pub fn format_of(bytes: &[u8]) -> Option<String> {
+    let value = serde_json::from_slice::<serde_json::Value>(bytes).ok()?;
+    value.get("format")?.as_str().map(str::to_string)
+}
+
 /// Whether the folder `path` holds only regular files named in `names`.
 pub fn only_files(path: &Path, names: &[&str]) -> Result<(), Refusal> {
     let entries = std::fs::read_dir(path).map_err(|e| Refusal::NotADataset { why: e.to_string() })?;

@@ -10,7 +10,7 @@
 
 use super::ConvertError;
 use crate::remote::{self, RemoteStore, RemoteWriter};
-use std::io::{Read, Write};
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -36,12 +36,11 @@ impl Place {
 
     /// The place `path` names, as somewhere to write: an http(s) URL is refused (read only).
     pub fn for_output(path: &Path) -> Result<Place, ConvertError> {
-        let url = path.to_string_lossy();
-        if ["http://", "https://"].iter().any(|s| url.get(..s.len()).is_some_and(|p| p.eq_ignore_ascii_case(s))) {
-            let reason = "an http(s) server is read only to pointao; write to s3://, gs:// or az://".into();
-            return Err(remote::RemoteError::Url { url: url.into_owned(), reason }.into());
+        let place = Place::new(path)?;
+        if let Place::Remote { store, url } = &place {
+            store.check_writable(url)?;
         }
-        Place::new(path)
+        Ok(place)
     }
 
     /// The place of `name` inside this folder.
@@ -67,7 +66,7 @@ impl Place {
                 Ok(m) if m.is_file() => Ok(Some(m.len())),
                 Ok(_) => Ok(None),
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-                Err(e) => Err(read_error(p, e)),
+                Err(e) => Err(ConvertError::input(p, e)),
             },
             Place::Remote { store, url } => Ok(store.head(url)?.map(|o| o.size)),
         }
@@ -79,7 +78,7 @@ impl Place {
             Place::Local(p) => match std::fs::read(p) {
                 Ok(bytes) => Ok(Some(bytes)),
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-                Err(e) => Err(read_error(p, e)),
+                Err(e) => Err(ConvertError::input(p, e)),
             },
             Place::Remote { store, url } => match store.open(url) {
                 Ok(object) => Ok(Some(object.read_all()?)),
@@ -92,8 +91,14 @@ impl Place {
     /// Reads the file whole in pieces, handing each to `each`; returns the
     /// CRC-32 of it all and its length. A remote object is read as the one
     /// version opened.
-    pub fn read_pieces(
+    pub fn read_pieces(&self, each: impl FnMut(&[u8]) -> Result<(), ConvertError>) -> Result<(u32, u64), ConvertError> {
+        self.read_pieces_from(0, each)
+    }
+
+    /// [`Place::read_pieces`] of the bytes from `start` on; the CRC-32 and length of those.
+    pub fn read_pieces_from(
         &self,
+        start: u64,
         mut each: impl FnMut(&[u8]) -> Result<(), ConvertError>,
     ) -> Result<(u32, u64), ConvertError> {
         let mut crc = crc32fast::Hasher::new();
@@ -101,9 +106,10 @@ impl Place {
         let mut buf = vec![0u8; PIECE];
         match self {
             Place::Local(p) => {
-                let mut file = std::fs::File::open(p).map_err(|e| read_error(p, e))?;
+                let mut file = std::fs::File::open(p).map_err(|e| ConvertError::input(p, e))?;
+                file.seek(SeekFrom::Start(start)).map_err(|e| ConvertError::input(p, e))?;
                 loop {
-                    let n = file.read(&mut buf).map_err(|e| read_error(p, e))?;
+                    let n = file.read(&mut buf).map_err(|e| ConvertError::input(p, e))?;
                     if n == 0 {
                         break;
                     }
@@ -114,9 +120,9 @@ impl Place {
             }
             Place::Remote { store, url } => {
                 let object = store.open(url)?;
-                while len < object.len() {
-                    let n = (object.len() - len).min(PIECE as u64) as usize;
-                    object.read_exact_at(&mut buf[..n], len)?;
+                while start + len < object.len() {
+                    let n = (object.len() - start - len).min(PIECE as u64) as usize;
+                    object.read_exact_at(&mut buf[..n], start + len)?;
                     crc.update(&buf[..n]);
                     len += n as u64;
                     each(&buf[..n])?;
@@ -160,9 +166,9 @@ impl Place {
     /// small, else in parts. Its length.
     pub fn upload(&self, from: &Path) -> Result<u64, ConvertError> {
         let Place::Remote { .. } = self else { unreachable!("uploads go to object storage") };
-        let len = std::fs::metadata(from).map_err(|e| read_error(from, e))?.len();
+        let len = std::fs::metadata(from).map_err(|e| ConvertError::input(from, e))?.len();
         if len <= PIECE as u64 {
-            self.write(std::fs::read(from).map_err(|e| read_error(from, e))?)?;
+            self.write(std::fs::read(from).map_err(|e| ConvertError::input(from, e))?)?;
             return Ok(len);
         }
         let mut writer = self.writer(len)?;
@@ -189,10 +195,6 @@ impl PlaceWriter {
     pub fn finish(self) -> Result<u64, ConvertError> {
         Ok(self.0.finish()?)
     }
-}
-
-fn read_error(path: &Path, source: std::io::Error) -> ConvertError {
-    ConvertError::Input(crate::input::InputError::Open { path: path.to_path_buf(), source })
 }
 
 #[cfg(test)]

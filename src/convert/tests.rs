@@ -24,7 +24,8 @@ fn a_file_changed_between_count_and_distribute_is_a_chunk_count_error() {
     let schema = Schema::for_inputs(&files, None, None).unwrap();
     let grid = header_grid(&files, &schema).unwrap();
     let progress = Progress::new(false);
-    let counts = count::count(&files, &[], &schema, &grid, 2, 256, &progress).unwrap();
+    let counts =
+        count::count(&files, &count::Share::all(&files, &grid), &[], &schema, &grid, 2, 256, &progress).unwrap();
     let plan = count::plan_chunks(&counts, 100);
     // Rewritten with as many points, but some far outside the cube counted
     // (which once wrapped into an out-of-range cell index: a panic).

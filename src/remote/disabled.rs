@@ -27,6 +27,10 @@ impl RemoteStore {
         match *self {}
     }
 
+    pub fn check_writable(&self, _url: &str) -> Result<(), RemoteError> {
+        match *self {}
+    }
+
     pub fn head(&self, _url: &str) -> Result<Option<ObjectInfo>, RemoteError> {
         match *self {}
     }

@@ -38,6 +38,12 @@ impl RemoteStore {
         }
     }
 
+    /// Refuses `url` where this store cannot write (an http(s) server, a URL
+    /// with a query), before any work that would end in writing there.
+    pub fn check_writable(&self, url: &str) -> Result<(), RemoteError> {
+        self.writable(url).map(|_| ())
+    }
+
     /// The size and age of the object at `url`, `None` where there is none.
     pub fn head(&self, url: &str) -> Result<Option<ObjectInfo>, RemoteError> {
         let (path, _) = object_path(url)?;

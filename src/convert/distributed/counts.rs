@@ -77,10 +77,10 @@ fn share_files(points: &[u64], k: u32, m: u32) -> Range<usize> {
 }
 
 /// The hash that ties a counts file to the inputs, grid and level it was counted for.
-fn counts_key(opened: &Opened, grid: &Grid, level: u8) -> Result<String, ConvertError> {
-    let inputs = opened.files.iter().map(plan_input).collect::<Result<Vec<_>, _>>()?;
+fn counts_key(opened: &Opened, grid: &Grid, level: u8) -> String {
+    let inputs: Vec<_> = opened.files.iter().map(plan_input).collect();
     let bytes = serde_json::to_vec(&(inputs, grid, level)).expect("plain data serializes");
-    Ok(crate::convert::subset::plan_hash(&bytes))
+    crate::convert::subset::plan_hash(&bytes)
 }
 
 /// The header grid and its count level: what every share and the plan compute alike.
@@ -116,21 +116,13 @@ pub fn count_share(
     let budget = crate::convert::budget::Budget::new(opts, opened.schema.record_len, level)?;
     let progress = Progress::new(opts.progress);
     let share = Share { files: files.clone(), level };
-    let counts = count::count_share(
-        &opened.files,
-        &share,
-        &[],
-        &opened.schema,
-        &grid,
-        opts.threads,
-        budget.batch_points,
-        &progress,
-    )?;
+    let counts =
+        count::count(&opened.files, &share, &[], &opened.schema, &grid, opts.threads, budget.batch_points, &progress)?;
     progress.finish();
     let cells = counts.cells.iter().enumerate().filter(|(_, &c)| c > 0).map(|(i, &c)| (i as u64, c)).collect();
     let file = CountsFile {
         format: COUNTS_FORMAT.into(),
-        key: counts_key(&opened, &grid, level)?,
+        key: counts_key(&opened, &grid, level),
         share: [k, m],
         files: [files.start, files.end],
         level,
@@ -157,7 +149,7 @@ pub fn count_share(
 /// must be every share of one split (K of M for each K once) counted for
 /// these inputs, this grid and level.
 pub(super) fn add_shares(paths: &[PathBuf], opened: &Opened, grid: &Grid, level: u8) -> Result<Counts, ConvertError> {
-    let key = counts_key(opened, grid, level)?;
+    let key = counts_key(opened, grid, level);
     let n_cells = 1usize << (3 * level);
     let mut sum = Counts { level, cells: vec![0; n_cells], tight: None, outside: false, moved: 0.0 };
     let mut seen: Vec<Option<&Path>> = Vec::new();

@@ -20,7 +20,6 @@ use crate::convert::{
 use crate::dataset::{NodeRecord, FORMAT_NAME, HIERARCHY_FILE, METADATA_FILE, OCTREE_FILE};
 use crate::progress::Progress;
 use crate::staging::{Replace, Staging};
-use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -99,10 +98,7 @@ fn check_remote_dataset(place: &Place, force: bool) -> Result<(), ConvertError> 
         return Err(refuse(format!("holds a dataset ({}); --force replaces it", names.join(", "))));
     }
     if let Some(text) = place.join(METADATA_FILE).read()? {
-        let format = serde_json::from_slice::<serde_json::Value>(&text)
-            .ok()
-            .and_then(|v| v.get("format").and_then(|f| f.as_str().map(str::to_string)));
-        if format.as_deref() != Some(FORMAT_NAME) {
+        if output::format_of(&text).as_deref() != Some(FORMAT_NAME) {
             return Err(refuse(format!("its {METADATA_FILE} is not a pointao dataset's; nothing is replaced")));
         }
     }
@@ -116,17 +112,7 @@ fn check_remote_dataset(place: &Place, force: bool) -> Result<(), ConvertError> 
 /// metadata first, so that no reader opens its metadata with the new blocks.
 /// The bytes uploaded.
 fn upload_dataset(place: &Place, dir: &Path, base: u64, mut octree: PlaceWriter) -> Result<u64, ConvertError> {
-    let path = dir.join(OCTREE_FILE);
-    let mut file = std::fs::File::open(&path).map_err(|e| super::input_error(&path, e))?;
-    file.seek(SeekFrom::Start(base)).map_err(|e| super::input_error(&path, e))?;
-    let mut piece = vec![0u8; 8 << 20];
-    loop {
-        let n = file.read(&mut piece).map_err(|e| super::input_error(&path, e))?;
-        if n == 0 {
-            break;
-        }
-        octree.write(&piece[..n])?;
-    }
+    Place::Local(dir.join(OCTREE_FILE)).read_pieces_from(base, |piece| octree.write(piece))?;
     place.join(METADATA_FILE).delete_object()?;
     let mut bytes = octree.finish()?;
     bytes += place.join(HIERARCHY_FILE).upload(&dir.join(HIERARCHY_FILE))?;
@@ -180,7 +166,7 @@ pub fn merge(
     let size = NodeRecord::record_size(attrs, true);
     let (mut base, mut bytes_streamed) = (0u64, 0u64);
     for p in &parts {
-        bytes_read += serde_json::to_vec_pretty(&p.manifest).map_or(0, |j| j.len() as u64);
+        bytes_read += p.manifest_bytes;
         let nodes = p.file(PART_NODES).read()?.ok_or_else(|| p.damaged(PART_NODES))?;
         bytes_read += nodes.len() as u64;
         if crc32fast::hash(&nodes) != p.manifest.nodes_crc || nodes.len() != p.manifest.nodes as usize * size {
@@ -195,7 +181,7 @@ pub fn merge(
         }
         let copied = match (&mut target, p.file(OCTREE_FILE)) {
             (Target::Local(_), Place::Local(from)) => {
-                let mut part = std::fs::File::open(&from).map_err(|e| super::input_error(&from, e))?;
+                let mut part = std::fs::File::open(&from).map_err(|e| ConvertError::input(&from, e))?;
                 // std::io::copy between files is copy_file_range on Linux: the kernel (or the file server) moves the bytes.
                 std::io::copy(&mut part, &mut merged).map_err(|e| ConvertError::output(&octree, e))?
             }

@@ -17,8 +17,8 @@ use super::count::{Chunk, ChunkPlan};
 use super::place::Place;
 use super::subset::{self, plan_hash, PlanInput, PlanSettings, Subset, SubsetPlan, PLAN_FORMAT};
 use super::{
-    check_options, count_points, open_inputs, rescale_notes, ConvertError, ConvertOptions, Counted, Opened, Phase,
-    Sampling,
+    check_options, count_points, open_inputs, output, rescale_notes, ConvertError, ConvertOptions, Counted, Opened,
+    Phase, Sampling,
 };
 use crate::progress::Progress;
 use crate::staging::{Kind, Refusal, Replace, Staging};
@@ -106,7 +106,7 @@ fn absolute_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, ConvertError> {
         .iter()
         .map(|p| match crate::remote::is_url(p) {
             true => Ok(p.clone()),
-            false => std::path::absolute(p).map_err(|source| input_error(p, source)),
+            false => std::path::absolute(p).map_err(|source| ConvertError::input(p, source)),
         })
         .collect()
 }
@@ -175,7 +175,7 @@ pub fn plan(
         tight: counted.counts.tight,
         count_level: chunks.level,
         headers_hold: counted.headers_hold,
-        inputs: opened.files.iter().map(plan_input).collect::<Result<_, _>>()?,
+        inputs: opened.files.iter().map(plan_input).collect(),
         settings: PlanSettings {
             attributes: opts.attributes.clone(),
             sampling: opts.sampling.name().into(),
@@ -215,18 +215,15 @@ pub fn plan(
     })
 }
 
-fn plan_input(f: &crate::input::InputFile) -> Result<PlanInput, ConvertError> {
+/// What a plan records of an input: its path or URL, points, size and header bounds.
+fn plan_input(f: &crate::input::InputFile) -> PlanInput {
     let b = f.header.bounds();
-    Ok(PlanInput {
+    PlanInput {
         path: f.path.display().to_string(),
         points: f.points(),
         bytes: f.bytes,
         bounds: [[b.min.x, b.min.y, b.min.z], [b.max.x, b.max.y, b.max.z]],
-    })
-}
-
-fn input_error(path: &Path, source: std::io::Error) -> ConvertError {
-    ConvertError::Input(crate::input::InputError::Open { path: path.to_path_buf(), source })
+    }
 }
 
 /// A plan file read back, with the hash of its bytes.
@@ -298,7 +295,7 @@ impl ReadPlan {
             });
         }
         for (f, want) in opened.files.iter().zip(&self.plan.inputs) {
-            let got = plan_input(f)?;
+            let got = plan_input(f);
             if (got.points, got.bytes) != (want.points, want.bytes) {
                 return Err(ConvertError::Plan {
                     path: f.path.clone(),
@@ -338,9 +335,9 @@ impl Phase {
 fn check_remote_plan(place: &Place, force: bool) -> Result<(), ConvertError> {
     let Some(bytes) = place.read()? else { return Ok(()) };
     let problem = |problem: &str| ConvertError::Plan { path: place.path(), problem: problem.into() };
-    match serde_json::from_slice::<serde_json::Value>(&bytes).ok().and_then(|v| v.get("format").cloned()) {
-        Some(serde_json::Value::String(f)) if f == PLAN_FORMAT && force => Ok(()),
-        Some(serde_json::Value::String(f)) if f == PLAN_FORMAT => Err(problem("exists; --force replaces it")),
+    match output::format_of(&bytes) {
+        Some(f) if f == PLAN_FORMAT && force => Ok(()),
+        Some(f) if f == PLAN_FORMAT => Err(problem("exists; --force replaces it")),
         _ => Err(problem("exists and is not a plan; nothing is replaced")),
     }
 }
@@ -348,8 +345,8 @@ fn check_remote_plan(place: &Place, force: bool) -> Result<(), ConvertError> {
 /// Whether `path` is a plan file that `--force` may replace.
 fn replaceable_plan(path: &Path) -> Result<(), Refusal> {
     let text = std::fs::read(path).map_err(|e| Refusal::NotADataset { why: e.to_string() })?;
-    match serde_json::from_slice::<serde_json::Value>(&text).ok().and_then(|v| v.get("format").cloned()) {
-        Some(serde_json::Value::String(f)) if f == PLAN_FORMAT => Ok(()),
+    match output::format_of(&text) {
+        Some(f) if f == PLAN_FORMAT => Ok(()),
         _ => Err(Refusal::NotADataset { why: format!("not a plan ({PLAN_FORMAT})") }),
     }
 }

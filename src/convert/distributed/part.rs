@@ -27,6 +27,8 @@ use std::time::Instant;
 
 /// The files of a part beside its manifest.
 const PART_FILES: [&str; 3] = [OCTREE_FILE, PART_NODES, PART_RESIDUES];
+/// How the name of an attempt's folder in object storage begins.
+const ATTEMPT: &str = "attempt-";
 
 /// Builds part `subset` of the plan at `plan_path` into the folder `out`
 /// (through staging: complete or absent). A part already complete for the
@@ -99,9 +101,7 @@ pub fn convert_subset(
             // The attempt the manifest named before (a part of another plan replaced with --force,
             // or an earlier attempt of this one): its files are a part's, and no manifest names them now.
             if let Some(old) = previous.filter(|old| *old != attempt) {
-                for name in PART_FILES {
-                    place.join(&old).join(name).delete_object()?;
-                }
+                delete_attempt(&place, &old)?;
             }
             Ok(report(false, &manifest, inputs_read, phases, warnings, bytes, started))
         }
@@ -120,7 +120,12 @@ fn scratch_hash(url: &Path) -> u64 {
 fn attempt_name() -> String {
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
     let host: String = crate::staging::host_name().chars().filter(|c| c.is_ascii_alphanumeric() || *c == '-').collect();
-    format!("attempt-{host}-{}-{nanos:x}", std::process::id())
+    format!("{ATTEMPT}{host}-{}-{nanos:x}", std::process::id())
+}
+
+/// Removes the files of the attempt `folder` at a remote part's `place` (they are a part's, named by us).
+fn delete_attempt(place: &Place, folder: &str) -> Result<(), ConvertError> {
+    PART_FILES.iter().try_for_each(|name| place.join(folder).join(name).delete_object())
 }
 
 /// Uploads the part built at `dir` into the folder `attempt` of `place`,
@@ -156,7 +161,7 @@ fn prepare_remote(
         .map(|(name, _)| name.as_str())
         .filter(|name| match name.split_once('/') {
             None => *name != PART_MANIFEST,
-            Some((folder, file)) => !folder.starts_with("attempt-") || !PART_FILES.contains(&file),
+            Some((folder, file)) => !folder.starts_with(ATTEMPT) || !PART_FILES.contains(&file),
         })
         .collect();
     if !foreign.is_empty() {
@@ -167,7 +172,7 @@ fn prepare_remote(
     }
     let mut named = None;
     if objects.iter().any(|(name, _)| name == PART_MANIFEST) {
-        let m = Part::manifest_at(place)?;
+        let (m, _) = Part::manifest_at(place)?;
         if m.plan_hash != hash && !opts.force {
             return Err(refuse(format!(
                 "is a part of another plan (hash {}, this plan's is {hash}); --force replaces it",
@@ -192,9 +197,7 @@ fn prepare_remote(
         let age = newest.elapsed().unwrap_or_default();
         // Another host's attempt may still be uploading: only --clean-stale AGE removes one, and only that old.
         if opts.clean_stale.is_some_and(|limit| age >= limit) {
-            for name in PART_FILES {
-                place.join(folder).join(name).delete_object()?;
-            }
+            delete_attempt(place, folder)?;
             warnings.push(format!(
                 "{}: removed the unfinished attempt {folder} ({} old)",
                 place.path().display(),
@@ -317,23 +320,25 @@ fn build(
 pub(super) struct Part {
     pub root: Place,
     pub manifest: PartManifest,
+    /// Bytes of `part.json` (what the merge counts as read of it).
+    pub manifest_bytes: u64,
 }
 
 impl Part {
     /// The part at `root`, if it is one of the plan of `hash`.
     pub fn read(root: &Place, hash: &str) -> Result<Part, ConvertError> {
-        let manifest = Part::manifest_at(root)?;
+        let (manifest, manifest_bytes) = Part::manifest_at(root)?;
         if manifest.plan_hash != hash {
             return Err(ConvertError::Part {
                 path: root.path(),
                 problem: format!("was built from another plan (hash {}, this plan's is {hash})", manifest.plan_hash),
             });
         }
-        Ok(Part { root: root.clone(), manifest })
+        Ok(Part { root: root.clone(), manifest, manifest_bytes })
     }
 
-    /// The manifest at `root`, of whatever plan.
-    fn manifest_at(root: &Place) -> Result<PartManifest, ConvertError> {
+    /// The manifest at `root`, of whatever plan, and its length in bytes.
+    fn manifest_at(root: &Place) -> Result<(PartManifest, u64), ConvertError> {
         let problem = |problem: String| ConvertError::Part { path: root.path(), problem };
         let text = root.join(PART_MANIFEST).read()?.ok_or_else(|| match root {
             Place::Local(dir) if !dir.exists() => problem("no such part".into()),
@@ -345,10 +350,10 @@ impl Part {
         if m.format != PART_FORMAT {
             return Err(problem(format!("{PART_MANIFEST} names format {:?}, not {PART_FORMAT:?}", m.format)));
         }
-        if m.files_at.as_deref().is_some_and(|f| !f.starts_with("attempt-") || f.contains(['/', '.'])) {
+        if m.files_at.as_deref().is_some_and(|f| !f.starts_with(ATTEMPT) || f.contains(['/', '.'])) {
             return Err(problem(format!("{PART_MANIFEST} names a folder that is not an attempt's")));
         }
-        Ok(m)
+        Ok((m, text.len() as u64))
     }
 
     /// The part's file `name`: beside the manifest, or in the attempt's folder it names.
